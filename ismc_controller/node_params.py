@@ -1,0 +1,91 @@
+"""Parameter tables of the three nodes' ROS-side options (everything that is not the law,
+the trajectory, the plant physics or the disturbance, which live with their core modules).
+
+Each node's full parameter set is the union of its tables (see :data:`NODE_TABLES`):
+
+=======================  ===========================================================
+node                     tables (ROS parameter prefix)
+=======================  ===========================================================
+``ismc_controller``      ControllerParams, ControllerNodeParams
+``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``)
+``reference_publisher``  TrajectoryParams, ReferenceNodeParams
+=======================  ===========================================================
+
+ROS-free core: these are plain dataclasses; the nodes turn them into declared parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ismc_controller.control_law import ControllerParams
+from ismc_controller.parameters import spec
+from ismc_controller.trajectories import TrajectoryParams
+from sim_plant.disturbances import DisturbanceParams
+from sim_plant.model import PlantParams
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerNodeParams:
+    """ROS-side options of the controller node."""
+
+    odom_timeout: float = spec(0.5, 'Odometry older than this (node clock) stops the robot '
+                               'and resets the integral.', 's', minimum=1e-3, maximum=1e3)
+    reference_timeout: float = spec(0.5, 'A reference older than this stops the robot.', 's',
+                                    minimum=1e-3, maximum=1e3)
+    use_stamped_cmd_vel: bool = spec(False, 'Publish cmd_vel as TwistStamped (the Jazzy '
+                                     'ros2_control convention) instead of Twist.')
+    base_frame_id: str = spec('base_link', 'Frame of the commands and internals (REP 105).')
+    watchdog_rate: float = spec(20.0, 'Rate of the staleness check and diagnostics.', 'Hz',
+                                minimum=0.1, maximum=1000.0)
+    lockstep: bool = spec(True, 'Compute on each odometry message only once the reference '
+                          'of the same stamp has arrived (deterministic runs); false uses '
+                          'the latest reference (real time).')
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantNodeParams:
+    """ROS-side options of the plant node."""
+
+    lockstep: bool = spec(True, 'Own /clock and advance one step only after the command for '
+                          'the current step has arrived; false integrates on a wall timer.')
+    lockstep_timeout: float = spec(1.0, 'Wall-clock wait for a command in lock-step before the '
+                                   'step proceeds without it (counted as missed).', 's',
+                                   minimum=1e-3, maximum=60.0)
+    missed_command_policy: str = spec('hold', 'What a missed lock-step command is replaced '
+                                      'with.', choices=('hold', 'zero'))
+    start_timeout: float = spec(30.0, 'Wall-clock wait for the controller and reference to '
+                                'appear before a lock-step run starts.', 's',
+                                minimum=0.0, maximum=600.0)
+    min_odom_subscribers: int = spec(1, 'Lock-step waits for this many `odom` subscribers '
+                                     '(controller, monitors, recorders) before step 0.',
+                                     minimum=0, maximum=100)
+    cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
+                              '(0 = off).', 's', minimum=0.0, maximum=1e3)
+    use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')
+    odom_frame_id: str = spec('odom', 'Frame of the odometry pose (REP 105).')
+    base_frame_id: str = spec('base_link', 'Child frame of the odometry (REP 105).')
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceNodeParams:
+    """ROS-side options of the reference publisher."""
+
+    publish_rate: float = spec(100.0, 'Rate of `reference` in real-time mode (in lock-step it '
+                               'follows /clock).', 'Hz', minimum=0.1, maximum=10000.0)
+    lockstep: bool = spec(True, 'Publish one reference per /clock message, for its time.')
+    frame_id: str = spec('odom', 'Frame of the reference pose and path (REP 105).')
+    child_frame_id: str = spec('reference', 'Frame of the reference twist (vr, wr).')
+    path_duration: float = spec(10.0, 'Length of trajectory shown in `reference_path`.', 's',
+                                minimum=0.0, maximum=1e4)
+    path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
+                                  minimum=1e-3, maximum=10.0)
+
+
+# node name → ((table, ROS parameter prefix), ...)
+NODE_TABLES = {
+    'ismc_controller': ((ControllerParams, ''), (ControllerNodeParams, '')),
+    'sim_plant': ((PlantParams, ''), (PlantNodeParams, ''),
+                  (DisturbanceParams, 'disturbance.')),
+    'reference_publisher': ((TrajectoryParams, ''), (ReferenceNodeParams, '')),
+}

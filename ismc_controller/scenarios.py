@@ -1,0 +1,272 @@
+"""Scenarios: one run's complete parameters, and the paper's cases as named presets.
+
+A :class:`Scenario` holds every parameter table of the three nodes.  Its file form is a
+**ROS 2 parameters file** — the same YAML passes to the nodes with ``--params-file`` and to the
+ROS-free simulation — with one entry per node (``ismc_controller``, ``sim_plant``,
+``reference_publisher``; the disturbance nested under ``sim_plant``'s ``disturbance:``).
+
+The paper's scenario (Sec. 5): robot at (2 m, 0.5 m, 20°), circle R = 2 m, ω = 1 rad/s,
+10 s, controller at 200 Hz, τ = 0.02 s, disturbance (46) as the case asks:
+
+======  ===========  =====================  ==================================
+preset  law          disturbance            paper
+======  ===========  =====================  ==================================
+paper_a uc only      matched + unmatched    Figs. 4–7 (a): does not settle
+paper_b ISMC         matched only           (b): converges, matched rejected
+paper_c ISMC         matched + unmatched    (c): small ripple from p2 alone
+paper_d uc only      none                   the undisturbed nominal loop
+paper_e uc only      matched only           what (b) rejects
+nominal_unmatched uc only  unmatched only   the yardstick of (c)
+======  ===========  =====================  ==================================
+
+ROS-free core (PyYAML is imported only by the file functions).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from typing import Any, Dict, Mapping, Optional
+
+from ismc_controller.control_law import ControllerParams
+from ismc_controller.node_params import (ControllerNodeParams, NODE_TABLES, PlantNodeParams,
+                                         ReferenceNodeParams)
+from ismc_controller.parameters import (ParameterError, from_mapping, specs, to_mapping)
+from ismc_controller.trajectories import TrajectoryParams
+from sim_plant.disturbances import (DisturbanceParams, from_nested, paper_profile, to_nested)
+from sim_plant.model import PlantParams
+
+# Parameters every ROS node has; allowed in a parameters file and ignored here.
+ROS_COMMON_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+# The field of Scenario that holds each table.
+_TABLE_FIELDS = {ControllerParams: 'controller', ControllerNodeParams: 'controller_node',
+                 PlantParams: 'plant', PlantNodeParams: 'plant_node',
+                 DisturbanceParams: 'disturbance', TrajectoryParams: 'trajectory',
+                 ReferenceNodeParams: 'reference_node'}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """Every parameter of one run."""
+
+    name: str = 'custom'
+    description: str = ''
+    controller: ControllerParams = ControllerParams()
+    controller_node: ControllerNodeParams = ControllerNodeParams()
+    trajectory: TrajectoryParams = TrajectoryParams()
+    reference_node: ReferenceNodeParams = ReferenceNodeParams()
+    plant: PlantParams = PlantParams()
+    plant_node: PlantNodeParams = PlantNodeParams()
+    disturbance: DisturbanceParams = DisturbanceParams()
+
+    def replace(self, **tables: Mapping[str, Any]) -> 'Scenario':
+        """Return a copy with some fields of some tables changed.
+
+        :param tables: table field name (``controller``, ``plant`` …) → {field: value}.
+        :return: the new, validated scenario.
+        :raises ParameterError: on a bad value.
+        """
+        changes = {}
+        for table_name, values in tables.items():
+            if table_name in ('name', 'description'):
+                changes[table_name] = values
+                continue
+            current = getattr(self, table_name)
+            changes[table_name] = from_mapping(type(current), values, base=current,
+                                               what=f'{table_name} parameters')
+        return dataclasses.replace(self, **changes)
+
+    def to_ros_parameters(self) -> dict:
+        """Return the scenario as a ROS 2 parameters-file mapping (node → ros__parameters)."""
+        out: Dict[str, Any] = {}
+        for node, tables in NODE_TABLES.items():
+            params: Dict[str, Any] = {}
+            for table, prefix in tables:
+                value = getattr(self, _TABLE_FIELDS[table])
+                if table is DisturbanceParams:
+                    params['disturbance'] = to_nested(value)
+                    continue
+                defaults = to_mapping(table())
+                always = table in (ControllerParams, PlantParams, TrajectoryParams)
+                for key, item in to_mapping(value).items():
+                    if always or item != defaults[key]:
+                        params[prefix + key] = item
+            out[node] = {'ros__parameters': params}
+        return out
+
+    def node_parameters(self, node: str) -> Dict[str, Any]:
+        """Return one node's parameters as flat ROS names (``disturbance.p1.bias`` …).
+
+        :param node: ``ismc_controller``, ``sim_plant`` or ``reference_publisher``.
+        :return: ROS parameter name → value, every parameter of the node's tables.
+        """
+        flat: Dict[str, Any] = {}
+        for table, prefix in NODE_TABLES[node]:
+            value = getattr(self, _TABLE_FIELDS[table])
+            for key, item in to_mapping(value).items():
+                name = key
+                if table is DisturbanceParams:
+                    from sim_plant.disturbances import ros_name
+                    flat[ros_name(key)] = item
+                    continue
+                flat[prefix + name] = item
+        return flat
+
+    @classmethod
+    def from_ros_parameters(cls, data: Mapping[str, Any], *, name: str = 'custom',
+                            description: str = '') -> 'Scenario':
+        """Build a scenario from a ROS 2 parameters-file mapping.
+
+        Node entries may be ``name`` or ``/name``; ``/**`` entries may hold only the common
+        ROS parameters (``use_sim_time`` …).  Missing parameters keep their defaults.
+
+        :param data: the parsed YAML.
+        :param name: the scenario's name.
+        :param description: a one-line description.
+        :return: the validated scenario.
+        :raises ParameterError: on an unknown node or parameter, or a bad value.
+        """
+        if not isinstance(data, Mapping):
+            raise ParameterError(['the file must map node names to ros__parameters'],
+                                 'scenario')
+        problems = []
+        tables: Dict[str, Dict[str, Any]] = {}
+        for node_key, entry in data.items():
+            node = str(node_key).lstrip('/')
+            params = (entry or {}).get('ros__parameters', {}) if isinstance(entry, Mapping) \
+                else None
+            if params is None or not isinstance(params, Mapping):
+                problems.append(f'{node_key}: expected a mapping with ros__parameters')
+                continue
+            flat = _flatten(params)
+            if node == '**':
+                problems.extend(f'/**: {key}: only common ROS parameters may be set for all '
+                                'nodes' for key in flat if key not in ROS_COMMON_PARAMETERS)
+                continue
+            if node not in NODE_TABLES:
+                problems.append(f'{node_key}: unknown node (known: {", ".join(NODE_TABLES)})')
+                continue
+            for key, value in flat.items():
+                if key in ROS_COMMON_PARAMETERS:
+                    continue
+                owner = _owner(node, key)
+                if owner is None:
+                    problems.append(f'{node}: {key}: unknown parameter')
+                    continue
+                table, field = owner
+                tables.setdefault(_TABLE_FIELDS[table], {})[field] = value
+        if problems:
+            raise ParameterError(problems, 'scenario')
+        disturbance = tables.pop('disturbance', None)
+        scenario = cls(name=name, description=description).replace(**tables)
+        if disturbance is not None:
+            scenario = dataclasses.replace(scenario, disturbance=from_mapping(
+                DisturbanceParams, disturbance, what='disturbance profile'))
+        return scenario
+
+
+def _flatten(params: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:
+    flat: Dict[str, Any] = {}
+    for key, value in params.items():
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def _owner(node: str, ros_name: str):
+    """Return (table, field name) owning a node's ROS parameter, or None."""
+    for table, prefix in NODE_TABLES[node]:
+        if prefix and not ros_name.startswith(prefix):
+            continue
+        name = ros_name[len(prefix):]
+        if table is DisturbanceParams:
+            name = name.replace('.', '_', 1)
+        if name in {s.name for s in specs(table)}:
+            return table, name
+    return None
+
+
+def _paper(name: str, description: str, mode: str, disturbance: str) -> Scenario:
+    return Scenario(name=name, description=description,
+                    controller=ControllerParams(mode=mode),
+                    plant=PlantParams(odom_rate=200.0, duration=10.0),
+                    trajectory=TrajectoryParams(kind='circle', radius=2.0,
+                                                angular_frequency=1.0),
+                    disturbance=paper_profile(disturbance))
+
+
+def presets() -> Dict[str, Scenario]:
+    """Return the named presets (a new dict each call; scenarios are immutable)."""
+    cases = (
+        ('paper_a', 'Paper case (a): nominal law, matched and unmatched disturbance (46).',
+         'nominal', 'both'),
+        ('paper_b', 'Paper case (b): ISMC, matched disturbance only.', 'ismc', 'matched'),
+        ('paper_c', 'Paper case (c): ISMC, matched and unmatched disturbance (46).',
+         'ismc', 'both'),
+        ('paper_d', 'Nominal law, no disturbance (the undisturbed loop).', 'nominal', 'none'),
+        ('paper_e', 'Nominal law, matched disturbance only.', 'nominal', 'matched'),
+        ('nominal_unmatched', 'Nominal law, unmatched disturbance p2 only (the yardstick of '
+         'case (c)).', 'nominal', 'unmatched'),
+    )
+    return {name: _paper(name, text, mode, dist) for name, text, mode, dist in cases}
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """Return a preset by name, or load a ROS 2 parameters file.
+
+    :param name_or_path: ``paper_b`` or ``path/to/file.yaml``.
+    :return: the scenario.
+    :raises ParameterError: on a bad file or an unknown name.
+    """
+    table = presets()
+    if name_or_path in table:
+        return table[name_or_path]
+    path = pathlib.Path(name_or_path)
+    if not path.is_file():
+        raise ParameterError([f'{name_or_path!r} is neither a preset '
+                              f'({", ".join(table)}) nor a file'], 'scenario')
+    import yaml  # noqa: PLC0415 - only the file form needs PyYAML
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as exc:
+        raise ParameterError([f'{path}: not valid YAML ({exc})'], 'scenario') from None
+    description = ''
+    first = path.read_text(encoding='utf-8').splitlines()[:1]
+    if first and first[0].startswith('#'):
+        description = first[0].lstrip('# ').strip()
+    return Scenario.from_ros_parameters(data or {}, name=path.stem, description=description)
+
+
+def dump_scenario(scenario: Scenario, path: Optional[pathlib.Path] = None) -> str:
+    """Return (and optionally write) the scenario as a ROS 2 parameters file.
+
+    :param scenario: the scenario.
+    :param path: where to write it, or None.
+    :return: the YAML text; its first line is a comment with the description.
+    """
+    import yaml  # noqa: PLC0415 - only the file form needs PyYAML
+    text = (f'# {scenario.description or scenario.name}\n'
+            '# Generated by `python -m ismc_controller.scenarios`; a ROS 2 parameters file for '
+            'the three nodes.\n'
+            + yaml.safe_dump(scenario.to_ros_parameters(), sort_keys=False,
+                             default_flow_style=False))
+    if path is not None:
+        pathlib.Path(path).write_text(text, encoding='utf-8')
+    return text
+
+
+def main(argv: Optional[list] = None) -> int:
+    """Write the presets as parameter files: ``python -m ismc_controller.scenarios DIR``."""
+    import sys
+    args = sys.argv[1:] if argv is None else argv
+    directory = pathlib.Path(args[0] if args else 'config')
+    directory.mkdir(parents=True, exist_ok=True)
+    for name, scenario in presets().items():
+        dump_scenario(scenario, directory / f'{name}.yaml')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,146 @@
+"""The ROS-free closed loop, with exactly the discrete-time semantics of the lock-step nodes.
+
+Time is counted in integer nanoseconds, as in ROS messages: step k is at
+t_k = k·T with T = round(10⁹ / odom_rate) ns, converted to seconds by :func:`seconds` (one
+function, used by the nodes too, so both see the same floats).  For k = 0 … N
+(N = round(duration / T)):
+
+1. the plant's pose q_k is measured as a receiver of the odometry message sees it (heading
+   through yaw → quaternion → yaw, :func:`~ismc_controller.geometry.yaw_round_trip`);
+2. the reference qr(t_k), ur(t_k) likewise (its heading through the same round trip);
+3. the controller steps with dt = seconds(t_k − t_{k−1}) and returns u_k;
+4. for k < N, the plant integrates from t_k to t_{k+1} with u_k held (RK4 substeps, the
+   disturbance evaluated at the substep times).
+
+The recorded series are the true plant state (continuous heading) and the controller's outputs
+at every t_k, so a run of 10 s at 200 Hz has 2001 samples, the last at t = 10 s.
+
+ROS-free core: numpy and the standard library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Optional, Protocol
+
+import numpy as np
+
+from ismc_controller.control_law import ControlOutput, IsmcController
+from ismc_controller.geometry import yaw_round_trip
+from ismc_controller.metrics import DEFAULT_WINDOW, compute_metrics, position_error
+from ismc_controller.scenarios import Scenario
+from ismc_controller.trajectories import ReferenceSample, Trajectory
+from sim_plant.disturbances import DisturbanceModel
+from sim_plant.model import integrate
+
+NANOSECONDS_PER_SECOND = 1_000_000_000
+
+
+def seconds(nanoseconds: int) -> float:
+    """Convert integer nanoseconds to seconds — the one conversion every node uses.
+
+    :param nanoseconds: a time or duration [ns].
+    :return: the same in seconds (correctly rounded) [s].
+    """
+    return nanoseconds / NANOSECONDS_PER_SECOND
+
+
+def period_nanoseconds(rate: float) -> int:
+    """Return the integer period of a rate.
+
+    :param rate: [Hz], > 0.
+    :return: round(10⁹ / rate) [ns].
+    """
+    return int(round(NANOSECONDS_PER_SECOND / rate))
+
+
+def step_count(duration: float, period_ns: int) -> int:
+    """Return N, the number of plant steps of a run (samples are N + 1).
+
+    :param duration: [s].
+    :param period_ns: [ns].
+    :return: round(duration / T).
+    """
+    return int(round(duration * NANOSECONDS_PER_SECOND / period_ns))
+
+
+def measured_reference(reference: ReferenceSample) -> ReferenceSample:
+    """The reference as a receiver of the reference message sees it (heading round trip)."""
+    return reference._replace(theta=yaw_round_trip(reference.theta))
+
+
+class Controller(Protocol):
+    """Anything with the controller's step signature (the printed-law test uses its own)."""
+
+    def step(self, pose, reference: ReferenceSample, dt: float) -> ControlOutput:
+        """Compute one command."""
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    """The series of one run, sampled at the control instants."""
+
+    scenario: Scenario
+    t: np.ndarray             # (N+1,) [s]
+    q: np.ndarray             # (N+1, 3) plant x, y [m], θ continuous [rad]
+    qr: np.ndarray            # (N+1, 3) reference pose, θr continuous [rad]
+    ur: np.ndarray            # (N+1, 2) feed-forward vr [m/s], wr [rad/s]
+    u: np.ndarray             # (N+1, 2) applied command v, w
+    uc: np.ndarray            # (N+1, 2) nominal command
+    udisc: np.ndarray         # (N+1, 2) switching command (filtered)
+    s: np.ndarray             # (N+1, 2) sliding variable s1 [rad], s2 [m]
+    qe: np.ndarray            # (N+1, 3) tracking error xe, ye [m], θe [rad]
+    p: np.ndarray             # (N+1, 3) disturbance at t_k
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """‖(x, y) − (xr, yr)‖ at each sample [m]."""
+        return position_error(self.q, self.qr)
+
+    def metrics(self, window=DEFAULT_WINDOW) -> dict:
+        """Return :func:`~ismc_controller.metrics.compute_metrics` of this run."""
+        return compute_metrics(self.t, self.position_error, self.u, self.s, window=window)
+
+
+def simulate(scenario: Scenario, controller: Optional[Controller] = None,
+             stop_error: Optional[float] = None) -> SimulationResult:
+    """Run the closed loop of a scenario.
+
+    :param scenario: every parameter (control rate = ``plant.odom_rate``).
+    :param controller: replaces the scenario's ISMC controller (tests of other laws).
+    :param stop_error: stop early once the position error exceeds this [m] (divergence
+        tests); None runs to the end.
+    :return: the series.
+    :raises ValueError: if the scenario's duration is 0 (a simulation must end).
+    """
+    plant = scenario.plant
+    if plant.duration <= 0.0:
+        raise ValueError('a simulation needs a duration > 0')
+    period_ns = period_nanoseconds(plant.odom_rate)
+    steps = step_count(plant.duration, period_ns)
+    trajectory = Trajectory(scenario.trajectory)
+    disturbance = DisturbanceModel(scenario.disturbance)
+    law = controller if controller is not None else IsmcController(scenario.controller)
+    state = (plant.initial_x, plant.initial_y, plant.initial_theta)
+    rows = []
+    period = seconds(period_ns)
+    for k in range(steps + 1):
+        t = seconds(k * period_ns)
+        reference = trajectory.sample(t)
+        pose = (state[0], state[1], yaw_round_trip(state[2]))
+        out = law.step(pose, measured_reference(reference), period if k else 0.0)
+        rows.append((t, *state, reference.x, reference.y, reference.theta, reference.v,
+                     reference.w, out.v, out.w, *out.nominal, *out.switching, *out.surface,
+                     *out.error, *disturbance(t)))
+        if stop_error is not None and math.hypot(state[0] - reference.x,
+                                                 state[1] - reference.y) > stop_error:
+            break
+        if k < steps:
+            state = integrate(state, (out.v, out.w), t, period, disturbance,
+                              plant.integration_step)
+    data = np.array(rows, dtype=float)
+    return SimulationResult(scenario=scenario, t=data[:, 0], q=data[:, 1:4], qr=data[:, 4:7],
+                            ur=data[:, 7:9], u=data[:, 9:11], uc=data[:, 11:13],
+                            udisc=data[:, 13:15], s=data[:, 15:17], qe=data[:, 17:20],
+                            p=data[:, 20:23])

@@ -1,0 +1,146 @@
+"""Reference trajectories qr(t) = (xr, yr, θr) with their exact feed-forward ur(t) = (vr, wr).
+
+Each trajectory is a pure function of time.  The feed-forward comes from analytic
+derivatives, so that a unicycle driven open-loop by ur(t) from qr(0) follows qr(t):
+
+    vr = ẋr cos θr + ẏr sin θr   [m/s]     (signed: negative when the path is driven backwards)
+    wr = θ̇r = (ẋr ÿr − ẏr ẍr) / (ẋr² + ẏr²)   [rad/s]
+
+θr is continuous (unwrapped): it grows without bound on the circle (the paper plots θ up to
+10 rad).  Wrapping happens only in the error, eq. (30).
+
+Trajectories
+------------
+* ``circle`` — the paper's eq. (45): xr = R sin ωt, yr = R(1 − cos ωt), θr = ωt,
+  vr = Rω, wr = ω.  R [m], ω [rad/s]; starts at the origin heading +x.
+* ``figure_eight`` — a lemniscate of Gerono scaled by (A, A/2):
+  xr = A sin ωt, yr = (A/2) sin 2ωt.  Its speed never vanishes, so θr is defined everywhere.
+* ``line`` — a straight line through the origin at heading ψ, driven at speed V:
+  xr = V t cos ψ, yr = V t sin ψ, θr = ψ, vr = V, wr = 0.
+
+Symbols: R ↔ ``radius`` [m], ω ↔ ``angular_frequency`` [rad/s], A ↔ ``amplitude`` [m],
+V ↔ ``speed`` [m/s], ψ ↔ ``heading`` [rad].
+
+ROS-free core: standard library only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+from ismc_controller.parameters import from_mapping, spec
+
+
+class ReferenceSample(NamedTuple):
+    """The reference at one instant: pose qr and feed-forward ur."""
+
+    x: float        # [m]
+    y: float        # [m]
+    theta: float    # [rad], continuous
+    v: float        # [m/s]
+    w: float        # [rad/s]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryParams:
+    """Parameter table of the reference trajectory (the reference publisher's parameters)."""
+
+    kind: str = spec('circle', 'Trajectory shape.', choices=('circle', 'figure_eight', 'line'))
+    radius: float = spec(2.0, 'Circle radius R, eq. (45).', 'm', minimum=1e-3, maximum=1e3)
+    angular_frequency: float = spec(1.0, 'Angular frequency ω of circle and figure-eight, '
+                                    'eq. (45); negative turns clockwise.', 'rad/s',
+                                    minimum=-10.0, maximum=10.0)
+    amplitude: float = spec(2.0, 'Figure-eight half-width A (height is A/2).', 'm',
+                            minimum=1e-3, maximum=1e3)
+    speed: float = spec(1.0, 'Line speed V (negative drives backwards).', 'm/s',
+                        minimum=-20.0, maximum=20.0)
+    heading: float = spec(0.0, 'Line heading ψ.', 'rad', minimum=-math.pi, maximum=math.pi)
+
+    def extra_checks(self) -> list:
+        """Cross-field checks: the trajectory must move."""
+        if self.kind in ('circle', 'figure_eight') and self.angular_frequency == 0.0:
+            return ['angular_frequency: must be non-zero for a circle or figure-eight']
+        if self.kind == 'line' and self.speed == 0.0:
+            return ['speed: must be non-zero for a line']
+        return []
+
+
+class Trajectory:
+    """A reference trajectory; call :meth:`sample` with a time in seconds."""
+
+    def __init__(self, params: TrajectoryParams) -> None:
+        """Build the trajectory.
+
+        :param params: a validated :class:`TrajectoryParams`.
+        """
+        self.params = params
+        self._sample = {'circle': self._circle, 'figure_eight': self._figure_eight,
+                        'line': self._line}[params.kind]
+
+    @classmethod
+    def from_mapping(cls, mapping: dict) -> 'Trajectory':
+        """Build from a plain mapping of :class:`TrajectoryParams` fields.
+
+        :raises ismc_controller.parameters.ParameterError: on a bad value.
+        """
+        return cls(from_mapping(TrajectoryParams, mapping, what='trajectory parameters'))
+
+    def sample(self, t: float) -> ReferenceSample:
+        """Return qr(t) and ur(t).
+
+        :param t: time since the start of the trajectory [s].
+        :return: the reference sample.
+        :raises ValueError: if ``t`` is not finite.
+        """
+        if not math.isfinite(t):
+            raise ValueError(f'reference time must be finite, got {t!r}')
+        return self._sample(t)
+
+    def _circle(self, t: float) -> ReferenceSample:
+        radius, omega = self.params.radius, self.params.angular_frequency
+        phase = omega * t
+        # For ω > 0 this is eq. (45) exactly; ω < 0 mirrors it in y (clockwise, still heading +x
+        # at t = 0 and driven forwards).
+        return ReferenceSample(radius * math.sin(abs(omega) * t),
+                               math.copysign(radius, omega) * (1.0 - math.cos(phase)),
+                               phase, radius * abs(omega), omega)
+
+    def _figure_eight(self, t: float) -> ReferenceSample:
+        a, omega = self.params.amplitude, self.params.angular_frequency
+        s, c = math.sin(omega * t), math.cos(omega * t)
+        s2, c2 = math.sin(2.0 * omega * t), math.cos(2.0 * omega * t)
+        dx, dy = a * omega * c, a * omega * c2
+        ddx, ddy = -a * omega * omega * s, -2.0 * a * omega * omega * s2
+        speed_sq = dx * dx + dy * dy
+        theta = _continuous_heading(dx, dy, omega)
+        return ReferenceSample(a * s, 0.5 * a * s2, theta,
+                               math.sqrt(speed_sq),
+                               (dx * ddy - dy * ddx) / speed_sq)
+
+    def _line(self, t: float) -> ReferenceSample:
+        speed, heading = self.params.speed, self.params.heading
+        return ReferenceSample(speed * t * math.cos(heading), speed * t * math.sin(heading),
+                               heading, speed, 0.0)
+
+
+def _continuous_heading(dx: float, dy: float, omega: float) -> float:
+    """Return the figure-eight's heading, continuous in time, from its tangent (dx, dy).
+
+    The tangent of x = A sin φ, y = (A/2) sin 2φ is ω·A·(cos φ, cos 2φ).  Where cos φ = 0,
+    cos 2φ = −1, so for ω > 0 the tangent never points along +y (and for ω < 0 never along −y).
+    Placing atan2's branch cut on that direction makes the heading continuous for all t; the
+    curve has no net rotation per period, so the heading stays bounded.
+
+    :param dx: ẋr [m/s].
+    :param dy: ẏr [m/s].
+    :param omega: ω [rad/s], non-zero.
+    :return: θr [rad], in (−3π/2, π/2) for ω > 0 and in (−π/2, 3π/2) for ω < 0.
+    """
+    theta = math.atan2(dy, dx)
+    if omega > 0.0 and theta > 0.5 * math.pi:
+        return theta - 2.0 * math.pi
+    if omega < 0.0 and theta < -0.5 * math.pi:
+        return theta + 2.0 * math.pi
+    return theta
