@@ -1,0 +1,247 @@
+"""The ISMC controller node: odometry and reference in, velocity command out.
+
+Thin adapter over :class:`ismc_controller.control_law.IsmcController`: it converts messages,
+reads the clock, calls ``step`` and publishes.
+
+Subscribes ``odom`` (nav_msgs/Odometry), ``reference`` (nav_msgs/Odometry: pose = qr,
+twist = (vr, wr)).  Publishes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when
+``use_stamped_cmd_vel``), ``ismc/sliding_surface`` (Vector3Stamped: x = s1, y = s2),
+``ismc/tracking_error`` (Vector3Stamped: xe, ye, θe), ``ismc/nominal_cmd`` and
+``ismc/switching_cmd`` (TwistStamped: uc and udisc) and ``/diagnostics``.  Every stamp of the
+outputs is the stamp of the odometry they answer.
+
+Timing: one command per odometry message, dt = difference of odometry stamps.  In lock-step
+(``lockstep``, the default) the command is computed once the reference with the same stamp
+has arrived; in real time the latest reference is used if younger than
+``reference_timeout``.
+
+Safety: odometry older than ``odom_timeout`` (or none yet, in real time) → zero command,
+integral reset, throttled warning, diagnostics WARN; tracking restarts (s(t0) = 0) when it
+returns.  A message with NaN/Inf or a bad quaternion is refused and counted; the last safe
+command is sent instead.  Odometry stamped before the last one (sim restart, bag loop) resets
+the law (logged).  On shutdown a zero command is published.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.control_law import ControllerParams, ControlOutput, IsmcController
+from ismc_controller.node_params import ControllerNodeParams
+from ismc_controller.ros_common import (COMMAND_QOS, diagnostic_array, DIAGNOSTICS_QOS,
+                                        MONITOR_QOS, ns_to_stamp, OK, ParameterTables,
+                                        pose_from_odometry, reference_from_odometry, run_node,
+                                        STATE_QOS, stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.simulation import seconds
+from ismc_controller.trajectories import ReferenceSample
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+# References kept for lock-step matching; older stamps are pruned as odometry passes them.
+_MAX_BUFFERED = 200
+
+
+class IsmcControllerNode(Node):
+    """ROS adapter of the ISMC law."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare parameters, create the law, the topics and the watchdog."""
+        super().__init__('ismc_controller', **kwargs)
+        self._parameters = ParameterTables(
+            self, ((ControllerParams, '', True), (ControllerNodeParams, '', False)),
+            on_change=self._on_parameters)
+        self._options: ControllerNodeParams = self._parameters.get(ControllerNodeParams)
+        self.law = IsmcController(self._parameters.get(ControllerParams))
+        stamped = self._options.use_stamped_cmd_vel
+        self._cmd_type = TwistStamped if stamped else Twist
+        self._cmd_pub = self.create_publisher(self._cmd_type, 'cmd_vel', COMMAND_QOS)
+        self._surface_pub = self.create_publisher(
+            Vector3Stamped, 'ismc/sliding_surface', MONITOR_QOS)
+        self._error_pub = self.create_publisher(
+            Vector3Stamped, 'ismc/tracking_error', MONITOR_QOS)
+        self._nominal_pub = self.create_publisher(TwistStamped, 'ismc/nominal_cmd', MONITOR_QOS)
+        self._switching_pub = self.create_publisher(TwistStamped, 'ismc/switching_cmd',
+                                                    MONITOR_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                      DIAGNOSTICS_QOS)
+        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
+        self.create_subscription(Odometry, 'reference', self._on_reference, STATE_QOS)
+        self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+        self._references: Dict[int, ReferenceSample] = {}
+        self._pending: Dict[int, Tuple[float, float, float]] = {}
+        self._latest_reference: Optional[ReferenceSample] = None
+        self._latest_reference_receipt: Optional[int] = None
+        self._last_stamp: Optional[int] = None
+        self._last_odom_receipt: Optional[int] = None
+        self._stale = False
+        self._safe_command = (0.0, 0.0)
+        self.counters = {'steps': 0, 'rejected_odom': 0, 'rejected_reference': 0,
+                         'stale_events': 0, 'time_jumps': 0, 'law_errors': 0}
+        mode = 'lock-step' if self._options.lockstep else 'real time'
+        self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
+                               f'cmd_vel as {self._cmd_type.__name__}')
+
+    # --------------------------------------------------------------------------- callbacks
+    def _on_parameters(self, changed) -> None:
+        if ControllerParams in changed:
+            self.law.set_params(changed[ControllerParams])
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = pose_from_odometry(msg)
+        except ValueError as exc:
+            self.counters['rejected_odom'] += 1
+            self.get_logger().warning(f'odometry refused: {exc}', throttle_duration_sec=1.0)
+            self._publish_command(*self._safe_command, stamp_to_ns(msg.header.stamp))
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        self._last_odom_receipt = self._now_ns()
+        if self._options.lockstep:
+            reference = self._references.get(stamp)
+            if reference is None:
+                self._pending[stamp] = pose
+                return
+            self._compute(stamp, pose, reference)
+            return
+        reference = self._latest_reference
+        if reference is None or self._reference_stale():
+            self.get_logger().warning('no fresh reference: zero command',
+                                      throttle_duration_sec=1.0)
+            self._publish_command(0.0, 0.0, stamp)
+            return
+        self._compute(stamp, pose, reference)
+
+    def _on_reference(self, msg: Odometry) -> None:
+        try:
+            reference = reference_from_odometry(msg)
+        except ValueError as exc:
+            self.counters['rejected_reference'] += 1
+            self.get_logger().warning(f'reference refused: {exc}', throttle_duration_sec=1.0)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        self._latest_reference = reference
+        self._latest_reference_receipt = self._now_ns()
+        if not self._options.lockstep:
+            return
+        self._references[stamp] = reference
+        if len(self._references) > _MAX_BUFFERED:
+            del self._references[min(self._references)]
+        pose = self._pending.pop(stamp, None)
+        if pose is not None:
+            self._compute(stamp, pose, reference)
+
+    def _reference_stale(self) -> bool:
+        if self._latest_reference_receipt is None:
+            return True
+        age = seconds(self._now_ns() - self._latest_reference_receipt)
+        return age > self._options.reference_timeout
+
+    def _compute(self, stamp: int, pose, reference: ReferenceSample) -> None:
+        if self._stale:
+            self._stale = False
+            self.get_logger().info('odometry is back: tracking restarts (s(t0) = 0)')
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            self.counters['time_jumps'] += 1
+            self.get_logger().warning(
+                f'time jumped back ({seconds(self._last_stamp):.3f} s → {seconds(stamp):.3f} '
+                's): the law is reset')
+            self.law.reset()
+            self._last_stamp = None
+            self._references = {k: v for k, v in self._references.items() if k <= stamp}
+        dt = 0.0 if (self._last_stamp is None or not self.law.started) \
+            else seconds(stamp - self._last_stamp)
+        try:
+            out = self.law.step(pose, reference, dt)
+        except ValueError as exc:
+            self.counters['law_errors'] += 1
+            self.get_logger().error(f'control step refused: {exc}', throttle_duration_sec=1.0)
+            self._publish_command(*self._safe_command, stamp)
+            return
+        self._last_stamp = stamp
+        self.counters['steps'] += 1
+        for old in [k for k in self._references if k < stamp]:
+            del self._references[old]
+        for old in [k for k in self._pending if k < stamp]:
+            del self._pending[old]
+        self._safe_command = (out.v, out.w)
+        # Internals first: once cmd_vel is out the plant moves on, and a recorder should
+        # already have this step's internals.
+        self._publish_internals(stamp, out)
+        self._publish_command(out.v, out.w, stamp)
+
+    def _on_watchdog(self) -> None:
+        if self._last_odom_receipt is None:
+            if not self._options.lockstep:
+                # Real time, nothing yet: hold the robot.  (In lock-step the plant waits for
+                # us, so a command now would be taken as the answer to its first step.)
+                self._publish_command(0.0, 0.0, self._now_ns())
+            return
+        age = seconds(self._now_ns() - self._last_odom_receipt)
+        if age <= self._options.odom_timeout:
+            return
+        if not self._stale:
+            self._stale = True
+            self.counters['stale_events'] += 1
+            self.law.reset()
+            self._last_stamp = None
+            self._safe_command = (0.0, 0.0)
+        self.get_logger().warning(f'odometry is {age:.2f} s old (> {self._options.odom_timeout}'
+                                  ' s): zero command, integral reset',
+                                  throttle_duration_sec=1.0)
+        self._publish_command(0.0, 0.0, self._now_ns())
+
+    # ---------------------------------------------------------------------------- publishing
+    def _publish_command(self, v: float, w: float, stamp: int) -> None:
+        if self._cmd_type is TwistStamped:
+            msg = TwistStamped()
+            msg.header.stamp = ns_to_stamp(stamp)
+            msg.header.frame_id = self._options.base_frame_id
+            twist = msg.twist
+        else:
+            msg = twist = Twist()
+        twist.linear.x = float(v)
+        twist.angular.z = float(w)
+        self._cmd_pub.publish(msg)
+
+    def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
+        frame = self._options.base_frame_id
+        self._surface_pub.publish(vector3_stamped(stamp, frame, *out.surface))
+        self._error_pub.publish(vector3_stamped(stamp, frame, *out.error))
+        for publisher, (v, w) in ((self._nominal_pub, out.nominal),
+                                  (self._switching_pub, out.switching)):
+            msg = TwistStamped()
+            msg.header.stamp = ns_to_stamp(stamp)
+            msg.header.frame_id = frame
+            msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
+            publisher.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        if self._stale or self._last_odom_receipt is None:
+            level, message = WARN, 'no fresh odometry: holding the robot'
+        else:
+            level, message = OK, 'tracking'
+        age = 'none' if self._last_odom_receipt is None \
+            else f'{seconds(self._now_ns() - self._last_odom_receipt):.3f}'
+        values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode)
+        self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))
+
+    def on_shutdown(self) -> None:
+        """Publish a zero command before the node goes."""
+        self._publish_command(0.0, 0.0, self._now_ns())
+        self.get_logger().info('zero command sent; controller stopped')
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run ismc_controller ismc_controller``."""
+    return run_node(IsmcControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,95 @@
+"""A monitor node: collects what the three nodes publish, for the run's metrics.
+
+Used by ``ismc_run`` and the tests; it only stores message values (no computation in the
+callbacks) and hands them to :mod:`ismc_controller.run_series`.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, List
+
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.ros_common import pose_from_odometry, recording_qos, stamp_to_ns
+from ismc_controller.run_series import series_metrics
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
+
+
+class RunMonitor(Node):
+    """Subscribes every run topic and keeps the values."""
+
+    TOPICS = ('odom', 'reference', 'cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error',
+              'ismc/nominal_cmd', 'ismc/switching_cmd', 'sim_plant/disturbance')
+
+    def __init__(self, stamped_cmd_vel: bool = False, name: str = 'ismc_run_monitor',
+                 **kwargs) -> None:
+        """Subscribe everything.
+
+        :param stamped_cmd_vel: subscribe ``cmd_vel`` as TwistStamped.
+        :param name: the node name.
+        """
+        super().__init__(name, **kwargs)
+        self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
+        self._subscriptions_by_topic = {}
+        cmd_type = TwistStamped if stamped_cmd_vel else Twist
+
+        def keep(topic, convert):
+            def callback(msg):
+                self.data[topic].append(convert(msg))
+            return callback
+
+        def odometry(msg):
+            return (stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
+                    msg.pose.pose.position.y, msg.pose.pose.orientation.z,
+                    msg.pose.pose.orientation.w, msg.twist.twist.linear.x,
+                    msg.twist.twist.angular.z)
+
+        def vector(msg):
+            return (stamp_to_ns(msg.header.stamp), (msg.vector.x, msg.vector.y, msg.vector.z))
+
+        def twist_stamped(msg):
+            return (stamp_to_ns(msg.header.stamp), (msg.twist.linear.x, msg.twist.angular.z))
+
+        def command(msg):
+            twist = msg.twist if stamped_cmd_vel else msg
+            return (twist.linear.x, twist.angular.z)
+
+        latched = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL)
+        volatile = recording_qos(DurabilityPolicy.VOLATILE)
+        spec = {'odom': (Odometry, odometry, latched),
+                'reference': (Odometry, odometry, latched),
+                'cmd_vel': (cmd_type, command, volatile),
+                'ismc/sliding_surface': (Vector3Stamped, vector, volatile),
+                'ismc/tracking_error': (Vector3Stamped, vector, volatile),
+                'ismc/nominal_cmd': (TwistStamped, twist_stamped, volatile),
+                'ismc/switching_cmd': (TwistStamped, twist_stamped, volatile),
+                'sim_plant/disturbance': (Vector3Stamped, vector, volatile)}
+        for topic, (msg_type, convert, qos) in spec.items():
+            self._subscriptions_by_topic[topic] = self.create_subscription(
+                msg_type, topic, keep(topic, convert), qos)
+
+    def matched(self, topics=('cmd_vel', 'reference', 'ismc/sliding_surface',
+                              'ismc/tracking_error')) -> bool:
+        """True when every named subscription has at least one publisher."""
+        return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1 for t in topics)
+
+    def poses(self) -> List[tuple]:
+        """(stamp, x, y, θ) of every odometry message received (θ wrapped)."""
+        out = []
+        for stamp, x, y, qz, qw, _, _ in self.data['odom']:
+            out.append((stamp, *pose_from_odometry_values(x, y, qz, qw)))
+        return out
+
+    def metrics(self) -> dict:
+        """The run metrics (see :func:`ismc_controller.run_series.series_metrics`)."""
+        return series_metrics(self.data['ismc/tracking_error'],
+                              self.data['ismc/sliding_surface'], self.data['cmd_vel'])
+
+
+def pose_from_odometry_values(x: float, y: float, qz: float, qw: float) -> tuple:
+    """(x, y, θ) from a planar pose's position and quaternion z, w."""
+    from ismc_controller.geometry import quaternion_to_yaw
+    return (x, y, quaternion_to_yaw(0.0, 0.0, qz, qw))
+
+

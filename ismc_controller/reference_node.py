@@ -1,0 +1,103 @@
+"""The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.trajectories`.
+
+Publishes
+  ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
+  ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``.
+Subscribes (lock-step)
+  ``/clock`` (rosgraph_msgs/Clock): one reference per tick, for the tick's time.
+
+Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
+the reference is published at ``publish_rate`` on the node clock and t counts from the node's
+first tick.
+"""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped
+from ismc_controller.geometry import yaw_to_quaternion
+from ismc_controller.node_params import ReferenceNodeParams
+from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, PATH_QOS,
+                                        ParameterTables, run_node, STATE_QOS, stamp_to_ns)
+from ismc_controller.simulation import period_nanoseconds, seconds
+from ismc_controller.trajectories import Trajectory, TrajectoryParams
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+
+class ReferencePublisher(Node):
+    """Publishes the reference trajectory; thin adapter over :class:`Trajectory`."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare parameters, build the trajectory, start publishing."""
+        super().__init__('reference_publisher', **kwargs)
+        self._parameters = ParameterTables(
+            self, ((TrajectoryParams, '', False), (ReferenceNodeParams, '', False)))
+        self._options: ReferenceNodeParams = self._parameters.get(ReferenceNodeParams)
+        self._trajectory = Trajectory(self._parameters.get(TrajectoryParams))
+        self._reference_pub = self.create_publisher(Odometry, 'reference', STATE_QOS)
+        self._path_pub = self.create_publisher(Path, 'reference_path', PATH_QOS)
+        self._message = Odometry()
+        self._origin_ns = None
+        self._last_tick_ns = None
+        self.published = 0
+        self._publish_path()
+        if self._options.lockstep:
+            self.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
+        else:
+            self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
+        timing = ('lock-step on /clock' if self._options.lockstep
+                  else f'{self._options.publish_rate:g} Hz')
+        self.get_logger().info(f'reference {self._trajectory.params.kind}, {timing}')
+
+    def _publish_at(self, stamp_ns: int, t: float) -> None:
+        sample = self._trajectory.sample(t)
+        fill_odometry(self._message, stamp_ns, self._options.frame_id,
+                      self._options.child_frame_id, sample.x, sample.y, sample.theta,
+                      sample.v, sample.w)
+        self._reference_pub.publish(self._message)
+        self.published += 1
+
+    def _on_clock(self, msg: Clock) -> None:
+        stamp_ns = stamp_to_ns(msg.clock)
+        if self._last_tick_ns is not None and stamp_ns < self._last_tick_ns:
+            self.get_logger().warning('clock jumped back: reference restarts at that time')
+        if stamp_ns == self._last_tick_ns:
+            return  # a repeated tick needs no second reference
+        self._last_tick_ns = stamp_ns
+        self._publish_at(stamp_ns, seconds(stamp_ns))
+
+    def _on_timer(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if self._origin_ns is None or now_ns < self._origin_ns:
+            self._origin_ns = now_ns
+        self._publish_at(now_ns, seconds(now_ns - self._origin_ns))
+
+    def _publish_path(self) -> None:
+        path = Path()
+        path.header.frame_id = self._options.frame_id
+        path.header.stamp = self.get_clock().now().to_msg()
+        step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
+        count = int(self._options.path_duration * 1e9 // step_ns) + 1
+        for k in range(count):
+            sample = self._trajectory.sample(seconds(k * step_ns))
+            pose = PoseStamped()
+            pose.header.frame_id = self._options.frame_id
+            pose.header.stamp = ns_to_stamp(k * step_ns)
+            pose.pose.position.x, pose.pose.position.y = sample.x, sample.y
+            q = pose.pose.orientation
+            q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
+            path.poses.append(pose)
+        self._path_pub.publish(path)
+
+    def on_shutdown(self) -> None:
+        """Nothing to stop: the reference carries no command."""
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run ismc_controller reference_publisher``."""
+    return run_node(ReferencePublisher, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,313 @@
+"""What the three nodes share on the ROS side: QoS, parameter declaration, message conversion.
+
+QoS (defined once, here)
+------------------------
+* :data:`STATE_QOS` — ``odom``, ``reference``: reliable, transient-local, keep last 10.
+  Reliable because the lock-step loop must not lose a step; transient-local so that a
+  subscriber that matches a moment late (DDS discovery of a late joiner takes seconds here)
+  still gets the first samples of a run instead of deadlocking the loop; depth 10 so that a
+  burst is buffered.  Volatile subscribers (RViz, nav2) are compatible.
+* :data:`COMMAND_QOS` — ``cmd_vel``: reliable, volatile, keep last 10 (as turtlesim and
+  diff_drive_controller): a command must never be replayed to a late-joining base.
+* :data:`MONITOR_QOS` — ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile, keep last
+  50 (monitoring; a recorder must see every sample of a lock-step run).
+* :data:`PATH_QOS` — ``reference_path``: reliable, transient-local, depth 1 (a latched
+  whole-trajectory message, as map servers publish maps).
+* :data:`CLOCK_QOS` — ``/clock`` from the plant and the reference's lock-step subscription:
+  reliable, transient-local, keep last 10, so a reference publisher that matches late still
+  gets the tick the plant is waiting on; rclpy's time source subscribes best-effort and
+  volatile, which this publisher serves.
+* ``/diagnostics``: rclpy's default (reliable, volatile, depth 10).
+
+Parameters are declared from the core's tables (:mod:`ismc_controller.parameters`) with
+description, unit and range; changes are validated in the on-set callback (a refused change
+says why and keeps the old values) and applied in the post-set callback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from typing import Any, Callable, Dict, Iterable, List, Optional, Tuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from ismc_controller.geometry import quaternion_to_yaw, yaw_to_quaternion
+from ismc_controller.parameters import from_mapping, specs
+from ismc_controller.trajectories import ReferenceSample
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+PATH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_QOS = 10
+# Monitors and recorders: a lock-step run publishes far faster than real time, and a keep-last
+# reader that falls behind drops the oldest samples; a deep queue keeps every one.
+RECORDING_DEPTH = 100_000
+
+
+def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
+    """QoS of a monitor's or recorder's subscription: reliable, deep, given durability."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDING_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+# ---------------------------------------------------------------------------- time and stamps
+def stamp_to_ns(stamp: TimeMsg) -> int:
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(nanoseconds: int) -> TimeMsg:
+    """Return integer nanoseconds as a ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+# --------------------------------------------------------------------------- message helpers
+def pose_from_odometry(msg: Odometry) -> Tuple[float, float, float]:
+    """Return (x, y, θ) of an odometry message, refusing bad input.
+
+    :param msg: the odometry.
+    :return: (x [m], y [m], θ [rad] in (−π, π]).
+    :raises ValueError: on a non-finite position or a bad quaternion.
+    """
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        raise ValueError(f'position is not finite: ({p.x!r}, {p.y!r})')
+    return (p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w))
+
+
+def reference_from_odometry(msg: Odometry) -> ReferenceSample:
+    """Return the reference sample carried by a ``reference`` message.
+
+    :param msg: pose = qr, twist = (vr, wr).
+    :return: the sample (θr wrapped, as the quaternion carries it).
+    :raises ValueError: on non-finite values or a bad quaternion.
+    """
+    x, y, theta = pose_from_odometry(msg)
+    v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
+    if not (math.isfinite(v) and math.isfinite(w)):
+        raise ValueError(f'feed-forward is not finite: ({v!r}, {w!r})')
+    return ReferenceSample(x, y, theta, v, w)
+
+
+def fill_odometry(msg: Odometry, stamp_ns: int, frame_id: str, child_frame_id: str,
+                  x: float, y: float, theta: float, v: float, w: float,
+                  v_lateral: float = 0.0) -> Odometry:
+    """Fill an odometry message (pose in ``frame_id``, twist in ``child_frame_id``)."""
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    msg.pose.pose.position.z = 0.0
+    qx, qy, qz, qw = yaw_to_quaternion(theta)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.linear.y = v_lateral
+    msg.twist.twist.angular.z = w
+    return msg
+
+
+def vector3_stamped(stamp_ns: int, frame_id: str, x: float, y: float,
+                    z: float = 0.0) -> Vector3Stamped:
+    """Build a ``geometry_msgs/Vector3Stamped``."""
+    msg = Vector3Stamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.vector.x, msg.vector.y, msg.vector.z = float(x), float(y), float(z)
+    return msg
+
+
+def diagnostic_array(node: Node, name: str, level: int, message: str,
+                     values: Dict[str, Any]) -> DiagnosticArray:
+    """Build a one-status ``/diagnostics`` message stamped with the node's clock."""
+    status = DiagnosticStatus(level=bytes([level]), name=f'{node.get_name()}: {name}',
+                              message=message, hardware_id=node.get_fully_qualified_name(),
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+
+
+# ------------------------------------------------------------------------------- parameters
+def _descriptor(field_spec, read_only: bool) -> ParameterDescriptor:
+    unit = f' [{field_spec.unit}]' if field_spec.unit else ''
+    descriptor = ParameterDescriptor(description=field_spec.description + unit,
+                                     read_only=read_only)
+    if field_spec.type is float and field_spec.minimum is not None \
+            and field_spec.maximum is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(field_spec.minimum), to_value=float(field_spec.maximum),
+            step=0.0)]
+    elif field_spec.type is int and field_spec.minimum is not None \
+            and field_spec.maximum is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(field_spec.minimum),
+                                                 to_value=int(field_spec.maximum), step=1)]
+    if field_spec.choices:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(field_spec.choices)
+    return descriptor
+
+
+def _ros_name(table: type, prefix: str, field_name: str) -> str:
+    if prefix == 'disturbance.':
+        from sim_plant.disturbances import ros_name
+        return ros_name(field_name)
+    return prefix + field_name
+
+
+@dataclasses.dataclass
+class _Table:
+    table: type
+    prefix: str
+    dynamic: bool
+    value: Any
+    names: Dict[str, str]   # ROS name → field name
+
+
+class ParameterTables:
+    """Declares a node's parameters from core tables and keeps the validated values.
+
+    :param node: the node.
+    :param tables: (table class, ROS prefix, changeable at run time) for each table.
+    :param on_change: called with {table class: new value} after an accepted change.
+    """
+
+    def __init__(self, node: Node, tables: Iterable[Tuple[type, str, bool]],
+                 on_change: Optional[Callable[[Dict[type, Any]], None]] = None) -> None:
+        """Declare every parameter, read and validate the initial values."""
+        self._node = node
+        self._tables: List[_Table] = []
+        self._on_change = on_change
+        for table, prefix, dynamic in tables:
+            names = {}
+            values = {}
+            for field_spec in specs(table):
+                ros_name = _ros_name(table, prefix, field_spec.name)
+                names[ros_name] = field_spec.name
+                parameter = node.declare_parameter(
+                    ros_name, field_spec.default, _descriptor(field_spec, not dynamic))
+                values[field_spec.name] = parameter.value
+            value = from_mapping(table, values, what=f'{node.get_name()} parameters')
+            self._tables.append(_Table(table, prefix, dynamic, value, names))
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def get(self, table: type) -> Any:
+        """Return the value in force of one table."""
+        for entry in self._tables:
+            if entry.table is table:
+                return entry.value
+        raise KeyError(table)
+
+    def _candidates(self, parameters) -> Dict[int, Dict[str, Any]]:
+        changes: Dict[int, Dict[str, Any]] = {}
+        for parameter in parameters:
+            for index, entry in enumerate(self._tables):
+                if parameter.name in entry.names:
+                    changes.setdefault(index, {})[entry.names[parameter.name]] = \
+                        parameter.value
+        return changes
+
+    def _validate(self, parameters) -> SetParametersResult:
+        try:
+            for index, values in self._candidates(parameters).items():
+                entry = self._tables[index]
+                from_mapping(entry.table, values, base=entry.value,
+                             what=f'{self._node.get_name()} parameters')
+        except ValueError as exc:
+            self._node.get_logger().warning(f'parameter change refused: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters) -> None:
+        changed = {}
+        for index, values in self._candidates(parameters).items():
+            entry = self._tables[index]
+            entry.value = from_mapping(entry.table, values, base=entry.value)
+            changed[entry.table] = entry.value
+        if changed:
+            self._node.get_logger().info(
+                'parameters changed: ' + ', '.join(p.name for p in parameters))
+            if self._on_change is not None:
+                self._on_change(changed)
+
+
+def run_node(node_factory: Callable[..., Node], args=None,
+             until: Optional[Callable[[Node], bool]] = None) -> int:
+    """Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
+
+    rclpy's own signal handler would shut the context down before the node could publish its
+    last (zero) command, so SIGINT and SIGTERM are turned into KeyboardInterrupt here and the
+    node's ``on_shutdown()`` runs while the context is still valid.
+
+    :param node_factory: builds the node (called after ``rclpy.init``).
+    :param args: command-line arguments for ``rclpy.init``.
+    :param until: stop spinning once this returns True (the plant's end of run).
+    :return: the process exit code: 0, or 1 if the node could not start (bad parameters).
+
+    The executor is rclpy's EventsExecutor (about 4× faster than the SingleThreadedExecutor
+    here; always spun with a finite timeout, as it never dispatches with None), or the
+    SingleThreadedExecutor when ``ISMC_EXECUTOR=single``.
+    """
+    import signal
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_factory()
+        except ValueError as exc:  # a bad parameter at start-up: say why, no traceback
+            rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
+            return 1
+        executor = EventsExecutor() if os.environ.get('ISMC_EXECUTOR', 'events') == 'events' \
+            else SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and (until is None or not until(node)):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except Exception as exc:  # noqa: BLE001 - report, but still shut down cleanly
+                node.get_logger().error(f'shutdown action failed: {exc}')
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

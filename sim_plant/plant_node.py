@@ -1,0 +1,268 @@
+"""The simulated unicycle node: integrates eq. (33) and publishes odometry (and /clock).
+
+Thin adapter over :mod:`sim_plant.model` and :mod:`sim_plant.disturbances`.
+
+Subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``use_stamped_cmd_vel``).
+Publishes ``odom`` (nav_msgs/Odometry: pose in ``odom_frame_id``, true body twist
+(v + p1, p2, w + p3) in ``base_frame_id``, REP 105), ``sim_plant/disturbance``
+(Vector3Stamped: p1, p2, p3 as applied at the stamp), ``/clock`` in lock-step, and
+``/diagnostics``.
+
+Lock-step (``lockstep``, default): the plant owns the clock.  Step k publishes ``/clock`` = t_k,
+then ``odom`` at t_k, and waits for the command; with it, it integrates to t_{k+1} (RK4
+substeps, command held) and publishes step k + 1.  Which command answers step k: with
+TwistStamped, the one stamped t_k (late or repeated ones are ignored); with Twist, the first
+one received after step k was published.  No command within ``lockstep_timeout`` (wall clock):
+the step proceeds with the held (or zero) command and counts as missed.  Before step 0 the
+plant waits (up to ``start_timeout``) until something subscribes ``odom`` and ``/clock`` and
+publishes ``cmd_vel``.  The run ends after step N = duration·odom_rate has been answered.
+
+Real time (``lockstep: false``): a timer at ``odom_rate`` on the node clock integrates over the
+elapsed time with the latest command and publishes odometry stamped now.  A command older than
+``cmd_timeout`` (if > 0) brings the robot to rest.
+
+A command with NaN/Inf is refused and counted; the held command stays in force.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.node_params import PlantNodeParams
+from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, diagnostic_array,
+                                        DIAGNOSTICS_QOS, fill_odometry, MONITOR_QOS,
+                                        ns_to_stamp, OK, ParameterTables, run_node, STATE_QOS,
+                                        stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.simulation import period_nanoseconds, seconds, step_count
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RclpyClock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
+from sim_plant.model import integrate, PlantParams
+
+
+class SimPlantNode(Node):
+    """ROS adapter of the unicycle model."""
+
+    def __init__(self, **kwargs) -> None:
+        """Declare parameters, set the initial state, start (or wait to start) the run."""
+        super().__init__('sim_plant', **kwargs)
+        self._parameters = ParameterTables(
+            self, ((PlantParams, '', False), (PlantNodeParams, '', False),
+                   (DisturbanceParams, 'disturbance.', True)),
+            on_change=self._on_parameters)
+        self.params: PlantParams = self._parameters.get(PlantParams)
+        self._options: PlantNodeParams = self._parameters.get(PlantNodeParams)
+        self._disturbance = DisturbanceModel(self._parameters.get(DisturbanceParams))
+        self.state: Tuple[float, float, float] = (
+            self.params.initial_x, self.params.initial_y, self.params.initial_theta)
+        self._period_ns = period_nanoseconds(self.params.odom_rate)
+        self._steps = step_count(self.params.duration, self._period_ns) \
+            if self.params.duration > 0.0 else None
+        self._step = 0
+        self._held = (0.0, 0.0)
+        self._last_cmd_receipt: Optional[int] = None
+        self._resting = False
+        self._awaiting = False
+        self._waiting_since = 0.0
+        self.finished = False
+        self.started = False
+        self.counters = {'steps': 0, 'missed_steps': 0, 'rejected_commands': 0,
+                         'ignored_commands': 0}
+        self._wall_start: Optional[float] = None
+        self.wall_time: Optional[float] = None
+
+        stamped = self._options.use_stamped_cmd_vel
+        self._cmd_type = TwistStamped if stamped else Twist
+        self._odom_pub = self.create_publisher(Odometry, 'odom', STATE_QOS)
+        self._disturbance_pub = self.create_publisher(Vector3Stamped, 'sim_plant/disturbance',
+                                                      MONITOR_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                      DIAGNOSTICS_QOS)
+        self.create_subscription(self._cmd_type, 'cmd_vel', self._on_cmd, COMMAND_QOS)
+        self._odom = Odometry()
+        if self._options.lockstep:
+            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+            steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
+            poll = min(0.01, self._options.lockstep_timeout / 10.0)
+            self.create_timer(poll, self._on_lockstep_timer, clock=steady)
+            self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+            self._created = time.monotonic()
+        else:
+            self._last_tick_ns: Optional[int] = None
+            self._origin_ns: Optional[int] = None
+            self.create_timer(1.0 / self.params.odom_rate, self._on_realtime_timer)
+            self.create_timer(1.0, self._publish_diagnostics)
+        mode = 'lock-step' if self._options.lockstep else 'real time'
+        self.get_logger().info(
+            f'plant at ({self.state[0]:g} m, {self.state[1]:g} m, {self.state[2]:g} rad), '
+            f'{mode} at {self.params.odom_rate:g} Hz, disturbance '
+            f'{self._disturbance.params.mode}, duration '
+            f'{self.params.duration:g} s' + (' (until shut down)' if self._steps is None else ''))
+
+    def _on_parameters(self, changed) -> None:
+        if DisturbanceParams in changed:
+            self._disturbance = DisturbanceModel(changed[DisturbanceParams])
+
+    # ------------------------------------------------------------------------------ commands
+    def _on_cmd(self, msg) -> None:
+        twist = msg.twist if self._cmd_type is TwistStamped else msg
+        command = (twist.linear.x, twist.angular.z)
+        if not all(math.isfinite(c) for c in command):
+            self.counters['rejected_commands'] += 1
+            self.get_logger().warning(f'command refused (not finite): {command!r}',
+                                      throttle_duration_sec=1.0)
+            if self._options.lockstep and self._awaiting and self._answers_step(msg):
+                self._advance(self._held)  # the step was answered, with an unusable value
+            return
+        if not self._options.lockstep:
+            self._held = command
+            self._last_cmd_receipt = self.get_clock().now().nanoseconds
+            if self._resting:
+                self._resting = False
+                self.get_logger().info('commands are back')
+            return
+        if not self._awaiting or not self._answers_step(msg):
+            self.counters['ignored_commands'] += 1
+            return
+        self._held = command
+        self._advance(command)
+
+    def _answers_step(self, msg) -> bool:
+        if self._cmd_type is TwistStamped:
+            return stamp_to_ns(msg.header.stamp) == self._step * self._period_ns
+        return True
+
+    # ----------------------------------------------------------------------------- lock-step
+    def _on_lockstep_timer(self) -> None:
+        if self.finished:
+            return
+        if not self.started:
+            ready = (self._odom_pub.get_subscription_count()
+                     >= self._options.min_odom_subscribers
+                     and self._clock_pub.get_subscription_count() >= 1
+                     and self.count_publishers(self.resolve_topic_name('cmd_vel')) >= 1)
+            waited = time.monotonic() - self._created
+            if not ready and waited < self._options.start_timeout:
+                return
+            if not ready:
+                self.get_logger().warning(f'no controller after {waited:.1f} s: starting '
+                                          'anyway')
+            self.started = True
+            self._wall_start = time.monotonic()
+            self._publish_step()
+            return
+        if self._awaiting:
+            limit = self._options.start_timeout if self._step == 0 \
+                else self._options.lockstep_timeout
+            if time.monotonic() - self._waiting_since > limit:
+                self.counters['missed_steps'] += 1
+                command = self._held if self._options.missed_command_policy == 'hold' \
+                    else (0.0, 0.0)
+                self.get_logger().warning(
+                    f'no command for step {self._step} within {limit:g} s: proceeding with '
+                    f'the {self._options.missed_command_policy} command '
+                    f'({self.counters["missed_steps"]} missed)', throttle_duration_sec=1.0)
+                self._held = command
+                self._advance(command)
+
+    def _advance(self, command: Tuple[float, float]) -> None:
+        self._awaiting = False
+        if self._steps is not None and self._step >= self._steps:
+            self._finish()
+            return
+        t0 = seconds(self._step * self._period_ns)
+        self.state = integrate(self.state, command, t0, seconds(self._period_ns),
+                               self._disturbance, self.params.integration_step)
+        self._step += 1
+        self.counters['steps'] += 1
+        self._publish_step()
+
+    def _publish_step(self) -> None:
+        stamp = self._step * self._period_ns
+        self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
+        self._publish_odometry(stamp, seconds(stamp))
+        self._awaiting = True
+        self._waiting_since = time.monotonic()
+
+    def _finish(self) -> None:
+        self.finished = True
+        self.wall_time = time.monotonic() - (self._wall_start or time.monotonic())
+        simulated = seconds(self._step * self._period_ns)
+        speed = simulated / self.wall_time if self.wall_time > 0 else float('inf')
+        self.get_logger().info(
+            f'run finished: {self._step} steps, {simulated:g} s simulated in '
+            f'{self.wall_time:.2f} s wall ({speed:.1f}× real time), '
+            f'{self.counters["missed_steps"]} missed')
+
+    # ----------------------------------------------------------------------------- real time
+    def _on_realtime_timer(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self._last_tick_ns is None or now < self._last_tick_ns:
+            if self._last_tick_ns is not None:
+                self.get_logger().warning('clock jumped back: plant time restarts')
+            self._origin_ns = now
+            self._last_tick_ns = now
+            self.started = True
+            self._wall_start = time.monotonic()
+            self._publish_odometry(now, 0.0)
+            return
+        if self.finished:
+            return
+        command = self._held
+        timeout = self._options.cmd_timeout
+        if timeout > 0.0 and (self._last_cmd_receipt is None
+                              or seconds(now - self._last_cmd_receipt) > timeout):
+            if not self._resting and self._last_cmd_receipt is not None:
+                self.get_logger().warning(f'no command for {timeout:g} s: coming to rest')
+            self._resting = self._last_cmd_receipt is not None
+            command = (0.0, 0.0)
+        t0 = seconds(self._last_tick_ns - self._origin_ns)
+        self.state = integrate(self.state, command, t0, seconds(now - self._last_tick_ns),
+                               self._disturbance, self.params.integration_step)
+        self._last_tick_ns = now
+        self.counters['steps'] += 1
+        t = seconds(now - self._origin_ns)
+        self._publish_odometry(now, t, command)
+        if self._steps is not None and t >= self.params.duration:
+            self._step = self.counters['steps']
+            self._finish()
+
+    # ---------------------------------------------------------------------------- publishing
+    def _publish_odometry(self, stamp: int, t: float,
+                          command: Optional[Tuple[float, float]] = None) -> None:
+        command = self._held if command is None else command
+        p = self._disturbance(t)
+        x, y, theta = self.state
+        fill_odometry(self._odom, stamp, self._options.odom_frame_id,
+                      self._options.base_frame_id, x, y, theta,
+                      command[0] + p[0], command[1] + p[2], v_lateral=p[1])
+        self._odom_pub.publish(self._odom)
+        self._disturbance_pub.publish(
+            vector3_stamped(stamp, self._options.base_frame_id, *p))
+
+    def _publish_diagnostics(self) -> None:
+        missed = self.counters['missed_steps']
+        level = WARN if missed or self.counters['rejected_commands'] else OK
+        message = f'{missed} missed steps' if missed else 'running'
+        values = dict(self.counters, step=self._step, finished=self.finished,
+                      x=self.state[0], y=self.state[1], theta=self.state[2])
+        self._diagnostics_pub.publish(diagnostic_array(self, 'plant', level, message, values))
+
+    def on_shutdown(self) -> None:
+        """Report the final state."""
+        self._publish_diagnostics()
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run ismc_controller sim_plant``; returns when the run ends."""
+    return run_node(SimPlantNode, args, until=lambda node: node.finished)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
