@@ -1,0 +1,48 @@
+"""Build script of the ismc_controller ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages
+from setuptools import setup
+
+package_name = 'ismc_controller'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    # Two import packages in one distribution: ismc_controller (with ismc_controller.bag)
+    # and sim_plant.
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        # The ament index marker: lets ament_index_python find share/ismc_controller.
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/specs', glob('config/specs/*.yaml')),
+    ],
+    # Runtime dependencies are declared in package.xml (rosdep) and pinned in
+    # requirements.txt (pip); rclpy and the message packages have no PyPI name to put here.
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ismc_controller maintainers',
+    maintainer_email='ismc_controller@users.noreply.github.com',
+    description='Integral sliding mode trajectory-tracking controller for a unicycle robot.',
+    license='Apache-2.0',
+    extras_require={
+        'test': [
+            'pytest',
+        ],
+    },
+    entry_points={
+        'console_scripts': [
+            'ismc_demo = ismc_controller.demo:main',
+            'reference_publisher = ismc_controller.reference_node:main',
+            'ismc_controller = ismc_controller.controller_node:main',
+            'sim_plant = sim_plant.plant_node:main',
+            'ismc_run = ismc_controller.run:main',
+            'ismc_record = ismc_controller.bag.recorder_node:main',
+            'ismc_play = ismc_controller.bag.player:main',
+            'ismc_check = ismc_controller.bag.check:main',
+        ],
+    },
+)

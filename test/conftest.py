@@ -1,0 +1,53 @@
+"""Shared pytest configuration for the ismc_controller tests."""
+
+# --------------------------------------------------------------------------------------------
+# Test-environment safety (packaging/CI layer). Keep this block first in the file.
+#
+# Runs when pytest imports this conftest, i.e. before any test module (and so before anything)
+# imports rclpy: DDS discovery is confined to loopback, and every test run gets its own
+# ROS_DOMAIN_ID (1..101) unless the caller chose one, so concurrent runs do not see each
+# other. `make test` sets both already; this covers a bare `python -m pytest`. The session
+# refuses to start if the caller set something that would let DDS traffic leave the machine.
+# --------------------------------------------------------------------------------------------
+import os
+import random
+
+import pytest
+
+if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+if not os.environ.get('ROS_DOMAIN_ID'):
+    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """
+    Refuse to run unless DDS stays on loopback and a valid ROS_DOMAIN_ID is set.
+
+    :param config: the pytest configuration (unused).
+    :raises pytest.UsageError: if the environment would let DDS traffic leave loopback.
+    """
+    discovery_range = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    if discovery_range != 'LOCALHOST':
+        raise pytest.UsageError(
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE={discovery_range!r}: the tests must run with '
+            'LOCALHOST so that no DDS traffic leaves loopback')
+    if os.environ.get('ROS_STATIC_PEERS'):
+        raise pytest.UsageError(
+            'ROS_STATIC_PEERS is set: the tests must not contact other hosts; unset it')
+    domain_id = os.environ.get('ROS_DOMAIN_ID', '')
+    if not domain_id.isdigit() or not 0 <= int(domain_id) <= 232:
+        raise pytest.UsageError(
+            f'ROS_DOMAIN_ID={domain_id!r} is not a DDS domain id (an integer in 0..232)')
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """
+    Show the DDS settings of this run in pytest's header.
+
+    :param config: the pytest configuration (unused).
+    :return: one header line.
+    """
+    return ('ROS_DOMAIN_ID={} ROS_AUTOMATIC_DISCOVERY_RANGE={}'.format(
+        os.environ['ROS_DOMAIN_ID'], os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']))
+# ---- end of the test-environment safety block; fixtures go below this line ----------------
