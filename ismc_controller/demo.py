@@ -1,0 +1,91 @@
+"""``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked and plotted.
+
+For each of the paper's cases it starts the three nodes as separate processes (lock-step,
+200 Hz), records the run to MCAP, checks the bag offline against the case's spec, and writes
+the plots of Figs. 4–7; then it prints the metrics and verdict table and how much faster than
+real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
+
+``--cases`` picks cases, ``--no-ros`` prints the ROS-free simulation's table only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+from typing import List, Optional
+
+from ismc_controller.scenarios import presets
+from ismc_controller.simulation import simulate
+
+DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e')
+COLUMNS = (('rms_position_error', 'RMS err [m]', '{:.4f}'),
+           ('max_position_error', 'max err [m]', '{:.4f}'),
+           ('settling_time', 'settles [s]', '{:.2f}'),
+           ('max_abs_s1', 'max|s1|', '{:.4f}'),
+           ('max_abs_s2', 'max|s2|', '{:.4f}'),
+           ('control_total_variation', 'TV(u)', '{:.0f}'))
+
+
+def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
+    """Format (case, description, metrics[, extra columns…]) rows as a text table."""
+    header = ['case'] + [title for _, title, _ in COLUMNS] + (extra or [])
+    lines = []
+    body = []
+    for case, _, metrics, *more in rows:
+        cells = [case]
+        for key, _, fmt in COLUMNS:
+            value = metrics.get(key)
+            cells.append('never' if value is None and key == 'settling_time'
+                         else ('-' if value is None else fmt.format(value)))
+        body.append(cells + [str(m) for m in more])
+    widths = [max(len(str(r[i])) for r in [header] + body) for i in range(len(header))]
+    lines.append('  '.join(h.ljust(w) for h, w in zip(header, widths)))
+    lines.append('  '.join('-' * w for w in widths))
+    for cells in body:
+        lines.append('  '.join(c.ljust(w) for c, w in zip(cells, widths)))
+    return '\n'.join(lines)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the demo; exit 1 if a run failed or a verdict differs from the paper's."""
+    parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.split('\n')[0])
+    parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES))
+    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'))
+    parser.add_argument('--no-ros', action='store_true', help='ROS-free simulation only')
+    args = parser.parse_args(argv)
+    scenarios = presets()
+    unknown = [c for c in args.cases if c not in scenarios]
+    if unknown:
+        print(f'ismc_demo: unknown case(s) {unknown}; known: {list(scenarios)}',
+              file=sys.stderr)
+        return 2
+    print('ROS-free simulation (the reference for the runs over DDS):')
+    print(format_table([(c, scenarios[c].description, simulate(scenarios[c]).metrics())
+                        for c in args.cases]))
+    if args.no_ros:
+        return 0
+
+    from ismc_controller.run import format_metrics, run_processes
+    failed = False
+    rows = []
+    args.out.mkdir(parents=True, exist_ok=True)
+    for case in args.cases:
+        print(f'\n=== {case}: {scenarios[case].description}', flush=True)
+        outcome = run_processes(scenarios[case], work_dir=args.out / case)
+        (args.out / case / 'metrics.json').write_text(
+            json.dumps(outcome.to_json(), indent=2) + '\n', encoding='utf-8')
+        print(format_metrics(outcome), flush=True)
+        failed = failed or bool(outcome.failures)
+        speed = outcome.wall.get('speed_vs_real_time')
+        rows.append((case, scenarios[case].description, outcome.metrics,
+                     f'{speed:.1f}x' if speed else '-',
+                     outcome.metrics.get('missed_steps', '-')))
+    print('\nThree processes over DDS, lock-step, 200 Hz:')
+    print(format_table(rows, ['speed', 'missed']))
+    return 1 if failed else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,155 @@
+"""Node tier: whole runs of the three nodes over DDS, in one process and in three.
+
+The lock-step promise: a run is a pure function of its parameters — bit-identical between
+repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenario.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from ismc_controller.run import run_in_process, run_processes
+from ismc_controller.scenarios import presets
+from ismc_controller.simulation import simulate
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip('rclpy')
+
+
+def series(outcome):
+    """(odometry poses x, y and stamps; commands) of a run, as arrays."""
+    odom = outcome.monitor_data['odom']
+    stamps = np.array([row[0] for row in odom])
+    poses = np.array([row[1:3] for row in odom])
+    commands = np.array(outcome.monitor_data['cmd_vel'][:len(odom)])
+    return stamps, poses, commands
+
+
+@pytest.fixture(scope='module')
+def paper_b():
+    return presets()['paper_b']
+
+
+@pytest.fixture(scope='module')
+def lockstep_runs(paper_b):
+    return [run_in_process(paper_b), run_in_process(paper_b)]
+
+
+def test_lockstep_run_equals_the_ros_free_simulation(paper_b, lockstep_runs):
+    reference = simulate(paper_b)
+    stamps, poses, commands = series(lockstep_runs[0])
+    assert not lockstep_runs[0].failures
+    assert lockstep_runs[0].metrics['missed_steps'] == 0
+    assert stamps.size == reference.t.size
+    np.testing.assert_allclose(stamps * 1e-9, reference.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(poses, reference.q[:, :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(commands, reference.u, rtol=0, atol=1e-9)
+    expected = reference.metrics()
+    for key in ('rms_position_error', 'max_abs_s1', 'max_abs_s2', 'control_total_variation'):
+        assert lockstep_runs[0].metrics[key] == pytest.approx(expected[key], abs=1e-9)
+
+
+def test_repeated_lockstep_runs_are_bit_identical(lockstep_runs):
+    first, second = (series(run) for run in lockstep_runs)
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+    assert lockstep_runs[0].monitor_data['ismc/sliding_surface'] == \
+        lockstep_runs[1].monitor_data['ismc/sliding_surface']
+
+
+@pytest.mark.slow
+def test_three_processes_give_the_in_process_result(paper_b, lockstep_runs, tmp_path):
+    short = paper_b.replace(plant={'duration': 3.0})
+    reference = simulate(short)
+    outcome = run_processes(short, work_dir=tmp_path, timeout=300)
+    assert not outcome.failures, outcome.failures
+    stamps, poses, commands = series(outcome)
+    assert outcome.metrics['missed_steps'] == 0
+    np.testing.assert_allclose(poses, reference.q[:, :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(commands, reference.u, rtol=0, atol=1e-9)
+    # and the first 3 s of the in-process 10 s run are the same run
+    _, in_process_poses, _ = series(lockstep_runs[0])
+    np.testing.assert_allclose(poses, in_process_poses[:poses.shape[0]], rtol=0, atol=1e-9)
+
+
+def test_stamped_cmd_vel_lockstep_is_also_exact(paper_b):
+    short = paper_b.replace(plant={'duration': 1.0},
+                            controller_node={'use_stamped_cmd_vel': True},
+                            plant_node={'use_stamped_cmd_vel': True})
+    outcome = run_in_process(short)
+    reference = simulate(short)
+    _, poses, commands = series(outcome)
+    np.testing.assert_allclose(poses, reference.q[:, :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(commands, reference.u, rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs):
+    short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
+    lockstep = run_in_process(short)
+    real_time = run_in_process(short, lockstep=False)
+    assert not real_time.failures, real_time.failures
+    assert real_time.metrics['samples'] >= 0.8 * 5.0 * 100.0
+    assert real_time.metrics['rms_position_error'] <= \
+        2.0 * lockstep.metrics['rms_position_error']
+    assert real_time.metrics['max_abs_s1'] <= 0.05
+
+
+def test_two_robots_in_namespaces_do_not_cross_talk():
+    """Two lock-step robots side by side, each with its own clock (/clock remapped)."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from ismc_controller.controller_node import IsmcControllerNode
+    from ismc_controller.monitor_node import RunMonitor
+    from ismc_controller.reference_node import ReferencePublisher
+    from sim_plant.plant_node import SimPlantNode
+
+    scenarios = {'/robot1': presets()['paper_b'].replace(plant={'duration': 1.0}),
+                 '/robot2': presets()['paper_d'].replace(
+                     plant={'duration': 1.0, 'initial_x': -1.0, 'initial_y': 0.3})}
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    nodes, plants, monitors = [], {}, {}
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        for namespace, scenario in scenarios.items():
+            # Each robot's sim time is its own: /clock is remapped into the namespace.
+            args = ['--ros-args', '-r', f'/clock:={namespace}/clock']
+            common = dict(context=context, namespace=namespace, cli_args=args)
+
+            def params(node, scenario=scenario):
+                return [Parameter(k, value=v) for k, v in scenario.node_parameters(node).items()
+                        ] + [Parameter('use_sim_time', value=True)]
+            monitors[namespace] = RunMonitor(**common)
+            nodes.append(monitors[namespace])
+            nodes.append(ReferencePublisher(parameter_overrides=params('reference_publisher'),
+                                            **common))
+            nodes.append(IsmcControllerNode(parameter_overrides=params('ismc_controller'),
+                                            **common))
+            plant_params = params('sim_plant') + [Parameter('min_odom_subscribers', value=2)]
+            plants[namespace] = SimPlantNode(parameter_overrides=plant_params, **common)
+            nodes.append(plants[namespace])
+        for node in nodes:
+            executor.add_node(node)
+        import time
+        deadline = time.monotonic() + 120.0
+        while not all(p.finished for p in plants.values()) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert all(p.finished for p in plants.values())
+        for namespace, scenario in scenarios.items():
+            expected = simulate(scenario)
+            np.testing.assert_allclose(plants[namespace].state, expected.q[-1], atol=1e-9)
+            assert plants[namespace].counters['missed_steps'] == 0
+            stamps = [row[0] for row in monitors[namespace].data['odom']]
+            assert len(stamps) == len(set(stamps)) == expected.t.size
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+
+
+def test_domain_is_private_and_discovery_is_localhost():
+    assert os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
+    assert os.environ.get('ROS_DOMAIN_ID')
