@@ -32,6 +32,7 @@ from ismc_controller.control_law import ControllerParams, ControlOutput, IsmcCon
 from ismc_controller.node_params import ControllerNodeParams
 from ismc_controller.ros_common import (COMMAND_QOS, diagnostic_array, DIAGNOSTICS_QOS,
                                         MONITOR_QOS, ns_to_stamp, OK, ParameterTables,
+                                        REFERENCE_QOS,
                                         pose_from_odometry, reference_from_odometry, run_node,
                                         STATE_QOS, stamp_to_ns, vector3_stamped, WARN)
 from ismc_controller.simulation import seconds
@@ -67,7 +68,8 @@ class IsmcControllerNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                       DIAGNOSTICS_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
-        self.create_subscription(Odometry, 'reference', self._on_reference, STATE_QOS)
+        self.create_subscription(Odometry, 'reference', self._on_reference,
+                                 REFERENCE_QOS)
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 

@@ -57,7 +57,7 @@ class RunMonitor(Node):
 
         latched = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL)
         volatile = recording_qos(DurabilityPolicy.VOLATILE)
-        spec = {'odom': (Odometry, odometry, latched),
+        spec = {'odom': (Odometry, odometry, volatile),
                 'reference': (Odometry, odometry, latched),
                 'cmd_vel': (cmd_type, command, volatile),
                 'ismc/sliding_surface': (Vector3Stamped, vector, volatile),

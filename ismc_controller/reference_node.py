@@ -17,7 +17,8 @@ from geometry_msgs.msg import PoseStamped
 from ismc_controller.geometry import yaw_to_quaternion
 from ismc_controller.node_params import ReferenceNodeParams
 from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, PATH_QOS,
-                                        ParameterTables, run_node, STATE_QOS, stamp_to_ns)
+                                        ParameterTables, REFERENCE_QOS, run_node,
+                                        stamp_to_ns)
 from ismc_controller.simulation import period_nanoseconds, seconds
 from ismc_controller.trajectories import Trajectory, TrajectoryParams
 from nav_msgs.msg import Odometry, Path
@@ -35,7 +36,7 @@ class ReferencePublisher(Node):
             self, ((TrajectoryParams, '', False), (ReferenceNodeParams, '', False)))
         self._options: ReferenceNodeParams = self._parameters.get(ReferenceNodeParams)
         self._trajectory = Trajectory(self._parameters.get(TrajectoryParams))
-        self._reference_pub = self.create_publisher(Odometry, 'reference', STATE_QOS)
+        self._reference_pub = self.create_publisher(Odometry, 'reference', REFERENCE_QOS)
         self._path_pub = self.create_publisher(Path, 'reference_path', PATH_QOS)
         self._message = Odometry()
         self._origin_ns = None

@@ -2,22 +2,29 @@
 
 QoS (defined once, here)
 ------------------------
-* :data:`STATE_QOS` — ``odom``, ``reference``: reliable, transient-local, keep last 10.
-  Reliable because the lock-step loop must not lose a step; transient-local so that a
-  subscriber that matches a moment late (DDS discovery of a late joiner takes seconds here)
-  still gets the first samples of a run instead of deadlocking the loop; depth 10 so that a
-  burst is buffered.  Volatile subscribers (RViz, nav2) are compatible.
-* :data:`COMMAND_QOS` — ``cmd_vel``: reliable, volatile, keep last 10 (as turtlesim and
-  diff_drive_controller): a command must never be replayed to a late-joining base.
-* :data:`MONITOR_QOS` — ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile, keep last
-  50 (monitoring; a recorder must see every sample of a lock-step run).
-* :data:`PATH_QOS` — ``reference_path``: reliable, transient-local, depth 1 (a latched
-  whole-trajectory message, as map servers publish maps).
+Every publisher keeps a deep history (:data:`HISTORY_DEPTH` = 1000 samples).  A lock-step run
+publishes far faster than real time, and with DDS keep-last a reliable reader that falls
+behind by more than the *writer's* depth loses samples for good: a recorder sharing two cores
+with four other processes stalls for tens of milliseconds at a time (measured: gaps of up to
+68 steps with depth 10).  1000 samples cover 5 s of a 200 Hz run.
+
+* :data:`STATE_QOS` — ``odom``: reliable, volatile.  Before step 0 the lock-step plant waits
+  until its ``odom`` has as many subscribers as it was told to expect, so nothing is lost
+  to late discovery; volatile, so a late joiner does not get a burst of stale odometry.
+* :data:`REFERENCE_QOS` — ``reference``: reliable, transient-local, so a controller that
+  matches the reference publisher a moment late (DDS discovery of a late joiner takes
+  seconds here) still gets the references of the first steps instead of stalling the loop.
+* :data:`COMMAND_QOS` — ``cmd_vel``: reliable, volatile (as turtlesim and
+  diff_drive_controller): a command is never replayed to a late-joining base.
+* :data:`MONITOR_QOS` — ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile.
+* :data:`PATH_QOS` — ``reference_path``: reliable, transient-local, depth 1 (one latched
+  message with the whole trajectory, as map servers publish maps).
 * :data:`CLOCK_QOS` — ``/clock`` from the plant and the reference's lock-step subscription:
-  reliable, transient-local, keep last 10, so a reference publisher that matches late still
-  gets the tick the plant is waiting on; rclpy's time source subscribes best-effort and
-  volatile, which this publisher serves.
+  reliable, transient-local, so a reference publisher that matches late still gets the tick the
+  plant is waiting on; rclpy's time source subscribes best-effort and volatile, which this
+  publisher serves.
 * ``/diagnostics``: rclpy's default (reliable, volatile, depth 10).
+* Subscriptions of monitors and recorders: :func:`recording_qos` (deep, reliable).
 
 Parameters are declared from the core's tables (:mod:`ismc_controller.parameters`) with
 description, unit and range; changes are validated in the on-set callback (a refused change
@@ -43,21 +50,20 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-PATH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+HISTORY_DEPTH = 1000
+
+
+def _qos(durability: DurabilityPolicy, depth: int = HISTORY_DEPTH) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+STATE_QOS = _qos(DurabilityPolicy.VOLATILE)
+REFERENCE_QOS = _qos(DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_QOS = _qos(DurabilityPolicy.VOLATILE)
+MONITOR_QOS = _qos(DurabilityPolicy.VOLATILE)
+PATH_QOS = _qos(DurabilityPolicy.TRANSIENT_LOCAL, depth=1)
+CLOCK_QOS = _qos(DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = 10
 # Monitors and recorders: a lock-step run publishes far faster than real time, and a keep-last
 # reader that falls behind drops the oldest samples; a deep queue keeps every one.
@@ -66,8 +72,7 @@ RECORDING_DEPTH = 100_000
 
 def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
     """QoS of a monitor's or recorder's subscription: reliable, deep, given durability."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDING_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+    return _qos(durability, RECORDING_DEPTH)
 
 
 # ---------------------------------------------------------------------------- time and stamps
@@ -271,7 +276,9 @@ def run_node(node_factory: Callable[..., Node], args=None,
 
     The executor is rclpy's EventsExecutor (about 4× faster than the SingleThreadedExecutor
     here; always spun with a finite timeout, as it never dispatches with None), or the
-    SingleThreadedExecutor when ``ISMC_EXECUTOR=single``.
+    SingleThreadedExecutor when ``ISMC_EXECUTOR=single`` or the node's ``executor_kind`` is
+    ``'single'`` (the recorder: the EventsExecutor of rclpy 7.1.6 fails on raw subscriptions
+    with "SystemError: null argument to internal routine").
     """
     import signal
 
@@ -293,21 +300,61 @@ def run_node(node_factory: Callable[..., Node], args=None,
         except ValueError as exc:  # a bad parameter at start-up: say why, no traceback
             rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
             return 1
-        executor = EventsExecutor() if os.environ.get('ISMC_EXECUTOR', 'events') == 'events' \
-            else SingleThreadedExecutor()
+        kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
+        executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and (until is None or not until(node)):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        # A recorder drains what is still queued before it finishes its file.
+        drain = getattr(node, 'drain_on_shutdown', None)
+        if drain is not None and rclpy.ok():
+            _drain(executor, drain)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if node is not None:
             try:
                 node.on_shutdown()
+                wait_for_acknowledgements(node)
             except Exception as exc:  # noqa: BLE001 - report, but still shut down cleanly
                 node.get_logger().error(f'shutdown action failed: {exc}')
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,
+           limit: float = 5.0) -> None:
+    """Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s)."""
+    import time
+    deadline = time.monotonic() + limit
+    last, last_change = progress(), time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - last_change < quiet:
+        try:
+            executor.spin_once(timeout_sec=0.05)
+        except KeyboardInterrupt:
+            break
+        if progress() != last:
+            last, last_change = progress(), time.monotonic()
+
+
+def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:
+    """Wait until every reliable publisher of the node has its samples acknowledged.
+
+    A process that exits right after publishing destroys its DDS writers, and a reader that
+    was behind (a recorder) never gets the last samples.  Bounded by ``timeout`` in total.
+
+    :param node: the node.
+    :param timeout: the longest wait [s] (wall).
+    :return: True if everything was acknowledged in time.
+    """
+    import time
+
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    done = True
+    for publisher in list(node.publishers):
+        remaining = max(0.0, deadline - time.monotonic())
+        done = publisher.wait_for_all_acked(Duration(seconds=remaining)) and done
+    return done

@@ -206,9 +206,44 @@ def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
     return path
 
 
+def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
+    """The run's context for the bag's ``ismc_run`` metadata record (all strings)."""
+    from ismc_controller import __version__
+    commit = ''
+    try:
+        commit = subprocess.run(['git', 'rev-parse', 'HEAD'], capture_output=True, text=True,
+                                cwd=pathlib.Path(__file__).resolve().parent,
+                                timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {'scenario': scenario.name, 'description': scenario.description,
+            'mode': 'lockstep' if lockstep else 'real_time',
+            'control_rate': repr(scenario.plant.odom_rate),
+            'parameters': dump_scenario(scenario),
+            'disturbance': json.dumps(dataclasses.asdict(scenario.disturbance)),
+            'package_version': __version__, 'git_commit': commit or 'unknown'}
+
+
+def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
+                     namespace: str = '', compression: str = 'zstd') -> List[str]:
+    """The command line of an ``ismc_record`` process for this run."""
+    import yaml
+    context = json.dumps(run_context(scenario, lockstep))
+    command = [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+               '-p', f'output:={output}', '-p', f'compression:={compression}',
+               '-p', f'use_sim_time:={"true" if lockstep else "false"}',
+               '-p', 'stamped_cmd_vel:='
+               + ('true' if scenario.controller_node.use_stamped_cmd_vel else 'false'),
+               '-p', 'metadata_json:=' + yaml.safe_dump(context, default_style="'").strip()]
+    if namespace:
+        command += ['-r', f'__ns:={namespace}']
+    return command
+
+
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
-                  extra_processes=(), log=print) -> RunOutcome:
+                  extra_processes=(), record: Optional[pathlib.Path] = None,
+                  log=print) -> RunOutcome:
     """Run the three nodes as separate processes; a monitor in this process collects.
 
     :param scenario: the run's parameters.
@@ -216,8 +251,9 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :param namespace: a namespace for all nodes.
     :param timeout: wall-clock limit [s].
     :param work_dir: where the parameters file and node logs go (a temp dir if None).
-    :param extra_processes: further commands (lists) started with the nodes, e.g. a
-        recorder; each counts as one more ``odom`` subscriber the plant waits for.
+    :param extra_processes: further commands (lists) started with the nodes; each counts as
+        one more ``odom`` subscriber the plant waits for, and is stopped after the nodes.
+    :param record: record the run to this ``.mcap`` file (an ``ismc_record`` process).
     :param log: where progress lines go.
     :return: the outcome.
     """
@@ -228,6 +264,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     env = ros_environment()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     extra = [list(c) for c in extra_processes]
+    if record is not None:
+        extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace))
     scenario = prepare(scenario, lockstep, 1 + len(extra))
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_run_'))
     work_dir.mkdir(parents=True, exist_ok=True)
@@ -288,7 +326,10 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         interrupted = True
         failures.append('interrupted')
     finally:
-        codes = stop_processes(processes)
+        nodes_first = {n: p for n, p in processes.items() if not n.startswith('extra_')}
+        codes = stop_processes(nodes_first)
+        codes.update(stop_processes({n: p for n, p in processes.items()
+                                     if n.startswith('extra_')}))
         for name, code in codes.items():
             if code not in (0, None) and name != 'sim_plant' and not interrupted:
                 failures.append(f'{name} exited with {code} (log: {work_dir}/{name}.log)')
@@ -356,6 +397,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--in-process', action='store_true', help='one process, one executor')
     parser.add_argument('--real-time', action='store_true', help='wall-clock plant')
     parser.add_argument('--namespace', default='', help='namespace of all nodes')
+    parser.add_argument('--no-record', action='store_true', help='do not record an MCAP bag')
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
@@ -377,8 +419,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.in_process:
             outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace)
         else:
+            record = None if args.no_record else out / f'{scenario.name}.mcap'
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
-                                    work_dir=out / 'logs')
+                                    work_dir=out / 'logs', record=record)
+            if record is not None:
+                outcome.wall['bag'] = str(record)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
@@ -386,6 +431,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                                       encoding='utf-8')
     print(format_metrics(outcome))
     print(f'  metrics written to {out / "metrics.json"}')
+    if 'bag' in outcome.wall:
+        print(f'  recorded to {outcome.wall["bag"]} (check it: ismc_check {outcome.wall["bag"]})')
     return 1 if outcome.failures else 0
 
 

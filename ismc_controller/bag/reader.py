@@ -1,0 +1,448 @@
+"""
+Read rosbag2-compatible MCAP files without ROS, failing with one clear line.
+
+:func:`open_bag` checks the file before anything is read from it:
+
+1. it exists and starts with the MCAP magic;
+2. it *ends* with the magic, preceded by a Footer record (opcode 0x02, 20 bytes).  A file
+   that does not is unfinished (recorder killed, disk full): the error says so and points to
+   :func:`ismc_controller.bag.recover.recover`, like ``ros2 bag play`` that refuses it too;
+3. the summary CRC matches when the footer carries one;
+4. the Header profile is ``ros2``.
+
+Then messages come in log-time order (``mcap.reader.make_reader``, chunk CRCs validated),
+decoded by ``mcap_ros2.decoder.DecoderFactory`` (``cdr`` messages with ``ros2msg``
+schemas) or raw.  Every failure of the libraries — a truncated or corrupt record, a chunk
+CRC mismatch, an undecodable message, an unsupported schema encoding, bad QoS YAML — is
+raised as :class:`BagError`, whose message is one line naming the file and, where known, the
+topic and the byte offset.  Caller errors (asking for a topic the bag lacks) are
+:class:`BagError` too, since the caller cannot tell them from a damaged bag.
+
+Decoded values follow mcap_ros2: ``byte`` and ``uint8`` fields read as int (arrays as
+``bytes``), ``char`` as int8.
+"""
+
+import os
+from pathlib import Path
+import struct
+from typing import Any, Iterable, Iterator, NamedTuple, Optional, Union
+import zlib
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.reader import make_reader, McapReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import get_chunk_data_stream, StreamReader
+from mcap_ros2.decoder import DecoderFactory
+import yaml
+
+from .qos import from_offered_qos_yaml, QosProfile
+
+#: The eight bytes that open and close every MCAP file.
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+#: Footer record size: opcode (1) + length (8) + summary_start (8) + summary_offset_start
+#: (8) + summary_crc (4).
+FOOTER_RECORD_SIZE = 29
+
+
+class BagError(Exception):
+    """A bag cannot be read; the message is one line: file, what, and where."""
+
+    def __init__(self, path: Union[str, os.PathLike], what: str, *,
+                 offset: Optional[int] = None, topic: Optional[str] = None) -> None:
+        """
+        Build the message ``<path>: [topic <t>: ]<what>[ (at byte <offset>)]``.
+
+        :param path: the bag file.
+        :param what: what is wrong (newlines are folded).
+        :param offset: the byte offset of the bad record, if known.
+        :param topic: the topic concerned, if any.
+        """
+        self.path = str(path)
+        self.what = ' '.join(str(what).split())
+        self.offset = offset
+        self.topic = topic
+        message = f'{self.path}: '
+        if topic is not None:
+            message += f'topic {topic}: '
+        message += self.what
+        if offset is not None:
+            message += f' (at byte {offset})'
+        super().__init__(message)
+
+
+class TopicInfo(NamedTuple):
+    """One topic of a bag."""
+
+    name: str
+    type_name: str
+    message_count: int
+    qos_profiles: tuple[QosProfile, ...]
+    type_hash: str
+    message_encoding: str
+    schema_encoding: str
+
+
+class BagMessage(NamedTuple):
+    """One message: ``message`` is the decoded object, or the CDR bytes when not decoding."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    message: Any
+
+
+def _describe(error: BaseException) -> str:
+    text = str(error) or ''
+    return f'{type(error).__name__}: {text}' if text else type(error).__name__
+
+
+class BagContents:
+    """
+    An open, checked bag file; a context manager.  Create it with :func:`open_bag`.
+
+    :ivar path: the file.
+    :ivar profile: the MCAP header profile (``ros2``).
+    :ivar library: the MCAP header library string of the writer.
+    :ivar file_size: the file size [bytes].
+    :ivar message_count: messages in the bag, all topics.
+    :ivar start_time_ns: smallest log time [ns] (0 without messages).
+    :ivar end_time_ns: largest log time [ns] (0 without messages).
+    """
+
+    def __init__(self, path: Union[str, os.PathLike]) -> None:
+        """
+        Open and check the file (see the module docstring).
+
+        :param path: the ``.mcap`` file, or a bag directory holding exactly one.
+        :raises BagError: if the file is missing, unfinished, corrupt or not ``ros2``.
+        """
+        self.path = Path(path)
+        self.file_size = 0
+        if self.path.is_dir():  # a bag directory of `ros2 bag record -o DIR`
+            candidates = sorted(self.path.glob('*.mcap'))
+            if len(candidates) != 1:
+                raise BagError(path, f'bag directory holds {len(candidates)} .mcap files, '
+                               'expected exactly one (split bags are not supported)')
+            self.path = candidates[0]
+        try:
+            self._file = open(self.path, 'rb')
+        except OSError as error:
+            raise BagError(path, f'cannot open: {error.strerror or error}') from error
+        try:
+            self._check_framing()
+            self._reader: McapReader = make_reader(self._file, validate_crcs=True)
+            header = self._reader.get_header()
+            self.profile = header.profile
+            self.library = header.library
+            if header.profile != 'ros2':
+                raise BagError(self.path, f"MCAP profile is {header.profile!r}, not 'ros2'",
+                               offset=8)
+            self._load_summary()
+            self._topics = self._build_topics()
+        except BagError:
+            self._file.close()
+            raise
+        except Exception as error:
+            self._file.close()
+            raise BagError(self.path, f'cannot read the file structure: {_describe(error)}') \
+                from error
+        self._decoder_factory = DecoderFactory()
+        self._decoders: dict[int, Any] = {}
+
+    # ---------------------------------------------------------------------------- checks
+    def _check_framing(self) -> None:
+        size = os.fstat(self._file.fileno()).st_size
+        self.file_size = size
+        head = self._file.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            raise BagError(self.path, 'not an MCAP file (no MCAP magic at the start)', offset=0)
+        if size < 2 * len(MCAP_MAGIC) + FOOTER_RECORD_SIZE:
+            raise BagError(self.path, f'truncated: only {size} bytes, no footer; the writer '
+                           'did not finish the file (use ismc_controller.bag.recover)',
+                           offset=size)
+        self._file.seek(size - len(MCAP_MAGIC))
+        if self._file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise BagError(self.path, 'truncated or unfinished: no closing MCAP magic, so no '
+                           'summary or footer (recorder killed?); use '
+                           'ismc_controller.bag.recover to write a finished copy', offset=size)
+        footer_offset = size - len(MCAP_MAGIC) - FOOTER_RECORD_SIZE
+        self._file.seek(footer_offset)
+        footer = self._file.read(FOOTER_RECORD_SIZE)
+        opcode, length, summary_start, _, summary_crc = struct.unpack('<BQQQI', footer)
+        if opcode != Opcode.FOOTER or length != FOOTER_RECORD_SIZE - 9:
+            raise BagError(self.path, 'no valid footer before the closing magic',
+                           offset=footer_offset)
+        if summary_start != 0 and not len(MCAP_MAGIC) < summary_start <= footer_offset:
+            raise BagError(self.path, f'footer points to a summary at byte {summary_start}, '
+                           'outside the file', offset=footer_offset)
+        if summary_crc != 0 and summary_start != 0:
+            self._file.seek(summary_start)
+            covered = self._file.read(size - len(MCAP_MAGIC) - 4 - summary_start)
+            if zlib.crc32(covered) != summary_crc:
+                raise BagError(self.path, 'summary section CRC mismatch (corrupt summary)',
+                               offset=summary_start)
+        self._file.seek(0)
+
+    def _load_summary(self) -> None:
+        summary = self._reader.get_summary()
+        self._metadata_offsets: list[tuple[str, Optional[int]]] = []
+        self._scanned_metadata: Optional[list[Metadata]] = None
+        if summary is not None and summary.statistics is not None:
+            self._schemas = dict(summary.schemas)
+            self._channels = dict(summary.channels)
+            statistics = summary.statistics
+            self._counts = dict(statistics.channel_message_counts)
+            self.message_count = statistics.message_count
+            self.start_time_ns = statistics.message_start_time
+            self.end_time_ns = statistics.message_end_time
+            self._chunk_offsets = [c.chunk_start_offset for c in summary.chunk_indexes]
+            self._metadata_offsets = [(m.name, m.offset) for m in summary.metadata_indexes]
+            return
+        self._scan_without_summary()
+
+    def _scan_without_summary(self) -> None:
+        # A finished file without summary or statistics: count by reading it through, as
+        # rosbag2 does (ReadSummaryMethod::AllowFallbackScan).
+        self._schemas, self._channels, self._counts = {}, {}, {}
+        self._chunk_offsets = []
+        self._scanned_metadata = []
+        times = []
+        self._file.seek(0)
+        for record in StreamReader(self._file, validate_crcs=True).records:
+            if isinstance(record, Schema):
+                self._schemas[record.id] = record
+            elif isinstance(record, Channel):
+                self._channels[record.id] = record
+            elif isinstance(record, Metadata):
+                self._scanned_metadata.append(record)
+                self._metadata_offsets.append((record.name, None))
+            elif isinstance(record, Message):
+                self._counts[record.channel_id] = self._counts.get(record.channel_id, 0) + 1
+                times.append(record.log_time)
+        self.message_count = sum(self._counts.values())
+        self.start_time_ns = min(times) if times else 0
+        self.end_time_ns = max(times) if times else 0
+        self._file.seek(0)
+
+    def _build_topics(self) -> dict[str, TopicInfo]:
+        topics: dict[str, TopicInfo] = {}
+        for channel_id, channel in sorted(self._channels.items()):
+            schema = self._schemas.get(channel.schema_id)
+            try:
+                qos = tuple(from_offered_qos_yaml(
+                    channel.metadata.get('offered_qos_profiles', '')))
+            except ValueError as error:
+                raise BagError(self.path, f'offered_qos_profiles: {error}',
+                               topic=channel.topic) from error
+            topics[channel.topic] = TopicInfo(
+                name=channel.topic,
+                type_name=schema.name if schema is not None else '',
+                message_count=int(self._counts.get(channel_id, 0)),
+                qos_profiles=qos,
+                type_hash=channel.metadata.get('topic_type_hash', ''),
+                message_encoding=channel.message_encoding,
+                schema_encoding=schema.encoding if schema is not None else '')
+        return topics
+
+    # --------------------------------------------------------------------------- queries
+    def topics(self) -> dict[str, TopicInfo]:
+        """
+        Describe each channel of the bag: type, message count, QoS and hash.
+
+        :return: ``{topic: TopicInfo}``, in channel order.
+        """
+        return dict(self._topics)
+
+    def messages(
+            self, topics: Optional[Iterable[str]] = None, *, start_ns: Optional[int] = None,
+            end_ns: Optional[int] = None, decode: bool = True) -> Iterator[BagMessage]:
+        """
+        Iterate over messages in log-time order.
+
+        :param topics: only these topics (all when ``None``).
+        :param start_ns: skip messages logged before this time [ns] (inclusive bound).
+        :param end_ns: skip messages logged at or after this time [ns] (exclusive bound).
+        :param decode: decode the CDR (``True``) or yield the raw bytes (``False``).
+        :return: an iterator of :class:`BagMessage`.
+        :raises BagError: at the call for an unknown topic or a schema that cannot be
+            decoded; during the iteration for a damaged chunk or an undecodable message.
+        """
+        wanted = None if topics is None else list(topics)
+        if wanted is not None:
+            missing = [t for t in wanted if t not in self._topics]
+            if missing:
+                raise BagError(self.path, f'no topic {", ".join(missing)} in the bag '
+                               f'(topics: {", ".join(self._topics) or "none"})')
+        decoders = self._prepare_decoders(wanted) if decode else {}
+        return self._iterate(wanted, start_ns, end_ns, decoders)
+
+    def _prepare_decoders(self, wanted: Optional[list[str]]) -> dict[int, Any]:
+        decoders = {}
+        for channel_id, channel in self._channels.items():
+            if wanted is not None and channel.topic not in wanted:
+                continue
+            decoders[channel_id] = self._decoder(channel)
+        return decoders
+
+    def _decoder(self, channel: Channel) -> Any:
+        if channel.id in self._decoders:
+            return self._decoders[channel.id]
+        schema = self._schemas.get(channel.schema_id)
+        encoding = schema.encoding if schema is not None else '(no schema)'
+        try:
+            decoder = self._decoder_factory.decoder_for(channel.message_encoding, schema)
+        except Exception as error:
+            raise BagError(self.path, f'schema {schema.name!r} ({encoding}) does not parse: '
+                           f'{_describe(error)}', topic=channel.topic) from error
+        if decoder is None:
+            raise BagError(self.path, f'cannot decode message encoding '
+                           f'{channel.message_encoding!r} with schema encoding {encoding!r} '
+                           "(supported: 'cdr' with 'ros2msg')", topic=channel.topic)
+        self._decoders[channel.id] = decoder
+        return decoder
+
+    def _iterate(self, wanted: Optional[list[str]], start_ns: Optional[int],
+                 end_ns: Optional[int], decoders: dict[int, Any]) -> Iterator[BagMessage]:
+        try:
+            iterator = self._reader.iter_messages(
+                topics=wanted, log_time_order=True, starting_at=start_ns,
+                ending_before=end_ns)
+        except Exception as error:
+            raise BagError(self.path, f'cannot read messages: {_describe(error)}') from error
+        while True:
+            try:
+                schema, channel, message = next(iterator)
+            except StopIteration:
+                return
+            except Exception as error:
+                raise BagError(self.path, f'damaged data: {_describe(error)}',
+                               offset=self._locate_bad_chunk()) from error
+            type_name = schema.name if schema is not None else ''
+            payload: Any = message.data
+            decoder = decoders.get(message.channel_id)
+            if decoder is not None:
+                try:
+                    payload = decoder(message.data)
+                except Exception as error:
+                    raise BagError(
+                        self.path, f'message logged at {message.log_time} ns does not decode '
+                        f'as {type_name}: {_describe(error)}', topic=channel.topic) from error
+            yield BagMessage(channel.topic, type_name, message.log_time, message.publish_time,
+                             payload)
+
+    def _locate_bad_chunk(self) -> Optional[int]:
+        # The mcap reader does not say which chunk failed; find the first one that does not
+        # read, decompress and pass its CRC.
+        for offset in self._chunk_offsets:
+            try:
+                self._file.seek(offset)
+                if self._file.read(1) != bytes([Opcode.CHUNK]):
+                    return offset
+                self._file.seek(offset + 9)
+                chunk = Chunk.read(ReadDataStream(self._file))
+                get_chunk_data_stream(chunk, validate_crc=True)
+            except Exception:
+                return offset
+        return None
+
+    def metadata_names(self) -> list[str]:
+        """
+        List the names of the metadata records, in file order (repeats included).
+
+        :return: e.g. ``['rosbag2', 'ismc_run', 'rosbag2']``.
+        """
+        return [name for name, _ in self._metadata_offsets]
+
+    def metadata(self, name: str) -> dict[str, str]:
+        """
+        Read the last metadata record with this name (rosbag2's rule for ``rosbag2``).
+
+        :param name: the record name, e.g. ``'ismc_run'``.
+        :return: its key/value pairs.
+        :raises KeyError: if the bag has no such record.
+        :raises BagError: if the record cannot be read.
+        """
+        if name not in self.metadata_names():
+            raise KeyError(f'{self.path}: no metadata record named {name!r} '
+                           f'(present: {sorted(set(self.metadata_names()))})')
+        if self._scanned_metadata is not None:
+            records = [m for m in self._scanned_metadata if m.name == name]
+            return dict(records[-1].metadata)
+        offset = [o for n, o in self._metadata_offsets if n == name][-1]
+        try:
+            self._file.seek(offset)
+            record = next(StreamReader(self._file, skip_magic=True).records)
+        except Exception as error:
+            raise BagError(self.path, f'metadata record {name!r} unreadable: '
+                           f'{_describe(error)}', offset=offset) from error
+        if not isinstance(record, Metadata) or record.name != name:
+            raise BagError(self.path, f'metadata index for {name!r} points to another record',
+                           offset=offset)
+        return dict(record.metadata)
+
+    def rosbag2_metadata(self) -> dict[str, Any]:
+        """
+        Parse the ``serialized_metadata`` of the last ``rosbag2`` record.
+
+        :return: the bag metadata mapping (``version``, ``topics_with_message_count``, ...).
+        :raises KeyError: if the bag has no ``rosbag2`` record.
+        :raises BagError: if the record or its YAML is unreadable.
+        """
+        record = self.metadata('rosbag2')
+        try:
+            data = yaml.safe_load(record['serialized_metadata'])
+        except (KeyError, yaml.YAMLError) as error:
+            raise BagError(self.path, f'rosbag2 metadata unreadable: {_describe(error)}') \
+                from error
+        if not isinstance(data, dict):
+            raise BagError(self.path, 'rosbag2 serialized_metadata is not a YAML mapping')
+        return data
+
+    # ---------------------------------------------------------------------------- closing
+    def close(self) -> None:
+        """Close the file (again: nothing)."""
+        self._file.close()
+
+    def __enter__(self) -> 'BagContents':
+        """:return: the bag itself."""
+        return self
+
+    def __exit__(self, *exc_info: Any) -> None:
+        """Close the file."""
+        self.close()
+
+
+def open_bag(path: Union[str, os.PathLike]) -> BagContents:
+    """
+    Open and check a rosbag2 ``.mcap`` file.
+
+    :param path: the file, or a bag directory holding exactly one ``.mcap``.
+    :return: the open bag (close it, or use it in a ``with`` block).
+    :raises BagError: if the file is missing, unfinished, corrupt or not a ``ros2`` MCAP.
+    """
+    return BagContents(path)
+
+
+def read_topics(path: Union[str, os.PathLike],
+                topics: Iterable[str]) -> dict[str, list[tuple[int, Any]]]:
+    """
+    Read the decoded messages of some topics, in log-time order.
+
+    :param path: the ``.mcap`` file.
+    :param topics: the topics to read; every one must be in the bag.
+    :return: ``{topic: [(log_time_ns, message), ...]}`` with a key for every topic asked.
+    :raises BagError: on any failure (missing topic included).
+    """
+    wanted = list(dict.fromkeys(topics))
+    result: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
+    with open_bag(path) as bag:
+        for item in bag.messages(wanted):
+            result[item.topic].append((item.log_time_ns, item.message))
+    return result
+
+
+__all__ = ['BagContents', 'BagError', 'BagMessage', 'MCAP_MAGIC', 'TopicInfo', 'open_bag',
+           'read_topics']

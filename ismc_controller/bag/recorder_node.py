@@ -1,0 +1,207 @@
+"""``ismc_record``: record topics to one rosbag2-compatible MCAP file.
+
+The ``ros2 bag record`` of this package (rosbag2 is not available here), built on
+:class:`ismc_controller.bag.writer.BagWriter`.
+
+* Topics: ``topics`` (default: every topic of this package, ``/clock`` and ``/diagnostics``);
+  relative names resolve in the node's namespace.  The types of this package's topics are
+  known; any other topic's type is taken from the graph once a publisher appears.
+* Subscriptions are raw (the CDR bytes are written as received), reliable and deep
+  (:func:`ismc_controller.ros_common.recording_qos`), transient-local for the latched topics.
+  Channel metadata ``offered_qos_profiles`` holds the QoS the publishers offer.
+* ``log_time`` = receive time on the node clock (sim time when ``use_sim_time``).
+  ``publish_time`` = the DDS source timestamp when ``source_timestamps`` is true; rclpy 7.1.6's
+  EventsExecutor fails on callbacks that take the message info ("SystemError: null argument
+  to internal routine"), so that mode runs the SingleThreadedExecutor, which here keeps up
+  with a lock-step run only with a deep publisher history.  By default (false) the recorder
+  runs the EventsExecutor and ``publish_time`` = ``log_time``, as rosbag2 did before Iron.
+* The run's context (``metadata_json``: scenario, parameters, version, commit) goes into an
+  MCAP metadata record ``ismc_run``.
+* Nothing is lost: the file is finished on Ctrl-C/SIGTERM/shutdown; every
+  ``flush_period`` seconds (wall) the open chunk is closed and written, so a SIGKILL loses at
+  most that much, and ``ismc_check --recover`` gets back every chunk written before it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import time
+from typing import Dict, Optional
+
+from ismc_controller.bag.qos import QosProfile
+from ismc_controller.bag.writer import BagWriter
+from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, MONITOR_QOS, PATH_QOS,
+                                        recording_qos, REFERENCE_QOS, run_node, STATE_QOS)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+# This package's topics: type and the QoS their publishers offer (from ros_common).
+KNOWN_TOPICS = {
+    'odom': ('nav_msgs/msg/Odometry', STATE_QOS),
+    'reference': ('nav_msgs/msg/Odometry', REFERENCE_QOS),
+    'reference_path': ('nav_msgs/msg/Path', PATH_QOS),
+    'cmd_vel': ('geometry_msgs/msg/Twist', COMMAND_QOS),
+    'ismc/sliding_surface': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
+    'ismc/tracking_error': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
+    'ismc/nominal_cmd': ('geometry_msgs/msg/TwistStamped', MONITOR_QOS),
+    'ismc/switching_cmd': ('geometry_msgs/msg/TwistStamped', MONITOR_QOS),
+    'sim_plant/disturbance': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
+    '/clock': ('rosgraph_msgs/msg/Clock', CLOCK_QOS),
+    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', QoSProfile(depth=10)),
+}
+DEFAULT_TOPICS = list(KNOWN_TOPICS)
+
+
+def bag_qos(profile: QoSProfile) -> QosProfile:
+    """Convert an rclpy QoS profile to the bag's offered-QoS record."""
+    def duration(d):
+        sec, nsec = divmod(d.nanoseconds, 1_000_000_000)
+        return (sec, nsec) if d.nanoseconds > 0 else (9223372036, 854775807)
+    return QosProfile(
+        history=profile.history.name.lower(), depth=int(profile.depth),
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline=duration(profile.deadline), lifespan=duration(profile.lifespan),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def message_class(type_name: str):
+    """Import the Python class of ``pkg/msg/Type``."""
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+class Recorder(Node):
+    """Records topics to an MCAP file."""
+
+
+    def __init__(self, **kwargs) -> None:
+        """Declare parameters, open the file, subscribe."""
+        super().__init__('ismc_record', **kwargs)
+        default_out = time.strftime('runs/record_%Y%m%d_%H%M%S.mcap')
+        self.declare_parameter('output', default_out, ParameterDescriptor(
+            description='The .mcap file to write.', read_only=True))
+        self.declare_parameter('topics', DEFAULT_TOPICS, ParameterDescriptor(
+            description='Topics to record (relative names resolve in the namespace).',
+            read_only=True))
+        self.declare_parameter('compression', 'none', ParameterDescriptor(
+            description='Chunk compression: none (rosbag2 default), zstd or lz4.',
+            read_only=True))
+        self.declare_parameter('flush_period', 0.5, ParameterDescriptor(
+            description='Wall-clock period of closing the open chunk [s]; a SIGKILL loses at '
+            'most this much.', read_only=True))
+        self.declare_parameter('source_timestamps', False, ParameterDescriptor(
+            description='publish_time = DDS source timestamp (slower executor).',
+            read_only=True))
+        self.declare_parameter('stamped_cmd_vel', False, ParameterDescriptor(
+            description='cmd_vel is TwistStamped.', read_only=True))
+        self.declare_parameter('metadata_json', '{}', ParameterDescriptor(
+            description='Run context (JSON object of strings) stored as the MCAP metadata '
+            'record "ismc_run".', read_only=True))
+        output = self.get_parameter('output').value
+        compression = self.get_parameter('compression').value
+        flush_period = self.get_parameter('flush_period').value
+        if compression not in ('none', 'zstd', 'lz4'):
+            raise ValueError(f'compression: {compression!r} is not one of none, zstd, lz4')
+        if not flush_period > 0.0:
+            raise ValueError(f'flush_period: must be > 0, got {flush_period!r}')
+        try:
+            context = json.loads(self.get_parameter('metadata_json').value)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f'metadata_json: not JSON ({exc})') from None
+        import pathlib
+        pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
+        self.writer = BagWriter(output, compression=compression, overwrite=True)
+        self.writer.add_metadata('ismc_run', {str(k): str(v) for k, v in context.items()})
+        self.path = output
+        self._source_timestamps = self.get_parameter('source_timestamps').value
+        self.executor_kind = 'single' if self._source_timestamps else 'events'
+        known = dict(KNOWN_TOPICS)
+        if self.get_parameter('stamped_cmd_vel').value:
+            known['cmd_vel'] = ('geometry_msgs/msg/TwistStamped', COMMAND_QOS)
+        self._known = known
+        self._unresolved: Dict[str, str] = {}
+        self.counts: Dict[str, int] = {}
+        for topic in self.get_parameter('topics').value:
+            resolved = self.resolve_topic_name(topic)
+            if topic in known:
+                self._subscribe(resolved, *known[topic])
+            else:
+                self._unresolved[topic] = resolved
+        if self._unresolved:
+            self.create_timer(0.5, self._resolve_types,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._flush_timer = self.create_timer(flush_period, self._flush,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'recording {len(self.counts)} topics to {output}'
+                               + (f' (waiting for {sorted(self._unresolved)})'
+                                  if self._unresolved else ''))
+
+    def _subscribe(self, topic: str, type_name: str, offered: Optional[QoSProfile]) -> None:
+        profiles = [bag_qos(offered)] if offered is not None else self._offered(topic)
+        self.writer.add_topic(topic, type_name, profiles)
+        latched = offered is not None and \
+            offered.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        qos = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                            else DurabilityPolicy.VOLATILE)
+        self.counts[topic] = 0
+        clock = self.get_clock()
+        writer = self.writer
+
+        counts = self.counts
+
+        def callback(data: bytes) -> None:
+            now = clock.now().nanoseconds
+            writer.write(topic, data, now, now)
+            counts[topic] += 1
+
+        def callback_with_info(data: bytes, info: dict) -> None:
+            writer.write(topic, data, clock.now().nanoseconds,
+                         int(info.get('source_timestamp', 0)))
+            counts[topic] += 1
+
+        self.create_subscription(
+            message_class(type_name), topic,
+            callback_with_info if self._source_timestamps else callback, qos, raw=True)
+
+    def _offered(self, topic: str) -> list:
+        return [bag_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
+
+    def _resolve_types(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for topic, resolved in list(self._unresolved.items()):
+            types = graph.get(resolved)
+            if types:
+                self._subscribe(resolved, types[0], None)
+                del self._unresolved[topic]
+                self.get_logger().info(f'recording {resolved} ({types[0]})')
+
+    def drain_on_shutdown(self) -> int:
+        """Messages written so far (run_node drains the queue until this stops changing)."""
+        return sum(self.counts.values())
+
+    def _flush(self) -> None:
+        if not self.writer.closed:
+            self.writer.flush()
+
+    def on_shutdown(self) -> None:
+        """Finish the file: summary, statistics, final rosbag2 metadata."""
+        self._flush_timer.cancel()
+        if not self.writer.closed:
+            self.writer.close()
+            total = sum(self.counts.values())
+            self.get_logger().info(f'wrote {total} messages to {self.path}')
+
+
+def main(args=None) -> int:
+    """Entry point of ``ros2 run ismc_controller ismc_record``."""
+    return run_node(Recorder, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
