@@ -59,7 +59,8 @@ larger at lower rates; the switching term then holds s near that offset instead 
   works from 50 Hz to 1 kHz; τ ≥ 0.05 s loses sliding at ≤ 100 Hz (the filter's lag must
   satisfy M > max‖d + τ·ḋ‖).
 * Velocity limits |v| ≤ v_max, |w| ≤ w_max and rate limits |Δv| ≤ a_max·dt, |Δw| ≤ α_max·dt
-  (0 = off, the default, as in the paper).  **Under saturation** the integral is fed with the
+  (0 = off, the default, as in the paper); with a rate limit on, the first step after a reset
+  starts from rest (the command is clamped to 0 and flagged saturated).  **Under saturation** the integral is fed with the
   nominal share of what was really applied, u_applied − udisc, instead of uc.  Then s measures
   only the disturbance, not the limiter: without this, s would wind up while the command is
   clipped (it grows as Hg·(u_applied − uc)) and, once out of saturation, a reaching phase would
@@ -219,7 +220,7 @@ def switching_term(z: Vector2, m1: float, m2: float, phi: float) -> Vector2:
     denominator = max(norm, phi)
     if denominator == 0.0:
         return (0.0, 0.0)
-    return (-m1 * z[0] / denominator, -m2 * z[1] / denominator)
+    return (-m1 * (z[0] / denominator), -m2 * (z[1] / denominator))
 
 
 def _check_finite(name: str, values) -> None:

@@ -80,12 +80,12 @@ def compute_metrics(t: Sequence[float], error: Sequence[float], u: np.ndarray,
     """
     t = np.asarray(t, dtype=float)
     error = np.asarray(error, dtype=float)
-    u = np.asarray(u, dtype=float).reshape(-1, 2)
-    s = np.asarray(s, dtype=float).reshape(-1, 2)
+    u = np.asarray(u, dtype=float)
+    s = np.asarray(s, dtype=float)
     n = t.size
-    if n == 0 or error.size != n or u.shape[0] != n or s.shape[0] != n:
-        raise ValueError(f'series lengths differ or are empty: t {n}, error {error.size}, '
-                         f'u {u.shape[0]}, s {s.shape[0]}')
+    if n == 0 or error.shape != (n,) or u.shape != (n, 2) or s.shape != (n, 2):
+        raise ValueError(f'series shapes differ or are empty: t {t.shape}, error '
+                         f'{error.shape}, u {u.shape} (want ({n}, 2)), s {s.shape}')
     for name, values in (('t', t), ('error', error), ('u', u), ('s', s)):
         if not np.all(np.isfinite(values)):
             raise ValueError(f'{name} contains NaN or Inf')

@@ -161,8 +161,6 @@ def from_mapping(cls: Type[T], mapping: Optional[Mapping[str, Any]], *,
     for key, value in mapping.items():
         if key in known:
             values[key] = coerce(known[key], value)
-    if problems:
-        raise ParameterError(problems, what)
     start = base if base is not None else cls()
     for key, value in values.items():
         reason = known[key].check(value)
@@ -183,4 +181,4 @@ def to_mapping(instance: Any) -> dict:
     :param instance: an instance of a parameter dataclass.
     :return: a new dict, suitable for YAML.
     """
-    return {s.name: getattr(instance, s.name) for s in specs(instance)}
+    return {s.name: coerce(s, getattr(instance, s.name)) for s in specs(instance)}

@@ -133,10 +133,11 @@ class Scenario:
         tables: Dict[str, Dict[str, Any]] = {}
         for node_key, entry in data.items():
             node = str(node_key).lstrip('/')
-            params = (entry or {}).get('ros__parameters', {}) if isinstance(entry, Mapping) \
-                else None
-            if params is None or not isinstance(params, Mapping):
-                problems.append(f'{node_key}: expected a mapping with ros__parameters')
+            well_formed = isinstance(entry, Mapping) and set(entry) == {'ros__parameters'}
+            params = (entry['ros__parameters'] or {}) if well_formed else None
+            if not isinstance(params, Mapping):
+                problems.append(f'{node_key}: expected exactly one key, ros__parameters, '
+                                'holding a mapping')
                 continue
             flat = _flatten(params)
             if node == '**':
