@@ -37,6 +37,22 @@ METRIC_KEYS = (
 )
 
 
+def window_for(end_time: float, window: Tuple[float, float] = DEFAULT_WINDOW
+               ) -> Tuple[float, float]:
+    """Return the RMS window for a run ending at ``end_time``.
+
+    The default [3, 10] s when the run reaches 3 s; a shorter run (a quick test) uses its
+    last 70 %.
+
+    :param end_time: the last sample time [s].
+    :param window: the preferred window [s].
+    :return: a window that holds samples.
+    """
+    if end_time >= window[0]:
+        return window
+    return (0.3 * end_time, end_time)
+
+
 def position_error(position: np.ndarray, reference_position: np.ndarray) -> np.ndarray:
     """Return ‖p − pr‖ per sample.
 

@@ -16,7 +16,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from ismc_controller.metrics import compute_metrics, DEFAULT_WINDOW
+from ismc_controller.metrics import compute_metrics, window_for
 from ismc_controller.simulation import seconds
 
 
@@ -32,14 +32,14 @@ def samples_by_stamp(messages: Sequence[Tuple[int, Sequence[float]]]) -> Dict[in
 def series_metrics(error: Sequence[Tuple[int, Sequence[float]]],
                    surface: Sequence[Tuple[int, Sequence[float]]],
                    commands: Sequence[Sequence[float]], *,
-                   window=DEFAULT_WINDOW) -> dict:
+                   window=None) -> dict:
     """Compute the run metrics from the controller's published series.
 
     :param error: (stamp [ns], (xe, ye, θe)) from ``ismc/tracking_error``.
     :param surface: (stamp [ns], (s1, s2, 0)) from ``ismc/sliding_surface``.
     :param commands: (v, w) from ``cmd_vel``, in order; if there are more than samples (a
         zero command at shutdown, a watchdog zero) only the first len(samples) count.
-    :param window: the RMS window [s].
+    :param window: the RMS window [s]; None: :func:`~ismc_controller.metrics.window_for`.
     :return: the metrics dict, plus ``commands_received`` and ``samples_missing_surface``.
     :raises ValueError: when there are no samples or fewer commands than samples.
     """
@@ -54,6 +54,7 @@ def series_metrics(error: Sequence[Tuple[int, Sequence[float]]],
     e = np.array([np.hypot(errors[s][0], errors[s][1]) for s in stamps])
     s_values = np.array([surfaces.get(s, (0.0, 0.0))[:2] for s in stamps], dtype=float)
     u = np.array([tuple(c)[:2] for c in commands[:len(stamps)]], dtype=float)
+    window = window_for(float(t[-1])) if window is None else window
     metrics = compute_metrics(t, e, u, s_values, window=window)
     metrics['commands_received'] = len(commands)
     metrics['samples_missing_surface'] = sum(1 for s in stamps if s not in surfaces)

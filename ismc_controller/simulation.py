@@ -28,7 +28,7 @@ import numpy as np
 
 from ismc_controller.control_law import ControlOutput, IsmcController
 from ismc_controller.geometry import yaw_round_trip
-from ismc_controller.metrics import DEFAULT_WINDOW, compute_metrics, position_error
+from ismc_controller.metrics import compute_metrics, position_error, window_for
 from ismc_controller.scenarios import Scenario
 from ismc_controller.trajectories import ReferenceSample, Trajectory
 from sim_plant.disturbances import DisturbanceModel
@@ -98,8 +98,12 @@ class SimulationResult:
         """‖(x, y) − (xr, yr)‖ at each sample [m]."""
         return position_error(self.q, self.qr)
 
-    def metrics(self, window=DEFAULT_WINDOW) -> dict:
-        """Return :func:`~ismc_controller.metrics.compute_metrics` of this run."""
+    def metrics(self, window=None) -> dict:
+        """Return :func:`~ismc_controller.metrics.compute_metrics` of this run.
+
+        :param window: the RMS window; None: [3, 10] s, or the last 70 % of a shorter run.
+        """
+        window = window_for(float(self.t[-1])) if window is None else window
         return compute_metrics(self.t, self.position_error, self.u, self.s, window=window)
 
 

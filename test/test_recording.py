@@ -1,0 +1,207 @@
+"""Recorder and player tier: what a run records is complete, replayable and recoverable."""
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from ismc_controller.bag.reader import open_bag
+from ismc_controller.bag.recover import recover
+from ismc_controller.scenarios import presets
+from ismc_controller.simulation import simulate
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip('rclpy')
+
+BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
+
+
+def stamps(path, topic):
+    bag = open_bag(path)
+    try:
+        return [m.message.header.stamp.sec * 10 ** 9 + m.message.header.stamp.nanosec
+                for m in bag.messages([topic])]
+    finally:
+        bag.close()
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory):
+    """A 2 s lock-step run of case (b), three processes plus a recorder."""
+    from ismc_controller.run import run_processes
+    directory = tmp_path_factory.mktemp('recorded')
+    scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
+    bag = directory / 'run.mcap'
+    outcome = run_processes(scenario, work_dir=directory / 'logs', record=bag, timeout=300)
+    assert not outcome.failures, outcome.failures
+    return scenario, bag, outcome
+
+
+def test_recorder_loses_nothing_of_a_lockstep_run(recorded_run):
+    scenario, bag, _ = recorded_run
+    expected = simulate(scenario)
+    contents = open_bag(bag)
+    try:
+        counts = {name: info.message_count for name, info in contents.topics().items()}
+        odom = [m.message for m in contents.messages(['/odom'])]
+        metadata = contents.metadata('ismc_run')
+    finally:
+        contents.close()
+    n = expected.t.size
+    for topic in ('/odom', '/reference', '/ismc/sliding_surface', '/ismc/tracking_error',
+                  '/ismc/nominal_cmd', '/ismc/switching_cmd', '/sim_plant/disturbance',
+                  '/clock'):
+        assert counts[topic] == n, topic
+    assert counts['/cmd_vel'] >= n  # plus the zero command at shutdown
+    assert counts['/reference_path'] == 1
+    positions = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom])
+    np.testing.assert_allclose(positions, expected.q[:, :2], rtol=0, atol=1e-9)
+    assert metadata['scenario'] == 'paper_b' and metadata['mode'] == 'lockstep'
+    assert 'kx: 10.0' in metadata['parameters']
+
+
+def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_path):
+    """Play the bag (with its /clock) into a second recorder: same topics, order, values."""
+    from ismc_controller.bag.player import play
+    _, bag, _ = recorded_run
+    second = tmp_path / 'again.mcap'
+    topics = ['/odom', '/reference', '/cmd_vel', '/ismc/sliding_surface', '/clock']
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    recorder = subprocess.Popen(
+        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+         '-p', f'output:={second}', '-p', 'use_sim_time:=true',
+         '-p', 'topics:=[' + ','.join(topics) + ']'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        published = play(str(bag), rate=2.0, topics=topics, wait_for_subscribers=True,
+                         log=lambda *_: None)
+    finally:
+        os.killpg(recorder.pid, signal.SIGINT)
+        output = recorder.communicate(timeout=30)[0].decode()
+    assert recorder.returncode == 0, output
+    assert 'Traceback' not in output
+    first, again = open_bag(bag), open_bag(second)
+    try:
+        original = [(m.topic, bytes(m.message)) for m in first.messages(topics, decode=False)]
+        replayed = [(m.topic, bytes(m.message)) for m in again.messages(topics, decode=False)]
+        original_log = np.array([m.log_time_ns for m in first.messages(['/odom'])])
+        replayed_log = np.array([m.log_time_ns for m in again.messages(['/odom'])])
+    finally:
+        first.close()
+        again.close()
+    assert published == len(original)
+    # Values: every message of every topic, in order (compared per topic; the interleaving
+    # of topics with equal log times is not defined).
+    for topic in topics:
+        a = [data for t, data in original if t == topic]
+        b = [data for t, data in replayed if t == topic]
+        assert len(b) == len(a), topic
+        if topic != '/clock':
+            assert [stamp_of(x, topic) for x in a] == [stamp_of(x, topic) for x in b]
+    # Timing: the replayed recorder's clock is the played /clock, so its log times are the
+    # original ones up to scheduling jitter (typically one 5 ms tick; rarely a few on a
+    # loaded 2-core machine).
+    difference = np.abs(replayed_log - original_log)
+    assert np.median(difference) <= 5_000_000
+    assert difference.max() <= 100_000_000
+
+
+def stamp_of(cdr: bytes, topic: str):
+    """Decode the header stamp or values of a message (independent of byte padding)."""
+    from rclpy.serialization import deserialize_message
+
+    from ismc_controller.bag.recorder_node import KNOWN_TOPICS, message_class
+    msg = deserialize_message(cdr, message_class(KNOWN_TOPICS[topic.lstrip('/')
+                                                              if topic != '/clock'
+                                                              else topic][0]))
+    if hasattr(msg, 'header'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, str(msg)[:400])
+    return str(msg)
+
+
+def test_killed_recorder_file_is_recoverable(tmp_path):
+    """SIGKILL mid-run: every chunk written before the kill comes back."""
+    from ismc_controller.run import run_processes
+    bag = tmp_path / 'killed.mcap'
+    scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    recorder = subprocess.Popen(
+        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+         '-p', f'output:={bag}', '-p', 'use_sim_time:=true', '-p', 'flush_period:=0.2'],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    import threading
+    done = threading.Event()
+
+    def kill_when_enough():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not done.is_set():
+            if bag.exists() and bag.stat().st_size > 400_000:
+                os.killpg(recorder.pid, signal.SIGKILL)
+                return
+            time.sleep(0.05)
+    killer = threading.Thread(target=kill_when_enough, daemon=True)
+    killer.start()
+    try:
+        # The run itself is stopped by its timeout once the recorder is dead.
+        run_processes(scenario, work_dir=tmp_path / 'logs', timeout=20)
+    finally:
+        done.set()
+        killer.join()
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+        recorder.wait()
+    assert recorder.returncode == -signal.SIGKILL
+    size = bag.stat().st_size
+    report = recover(bag, tmp_path / 'repaired.mcap')
+    assert report.chunks_recovered >= 1
+    assert report.messages_recovered > 1000
+    # Everything up to the last complete chunk: at most the open chunk (≤ 0.2 s) is lost.
+    assert report.bytes_read >= size - 768 * 1024
+    odom = stamps(tmp_path / 'repaired.mcap', '/odom')
+    assert odom == sorted(odom) and odom[0] == 0
+    np.testing.assert_array_equal(np.diff(odom), 5_000_000)  # no gap inside what was kept
+    with pytest.raises(Exception) as excinfo:
+        open_bag(bag).topics()
+    assert 'Traceback' not in str(excinfo.value)
+
+
+def test_ctrl_c_finishes_the_file(tmp_path):
+    """SIGINT to the recorder mid-run: a complete, readable file with every message so far."""
+    bag = tmp_path / 'interrupted.mcap'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    recorder = subprocess.Popen(
+        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+         '-p', f'output:={bag}', '-p', 'topics:=[chatter]'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    from std_msgs.msg import String
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('talker', context=context)
+    try:
+        publisher = node.create_publisher(String, 'chatter', 1000)
+        deadline = time.monotonic() + 30
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert publisher.get_subscription_count() >= 1
+        for i in range(500):
+            publisher.publish(String(data=f'message {i}'))
+        assert publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+    finally:
+        os.killpg(recorder.pid, signal.SIGINT)
+        output = recorder.communicate(timeout=30)[0].decode()
+        node.destroy_node()
+        context.try_shutdown()
+    assert recorder.returncode == 0, output
+    assert 'Traceback' not in output
+    contents = open_bag(bag)
+    try:
+        data = [m.message.data for m in contents.messages(['/chatter'])]
+        assert contents.rosbag2_metadata()['message_count'] == 500
+    finally:
+        contents.close()
+    assert data == [f'message {i}' for i in range(500)]
