@@ -31,12 +31,21 @@ class RunMonitor(Node):
         """
         super().__init__(name, **kwargs)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
+        # Arrival times (node clock, ns) of odom and cmd_vel, for latency figures.
+        self.arrivals: Dict[str, List[int]] = {'odom': [], 'cmd_vel': []}
         self._subscriptions_by_topic = {}
         cmd_type = TwistStamped if stamped_cmd_vel else Twist
 
+        clock = self.get_clock()
+
         def keep(topic, convert):
+            store = self.data[topic]
+            arrivals = self.arrivals.get(topic)
+
             def callback(msg):
-                self.data[topic].append(convert(msg))
+                store.append(convert(msg))
+                if arrivals is not None:
+                    arrivals.append(clock.now().nanoseconds)
             return callback
 
         def odometry(msg):

@@ -162,6 +162,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
             executor.spin_once(timeout_sec=0.05)
         outcome = _summarise(scenario, monitor, lockstep, plant.wall_time or 0.0, failures)
         outcome.wall['plant_counters'] = dict(plant.counters)
+        outcome.monitor_data['arrivals'] = {k: list(v) for k, v in monitor.arrivals.items()}
         outcome.monitor_data['plant_final_state'] = plant.state
         return outcome
     finally:

@@ -1,0 +1,102 @@
+"""``make bench``: speed figures of the loop, as ratios against baselines measured in the same run.
+
+Prints (nothing here asserts a speed; a slow machine gives smaller figures, not failures):
+
+* the ROS-free simulation of case (b) — the baseline, steps/s;
+* lock-step over DDS in one process, with the EventsExecutor and the SingleThreadedExecutor;
+* lock-step as three processes, without and with the MCAP recorder (the recording overhead);
+* real time at 100 Hz: the achieved odometry rate and the odometry → command latency
+  (odometry stamp to the command's arrival, on the same clock).
+
+Options: ``--duration S`` (default 10), ``--repeat N`` (default 1; the best run counts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from typing import List, Optional
+
+from ismc_controller.scenarios import presets
+from ismc_controller.simulation import simulate
+
+
+def _best(values):
+    return max(v for v in values if v is not None)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the benchmarks and print the figures."""
+    parser = argparse.ArgumentParser(prog='ismc_bench', description=__doc__.split('\n')[0])
+    parser.add_argument('--duration', type=float, default=10.0)
+    parser.add_argument('--repeat', type=int, default=1)
+    args = parser.parse_args(argv)
+    from ismc_controller.run import run_in_process, run_processes
+    scenario = presets()['paper_b'].replace(plant={'duration': args.duration})
+    steps = int(round(args.duration * scenario.plant.odom_rate)) + 1
+
+    figures = {}
+    start = time.perf_counter()
+    for _ in range(args.repeat):
+        simulate(scenario)
+    figures['ros_free'] = steps * args.repeat / (time.perf_counter() - start)
+    figures['in_process_events'] = _best(
+        run_in_process(scenario, executor_kind='events').wall['steps_per_second']
+        for _ in range(args.repeat))
+    figures['in_process_single'] = _best(
+        run_in_process(scenario, executor_kind='single').wall['steps_per_second']
+        for _ in range(args.repeat))
+    with tempfile.TemporaryDirectory() as directory:
+        figures['processes'] = _best(
+            run_processes(scenario, work_dir=f'{directory}/plain{i}',
+                          log=lambda *_: None).wall['steps_per_second']
+            for i in range(args.repeat))
+        figures['processes_recording'] = _best(
+            run_processes(scenario, work_dir=f'{directory}/rec{i}',
+                          record=f'{directory}/rec{i}.mcap',
+                          log=lambda *_: None).wall['steps_per_second']
+            for i in range(args.repeat))
+    real_time = scenario.replace(plant={'odom_rate': 100.0, 'duration': min(args.duration,
+                                                                             5.0)})
+    outcome = run_in_process(real_time, lockstep=False)
+    odom = outcome.monitor_data['odom']
+    stamps = [row[0] for row in odom]
+    span = (stamps[-1] - stamps[0]) * 1e-9 if len(stamps) > 1 else float('nan')
+    achieved = (len(stamps) - 1) / span if span else float('nan')
+    # Each odometry message is answered by the first command that arrives after it.
+    import bisect
+    arrivals = outcome.monitor_data['arrivals']
+    commands = arrivals['cmd_vel']
+    latencies = []
+    for stamp, odom_arrival in zip(stamps, arrivals['odom']):
+        index = bisect.bisect_left(commands, odom_arrival)
+        if index < len(commands):
+            latencies.append((commands[index] - stamp) * 1e-6)
+
+    base = figures['ros_free']
+    print(f'case (b), {args.duration:g} s at 200 Hz ({steps} steps), best of {args.repeat}:')
+    rows = [('ROS-free simulation (baseline)', 'ros_free'),
+            ('lock-step, one process, EventsExecutor', 'in_process_events'),
+            ('lock-step, one process, SingleThreadedExecutor', 'in_process_single'),
+            ('lock-step, three processes', 'processes'),
+            ('lock-step, three processes + recorder', 'processes_recording')]
+    for label, key in rows:
+        value = figures[key]
+        print(f'  {label:48s} {value:9.0f} steps/s  {value / 200.0:7.1f}x real time  '
+              f'{value / base:6.3f} of baseline')
+    overhead = 1.0 - figures['processes_recording'] / figures['processes']
+    print(f'  recording overhead: {100 * overhead:.1f} % of the cross-process speed')
+    print(f'  EventsExecutor / SingleThreadedExecutor: '
+          f'{figures["in_process_events"] / figures["in_process_single"]:.2f}x')
+    print(f'real time at 100 Hz for {real_time.plant.duration:g} s: achieved odometry rate '
+          f'{achieved:.1f} Hz')
+    if latencies:
+        print(f'  odometry -> command latency: median {statistics.median(latencies):.2f} ms, '
+              f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
