@@ -3,6 +3,7 @@
 #   make demo    run the closed-loop demo (controller + simulated plant) on loopback DDS
 #   make test    run the whole test suite (what .ci/run runs)
 #   make bench   run the benchmark (python -m ismc_controller.bench)
+#   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make lint    flake8 and pep257 with ament's settings
 #   make venv    create or refresh .venv (every target above depends on it)
 #   make clean   remove .venv and build artefacts (not runs/, which holds your results)
@@ -58,7 +59,7 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv demo test bench lint clean requirements
+.PHONY: help venv demo test bench bags lint clean requirements
 
 help:
 	@sed -n '3,10p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
@@ -87,6 +88,15 @@ test: venv
 
 bench: venv
 	$(BIN)/python -m ismc_controller.bench $(BENCH_ARGS)
+
+# Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
+BAG_CASES := paper_a paper_b paper_c
+bags: venv
+	@set -e; for case in $(BAG_CASES); do \
+		$(BIN)/ismc_run $$case --out runs/bags/$$case; \
+		cp runs/bags/$$case/$$case.mcap bags/$$case.mcap; \
+	done
+	$(BIN)/ismc_check bags/paper_c.mcap --plots docs/figures
 
 LINT_PATHS := ismc_controller sim_plant test setup.py
 

@@ -43,6 +43,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from ismc_controller.geometry import quaternion_to_yaw, yaw_to_quaternion
 from ismc_controller.parameters import from_mapping, specs
+from ismc_controller.scenarios import ros_parameter_name
 from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -177,13 +178,6 @@ def _descriptor(field_spec, read_only: bool) -> ParameterDescriptor:
     return descriptor
 
 
-def _ros_name(table: type, prefix: str, field_name: str) -> str:
-    if prefix == 'disturbance.':
-        from sim_plant.disturbances import ros_name
-        return ros_name(field_name)
-    return prefix + field_name
-
-
 @dataclasses.dataclass
 class _Table:
     table: type
@@ -211,7 +205,7 @@ class ParameterTables:
             names = {}
             values = {}
             for field_spec in specs(table):
-                ros_name = _ros_name(table, prefix, field_spec.name)
+                ros_name = ros_parameter_name(table, prefix, field_spec.name)
                 names[ros_name] = field_spec.name
                 parameter = node.declare_parameter(
                     ros_name, field_spec.default, _descriptor(field_spec, not dynamic))

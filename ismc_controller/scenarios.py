@@ -104,12 +104,7 @@ class Scenario:
         for table, prefix in NODE_TABLES[node]:
             value = getattr(self, _TABLE_FIELDS[table])
             for key, item in to_mapping(value).items():
-                name = key
-                if table is DisturbanceParams:
-                    from sim_plant.disturbances import ros_name
-                    flat[ros_name(key)] = item
-                    continue
-                flat[prefix + name] = item
+                flat[ros_parameter_name(table, prefix, key)] = item
         return flat
 
     @classmethod
@@ -164,6 +159,14 @@ class Scenario:
             scenario = dataclasses.replace(scenario, disturbance=from_mapping(
                 DisturbanceParams, disturbance, what='disturbance profile'))
         return scenario
+
+
+def ros_parameter_name(table: type, prefix: str, field_name: str) -> str:
+    """Return the ROS parameter name of a table field."""
+    if table is DisturbanceParams:
+        from sim_plant.disturbances import ros_name
+        return ros_name(field_name)
+    return prefix + field_name
 
 
 def _flatten(params: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:

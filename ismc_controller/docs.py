@@ -1,0 +1,86 @@
+"""Generate the README's parameter tables from the parameter tables of the core.
+
+``python -m ismc_controller.docs`` prints them; ``--write README.md`` replaces the text
+between the ``<!-- parameters:begin -->`` and ``<!-- parameters:end -->`` markers.  A test
+checks that the README holds exactly what this prints, so the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import sys
+from typing import List, Optional
+
+from ismc_controller.node_params import NODE_TABLES
+from ismc_controller.parameters import specs
+
+BEGIN, END = '<!-- parameters:begin -->', '<!-- parameters:end -->'
+
+
+def _number(value) -> str:
+    if isinstance(value, float):
+        if value != 0.0 and (abs(value) >= 1e5 or abs(value) < 1e-3):
+            return f'{value:.3g}'
+        text = f'{value:.6g}'
+        return text if '.' in text or 'e' in text else text + '.0'
+    return str(value)
+
+
+def _range(field_spec) -> str:
+    if field_spec.choices:
+        return ', '.join(f'`{c}`' for c in field_spec.choices)
+    if field_spec.minimum is None and field_spec.maximum is None:
+        return ''
+    low = '−∞' if field_spec.minimum is None else _number(field_spec.minimum)
+    high = '∞' if field_spec.maximum is None else _number(field_spec.maximum)
+    return f'[{low}, {high}]'
+
+
+def parameter_tables() -> str:
+    """Return the Markdown tables of every node's parameters."""
+    from ismc_controller.scenarios import ros_parameter_name
+    lines: List[str] = []
+    for node, tables in NODE_TABLES.items():
+        lines += [f'#### `{node}`', '', '| parameter | default | unit | range | meaning |',
+                  '|---|---|---|---|---|']
+        for table, prefix in tables:
+            for field_spec in specs(table):
+                default = field_spec.default
+                if isinstance(default, float) and field_spec.name == 'initial_theta':
+                    default_text = f'{default:.6g} (20°)'
+                elif isinstance(default, str):
+                    default_text = f'`{default}`'
+                elif isinstance(default, bool):
+                    default_text = str(default).lower()
+                else:
+                    default_text = _number(default)
+                name = ros_parameter_name(table, prefix, field_spec.name)
+                lines.append(f'| `{name}` | {default_text} | {field_spec.unit} | '
+                             f'{_range(field_spec)} | '
+                             f'{field_spec.description.replace("|", chr(92) + "|")} |')
+        lines.append('')
+    return '\n'.join(lines).rstrip() + '\n'
+
+
+def replace_between_markers(text: str, generated: str) -> str:
+    """Return ``text`` with the marked block replaced by ``generated``."""
+    start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
+    return text[:start] + '\n' + generated + text[end:]
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Print the tables, or write them into a README (``--write README.md``)."""
+    args = sys.argv[1:] if argv is None else argv
+    generated = parameter_tables()
+    if len(args) == 2 and args[0] == '--write':
+        path = pathlib.Path(args[1])
+        path.write_text(replace_between_markers(path.read_text(encoding='utf-8'), generated),
+                        encoding='utf-8')
+        return 0
+    sys.stdout.write(generated)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

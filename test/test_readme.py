@@ -1,0 +1,33 @@
+"""The README's generated parts and commands agree with the code."""
+
+import pathlib
+import re
+
+from ismc_controller.docs import BEGIN, END, parameter_tables
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+README = (ROOT / 'README.md').read_text(encoding='utf-8')
+
+
+def test_readme_parameter_tables_are_generated_from_the_core_tables():
+    block = README[README.index(BEGIN) + len(BEGIN):README.index(END)]
+    assert block.strip() == parameter_tables().strip(), \
+        'run `python -m ismc_controller.docs --write README.md`'
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
+    first_block = re.search(r'```bash\n(.*?)```', README, re.S).group(1).splitlines()
+    commands = [line.split('#')[0].strip() for line in first_block if line.strip()]
+    assert commands == ['make demo', 'make test']
+    ci = (ROOT / '.ci' / 'run').read_text(encoding='utf-8')
+    assert re.search(r'^make test$', ci, re.M)
+
+
+def test_every_topic_in_the_readme_is_one_the_nodes_use():
+    from ismc_controller.bag.recorder_node import KNOWN_TOPICS
+    table = README[README.index('| topic | type |'):]
+    table = table[:table.index('\n\n')]
+    names = set()
+    for row in table.splitlines()[2:]:
+        names.update(re.findall(r'`([^`]+)`', row.split('|')[1]))
+    assert names == set(KNOWN_TOPICS)
