@@ -62,7 +62,7 @@ PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_con
 .PHONY: help venv demo test bench bags lint clean requirements
 
 help:
-	@sed -n '3,10p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,11p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 

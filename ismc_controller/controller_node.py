@@ -50,11 +50,11 @@ class IsmcControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, create the law, the topics and the watchdog."""
         super().__init__('ismc_controller', **kwargs)
-        self._parameters = ParameterTables(
+        self._parameter_tables = ParameterTables(
             self, ((ControllerParams, '', True), (ControllerNodeParams, '', False)),
             on_change=self._on_parameters)
-        self._options: ControllerNodeParams = self._parameters.get(ControllerNodeParams)
-        self.law = IsmcController(self._parameters.get(ControllerParams))
+        self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
+        self.law = IsmcController(self._parameter_tables.get(ControllerParams))
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
         self._cmd_pub = self.create_publisher(self._cmd_type, 'cmd_vel', COMMAND_QOS)

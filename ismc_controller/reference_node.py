@@ -32,10 +32,10 @@ class ReferencePublisher(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the trajectory, start publishing."""
         super().__init__('reference_publisher', **kwargs)
-        self._parameters = ParameterTables(
+        self._parameter_tables = ParameterTables(
             self, ((TrajectoryParams, '', False), (ReferenceNodeParams, '', False)))
-        self._options: ReferenceNodeParams = self._parameters.get(ReferenceNodeParams)
-        self._trajectory = Trajectory(self._parameters.get(TrajectoryParams))
+        self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
+        self._trajectory = Trajectory(self._parameter_tables.get(TrajectoryParams))
         self._reference_pub = self.create_publisher(Odometry, 'reference', REFERENCE_QOS)
         self._path_pub = self.create_publisher(Path, 'reference_path', PATH_QOS)
         self._message = Odometry()

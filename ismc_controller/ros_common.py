@@ -277,6 +277,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
     import signal
 
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -291,7 +292,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
     try:
         try:
             node = node_factory()
-        except ValueError as exc:  # a bad parameter at start-up: say why, no traceback
+        except (ValueError, ParameterException) as exc:  # bad start-up parameter: say why
             rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
             return 1
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))

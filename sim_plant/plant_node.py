@@ -52,13 +52,13 @@ class SimPlantNode(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, set the initial state, start (or wait to start) the run."""
         super().__init__('sim_plant', **kwargs)
-        self._parameters = ParameterTables(
+        self._parameter_tables = ParameterTables(
             self, ((PlantParams, '', False), (PlantNodeParams, '', False),
                    (DisturbanceParams, 'disturbance.', True)),
             on_change=self._on_parameters)
-        self.params: PlantParams = self._parameters.get(PlantParams)
-        self._options: PlantNodeParams = self._parameters.get(PlantNodeParams)
-        self._disturbance = DisturbanceModel(self._parameters.get(DisturbanceParams))
+        self.params: PlantParams = self._parameter_tables.get(PlantParams)
+        self._options: PlantNodeParams = self._parameter_tables.get(PlantNodeParams)
+        self._disturbance = DisturbanceModel(self._parameter_tables.get(DisturbanceParams))
         self.state: Tuple[float, float, float] = (
             self.params.initial_x, self.params.initial_y, self.params.initial_theta)
         self._period_ns = period_nanoseconds(self.params.odom_rate)

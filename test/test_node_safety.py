@@ -1,0 +1,584 @@
+"""
+Node tier: the safety promises of the controller and plant nodes, in-process and over DDS.
+
+The controller promises (``ismc_controller/controller_node.py`` docstring): no or stale
+odometry gives zero commands, a reset law and a diagnostics WARN; a message with NaN/Inf or a
+bad quaternion is refused and answered with the last safe command, leaving the law exactly as
+if the message had never come; time jumping back resets the law; refused parameter changes
+keep the old values everywhere; a zero command goes out on shutdown; a bad start-up parameter
+ends the process with a one-line reason.  The plant promises (``sim_plant/plant_node.py``):
+a command watchdog in real time, refusal of non-finite commands, and in lock-step a missed
+step replaced by the held or zero command and stale stamped commands ignored.
+
+Independent references: the law's expected commands come from a fresh
+:class:`~ismc_controller.control_law.IsmcController` fed the valid messages only; the plant's
+expected poses from a chain of :func:`sim_plant.model.integrate` calls.
+
+In-process tests build every node in a private Context (``ros_harness.ros_session``); the
+process-level tests start ``python -m <module>`` in the same ``ROS_DOMAIN_ID`` with discovery
+on loopback (test/conftest.py enforces both).
+"""
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from ismc_controller.control_law import ControllerParams, IsmcController, tracking_error
+from ismc_controller.controller_node import IsmcControllerNode
+from ismc_controller.ros_common import (pose_from_odometry, reference_from_odometry,
+                                        REFERENCE_QOS, stamp_to_ns, STATE_QOS)
+from ismc_controller.simulation import seconds
+from ismc_controller.trajectories import ReferenceSample
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+import ros_harness
+from ros_harness import command_of, ControllerDriver, is_zero_command, odometry, PlantDriver
+from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
+from sim_plant.model import integrate, PlantParams
+from sim_plant.plant_node import SimPlantNode
+
+pytestmark = pytest.mark.ros
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+MATCH_TIMEOUT = ros_harness.MATCH_TIMEOUT
+WAIT = 10.0          # [s] wall: bound on any in-process condition (generous: loaded machine)
+PROCESS_TIMEOUT = 30.0   # [s] wall: bound on a child process starting or stopping
+
+# The reference of the in-process controller tests: a constant sample, so that which
+# `reference` message the controller holds when an `odom` arrives cannot matter.
+REFERENCE = {'x': 0.0, 'y': 0.0, 'theta': 0.0, 'v': 1.0, 'w': 0.5}
+
+
+# ------------------------------------------------------------------------------ helpers
+def controller_overrides(**values):
+    """Return the controller parameters of the real-time tests, updated with ``values``."""
+    base = {'lockstep': False, 'use_sim_time': False, 'odom_timeout': 0.3,
+            'watchdog_rate': 50.0}
+    base.update(values)
+    return [Parameter(name, value=value) for name, value in base.items()]
+
+
+def exact_controller(session, **values):
+    """
+    Start a controller (stamped cmd_vel) and a matched driver for the exactness tests.
+
+    Timeouts are long here: a watchdog reset in the middle would break the step-by-step
+    comparison with the reference law (the stale case has its own test).
+    """
+    options = {'use_stamped_cmd_vel': True, 'odom_timeout': 5.0, 'reference_timeout': 5.0}
+    options.update(values)
+    controller = session.add(IsmcControllerNode,
+                             parameter_overrides=controller_overrides(**options))
+    driver = session.add(ControllerDriver, stamped_cmd_vel=True)
+    assert session.spin_until(driver.matched, MATCH_TIMEOUT), 'controller topics not matched'
+    return controller, driver
+
+
+def exchange(session, driver, odom_msg, with_reference=True, expect_surface=True):
+    """
+    Publish the reference (unless told not to) and an odometry message; await the answer.
+
+    :return: (v, w) of the TwistStamped stamped like ``odom_msg``, and the surface sample
+        (s1, s2) with that stamp or None.
+    """
+    stamp = stamp_to_ns(odom_msg.header.stamp)
+    if with_reference:
+        driver.publish_reference(odometry(stamp, **REFERENCE))
+    driver.publish_odom(odom_msg)
+    assert session.spin_until(
+        lambda: driver.commands_stamped(stamp)
+        and (not expect_surface or driver.surfaces_stamped(stamp)), WAIT), \
+        f'no answer to the odometry stamped {stamp}'
+    surfaces = driver.surfaces_stamped(stamp)
+    surface = (surfaces[0].vector.x, surfaces[0].vector.y) if surfaces else None
+    return command_of(driver.commands_stamped(stamp)[0]), surface
+
+
+def start_tracking(session, controller, driver, pose):
+    """
+    Exchange messages until the controller computes its first step (s(t0) = 0).
+
+    The first odometry may beat the first reference through the executor: it is then
+    answered with a zero command and no step.  :return: the odometry message of t0.
+    """
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        msg = odometry(driver.now_ns(), *pose)
+        exchange(session, driver, msg, expect_surface=False)
+        if controller.counters['steps'] == 1:
+            assert session.spin_until(
+                lambda: driver.surfaces_stamped(stamp_to_ns(msg.header.stamp)), WAIT)
+            return msg
+        assert controller.counters['steps'] == 0
+    raise AssertionError('the controller never computed a step')
+
+
+class ExpectedLaw:
+    """A fresh IsmcController fed the valid (odometry, reference) messages, as the node does."""
+
+    def __init__(self, params=None):
+        """Create the reference law."""
+        self.law = IsmcController(params or ControllerParams())
+        self.last_stamp = None
+
+    def step(self, odom_msg):
+        """Feed one valid odometry message (with the constant reference); return the output."""
+        stamp = stamp_to_ns(odom_msg.header.stamp)
+        dt = 0.0 if self.last_stamp is None else seconds(stamp - self.last_stamp)
+        self.last_stamp = stamp
+        return self.law.step(pose_from_odometry(odom_msg),
+                             reference_from_odometry(odometry(stamp, **REFERENCE)), dt)
+
+
+def track(session, driver, expected, poses, with_reference=True):
+    """Run valid steps through node and reference law; assert each command is identical."""
+    for pose in poses:
+        msg = odometry(driver.now_ns(), *pose)
+        command, surface = exchange(session, driver, msg, with_reference)
+        with_reference = True
+        out = expected.step(msg)
+        assert command == (out.v, out.w)
+        assert surface == out.surface
+    return command
+
+
+def warm_poses(count, start=0):
+    """Poses off the reference (so commands and s are not trivially zero)."""
+    return [(0.3 + 0.01 * k, -0.2 + 0.005 * k, 0.2 - 0.01 * k)
+            for k in range(start, start + count)]
+
+
+# ----------------------------------------------------------------- controller, in-process
+def test_no_odometry_gives_zero_commands_and_a_warning():
+    with ros_harness.ros_session() as session:
+        session.add(IsmcControllerNode, parameter_overrides=controller_overrides())
+        driver = session.add(ControllerDriver)
+        assert session.spin_until(lambda: driver.matched(with_outputs=False), MATCH_TIMEOUT)
+        assert session.spin_until(
+            lambda: driver.control_statuses() and len(driver.commands) >= 5, WAIT)
+        assert all(is_zero_command(m) for m in driver.commands)
+        status = driver.control_statuses()[-1]
+        assert status.level == bytes([1]), f'diagnostics level {status.level!r}, not WARN'
+
+
+def test_stale_odometry_stops_the_robot_and_tracking_restarts():
+    with ros_harness.ros_session() as session:
+        # A long reference_timeout: only the odometry goes stale here.
+        controller = session.add(IsmcControllerNode, parameter_overrides=controller_overrides(
+            odom_timeout=0.5, reference_timeout=30.0))
+        driver = session.add(ControllerDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        pose = (0.3, -0.2, 0.2)
+        start = time.monotonic()
+        while time.monotonic() - start < 1.0:     # ~50 Hz, stamps from the node clock
+            stamp = driver.now_ns()
+            driver.publish_reference(odometry(stamp, **REFERENCE))
+            driver.publish_odom(odometry(stamp, *pose))
+            session.spin_for(0.02)
+        assert session.spin_until(lambda: controller.counters['steps'] >= 10, WAIT)
+        assert controller.law.started
+        assert controller.counters['stale_events'] == 0
+        assert not is_zero_command(driver.commands[-1]), 'the robot was not being driven'
+
+        stopped_at = len(driver.commands)      # the messages stop
+        stopped = time.monotonic()
+        assert session.spin_until(
+            lambda: not controller.law.started
+            and any(is_zero_command(m) for m in driver.commands[stopped_at:]), WAIT), \
+            'no zero command after the odometry went stale'
+        # (The last message arrived at most one 20 ms pacing period before `stopped`.)
+        assert time.monotonic() - stopped >= 0.4, 'stopped before odom_timeout had passed'
+        assert controller.counters['stale_events'] == 1
+        assert is_zero_command(driver.commands[-1])
+        assert session.spin_until(lambda: driver.control_statuses()
+                                  and driver.control_statuses()[-1].level == bytes([1]), WAIT)
+
+        surfaces_before = len(driver.surfaces)
+        steps_before = controller.counters['steps']
+        stamp = driver.now_ns()
+        driver.publish_odom(odometry(stamp, *pose))
+        assert session.spin_until(lambda: len(driver.surfaces) > surfaces_before, WAIT)
+        first = driver.surfaces[surfaces_before]
+        assert stamp_to_ns(first.header.stamp) == stamp
+        assert (first.vector.x, first.vector.y) == (0.0, 0.0), 'tracking did not restart'
+        assert controller.counters['steps'] == steps_before + 1
+        assert controller.law.started
+        assert controller.counters['stale_events'] == 1
+
+
+BAD_ODOMETRY = {
+    'nan_position': {'x': math.nan},
+    'inf_position': {'y': math.inf},
+    'zero_quaternion': {'quaternion': (0.0, 0.0, 0.0, 0.0)},
+    'non_unit_quaternion': {'quaternion': (0.0, 0.0, 2.0 * math.sin(0.1), 2.0 * math.cos(0.1))},
+}
+
+
+@pytest.mark.parametrize('kind', sorted(BAD_ODOMETRY))
+def test_bad_odometry_is_refused_and_leaves_the_law_intact(kind):
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        expected = ExpectedLaw()
+        expected.step(t0)
+        last_safe = track(session, driver, expected, warm_poses(4, start=1))
+
+        pose = dict(zip(('x', 'y', 'theta'), warm_poses(1, start=5)[0]))
+        pose.update(BAD_ODOMETRY[kind])
+        bad = odometry(driver.now_ns(), **pose)
+        steps = controller.counters['steps']
+        command, _ = exchange(session, driver, bad, expect_surface=False)
+        assert controller.counters['rejected_odom'] == 1
+        assert command == last_safe, 'the answer to a refused message is not the last command'
+        assert controller.counters['steps'] == steps, 'a refused message made a control step'
+
+        track(session, driver, expected, warm_poses(3, start=6))
+        assert controller.counters['rejected_odom'] == 1
+        assert controller.counters['stale_events'] == 0
+        assert controller.counters['time_jumps'] == 0
+
+
+@pytest.mark.parametrize('field', ['x', 'v'])
+def test_bad_reference_is_refused_and_leaves_the_law_intact(field):
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        expected = ExpectedLaw()
+        expected.step(t0)
+        track(session, driver, expected, warm_poses(3, start=1))
+
+        stamp = driver.now_ns()
+        bad_reference = odometry(stamp, **{**REFERENCE, field: math.nan})
+        driver.publish_reference(bad_reference)
+        assert session.spin_until(lambda: controller.counters['rejected_reference'] == 1, WAIT)
+        # The next step gets no new reference: it must use the last good one.
+        track(session, driver, expected, warm_poses(3, start=4), with_reference=False)
+        assert controller.counters['rejected_reference'] == 1
+        assert controller.counters['law_errors'] == 0
+
+
+def test_time_jumping_back_resets_the_law():
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        expected = ExpectedLaw()
+        expected.step(t0)
+        track(session, driver, expected, warm_poses(4, start=1))
+        assert controller.counters['time_jumps'] == 0
+
+        earlier = stamp_to_ns(t0.header.stamp) - 1_000_000_000   # a bag loop / sim restart
+        jumped = odometry(earlier, *warm_poses(1, start=5)[0])
+        command, surface = exchange(session, driver, jumped)
+        assert controller.counters['time_jumps'] == 1
+        assert surface == (0.0, 0.0), 'the law was not reset'
+        restarted = ExpectedLaw()
+        out = restarted.step(jumped)
+        assert command == (out.v, out.w)
+        track(session, driver, restarted, warm_poses(3, start=6))
+        assert controller.counters['time_jumps'] == 1
+
+
+@pytest.mark.parametrize('heading_error', [math.pi / 2, 1.6, -1.6, 3.0, math.pi])
+def test_command_stays_finite_at_and_beyond_a_quarter_turn(heading_error):
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session)
+        pose = (0.1, 0.05, heading_error)
+        start_tracking(session, controller, driver, pose)
+        # Finite, and bounded as the clip of tan θe promises: |w − wr + ky·vr·ye| is at most
+        # kθ|vr|·tan(theta_e_tan_limit) (nominal) plus M2 (switching).
+        p, vr, wr = ControllerParams(), REFERENCE['v'], REFERENCE['w']
+        error = tracking_error(pose, ReferenceSample(**REFERENCE))
+        bound = p.k_theta * abs(vr) * math.tan(p.theta_e_tan_limit) + p.m2
+        for _ in range(5):
+            command, surface = exchange(session, driver, odometry(driver.now_ns(), *pose))
+            assert all(math.isfinite(c) for c in command), f'command {command}'
+            assert all(math.isfinite(c) for c in surface), f'surface {surface}'
+            assert abs(command[1] - wr + p.ky * vr * error.y) <= bound + 1e-9, command
+        assert controller.counters['law_errors'] == 0
+        assert controller.counters['steps'] >= 6
+
+
+def test_gain_changes_are_applied_or_refused_with_a_reason():
+    with ros_harness.ros_session() as session:
+        controller = session.add(IsmcControllerNode, parameter_overrides=controller_overrides())
+        [result] = controller.set_parameters([Parameter('kx', value=3.0)])
+        assert result.successful, result.reason
+        assert controller.law.params.kx == 3.0
+        assert controller.get_parameter('kx').value == 3.0
+
+        before = controller.law.params
+        for name, value in (('kx', -1.0), ('kx', math.nan), ('mode', 'bogus')):
+            [result] = controller.set_parameters([Parameter(name, value=value)])
+            assert not result.successful, f'{name} = {value!r} was accepted'
+            assert name in result.reason, f'reason {result.reason!r} does not name {name}'
+            assert controller.law.params == before
+            assert controller.get_parameter('kx').value == 3.0
+            assert controller.get_parameter('mode').value == 'ismc'
+
+        # All or nothing: one bad value in a batch leaves the good one unapplied too.
+        result = controller.set_parameters_atomically(
+            [Parameter('kx', value=4.0), Parameter('mode', value='bogus')])
+        assert not result.successful
+        assert controller.law.params == before
+        assert controller.get_parameter('kx').value == 3.0
+
+
+def test_shutdown_publishes_a_zero_command():
+    with ros_harness.ros_session() as session:
+        # The watchdog must not send a zero while we wait: only the shutdown can.
+        controller, driver = exact_controller(session, odom_timeout=1000.0)
+        start_tracking(session, controller, driver, warm_poses(1)[0])
+        command, _ = exchange(session, driver, odometry(driver.now_ns(), *warm_poses(1)[0]))
+        assert command != (0.0, 0.0)
+        received = len(driver.commands)
+        controller.on_shutdown()
+        assert session.spin_until(lambda: len(driver.commands) > received, WAIT)
+        assert is_zero_command(driver.commands[-1])
+
+
+# ------------------------------------------------------------------------- plant, in-process
+def plant_overrides(**values):
+    """Return the plant parameters of the tests (no disturbance), updated with ``values``."""
+    base = {'use_sim_time': False, 'lockstep': False, 'disturbance.mode': 'none'}
+    base.update(values)
+    return [Parameter(name, value=value) for name, value in base.items()]
+
+
+def test_plant_comes_to_rest_when_commands_stop():
+    with ros_harness.ros_session() as session:
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            cmd_timeout=0.2, duration=0.0, odom_rate=50.0))
+        driver = session.add(PlantDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        start = time.monotonic()
+        while time.monotonic() - start < 1.0:
+            driver.send(0.5, 0.2)
+            session.spin_for(0.05)
+        moving = [m for m in driver.odometry if m.twist.twist.linear.x == 0.5]
+        assert moving, 'the plant never moved with the command'
+        assert ros_harness.pose_of(moving[-1]) != ros_harness.pose_of(driver.odometry[0])
+
+        def at_rest():
+            last = driver.odometry[-2:]
+            return len(last) == 2 and all(
+                m.twist.twist.linear.x == 0.0 and m.twist.twist.angular.z == 0.0
+                for m in last) and ros_harness.pose_of(last[0]) == ros_harness.pose_of(last[1])
+        assert session.spin_until(at_rest, WAIT), 'the plant did not come to rest'
+        resting = ros_harness.pose_of(driver.odometry[-1])
+        count = len(driver.odometry)
+        assert session.spin_until(lambda: len(driver.odometry) >= count + 5, WAIT)
+        assert all(ros_harness.pose_of(m) == resting for m in driver.odometry[count:])
+        assert plant.counters['rejected_commands'] == 0
+
+
+def test_plant_refuses_a_nan_command_and_holds_the_last_one():
+    with ros_harness.ros_session() as session:
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            cmd_timeout=0.0, duration=0.0, odom_rate=50.0))
+        driver = session.add(PlantDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        driver.send(0.5, 0.0)
+        assert session.spin_until(lambda: driver.odometry
+                                  and driver.odometry[-1].twist.twist.linear.x == 0.5, WAIT)
+        driver.send(math.nan, 0.0)
+        assert session.spin_until(lambda: plant.counters['rejected_commands'] == 1, WAIT)
+        count = len(driver.odometry)
+        assert session.spin_until(lambda: len(driver.odometry) >= count + 10, WAIT)
+        after = driver.odometry[count:]
+        assert all((m.twist.twist.linear.x, m.twist.twist.angular.z) == (0.5, 0.0)
+                   for m in after)
+        first, last = after[0], after[-1]
+        (x0, y0, _), (x1, y1, _) = ros_harness.pose_of(first), ros_harness.pose_of(last)
+        elapsed = seconds(stamp_to_ns(last.header.stamp) - stamp_to_ns(first.header.stamp))
+        assert elapsed > 0.0
+        np.testing.assert_allclose(math.hypot(x1 - x0, y1 - y0), 0.5 * elapsed, rtol=1e-9)
+
+
+PERIOD_NS = 10_000_000     # odom_rate 100 Hz
+
+
+def lockstep_command(step):
+    """Return the fake controller's (v, w) for a step: different at every step."""
+    return (0.4 + 0.1 * step, 0.3 - 0.1 * step)
+
+
+def integrated_chain(commands):
+    """Return the plant's pose after the given held commands, from the core model alone."""
+    defaults = PlantParams()
+    state = (defaults.initial_x, defaults.initial_y, defaults.initial_theta)
+    disturbance = DisturbanceModel(DisturbanceParams())     # mode none
+    for step, command in enumerate(commands):
+        state = integrate(state, command, seconds(step * PERIOD_NS), seconds(PERIOD_NS),
+                          disturbance, defaults.integration_step)
+    return np.array(state)
+
+
+def lockstep_plant(session, answer, **values):
+    """Start a fake controller answering with ``answer``, then a 5-step lock-step plant."""
+    driver = session.add(PlantDriver, answer=answer,
+                         stamped_cmd_vel=values.get('use_stamped_cmd_vel', False))
+    plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+        use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
+        lockstep_timeout=0.3, min_odom_subscribers=1, **values))
+    assert session.spin_until(lambda: plant.finished, 2 * MATCH_TIMEOUT), 'run did not finish'
+    return driver, plant
+
+
+@pytest.mark.parametrize('policy', ['hold', 'zero'])
+def test_lockstep_missed_step_proceeds_with_the_policy_command(policy):
+    missed = 2
+
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        step = stamp // PERIOD_NS
+        return [] if step == missed else [(*lockstep_command(step), stamp)]
+
+    with ros_harness.ros_session() as session:
+        _, plant = lockstep_plant(session, answer, missed_command_policy=policy)
+        assert plant.counters['missed_steps'] == 1
+        assert plant.counters['steps'] == 5
+        replaced = {'hold': lockstep_command(missed - 1), 'zero': (0.0, 0.0)}
+        chains = {name: integrated_chain([command if step != missed else replaced[name]
+                                          for step, command in
+                                          enumerate(lockstep_command(k) for k in range(5))])
+                  for name in replaced}
+        assert not np.allclose(chains['hold'], chains['zero'], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(plant.state, chains[policy], rtol=0, atol=1e-12)
+
+
+def test_lockstep_stamped_command_for_the_wrong_step_is_ignored():
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        step = stamp // PERIOD_NS
+        wrong = stamp - PERIOD_NS if step > 0 else stamp + PERIOD_NS   # late / early
+        return [(100.0, 100.0, wrong), (*lockstep_command(step), stamp)]
+
+    with ros_harness.ros_session() as session:
+        _, plant = lockstep_plant(session, answer, use_stamped_cmd_vel=True)
+        assert plant.counters['missed_steps'] == 0
+        assert plant.counters['steps'] == 5
+        assert plant.counters['ignored_commands'] == 6     # one per step 0 … 5
+        expected = integrated_chain([lockstep_command(k) for k in range(5)])
+        np.testing.assert_allclose(plant.state, expected, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- processes
+def child_environment():
+    """Return the child's environment: loopback discovery, this domain, unbuffered output."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class ChildProcess:
+    """``python -m module --ros-args ...`` with its output in files; killed if left running."""
+
+    def __init__(self, tmp_path, module, *ros_args):
+        """Start the process."""
+        name = module.rsplit('.', 1)[-1]
+        self.stdout_path = tmp_path / f'{name}.stdout'
+        self.stderr_path = tmp_path / f'{name}.stderr'
+        with open(self.stdout_path, 'w') as out, open(self.stderr_path, 'w') as err:
+            self.process = subprocess.Popen(
+                [sys.executable, '-m', module, '--ros-args', *ros_args], cwd=REPO_ROOT,
+                env=child_environment(), stdout=out, stderr=err, start_new_session=True)
+
+    def interrupt_and_wait(self):
+        """Send SIGINT; return the exit code."""
+        self.process.send_signal(signal.SIGINT)
+        return self.process.wait(timeout=PROCESS_TIMEOUT)
+
+    def output(self):
+        """Return (stdout, stderr) so far."""
+        return self.stdout_path.read_text(), self.stderr_path.read_text()
+
+    def kill(self):
+        """Kill the process if it still runs."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(timeout=PROCESS_TIMEOUT)
+
+
+def test_controller_process_stops_the_robot_on_sigint(tmp_path):
+    # A long odom_timeout: a watchdog zero must not pass for the shutdown command.
+    child = ChildProcess(tmp_path, 'ismc_controller.controller_node', '-p', 'lockstep:=false',
+                         '-p', 'odom_timeout:=100.0')
+    try:
+        with ros_harness.ros_session() as session:
+            driver = session.add(ControllerDriver)
+            # Matched both ways (cmd_vel discovered), and the watchdog's zeros arriving.
+            assert session.spin_until(lambda: driver.matched() and driver.commands,
+                                      MATCH_TIMEOUT + PROCESS_TIMEOUT), \
+                'the controller process was not discovered'
+            pose = (0.3, -0.2, 0.2)
+
+            def feed():
+                stamp = driver.now_ns()
+                driver.publish_reference(odometry(stamp, **REFERENCE))
+                driver.publish_odom(odometry(stamp, *pose))
+                session.spin_for(0.02)
+            start = time.monotonic()
+            while time.monotonic() - start < WAIT and (
+                    not driver.commands or is_zero_command(driver.commands[-1])):
+                feed()
+            assert not is_zero_command(driver.commands[-1]), 'the process never drove'
+            child.process.send_signal(signal.SIGINT)
+            # Keep the odometry fresh: a zero from here on can only be the shutdown command.
+            start = time.monotonic()
+            while child.process.poll() is None and time.monotonic() - start < PROCESS_TIMEOUT:
+                feed()
+            code = child.process.wait(timeout=PROCESS_TIMEOUT)
+            session.spin_until(lambda: is_zero_command(driver.commands[-1]), 2.0)
+            _, stderr = child.output()
+            assert code == 0, stderr
+            assert 'Traceback' not in stderr, stderr
+            assert is_zero_command(driver.commands[-1]), \
+                f'no zero command after SIGINT: {[command_of(m) for m in driver.commands[-20:]]}'
+    finally:
+        child.kill()
+
+
+@pytest.mark.parametrize('module, topic, qos', [
+    ('sim_plant.plant_node', 'odom', STATE_QOS),
+    ('ismc_controller.reference_node', 'reference', REFERENCE_QOS)])
+def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
+    child = ChildProcess(tmp_path, module, '-p', 'lockstep:=false')
+    try:
+        with ros_harness.ros_session() as session:
+            listener = session.add(Node, node_name='listener')
+            received = []
+            subscription = listener.create_subscription(Odometry, topic, received.append, qos)
+            assert session.spin_until(lambda: subscription.get_publisher_count() >= 1
+                                      and received, MATCH_TIMEOUT + PROCESS_TIMEOUT), \
+                f'{module} was not discovered'
+            code = child.interrupt_and_wait()
+            _, stderr = child.output()
+            assert code == 0, stderr
+            assert 'Traceback' not in stderr, stderr
+    finally:
+        child.kill()
+
+
+@pytest.mark.parametrize('argument', ['kx:=-5.0', 'kx:=10', 'mode:=bogus'])
+def test_bad_start_up_parameter_ends_the_process_with_a_one_line_reason(tmp_path, argument):
+    name = argument.split(':=')[0]
+    child = ChildProcess(tmp_path, 'ismc_controller.controller_node',
+                         '-p', argument, '-p', 'lockstep:=false')
+    try:
+        code = child.process.wait(timeout=PROCESS_TIMEOUT)
+    finally:
+        child.kill()
+    stdout, stderr = child.output()
+    output = stdout + stderr
+    assert code != 0
+    assert 'Traceback' not in output, output
+    naming = [line for line in output.splitlines() if name in line]
+    assert len(naming) == 1, f'expected one line naming {name}:\n{output}'
