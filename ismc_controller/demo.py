@@ -1,11 +1,13 @@
 """``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked and plotted.
 
-For each of the paper's cases it starts the three nodes as separate processes (lock-step,
-200 Hz), records the run to MCAP, checks the bag offline against the case's spec, and writes
-the plots of Figs. 4–7; then it prints the metrics and verdict table and how much faster than
-real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
+First it prints the ROS-free simulation of cases (a)–(e) (the reference).  Then, for the
+paper's cases (a)–(c), it starts the three nodes as separate processes (lock-step, 200 Hz),
+records each run to MCAP, checks the bag offline against the case's spec (``ismc_check``),
+and writes the plots of Figs. 4–7; it ends with the metrics and verdict table and how much
+faster than real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
 
-``--cases`` picks cases, ``--no-ros`` prints the ROS-free simulation's table only.
+``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
+exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from typing import List, Optional
 from ismc_controller.scenarios import presets
 from ismc_controller.simulation import simulate
 
-DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e')
+SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched')
+DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c')
 COLUMNS = (('rms_position_error', 'RMS err [m]', '{:.4f}'),
            ('max_position_error', 'max err [m]', '{:.4f}'),
            ('settling_time', 'settles [s]', '{:.2f}'),
@@ -63,27 +66,42 @@ def main(argv: Optional[List[str]] = None) -> int:
         return 2
     print('ROS-free simulation (the reference for the runs over DDS):')
     print(format_table([(c, scenarios[c].description, simulate(scenarios[c]).metrics())
-                        for c in args.cases]))
+                        for c in SIMULATED_CASES]))
     if args.no_ros:
         return 0
 
+    from ismc_controller.bag import plots
+    from ismc_controller.bag.check import check_bag
     from ismc_controller.run import format_metrics, run_processes
     failed = False
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
     for case in args.cases:
         print(f'\n=== {case}: {scenarios[case].description}', flush=True)
-        outcome = run_processes(scenarios[case], work_dir=args.out / case)
-        (args.out / case / 'metrics.json').write_text(
+        directory = args.out / case
+        bag = directory / f'{case}.mcap'
+        outcome = run_processes(scenarios[case], work_dir=directory / 'logs', record=bag)
+        (directory / 'metrics.json').write_text(
             json.dumps(outcome.to_json(), indent=2) + '\n', encoding='utf-8')
         print(format_metrics(outcome), flush=True)
-        failed = failed or bool(outcome.failures)
+        report = check_bag(bag)
+        (directory / 'check.json').write_text(json.dumps(report.to_json(), indent=2) + '\n',
+                                              encoding='utf-8')
+        figures = plots.write_figures(report, directory / 'plots')
+        result = report.verdict.get('result', '?')
+        expected = report.verdict.get('expected')
+        as_paper = expected is None or expected == result
+        verdict = result + (' (as the paper)' if expected == result == 'fail' else '')
+        if not as_paper:
+            verdict += f' (paper: {expected})'
+        print(f'  ismc_check: {verdict}; plots in {figures[0].parent}', flush=True)
+        failed = failed or bool(outcome.failures) or not as_paper
         speed = outcome.wall.get('speed_vs_real_time')
-        rows.append((case, scenarios[case].description, outcome.metrics,
-                     f'{speed:.1f}x' if speed else '-',
-                     outcome.metrics.get('missed_steps', '-')))
-    print('\nThree processes over DDS, lock-step, 200 Hz:')
-    print(format_table(rows, ['speed', 'missed']))
+        rows.append((case, scenarios[case].description, report.metrics, verdict,
+                     f'{speed:.1f}x' if speed else '-'))
+    print('\nThree processes over DDS, lock-step, 200 Hz, recorded and checked offline:')
+    print(format_table(rows, ['verdict', 'speed']))
+    print(f'bags, checks and plots in {args.out}/<case>/')
     return 1 if failed else 0
 
 
