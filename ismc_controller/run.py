@@ -1,4 +1,5 @@
-"""``ismc_run``: start the reference publisher, the controller and the plant, run, report.
+"""
+``ismc_run``: start the reference publisher, the controller and the plant, run, report.
 
 The ``ros2 launch`` of this package (not available here).  By default the three nodes run as
 **separate processes** talking over DDS; ``--in-process`` spins them in one executor instead.
@@ -45,7 +46,7 @@ class RunOutcome:
     failures: List[str]
 
     def to_json(self) -> dict:
-        """The JSON report: the scenario, metrics, failures, and wall figures apart."""
+        """Return the JSON report: the scenario, metrics, failures, and wall figures apart."""
         return {'scenario': self.scenario.name, 'metrics': self.metrics,
                 'failures': self.failures, 'wall': self.wall}
 
@@ -98,7 +99,8 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
 def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                    timeout: float = 600.0, domain_id: Optional[int] = None,
                    executor_kind: str = 'events', extra_nodes=()) -> RunOutcome:
-    """Run the three nodes and a monitor in one executor with a private context.
+    """
+    Run the three nodes and a monitor in one executor with a private context.
 
     :param scenario: the run's parameters.
     :param lockstep: lock-step (deterministic) or real time.
@@ -122,7 +124,9 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     scenario = prepare(scenario, lockstep, 1 + len(extra))
     context = rclpy.Context()
     init_kwargs = {'domain_id': domain_id} if domain_id is not None else {}
-    rclpy.init(context=context, **init_kwargs)
+    from rclpy.signals import SignalHandlerOptions
+    # Ctrl-C must reach this function as KeyboardInterrupt, with the context still valid.
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO, **init_kwargs)
     nodes = []
     failures: List[str] = []
     try:
@@ -190,7 +194,7 @@ def _executor(kind: str, context):
 
 def node_command(module: str, params_file: pathlib.Path, lockstep: bool,
                  namespace: str = '') -> List[str]:
-    """The command line of one node process."""
+    """Return the command line of one node process."""
     command = [sys.executable, '-m', module, '--ros-args', '--params-file', str(params_file),
                '-p', f'use_sim_time:={"true" if lockstep else "false"}']
     if namespace:
@@ -208,7 +212,7 @@ def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
 
 
 def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
-    """The run's context for the bag's ``ismc_run`` metadata record (all strings)."""
+    """Return the run's context for the bag's ``ismc_run`` metadata record (all strings)."""
     from ismc_controller import __version__
     commit = ''
     try:
@@ -227,7 +231,7 @@ def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
 
 def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
                      namespace: str = '', compression: str = 'zstd') -> List[str]:
-    """The command line of an ``ismc_record`` process for this run."""
+    """Return the command line of an ``ismc_record`` process for this run."""
     import yaml
     context = json.dumps(run_context(scenario, lockstep))
     command = [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
@@ -245,7 +249,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
                   log=print) -> RunOutcome:
-    """Run the three nodes as separate processes; a monitor in this process collects.
+    """
+    Run the three nodes as separate processes; a monitor in this process collects.
 
     :param scenario: the run's parameters.
     :param lockstep: lock-step or real time.
@@ -275,7 +280,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     processes: Dict[str, subprocess.Popen] = {}
     logs = {}
     context = rclpy.Context()
-    rclpy.init(context=context)
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     monitor = RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
                          context=context, namespace=namespace)
     executor = _executor('events', context)
@@ -369,7 +375,7 @@ def stop_processes(processes: Dict[str, subprocess.Popen]) -> Dict[str, Optional
 
 
 def format_metrics(outcome: RunOutcome) -> str:
-    """A readable summary of one run."""
+    """Return a readable summary of one run."""
     m = outcome.metrics
     lines = [f'scenario {outcome.scenario.name}: {outcome.scenario.description}']
     for key in ('rms_position_error', 'max_position_error', 'final_position_error',
@@ -390,7 +396,7 @@ def format_metrics(outcome: RunOutcome) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
-    parser = argparse.ArgumentParser(prog='ismc_run', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='ismc_run', description=__doc__.strip().split('\n')[0])
     parser.add_argument('scenario', help='a preset (paper_a … paper_e) or a parameters file')
     parser.add_argument('--control-rate', type=float, help='control (odometry) rate [Hz]')
     parser.add_argument('--duration', type=float, help='run length [s]')
@@ -400,6 +406,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--namespace', default='', help='namespace of all nodes')
     parser.add_argument('--no-record', action='store_true', help='do not record an MCAP bag')
     args = parser.parse_args(argv)
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    # SIGTERM (a supervisor, `timeout`) stops the run like Ctrl-C: children are stopped too.
+    signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, interrupt)
     try:
         scenario = load_scenario(args.scenario)
         plant = {}

@@ -1,0 +1,128 @@
+"""Process tier: ``ismc_run`` and ``ismc_play`` as a user starts them."""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip('rclpy')
+
+BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
+
+
+def processes_mentioning(text):
+    """PIDs of live processes whose command line contains ``text``."""
+    found = []
+    for entry in pathlib.Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except OSError:
+            continue
+        if text in cmdline and int(entry.name) != os.getpid():
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
+def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
+    out = tmp_path / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    run = subprocess.Popen([sys.executable, '-m', 'ismc_controller.run', 'paper_b',
+                            '--duration', '600', '--out', str(out)],
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        # Wait until the plant runs (its log exists and says so), then interrupt.
+        deadline = time.monotonic() + 60
+        plant_log = out / 'logs' / 'sim_plant.log'
+        while time.monotonic() < deadline and not (
+                plant_log.exists() and 'plant at' in plant_log.read_text()):
+            time.sleep(0.1)
+        assert plant_log.exists(), 'the run never started'
+        assert processes_mentioning(str(out)), 'the node processes should be running'
+        run.send_signal(stop)
+        output = run.communicate(timeout=60)[0].decode()
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode != 0
+    assert 'Traceback' not in output
+    deadline = time.monotonic() + 10
+    while processes_mentioning(str(out)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert processes_mentioning(str(out)) == []
+    for log in (out / 'logs').glob('*.log'):
+        assert 'Traceback' not in log.read_text(), log.name
+
+
+def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
+    out = tmp_path / 'short'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-m', 'ismc_controller.run', 'paper_b',
+                           '--duration', '1', '--in-process', '--out', str(out)],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads((out / 'metrics.json').read_text())
+    assert report['scenario'] == 'paper_b' and report['failures'] == []
+    assert report['metrics']['samples'] == 201 and report['metrics']['missed_steps'] == 0
+    assert 'speed_vs_real_time' in report['wall']
+    assert 'faster than real time' in done.stdout
+
+
+def test_ismc_run_refuses_an_unknown_scenario(tmp_path):
+    done = subprocess.run([sys.executable, '-m', 'ismc_controller.run', 'paper_z',
+                           '--out', str(tmp_path)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2
+    assert 'paper_z' in done.stderr and 'Traceback' not in done.stderr
+
+
+def test_play_filters_remaps_and_offsets(tmp_path):
+    """--topics, --remap and --start-offset: only /odom from 9 s on, on another topic."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ismc_controller.bag.player import play
+    from ismc_controller.ros_common import recording_qos
+    from rclpy.qos import DurabilityPolicy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    received = []
+    node = rclpy.create_node('listener', context=context)
+    try:
+        node.create_subscription(Odometry, '/replayed_odom', received.append,
+                                 recording_qos(DurabilityPolicy.VOLATILE))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        import threading
+        spinning = threading.Event()
+        spinning.set()
+
+        def spin():
+            while spinning.is_set():
+                executor.spin_once(timeout_sec=0.05)
+        thread = threading.Thread(target=spin, daemon=True)
+        thread.start()
+        published = play(str(BAGS / 'paper_b.mcap'), rate=5.0, topics=['/odom'],
+                         remaps={'/odom': '/replayed_odom'}, start_offset=9.0,
+                         wait_for_subscribers=True, log=lambda *_: None)
+        deadline = time.monotonic() + 10
+        while len(received) < published and time.monotonic() < deadline:
+            time.sleep(0.05)
+        spinning.clear()
+        thread.join()
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    assert published == 201  # log times 9.000 … 10.000 s
+    stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in received]
+    assert stamps[0] == 9_000_000_000 and stamps[-1] == 10_000_000_000
+    assert len(stamps) == 201
