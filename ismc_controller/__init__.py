@@ -1,4 +1,5 @@
-"""ismc_controller: integral sliding mode trajectory tracking for a unicycle robot.
+"""
+ismc_controller: integral sliding mode trajectory tracking for a unicycle robot.
 
 After A. Bessas, A. Benalia, F. Boudjema, "Integral Sliding Mode Control for Trajectory
 Tracking of Wheeled Mobile Robot in Presence of Uncertainties", J. Control Sci. Eng. 2016,

@@ -1,4 +1,5 @@
-"""``make bench``: speed figures of the loop, as ratios against baselines measured in the same run.
+"""
+``make bench``: speed figures of the loop, as ratios against baselines measured in the same run.
 
 Prints (nothing here asserts a speed; a slow machine gives smaller figures, not failures):
 
@@ -29,7 +30,7 @@ def _best(values):
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the benchmarks and print the figures."""
-    parser = argparse.ArgumentParser(prog='ismc_bench', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='ismc_bench', description=__doc__.strip().split('\n')[0])
     parser.add_argument('--duration', type=float, default=10.0)
     parser.add_argument('--repeat', type=int, default=1)
     args = parser.parse_args(argv)
@@ -58,8 +59,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                           record=f'{directory}/rec{i}.mcap',
                           log=lambda *_: None).wall['steps_per_second']
             for i in range(args.repeat))
-    real_time = scenario.replace(plant={'odom_rate': 100.0, 'duration': min(args.duration,
-                                                                             5.0)})
+    real_time = scenario.replace(plant={'odom_rate': 100.0,
+                                        'duration': min(args.duration, 5.0)})
     outcome = run_in_process(real_time, lockstep=False)
     odom = outcome.monitor_data['odom']
     stamps = [row[0] for row in odom]

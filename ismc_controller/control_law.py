@@ -1,4 +1,5 @@
-r"""Integral sliding mode control of a unicycle — Bessas, Benalia & Boudjema (2016).
+r"""
+Integral sliding mode control of a unicycle — Bessas, Benalia & Boudjema (2016).
 
 Model and error (paper eqs. (27)–(32))
 --------------------------------------
@@ -60,11 +61,12 @@ larger at lower rates; the switching term then holds s near that offset instead 
   satisfy M > max‖d + τ·ḋ‖).
 * Velocity limits |v| ≤ v_max, |w| ≤ w_max and rate limits |Δv| ≤ a_max·dt, |Δw| ≤ α_max·dt
   (0 = off, the default, as in the paper); with a rate limit on, the first step after a reset
-  starts from rest (the command is clamped to 0 and flagged saturated).  **Under saturation** the integral is fed with the
-  nominal share of what was really applied, u_applied − udisc, instead of uc.  Then s measures
-  only the disturbance, not the limiter: without this, s would wind up while the command is
-  clipped (it grows as Hg·(u_applied − uc)) and, once out of saturation, a reaching phase would
-  follow.  When nothing is clipped this is exactly uc, so the unsaturated law is the paper's.
+  starts from rest (the command is clamped to 0 and flagged saturated).  **Under saturation**
+  the integral is fed with the nominal share of what was really applied, u_applied − udisc,
+  instead of uc.  Then s measures only the disturbance, not the limiter: without this, s would
+  wind up while the command is clipped (it grows as Hg·(u_applied − uc)) and, once out of
+  saturation, a reaching phase would follow.  When nothing is clipped this is exactly uc, so the
+  unsaturated law is the paper's.
 
 Symbols and units: kx ↔ ``kx`` [1/m], ky ↔ ``ky`` [1/m²], kθ ↔ ``k_theta`` [1/m], M1 ↔ ``m1``
 [m/s], M2 ↔ ``m2`` [rad/s], τ ↔ ``tau`` [s], φ ↔ ``phi`` [1] (the unit of ‖z‖ mixes rad and m;
@@ -80,7 +82,7 @@ import math
 from typing import NamedTuple, Optional, Tuple
 
 from ismc_controller.geometry import wrap_angle
-from ismc_controller.parameters import ParameterError, from_mapping, spec, validate
+from ismc_controller.parameters import from_mapping, ParameterError, spec, validate
 from ismc_controller.trajectories import ReferenceSample
 
 Vector2 = Tuple[float, float]
@@ -141,7 +143,8 @@ class ControlOutput(NamedTuple):
 
 
 def tracking_error(pose: Vector3, reference: ReferenceSample) -> TrackingError:
-    """Eq. (30): the pose error rotated into the reference frame, θe wrapped.
+    """
+    Eq. (30): the pose error rotated into the reference frame, θe wrapped.
 
     :param pose: measured (x [m], y [m], θ [rad]).
     :param reference: the reference sample (only its pose is used).
@@ -154,7 +157,8 @@ def tracking_error(pose: Vector3, reference: ReferenceSample) -> TrackingError:
 
 
 def error_drift(error: TrackingError, reference: ReferenceSample) -> Vector3:
-    """F of eq. (32): f(qe, t) = (ye·wr − vr, −xe·wr, −wr).
+    """
+    F of eq. (32): f(qe, t) = (ye·wr − vr, −xe·wr, −wr).
 
     :param error: qe.
     :param reference: the reference sample (vr, wr are used).
@@ -164,7 +168,8 @@ def error_drift(error: TrackingError, reference: ReferenceSample) -> Vector3:
 
 
 def input_matrix(error: TrackingError) -> Tuple[Vector3, Vector3]:
-    """G of eq. (32), as its two columns: g = [[cos θe, 0], [sin θe, 0], [0, 1]].
+    """
+    G of eq. (32), as its two columns: g = [[cos θe, 0], [sin θe, 0], [0, 1]].
 
     :param error: qe.
     :return: (column for v, column for w).
@@ -173,7 +178,8 @@ def input_matrix(error: TrackingError) -> Tuple[Vector3, Vector3]:
 
 
 def surface_function(error: TrackingError) -> Vector2:
-    """s0(qe) of eq. (43): (θe, xe cos θe + ye sin θe).
+    """
+    s0(qe) of eq. (43): (θe, xe cos θe + ye sin θe).
 
     :param error: qe.
     :return: s0 [rad, m].
@@ -182,7 +188,8 @@ def surface_function(error: TrackingError) -> Vector2:
 
 
 def surface_jacobian(error: TrackingError) -> Tuple[Vector3, Vector3]:
-    """H = ∂s0/∂qe of eq. (44), as its two rows.
+    """
+    H = ∂s0/∂qe of eq. (44), as its two rows.
 
     :param error: qe.
     :return: ((0, 0, 1), (cos θe, sin θe, −xe sin θe + ye cos θe)).
@@ -193,7 +200,8 @@ def surface_jacobian(error: TrackingError) -> Tuple[Vector3, Vector3]:
 
 def nominal_control(error: TrackingError, reference: ReferenceSample,
                     params: ControllerParams) -> Vector2:
-    """Eq. (36), corrected sign: vc = vr − kx|vr|xe, wc = wr − ky·vr·ye − kθ|vr| tan θe.
+    """
+    Eq. (36), corrected sign: vc = vr − kx|vr|xe, wc = wr − ky·vr·ye − kθ|vr| tan θe.
 
     :param error: qe.
     :param reference: the reference sample (vr, wr).
@@ -208,7 +216,8 @@ def nominal_control(error: TrackingError, reference: ReferenceSample,
 
 
 def switching_term(z: Vector2, m1: float, m2: float, phi: float) -> Vector2:
-    """Eq. (14) with a boundary layer: −M·z / max(‖z‖, φ), and 0 at z = 0.
+    """
+    Eq. (14) with a boundary layer: −M·z / max(‖z‖, φ), and 0 at z = 0.
 
     :param z: (Hg)ᵀs.
     :param m1: M1 [m/s].
@@ -233,7 +242,8 @@ def _clip(value: float, limit: float) -> float:
 
 
 class IsmcController:
-    """The sampled ISMC law (or the nominal law alone), with explicit dt.
+    """
+    The sampled ISMC law (or the nominal law alone), with explicit dt.
 
     Call :meth:`step` once per control period; call :meth:`reset` when the loop is broken
     (stale odometry, time jumping back).  The first step after a reset starts the surface:
@@ -241,7 +251,8 @@ class IsmcController:
     """
 
     def __init__(self, params: Optional[ControllerParams] = None) -> None:
-        """Create the controller.
+        """
+        Create the controller.
 
         :param params: gains and options; defaults are Table 1's.
         :raises ismc_controller.parameters.ParameterError: if ``params`` is invalid.
@@ -252,11 +263,12 @@ class IsmcController:
 
     @property
     def params(self) -> ControllerParams:
-        """The parameters in force."""
+        """Return the parameters in force."""
         return self._params
 
     def set_params(self, params: ControllerParams) -> None:
-        """Replace the parameters; the integral and filter state are kept.
+        """
+        Replace the parameters; the integral and filter state are kept.
 
         :param params: the new parameter table.
         :raises ismc_controller.parameters.ParameterError: if invalid (the old ones stay).
@@ -283,16 +295,17 @@ class IsmcController:
 
     @property
     def started(self) -> bool:
-        """True once a step has set t0 (and until the next reset)."""
+        """Return True once a step has set t0 (and until the next reset)."""
         return self._started
 
     @property
     def last_output(self) -> Optional[ControlOutput]:
-        """The output of the last step, or None after a reset."""
+        """Return the output of the last step, or None after a reset."""
         return self._last
 
     def step(self, pose: Vector3, reference: ReferenceSample, dt: float) -> ControlOutput:
-        """Compute the command for one sample.
+        """
+        Compute the command for one sample.
 
         :param pose: measured (x [m], y [m], θ [rad]).
         :param reference: qr and ur at the same instant.

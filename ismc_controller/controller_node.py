@@ -1,4 +1,5 @@
-"""The ISMC controller node: odometry and reference in, velocity command out.
+"""
+The ISMC controller node: odometry and reference in, velocity command out.
 
 Thin adapter over :class:`ismc_controller.control_law.IsmcController`: it converts messages,
 reads the clock, calls ``step`` and publishes.
@@ -32,9 +33,9 @@ from ismc_controller.control_law import ControllerParams, ControlOutput, IsmcCon
 from ismc_controller.node_params import ControllerNodeParams
 from ismc_controller.ros_common import (COMMAND_QOS, diagnostic_array, DIAGNOSTICS_QOS,
                                         MONITOR_QOS, ns_to_stamp, OK, ParameterTables,
-                                        REFERENCE_QOS,
-                                        pose_from_odometry, reference_from_odometry, run_node,
-                                        STATE_QOS, stamp_to_ns, vector3_stamped, WARN)
+                                        pose_from_odometry, reference_from_odometry,
+                                        REFERENCE_QOS, run_node, stamp_to_ns, STATE_QOS,
+                                        vector3_stamped, WARN)
 from ismc_controller.simulation import seconds
 from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry

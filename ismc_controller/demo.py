@@ -1,4 +1,5 @@
-"""``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked and plotted.
+"""
+``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked, plotted.
 
 First it prints the ROS-free simulation of cases (a)–(e) (the reference).  Then, for the
 paper's cases (a)–(c), it starts the three nodes as separate processes (lock-step, 200 Hz),
@@ -53,7 +54,7 @@ def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the demo; exit 1 if a run failed or a verdict differs from the paper's."""
-    parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.strip().split('\n')[0])
     parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES))
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'))
     parser.add_argument('--no-ros', action='store_true', help='ROS-free simulation only')

@@ -1,4 +1,5 @@
-"""Generate the README's parameter tables from the parameter tables of the core.
+"""
+Generate the README's parameter tables from the parameter tables of the core.
 
 ``python -m ismc_controller.docs`` prints them; ``--write README.md`` replaces the text
 between the ``<!-- parameters:begin -->`` and ``<!-- parameters:end -->`` markers.  A test
@@ -7,7 +8,6 @@ checks that the README holds exactly what this prints, so the two cannot drift a
 
 from __future__ import annotations
 
-import math
 import pathlib
 import sys
 from typing import List, Optional

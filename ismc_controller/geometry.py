@@ -1,4 +1,5 @@
-"""Planar geometry helpers: angle wrapping and yaw ↔ quaternion (REP 103: z up, yaw about z).
+"""
+Planar geometry helpers: angle wrapping and yaw ↔ quaternion (REP 103: z up, yaw about z).
 
 The odometry and reference messages carry the heading as a unit quaternion; the simulation
 passes its headings through the same conversion as the nodes, so that the ROS-free run and the
@@ -18,7 +19,8 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 
 
 def wrap_angle(angle: float) -> float:
-    """Wrap an angle to (−π, π].
+    """
+    Wrap an angle to (−π, π].
 
     :param angle: any finite angle [rad].
     :return: the equivalent angle in (−π, π] [rad].
@@ -28,7 +30,8 @@ def wrap_angle(angle: float) -> float:
 
 
 def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
-    """Return the quaternion (x, y, z, w) of a rotation by ``yaw`` about z.
+    """
+    Return the quaternion (x, y, z, w) of a rotation by ``yaw`` about z.
 
     :param yaw: heading [rad].
     :return: (x, y, z, w).
@@ -38,7 +41,8 @@ def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
 
 
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Return the yaw of a unit quaternion, refusing anything that is not a rotation.
+    """
+    Return the yaw of a unit quaternion, refusing anything that is not a rotation.
 
     The roll and pitch of a planar robot are zero; a quaternion with a tilt still gives the
     heading of its x axis projected on the ground plane.
@@ -60,7 +64,8 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 
 
 def yaw_round_trip(yaw: float) -> float:
-    """Return ``yaw`` as a receiver of its quaternion sees it (wrapped, ~1e-16 rounding).
+    """
+    Return ``yaw`` as a receiver of its quaternion sees it (wrapped, ~1e-16 rounding).
 
     :param yaw: heading [rad].
     :return: the heading after yaw → quaternion → yaw [rad].

@@ -1,4 +1,5 @@
-"""Run metrics: how well a run tracked, how hard it worked, and whether it stayed sliding.
+"""
+Run metrics: how well a run tracked, how hard it worked, and whether it stayed sliding.
 
 All metrics are computed from sampled series at the control instants t_k (the same arrays
 whether they come from the ROS-free simulation or from a recorded bag):
@@ -39,7 +40,8 @@ METRIC_KEYS = (
 
 def window_for(end_time: float, window: Tuple[float, float] = DEFAULT_WINDOW
                ) -> Tuple[float, float]:
-    """Return the RMS window for a run ending at ``end_time``.
+    """
+    Return the RMS window for a run ending at ``end_time``.
 
     The default [3, 10] s when the run reaches 3 s; a shorter run (a quick test) uses its
     last 70 %.
@@ -54,7 +56,8 @@ def window_for(end_time: float, window: Tuple[float, float] = DEFAULT_WINDOW
 
 
 def position_error(position: np.ndarray, reference_position: np.ndarray) -> np.ndarray:
-    """Return ‖p − pr‖ per sample.
+    """
+    Return ‖p − pr‖ per sample.
 
     :param position: (N, ≥2) robot x, y [m].
     :param reference_position: (N, ≥2) reference x, y [m].
@@ -83,7 +86,8 @@ def _settling(t: np.ndarray, error: np.ndarray, threshold: float) -> Optional[fl
 def compute_metrics(t: Sequence[float], error: Sequence[float], u: np.ndarray,
                     s: np.ndarray, *, window: Tuple[float, float] = DEFAULT_WINDOW,
                     threshold: float = DEFAULT_THRESHOLD) -> dict:
-    """Compute the metrics of one run.
+    """
+    Compute the metrics of one run.
 
     :param t: (N,) sample times [s], increasing.
     :param error: (N,) position error [m] (see :func:`position_error`).

@@ -1,4 +1,5 @@
-"""A monitor node: collects what the three nodes publish, for the run's metrics.
+"""
+A monitor node: collects what the three nodes publish, for the run's metrics.
 
 Used by ``ismc_run`` and the tests; it only stores message values (no computation in the
 callbacks) and hands them to :mod:`ismc_controller.run_series`.
@@ -9,7 +10,7 @@ from __future__ import annotations
 from typing import Dict, List
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.ros_common import pose_from_odometry, recording_qos, stamp_to_ns
+from ismc_controller.ros_common import recording_qos, stamp_to_ns
 from ismc_controller.run_series import series_metrics
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -24,7 +25,8 @@ class RunMonitor(Node):
 
     def __init__(self, stamped_cmd_vel: bool = False, name: str = 'ismc_run_monitor',
                  **kwargs) -> None:
-        """Subscribe everything.
+        """
+        Subscribe everything.
 
         :param stamped_cmd_vel: subscribe ``cmd_vel`` as TwistStamped.
         :param name: the node name.
@@ -80,7 +82,7 @@ class RunMonitor(Node):
 
     def matched(self, topics=('cmd_vel', 'reference', 'ismc/sliding_surface',
                               'ismc/tracking_error')) -> bool:
-        """True when every named subscription has at least one publisher."""
+        """Return True when every named subscription has at least one publisher."""
         return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1 for t in topics)
 
     def poses(self) -> List[tuple]:
@@ -91,7 +93,7 @@ class RunMonitor(Node):
         return out
 
     def metrics(self) -> dict:
-        """The run metrics (see :func:`ismc_controller.run_series.series_metrics`)."""
+        """Return the run metrics computed by :func:`ismc_controller.run_series.series_metrics`."""
         return series_metrics(self.data['ismc/tracking_error'],
                               self.data['ismc/sliding_surface'], self.data['cmd_vel'])
 
@@ -100,5 +102,3 @@ def pose_from_odometry_values(x: float, y: float, qz: float, qw: float) -> tuple
     """(x, y, θ) from a planar pose's position and quaternion z, w."""
     from ismc_controller.geometry import quaternion_to_yaw
     return (x, y, quaternion_to_yaw(0.0, 0.0, qz, qw))
-
-

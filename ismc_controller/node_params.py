@@ -1,5 +1,8 @@
-"""Parameter tables of the three nodes' ROS-side options (everything that is not the law,
-the trajectory, the plant physics or the disturbance, which live with their core modules).
+"""
+Parameter tables of the three nodes' ROS-side options.
+
+They hold everything that is not the law, the trajectory, the plant physics or the
+disturbance, which live with their core modules.
 
 Each node's full parameter set is the union of its tables (see :data:`NODE_TABLES`):
 

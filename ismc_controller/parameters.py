@@ -1,4 +1,5 @@
-"""One table per parameter set: frozen dataclasses whose field metadata is the spec.
+"""
+One table per parameter set: frozen dataclasses whose field metadata is the spec.
 
 Every tunable of the package (controller gains, plant settings, reference trajectory,
 disturbance profile) is a field of a frozen dataclass built with :func:`spec`.  The metadata
@@ -29,7 +30,7 @@ class FieldSpec:
     """The description of one parameter, as stored in a dataclass field's metadata."""
 
     name: str
-    type: type
+    value_type: type
     default: Any
     description: str
     unit: str
@@ -38,29 +39,32 @@ class FieldSpec:
     choices: Optional[tuple]
 
     def check(self, value: Any) -> Optional[str]:
-        """Return why ``value`` is not acceptable for this field, or None if it is.
+        """
+        Return why ``value`` is not acceptable for this field, or None if it is.
 
         :param value: the candidate value, already of the field's Python type.
         :return: a one-line reason, or None.
         """
-        if self.type is float:
+        if self.value_type is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 return f'{self.name}: expected a number, got {value!r}'
             if not math.isfinite(value):
                 return f'{self.name}: must be finite, got {value!r}'
-        elif self.type is int:
+        elif self.value_type is int:
             if isinstance(value, bool) or not isinstance(value, int):
                 return f'{self.name}: expected an integer, got {value!r}'
-        elif self.type is bool:
+        elif self.value_type is bool:
             if not isinstance(value, bool):
                 return f'{self.name}: expected true or false, got {value!r}'
-        elif self.type is str:
+        elif self.value_type is str:
             if not isinstance(value, str):
                 return f'{self.name}: expected a string, got {value!r}'
         if self.minimum is not None and value < self.minimum:
-            return f'{self.name}: {value!r} is below the minimum {self.minimum} {self.unit}'.strip()
+            return (f'{self.name}: {value!r} is below the minimum {self.minimum} '
+                    f'{self.unit}').strip()
         if self.maximum is not None and value > self.maximum:
-            return f'{self.name}: {value!r} is above the maximum {self.maximum} {self.unit}'.strip()
+            return (f'{self.name}: {value!r} is above the maximum {self.maximum} '
+                    f'{self.unit}').strip()
         if self.choices is not None and value not in self.choices:
             allowed = ', '.join(repr(c) for c in self.choices)
             return f'{self.name}: {value!r} is not one of {allowed}'
@@ -70,7 +74,8 @@ class FieldSpec:
 def spec(default: Any, description: str, unit: str = '', *,
          minimum: Optional[float] = None, maximum: Optional[float] = None,
          choices: Optional[Sequence] = None) -> Any:
-    """Declare one parameter field with its spec.
+    """
+    Declare one parameter field with its spec.
 
     :param default: the default value; its type is the field's type.
     :param description: what the parameter means, one sentence.
@@ -86,7 +91,8 @@ def spec(default: Any, description: str, unit: str = '', *,
 
 
 def specs(cls_or_instance: Any) -> Iterator[FieldSpec]:
-    """Iterate the field specs of a parameter table, in declaration order.
+    """
+    Iterate the field specs of a parameter table, in declaration order.
 
     :param cls_or_instance: a parameter dataclass or an instance of one.
     :return: an iterator of :class:`FieldSpec`.
@@ -95,14 +101,15 @@ def specs(cls_or_instance: Any) -> Iterator[FieldSpec]:
     for f in dataclasses.fields(cls):
         if 'description' not in f.metadata:
             continue
-        yield FieldSpec(name=f.name, type=type(f.default), default=f.default,
+        yield FieldSpec(name=f.name, value_type=type(f.default), default=f.default,
                         description=f.metadata['description'], unit=f.metadata['unit'],
                         minimum=f.metadata['minimum'], maximum=f.metadata['maximum'],
                         choices=f.metadata['choices'])
 
 
 def validate(instance: Any) -> list:
-    """Check every field of a parameter table against its spec.
+    """
+    Check every field of a parameter table against its spec.
 
     :param instance: an instance of a parameter dataclass.
     :return: one message per bad field; empty when all are good.
@@ -119,7 +126,8 @@ def validate(instance: Any) -> list:
 
 
 def coerce(field_spec: FieldSpec, value: Any) -> Any:
-    """Convert a value read from YAML or a ROS parameter to the field's type.
+    """
+    Convert a value read from YAML or a ROS parameter to the field's type.
 
     Integers are accepted for float fields (YAML ``1`` means 1.0 here); nothing else is
     converted, so a string for a number is refused by :meth:`FieldSpec.check`.
@@ -128,7 +136,7 @@ def coerce(field_spec: FieldSpec, value: Any) -> Any:
     :param value: the raw value.
     :return: the converted value (or the raw value when no conversion applies).
     """
-    if field_spec.type is float and isinstance(value, int) and not isinstance(value, bool):
+    if field_spec.value_type is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value
 
@@ -144,7 +152,8 @@ class ParameterError(ValueError):
 
 def from_mapping(cls: Type[T], mapping: Optional[Mapping[str, Any]], *,
                  base: Optional[T] = None, what: str = 'parameters') -> T:
-    """Build and validate a parameter table from a plain mapping.
+    """
+    Build and validate a parameter table from a plain mapping.
 
     :param cls: the parameter dataclass.
     :param mapping: field name to value; unknown names are refused.
@@ -176,7 +185,8 @@ def from_mapping(cls: Type[T], mapping: Optional[Mapping[str, Any]], *,
 
 
 def to_mapping(instance: Any) -> dict:
-    """Return the parameter table as a plain dict (field name to value).
+    """
+    Return the parameter table as a plain dict (field name to value).
 
     :param instance: an instance of a parameter dataclass.
     :return: a new dict, suitable for YAML.

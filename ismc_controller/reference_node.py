@@ -1,4 +1,5 @@
-"""The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.trajectories`.
+"""
+The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.trajectories`.
 
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
@@ -16,9 +17,8 @@ from __future__ import annotations
 from geometry_msgs.msg import PoseStamped
 from ismc_controller.geometry import yaw_to_quaternion
 from ismc_controller.node_params import ReferenceNodeParams
-from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, PATH_QOS,
-                                        ParameterTables, REFERENCE_QOS, run_node,
-                                        stamp_to_ns)
+from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, ParameterTables,
+                                        PATH_QOS, REFERENCE_QOS, run_node, stamp_to_ns)
 from ismc_controller.simulation import period_nanoseconds, seconds
 from ismc_controller.trajectories import Trajectory, TrajectoryParams
 from nav_msgs.msg import Odometry, Path

@@ -1,4 +1,5 @@
-"""What the three nodes share on the ROS side: QoS, parameter declaration, message conversion.
+"""
+What the three nodes share on the ROS side: QoS, parameter declaration, message conversion.
 
 QoS (defined once, here)
 ------------------------
@@ -72,7 +73,7 @@ RECORDING_DEPTH = 100_000
 
 
 def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
-    """QoS of a monitor's or recorder's subscription: reliable, deep, given durability."""
+    """Return a monitor's or recorder's subscription QoS: reliable, deep, given durability."""
     return _qos(durability, RECORDING_DEPTH)
 
 
@@ -90,7 +91,8 @@ def ns_to_stamp(nanoseconds: int) -> TimeMsg:
 
 # --------------------------------------------------------------------------- message helpers
 def pose_from_odometry(msg: Odometry) -> Tuple[float, float, float]:
-    """Return (x, y, θ) of an odometry message, refusing bad input.
+    """
+    Return (x, y, θ) of an odometry message, refusing bad input.
 
     :param msg: the odometry.
     :return: (x [m], y [m], θ [rad] in (−π, π]).
@@ -103,7 +105,8 @@ def pose_from_odometry(msg: Odometry) -> Tuple[float, float, float]:
 
 
 def reference_from_odometry(msg: Odometry) -> ReferenceSample:
-    """Return the reference sample carried by a ``reference`` message.
+    """
+    Return the reference sample carried by a ``reference`` message.
 
     :param msg: pose = qr, twist = (vr, wr).
     :return: the sample (θr wrapped, as the quaternion carries it).
@@ -164,12 +167,12 @@ def _descriptor(field_spec, read_only: bool) -> ParameterDescriptor:
     unit = f' [{field_spec.unit}]' if field_spec.unit else ''
     descriptor = ParameterDescriptor(description=field_spec.description + unit,
                                      read_only=read_only)
-    if field_spec.type is float and field_spec.minimum is not None \
+    if field_spec.value_type is float and field_spec.minimum is not None \
             and field_spec.maximum is not None:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(field_spec.minimum), to_value=float(field_spec.maximum),
             step=0.0)]
-    elif field_spec.type is int and field_spec.minimum is not None \
+    elif field_spec.value_type is int and field_spec.minimum is not None \
             and field_spec.maximum is not None:
         descriptor.integer_range = [IntegerRange(from_value=int(field_spec.minimum),
                                                  to_value=int(field_spec.maximum), step=1)]
@@ -188,7 +191,8 @@ class _Table:
 
 
 class ParameterTables:
-    """Declares a node's parameters from core tables and keeps the validated values.
+    """
+    Declares a node's parameters from core tables and keeps the validated values.
 
     :param node: the node.
     :param tables: (table class, ROS prefix, changeable at run time) for each table.
@@ -257,7 +261,8 @@ class ParameterTables:
 
 def run_node(node_factory: Callable[..., Node], args=None,
              until: Optional[Callable[[Node], bool]] = None) -> int:
-    """Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
+    """
+    Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
 
     rclpy's own signal handler would shut the context down before the node could publish its
     last (zero) command, so SIGINT and SIGTERM are turned into KeyboardInterrupt here and the
@@ -335,7 +340,8 @@ def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,
 
 
 def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:
-    """Wait until every reliable publisher of the node has its samples acknowledged.
+    """
+    Wait until every reliable publisher of the node has its samples acknowledged.
 
     A process that exits right after publishing destroys its DDS writers, and a reader that
     was behind (a recorder) never gets the last samples.  Bounded by ``timeout`` in total.

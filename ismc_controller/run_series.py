@@ -1,4 +1,5 @@
-"""Series of a run rebuilt from what the nodes published (by a live monitor or from a bag).
+"""
+Series of a run rebuilt from what the nodes published (by a live monitor or from a bag).
 
 The controller stamps ``ismc/tracking_error`` and ``ismc/sliding_surface`` with the stamp of the
 odometry they answer, so they give the samples t_k (counted from the first one: 0 in
@@ -14,14 +15,14 @@ from __future__ import annotations
 
 from typing import Dict, List, Sequence, Tuple
 
-import numpy as np
-
 from ismc_controller.metrics import compute_metrics, window_for
 from ismc_controller.simulation import seconds
+import numpy as np
 
 
 def samples_by_stamp(messages: Sequence[Tuple[int, Sequence[float]]]) -> Dict[int, tuple]:
-    """Index stamped samples by stamp; a repeated stamp keeps its last value.
+    """
+    Index stamped samples by stamp; a repeated stamp keeps its last value.
 
     :param messages: (stamp [ns], values) in arrival order.
     :return: stamp → values.
@@ -33,7 +34,8 @@ def series_metrics(error: Sequence[Tuple[int, Sequence[float]]],
                    surface: Sequence[Tuple[int, Sequence[float]]],
                    commands: Sequence[Sequence[float]], *,
                    window=None) -> dict:
-    """Compute the run metrics from the controller's published series.
+    """
+    Compute the run metrics from the controller's published series.
 
     :param error: (stamp [ns], (xe, ye, θe)) from ``ismc/tracking_error``.
     :param surface: (stamp [ns], (s1, s2, 0)) from ``ismc/sliding_surface``.

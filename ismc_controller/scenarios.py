@@ -1,4 +1,5 @@
-"""Scenarios: one run's complete parameters, and the paper's cases as named presets.
+"""
+Scenarios: one run's complete parameters, and the paper's cases as named presets.
 
 A :class:`Scenario` holds every parameter table of the three nodes.  Its file form is a
 **ROS 2 parameters file** — the same YAML passes to the nodes with ``--params-file`` and to the
@@ -31,9 +32,9 @@ from typing import Any, Dict, Mapping, Optional
 from ismc_controller.control_law import ControllerParams
 from ismc_controller.node_params import (ControllerNodeParams, NODE_TABLES, PlantNodeParams,
                                          ReferenceNodeParams)
-from ismc_controller.parameters import (ParameterError, from_mapping, specs, to_mapping)
+from ismc_controller.parameters import (from_mapping, ParameterError, specs, to_mapping)
 from ismc_controller.trajectories import TrajectoryParams
-from sim_plant.disturbances import (DisturbanceParams, from_nested, paper_profile, to_nested)
+from sim_plant.disturbances import (DisturbanceParams, paper_profile, to_nested)
 from sim_plant.model import PlantParams
 
 # Parameters every ROS node has; allowed in a parameters file and ignored here.
@@ -60,7 +61,8 @@ class Scenario:
     disturbance: DisturbanceParams = DisturbanceParams()
 
     def replace(self, **tables: Mapping[str, Any]) -> 'Scenario':
-        """Return a copy with some fields of some tables changed.
+        """
+        Return a copy with some fields of some tables changed.
 
         :param tables: table field name (``controller``, ``plant`` …) → {field: value}.
         :return: the new, validated scenario.
@@ -95,7 +97,8 @@ class Scenario:
         return out
 
     def node_parameters(self, node: str) -> Dict[str, Any]:
-        """Return one node's parameters as flat ROS names (``disturbance.p1.bias`` …).
+        """
+        Return one node's parameters as flat ROS names (``disturbance.p1.bias`` …).
 
         :param node: ``ismc_controller``, ``sim_plant`` or ``reference_publisher``.
         :return: ROS parameter name → value, every parameter of the node's tables.
@@ -110,7 +113,8 @@ class Scenario:
     @classmethod
     def from_ros_parameters(cls, data: Mapping[str, Any], *, name: str = 'custom',
                             description: str = '') -> 'Scenario':
-        """Build a scenario from a ROS 2 parameters-file mapping.
+        """
+        Build a scenario from a ROS 2 parameters-file mapping.
 
         Node entries may be ``name`` or ``/name``; ``/**`` entries may hold only the common
         ROS parameters (``use_sim_time`` …).  Missing parameters keep their defaults.
@@ -202,7 +206,7 @@ def _paper(name: str, description: str, mode: str, disturbance: str) -> Scenario
 
 
 def presets() -> Dict[str, Scenario]:
-    """Return the named presets (a new dict each call; scenarios are immutable)."""
+    """Return the named presets, a new dict each call (scenarios are immutable)."""
     cases = (
         ('paper_a', 'Paper case (a): nominal law, matched and unmatched disturbance (46).',
          'nominal', 'both'),
@@ -218,7 +222,8 @@ def presets() -> Dict[str, Scenario]:
 
 
 def load_scenario(name_or_path: str) -> Scenario:
-    """Return a preset by name, or load a ROS 2 parameters file.
+    """
+    Return a preset by name, or load a ROS 2 parameters file.
 
     :param name_or_path: ``paper_b`` or ``path/to/file.yaml``.
     :return: the scenario.
@@ -244,7 +249,8 @@ def load_scenario(name_or_path: str) -> Scenario:
 
 
 def dump_scenario(scenario: Scenario, path: Optional[pathlib.Path] = None) -> str:
-    """Return (and optionally write) the scenario as a ROS 2 parameters file.
+    """
+    Return (and optionally write) the scenario as a ROS 2 parameters file.
 
     :param scenario: the scenario.
     :param path: where to write it, or None.

@@ -1,4 +1,5 @@
-"""The ROS-free closed loop, with exactly the discrete-time semantics of the lock-step nodes.
+"""
+The ROS-free closed loop, with exactly the discrete-time semantics of the lock-step nodes.
 
 Time is counted in integer nanoseconds, as in ROS messages: step k is at
 t_k = k·T with T = round(10⁹ / odom_rate) ns, converted to seconds by :func:`seconds` (one
@@ -24,13 +25,12 @@ import dataclasses
 import math
 from typing import Optional, Protocol
 
-import numpy as np
-
 from ismc_controller.control_law import ControlOutput, IsmcController
 from ismc_controller.geometry import yaw_round_trip
 from ismc_controller.metrics import compute_metrics, position_error, window_for
 from ismc_controller.scenarios import Scenario
 from ismc_controller.trajectories import ReferenceSample, Trajectory
+import numpy as np
 from sim_plant.disturbances import DisturbanceModel
 from sim_plant.model import integrate
 
@@ -38,7 +38,8 @@ NANOSECONDS_PER_SECOND = 1_000_000_000
 
 
 def seconds(nanoseconds: int) -> float:
-    """Convert integer nanoseconds to seconds — the one conversion every node uses.
+    """
+    Convert integer nanoseconds to seconds — the one conversion every node uses.
 
     :param nanoseconds: a time or duration [ns].
     :return: the same in seconds (correctly rounded) [s].
@@ -47,7 +48,8 @@ def seconds(nanoseconds: int) -> float:
 
 
 def period_nanoseconds(rate: float) -> int:
-    """Return the integer period of a rate.
+    """
+    Return the integer period of a rate.
 
     :param rate: [Hz], > 0.
     :return: round(10⁹ / rate) [ns].
@@ -56,7 +58,8 @@ def period_nanoseconds(rate: float) -> int:
 
 
 def step_count(duration: float, period_ns: int) -> int:
-    """Return N, the number of plant steps of a run (samples are N + 1).
+    """
+    Return N, the number of plant steps of a run (samples are N + 1).
 
     :param duration: [s].
     :param period_ns: [ns].
@@ -66,7 +69,7 @@ def step_count(duration: float, period_ns: int) -> int:
 
 
 def measured_reference(reference: ReferenceSample) -> ReferenceSample:
-    """The reference as a receiver of the reference message sees it (heading round trip)."""
+    """Return the reference as a receiver of the reference message sees it (heading round trip)."""
     return reference._replace(theta=yaw_round_trip(reference.theta))
 
 
@@ -99,7 +102,8 @@ class SimulationResult:
         return position_error(self.q, self.qr)
 
     def metrics(self, window=None) -> dict:
-        """Return :func:`~ismc_controller.metrics.compute_metrics` of this run.
+        """
+        Return :func:`~ismc_controller.metrics.compute_metrics` of this run.
 
         :param window: the RMS window; None: [3, 10] s, or the last 70 % of a shorter run.
         """
@@ -109,7 +113,8 @@ class SimulationResult:
 
 def simulate(scenario: Scenario, controller: Optional[Controller] = None,
              stop_error: Optional[float] = None) -> SimulationResult:
-    """Run the closed loop of a scenario.
+    """
+    Run the closed loop of a scenario.
 
     :param scenario: every parameter (control rate = ``plant.odom_rate``).
     :param controller: replaces the scenario's ISMC controller (tests of other laws).

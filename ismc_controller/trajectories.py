@@ -1,4 +1,5 @@
-"""Reference trajectories qr(t) = (xr, yr, θr) with their exact feed-forward ur(t) = (vr, wr).
+"""
+Reference trajectories qr(t) = (xr, yr, θr) with their exact feed-forward ur(t) = (vr, wr).
 
 Each trajectory is a pure function of time.  The feed-forward comes from analytic
 derivatives, so that a unicycle driven open-loop by ur(t) from qr(0) follows qr(t):
@@ -71,7 +72,8 @@ class Trajectory:
     """A reference trajectory; call :meth:`sample` with a time in seconds."""
 
     def __init__(self, params: TrajectoryParams) -> None:
-        """Build the trajectory.
+        """
+        Build the trajectory.
 
         :param params: a validated :class:`TrajectoryParams`.
         """
@@ -81,14 +83,16 @@ class Trajectory:
 
     @classmethod
     def from_mapping(cls, mapping: dict) -> 'Trajectory':
-        """Build from a plain mapping of :class:`TrajectoryParams` fields.
+        """
+        Build from a plain mapping of :class:`TrajectoryParams` fields.
 
         :raises ismc_controller.parameters.ParameterError: on a bad value.
         """
         return cls(from_mapping(TrajectoryParams, mapping, what='trajectory parameters'))
 
     def sample(self, t: float) -> ReferenceSample:
-        """Return qr(t) and ur(t).
+        """
+        Return qr(t) and ur(t).
 
         :param t: time since the start of the trajectory [s].
         :return: the reference sample.
@@ -126,7 +130,8 @@ class Trajectory:
 
 
 def _continuous_heading(dx: float, dy: float, omega: float) -> float:
-    """Return the figure-eight's heading, continuous in time, from its tangent (dx, dy).
+    """
+    Return the figure-eight's heading, continuous in time, from its tangent (dx, dy).
 
     The tangent of x = A sin φ, y = (A/2) sin 2φ is ω·A·(cos φ, cos 2φ).  Where cos φ = 0,
     cos 2φ = −1, so for ω > 0 the tangent never points along +y (and for ω < 0 never along −y).

@@ -1,8 +1,9 @@
-"""The disturbance library: p(t) = (p1, p2, p3) of eq. (33), described by plain data.
+"""
+The disturbance library: p(t) = (p1, p2, p3) of eq. (33), described by plain data.
 
 Each channel — p1 longitudinal [m/s], p2 lateral [m/s], p3 yaw rate [rad/s] — is the sum of
 
-* a sinusoid   a·sin(ω t + φ)                 (the paper's (46): p = (2 sin 20t, sin 20t, 0.8 sin 8t))
+* a sinusoid   a·sin(ω t + φ)              (the paper's (46): p = (2 sin 20t, sin 20t, 0.8 sin 8t))
 * a bias       b
 * a step       c for t ≥ t_step, else 0
 * bounded noise, uniform in [−n, n], held for ``noise_hold`` seconds, seeded
@@ -28,9 +29,8 @@ import dataclasses
 import math
 from typing import Tuple
 
-import numpy as np
-
 from ismc_controller.parameters import from_mapping, spec, to_mapping
+import numpy as np
 
 CHANNELS = ('p1', 'p2', 'p3')
 MATCHED = ('p1', 'p3')
@@ -78,7 +78,8 @@ DisturbanceParams.__doc__ = 'Parameter table of the disturbance profile (all cha
 
 
 def ros_name(field_name: str) -> str:
-    """Return the ROS parameter name of a disturbance field.
+    """
+    Return the ROS parameter name of a disturbance field.
 
     :param field_name: e.g. ``'p1_sine_amplitude'`` or ``'mode'``.
     :return: e.g. ``'disturbance.p1.sine_amplitude'`` or ``'disturbance.mode'``.
@@ -89,7 +90,8 @@ def ros_name(field_name: str) -> str:
 
 
 def from_nested(mapping: dict) -> 'DisturbanceParams':
-    """Build a profile from nested data ``{mode, seed, p1: {sine_amplitude: …}, …}``.
+    """
+    Build a profile from nested data ``{mode, seed, p1: {sine_amplitude: …}, …}``.
 
     :param mapping: the nested mapping (as in a YAML file).
     :return: a validated :class:`DisturbanceParams`.
@@ -105,7 +107,8 @@ def from_nested(mapping: dict) -> 'DisturbanceParams':
 
 
 def to_nested(params: 'DisturbanceParams') -> dict:
-    """Return the profile as nested data, omitting fields at their defaults.
+    """
+    Return the profile as nested data, omitting fields at their defaults.
 
     :param params: the profile.
     :return: ``{mode, seed, p1: {...}, ...}``.
@@ -119,7 +122,8 @@ def to_nested(params: 'DisturbanceParams') -> dict:
 
 
 def paper_profile(mode: str) -> 'DisturbanceParams':
-    """Return eq. (46), p = (2 sin 20t, sin 20t, 0.8 sin 8t), with the given mode.
+    """
+    Return eq. (46), p = (2 sin 20t, sin 20t, 0.8 sin 8t), with the given mode.
 
     :param mode: ``both``, ``matched``, ``unmatched`` or ``none``.
     :return: the profile.

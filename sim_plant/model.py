@@ -1,4 +1,5 @@
-"""Kinematic unicycle with a body-frame velocity disturbance — paper eqs. (27) and (33).
+"""
+Kinematic unicycle with a body-frame velocity disturbance — paper eqs. (27) and (33).
 
 Model
 -----
@@ -54,7 +55,8 @@ class PlantParams:
 
 def rhs(t: float, state: State, u: Tuple[float, float],
         p: Tuple[float, float, float]) -> State:
-    """Right-hand side of eq. (33).
+    """
+    Right-hand side of eq. (33).
 
     :param t: time [s] (unused: the model is time-invariant; kept for the f(t, x, u, p) form).
     :param state: (x, y, θ).
@@ -68,7 +70,8 @@ def rhs(t: float, state: State, u: Tuple[float, float],
 
 
 def substep_count(dt: float, max_step: float) -> int:
-    """Return how many equal RK4 substeps cover ``dt`` with none longer than ``max_step``.
+    """
+    Return how many equal RK4 substeps cover ``dt`` with none longer than ``max_step``.
 
     :param dt: the period [s], > 0.
     :param max_step: the largest substep [s], > 0.
@@ -79,7 +82,8 @@ def substep_count(dt: float, max_step: float) -> int:
 
 def integrate(state: State, u: Tuple[float, float], t0: float, dt: float,
               disturbance: Disturbance, max_step: float) -> State:
-    """Advance the plant over [t0, t0 + dt] with the command held.
+    """
+    Advance the plant over [t0, t0 + dt] with the command held.
 
     :param state: (x, y, θ) at t0.
     :param u: the held command (v, w).
@@ -92,8 +96,9 @@ def integrate(state: State, u: Tuple[float, float], t0: float, dt: float,
     """
     if not (math.isfinite(dt) and dt >= 0.0):
         raise ValueError(f'dt must be finite and non-negative, got {dt!r}')
-    if not all(math.isfinite(v) for v in (*state, *u)):
-        raise ValueError(f'state and command must be finite, got {state!r}, {u!r}')
+    if not all(math.isfinite(v) for v in (t0, *state, *u)):
+        raise ValueError(f'time, state and command must be finite, got {t0!r}, {state!r}, '
+                         f'{u!r}')
     if dt == 0.0:
         return state
     n = substep_count(dt, max_step)

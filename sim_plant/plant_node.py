@@ -1,4 +1,5 @@
-"""The simulated unicycle node: integrates eq. (33) and publishes odometry (and /clock).
+"""
+The simulated unicycle node: integrates eq. (33) and publishes odometry (and /clock).
 
 Thin adapter over :mod:`sim_plant.model` and :mod:`sim_plant.disturbances`.
 
@@ -35,8 +36,8 @@ from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.node_params import PlantNodeParams
 from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, diagnostic_array,
                                         DIAGNOSTICS_QOS, fill_odometry, MONITOR_QOS,
-                                        ns_to_stamp, OK, ParameterTables, run_node, STATE_QOS,
-                                        stamp_to_ns, vector3_stamped, WARN)
+                                        ns_to_stamp, OK, ParameterTables, run_node, stamp_to_ns,
+                                        STATE_QOS, vector3_stamped, WARN)
 from ismc_controller.simulation import period_nanoseconds, seconds, step_count
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RclpyClock, ClockType

@@ -1,4 +1,5 @@
-"""The committed bags: readable by independent decoders, reproducible, and checked as the paper says.
+"""
+The committed bags: readable by independent decoders, reproducible, checked as the paper says.
 
 Each bag in bags/ is a lock-step run of a paper case made with ``ismc_run`` (bags/README.md);
 its scenario is in the bag's ``ismc_run`` metadata, so the ROS-free simulation of the same
@@ -7,13 +8,12 @@ scenario says what every recorded value must be.
 
 import pathlib
 
-import numpy as np
-import pytest
-import yaml
-
 from ismc_controller.bag.check import check_bag, main as check_main
 from ismc_controller.scenarios import Scenario
 from ismc_controller.simulation import simulate
+import numpy as np
+import pytest
+import yaml
 
 BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
 CASES = ('paper_a', 'paper_b', 'paper_c')

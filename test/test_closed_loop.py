@@ -1,16 +1,16 @@
-"""Closed-loop tier: the paper's promises, checked on the ROS-free simulation.
+"""
+Closed-loop tier: the paper's promises, checked on the ROS-free simulation.
 
 At 200 Hz control, τ = 0.02 s, RMS position error over t ∈ [3, 10] s.
 """
 
 import math
 
-import numpy as np
-import pytest
-
 from ismc_controller.control_law import ControllerParams, ControlOutput, tracking_error
 from ismc_controller.scenarios import presets
 from ismc_controller.simulation import seconds, simulate
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')
@@ -122,8 +122,8 @@ def test_ismc_beats_the_nominal_law_at_other_rates(rate):
                                                           'angular_frequency': 0.5}),
                                         ('line', {'speed': 1.0, 'heading': 0.5})])
 def test_ismc_tracks_other_trajectories_under_matched_disturbance(kind, extra):
-    changes = dict(trajectory={'kind': kind, **extra},
-                   plant={'initial_x': 0.3, 'initial_y': -0.2, 'initial_theta': 0.2})
+    changes = {'trajectory': {'kind': kind, **extra},
+               'plant': {'initial_x': 0.3, 'initial_y': -0.2, 'initial_theta': 0.2}}
     scenarios = presets()
     ismc = simulate(scenarios['paper_b'].replace(**changes)).metrics()
     undisturbed = simulate(scenarios['paper_d'].replace(**changes)).metrics()

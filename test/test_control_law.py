@@ -1,4 +1,5 @@
-"""Unit tier: the ISMC law of Bessas et al. (2016) (ismc_controller.control_law).
+"""
+Unit tier: the ISMC law of Bessas et al. (2016) (ismc_controller.control_law).
 
 Independent solutions used here:
 

@@ -1,4 +1,5 @@
-"""Unit tier: the disturbance library (sim_plant.disturbances).
+"""
+Unit tier: the disturbance library (sim_plant.disturbances).
 
 Independent solutions: eq. (46) and every term of a channel are written out here as formulas;
 the noise is checked by its properties (bounded, held, reproducible, seed-dependent).

@@ -1,4 +1,5 @@
-"""Unit tier: angle wrapping and yaw ↔ quaternion (ismc_controller.geometry).
+"""
+Unit tier: angle wrapping and yaw ↔ quaternion (ismc_controller.geometry).
 
 Independent checks: wrapped angles are compared through (cos, sin), and quaternions through the
 rotation they apply to the x axis, computed here with the Hamilton product.

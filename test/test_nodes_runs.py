@@ -1,4 +1,5 @@
-"""Node tier: whole runs of the three nodes over DDS, in one process and in three.
+"""
+Node tier: whole runs of the three nodes over DDS, in one process and in three.
 
 The lock-step promise: a run is a pure function of its parameters — bit-identical between
 repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenario.
@@ -6,12 +7,11 @@ repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenar
 
 import os
 
-import numpy as np
-import pytest
-
 from ismc_controller.run import run_in_process, run_processes
 from ismc_controller.scenarios import presets
 from ismc_controller.simulation import simulate
+import numpy as np
+import pytest
 
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
@@ -117,7 +117,7 @@ def test_two_robots_in_namespaces_do_not_cross_talk():
         for namespace, scenario in scenarios.items():
             # Each robot's sim time is its own: /clock is remapped into the namespace.
             args = ['--ros-args', '-r', f'/clock:={namespace}/clock']
-            common = dict(context=context, namespace=namespace, cli_args=args)
+            common = {'context': context, 'namespace': namespace, 'cli_args': args}
 
             def params(node, scenario=scenario):
                 return [Parameter(k, value=v) for k, v in scenario.node_parameters(node).items()

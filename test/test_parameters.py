@@ -1,4 +1,5 @@
-"""Unit tier: the parameter tables and their spec machinery (ismc_controller.parameters).
+"""
+Unit tier: the parameter tables and their spec machinery (ismc_controller.parameters).
 
 Every table of the package is exercised through the same functions, so the tests iterate all
 of them: a table added later is covered without a new test.
@@ -31,19 +32,19 @@ class Example:
 
 
 def float_fields(table):
-    return [s for s in specs(table) if s.type is float]
+    return [s for s in specs(table) if s.value_type is float]
 
 
 def bad_value(field_spec):
     """Return a value of the right type that violates the field's bounds or choices, or None."""
-    if field_spec.type is str:
+    if field_spec.value_type is str:
         return '__not_a_choice__' if field_spec.choices else None
-    if field_spec.type is bool:
+    if field_spec.value_type is bool:
         return None
     if field_spec.maximum is not None:
-        return field_spec.type(field_spec.maximum) + field_spec.type(1)
+        return field_spec.value_type(field_spec.maximum) + field_spec.value_type(1)
     if field_spec.minimum is not None:
-        return field_spec.type(field_spec.minimum) - field_spec.type(1)
+        return field_spec.value_type(field_spec.minimum) - field_spec.value_type(1)
     return None
 
 
@@ -52,8 +53,8 @@ def test_defaults_of_every_table_are_valid_and_have_a_description(table):
     assert validate(table()) == []
     for field_spec in specs(table):
         assert field_spec.description.strip()
-        assert isinstance(field_spec.default, field_spec.type)
-        if field_spec.type is float:
+        assert isinstance(field_spec.default, field_spec.value_type)
+        if field_spec.value_type is float:
             assert math.isfinite(field_spec.default)
 
 
@@ -159,20 +160,20 @@ def test_to_mapping_round_trips_through_from_mapping(table):
     # Change every field to another valid value, so that the round trip carries information.
     changes = {}
     for field_spec in specs(table):
-        if field_spec.type is bool:
+        if field_spec.value_type is bool:
             changes[field_spec.name] = not field_spec.default
-        elif field_spec.type is str and field_spec.choices:
+        elif field_spec.value_type is str and field_spec.choices:
             changes[field_spec.name] = next(c for c in field_spec.choices
                                             if c != field_spec.default)
-        elif field_spec.type is str:
+        elif field_spec.value_type is str:
             changes[field_spec.name] = field_spec.default + '_other'
-        elif field_spec.type in (int, float):
+        elif field_spec.value_type in (int, float):
             low = field_spec.minimum if field_spec.minimum is not None else -1e3
             high = field_spec.maximum if field_spec.maximum is not None else 1e3
             low, high = max(low, -1e3), min(high, 1e3)
-            candidate = field_spec.type(low + 0.37 * (high - low))
+            candidate = field_spec.value_type(low + 0.37 * (high - low))
             if candidate == field_spec.default:
-                candidate = field_spec.type(high)
+                candidate = field_spec.value_type(high)
             changes[field_spec.name] = candidate
     changed = dataclasses.replace(table(), **changes)
     assert validate(changed) == []

@@ -1,4 +1,5 @@
-"""Unit tier: the simulated plant (sim_plant.model) and the loop's timing helpers.
+"""
+Unit tier: the simulated plant (sim_plant.model) and the loop's timing helpers.
 
 Independent solutions: the exact arc of a unicycle with constant (v, w), and a fine-step RK4
 written in this file, with its own right-hand side, for the disturbed plant.

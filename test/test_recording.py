@@ -7,13 +7,12 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-import pytest
-
 from ismc_controller.bag.reader import open_bag
 from ismc_controller.bag.recover import recover
 from ismc_controller.scenarios import presets
 from ismc_controller.simulation import simulate
+import numpy as np
+import pytest
 
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
@@ -32,7 +31,7 @@ def stamps(path, topic):
 
 @pytest.fixture(scope='module')
 def recorded_run(tmp_path_factory):
-    """A 2 s lock-step run of case (b), three processes plus a recorder."""
+    """Record a 2 s lock-step run of case (b), three processes plus a recorder."""
     from ismc_controller.run import run_processes
     directory = tmp_path_factory.mktemp('recorded')
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0})

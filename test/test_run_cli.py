@@ -17,7 +17,7 @@ BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
 
 
 def processes_mentioning(text):
-    """PIDs of live processes whose command line contains ``text``."""
+    """Return the PIDs of live processes whose command line contains ``text``."""
     found = []
     for entry in pathlib.Path('/proc').iterdir():
         if not entry.name.isdigit():

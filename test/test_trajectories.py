@@ -1,4 +1,5 @@
-"""Unit tier: reference trajectories and their feed-forward (ismc_controller.trajectories).
+"""
+Unit tier: reference trajectories and their feed-forward (ismc_controller.trajectories).
 
 Independent checks: finite differences of the sampled pose must reproduce the unicycle
 kinematics (27) driven by the sampled feed-forward, and the circle must equal eq. (45).

@@ -1,4 +1,5 @@
-"""``ismc_play``: republish a bag's messages, or replay its inputs through a fresh controller.
+"""
+``ismc_play``: republish a bag's messages, or replay its inputs through a fresh controller.
 
 Playback (the ``ros2 bag play`` of this package)
 -------------------------------------------------
@@ -36,7 +37,8 @@ from ismc_controller.bag.reader import BagError, open_bag
 
 
 def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
-    """Parse ``old:=new`` pairs.
+    """
+    Parse ``old:=new`` pairs.
 
     :raises ValueError: on an item without ``:=``.
     """
@@ -67,7 +69,8 @@ def _rclpy_qos(profiles):
 
 def load_messages(path: str, topics: Optional[Sequence[str]] = None,
                   start_offset: float = 0.0) -> Tuple[list, dict]:
-    """Read a bag's raw messages (topic, type, log_time, bytes) and its topic infos.
+    """
+    Read a bag's raw messages (topic, type, log_time, bytes) and its topic infos.
 
     :raises BagError: on an unreadable bag or an unknown topic.
     """
@@ -91,7 +94,8 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
          topics: Optional[Sequence[str]] = None, remaps: Optional[Dict[str, str]] = None,
          start_offset: float = 0.0, wait_for_subscribers: bool = False,
          context=None, log=print) -> int:
-    """Republish a bag.
+    """
+    Republish a bag.
 
     :param path: the ``.mcap`` file.
     :param rate: playback speed factor (> 0).
@@ -200,7 +204,8 @@ def _recorded_scenario(path: str, params_file: Optional[str]):
 def replay_through_controller(path: str, *, params_file: Optional[str] = None,
                               tolerance: float = 1e-9, timeout: float = 10.0,
                               context=None) -> dict:
-    """Feed a bag's odometry and references to a fresh controller; compare the commands.
+    """
+    Feed a bag's odometry and references to a fresh controller; compare the commands.
 
     :param path: a lock-step bag.
     :param params_file: controller parameters to use instead of the recorded ones.
@@ -287,7 +292,8 @@ def replay_through_controller(path: str, *, params_file: Optional[str] = None,
 
 def compare_commands(recorded: Sequence[Tuple[float, float]],
                      replayed: Sequence[Tuple[float, float]], tolerance: float) -> dict:
-    """Per-field comparison of two command sequences.
+    """
+    Per-field comparison of two command sequences.
 
     :return: {steps, answered, fields: {linear.x: {max_abs_difference, first_step_over,
         steps_over}, angular.z: ...}, agree}.
@@ -307,7 +313,7 @@ def compare_commands(recorded: Sequence[Tuple[float, float]],
 
 
 def format_replay(report: dict) -> str:
-    """A readable per-field report."""
+    """Return a readable per-field report."""
     lines = [f'controller replay: {report["answered"]}/{report["steps"]} steps answered, '
              f'tolerance {report["tolerance"]:g}']
     for name, field in report['fields'].items():
@@ -320,7 +326,7 @@ def format_replay(report: dict) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of ``ismc_play``."""
-    parser = argparse.ArgumentParser(prog='ismc_play', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='ismc_play', description=__doc__.strip().split('\n')[0])
     parser.add_argument('bag')
     parser.add_argument('--rate', type=float, default=1.0)
     parser.add_argument('--loop', action='store_true')

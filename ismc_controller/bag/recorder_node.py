@@ -1,4 +1,5 @@
-"""``ismc_record``: record topics to one rosbag2-compatible MCAP file.
+"""
+``ismc_record``: record topics to one rosbag2-compatible MCAP file.
 
 The ``ros2 bag record`` of this package (rosbag2 is not available here), built on
 :class:`ismc_controller.bag.writer.BagWriter`.
@@ -78,7 +79,6 @@ def message_class(type_name: str):
 
 class Recorder(Node):
     """Records topics to an MCAP file."""
-
 
     def __init__(self, **kwargs) -> None:
         """Declare parameters, open the file, subscribe."""
