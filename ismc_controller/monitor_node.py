@@ -11,7 +11,6 @@ from typing import Dict, List
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.ros_common import recording_qos, stamp_to_ns
-from ismc_controller.run_series import series_metrics
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
@@ -39,12 +38,18 @@ class RunMonitor(Node):
         cmd_type = TwistStamped if stamped_cmd_vel else Twist
 
         clock = self.get_clock()
+        errors = self.data['ismc/tracking_error']
+        # cmd_vel received before the first tracking-error sample (real time: the watchdog's
+        # zeros while the controller waited for odometry; they answer no sample).
+        self.early_commands = 0
 
         def keep(topic, convert):
             store = self.data[topic]
             arrivals = self.arrivals.get(topic)
 
             def callback(msg):
+                if topic == 'cmd_vel' and not errors:
+                    self.early_commands += 1
                 store.append(convert(msg))
                 if arrivals is not None:
                     arrivals.append(clock.now().nanoseconds)
@@ -84,21 +89,3 @@ class RunMonitor(Node):
                               'ismc/tracking_error')) -> bool:
         """Return True when every named subscription has at least one publisher."""
         return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1 for t in topics)
-
-    def poses(self) -> List[tuple]:
-        """(stamp, x, y, θ) of every odometry message received (θ wrapped)."""
-        out = []
-        for stamp, x, y, qz, qw, _, _ in self.data['odom']:
-            out.append((stamp, *pose_from_odometry_values(x, y, qz, qw)))
-        return out
-
-    def metrics(self) -> dict:
-        """Return the run metrics computed by :func:`ismc_controller.run_series.series_metrics`."""
-        return series_metrics(self.data['ismc/tracking_error'],
-                              self.data['ismc/sliding_surface'], self.data['cmd_vel'])
-
-
-def pose_from_odometry_values(x: float, y: float, qz: float, qw: float) -> tuple:
-    """(x, y, θ) from a planar pose's position and quaternion z, w."""
-    from ismc_controller.geometry import quaternion_to_yaw
-    return (x, y, quaternion_to_yaw(0.0, 0.0, qz, qw))

@@ -265,8 +265,10 @@ def run_node(node_factory: Callable[..., Node], args=None,
     Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
 
     rclpy's own signal handler would shut the context down before the node could publish its
-    last (zero) command, so SIGINT and SIGTERM are turned into KeyboardInterrupt here and the
-    node's ``on_shutdown()`` runs while the context is still valid.
+    last (zero) command, so SIGINT and SIGTERM are handled here: while spinning they only set a
+    flag that ends the spin loop (an exception raised inside a callback would be caught and
+    logged by the EventsExecutor as a "FATAL Exception in callback"), before that they raise
+    KeyboardInterrupt; then the node's ``on_shutdown()`` runs while the context is valid.
 
     :param node_factory: builds the node (called after ``rclpy.init``).
     :param args: command-line arguments for ``rclpy.init``.
@@ -287,8 +289,12 @@ def run_node(node_factory: Callable[..., Node], args=None,
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    state = {'spinning': False, 'stop': False}
+
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        state['stop'] = True
+        if not state['spinning']:
+            raise KeyboardInterrupt
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -303,14 +309,18 @@ def run_node(node_factory: Callable[..., Node], args=None,
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
         executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and (until is None or not until(node)):
+        state['spinning'] = True
+        while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
             executor.spin_once(timeout_sec=0.1)
+        if state['stop']:
+            # A recorder drains what is still queued before it finishes its file.
+            drain = getattr(node, 'drain_on_shutdown', None)
+            if drain is not None and rclpy.ok():
+                _drain(executor, drain)
     except (KeyboardInterrupt, ExternalShutdownException):
-        # A recorder drains what is still queued before it finishes its file.
-        drain = getattr(node, 'drain_on_shutdown', None)
-        if drain is not None and rclpy.ok():
-            _drain(executor, drain)
+        pass
     finally:
+        state['spinning'] = False
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if node is not None:
@@ -331,10 +341,7 @@ def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,
     deadline = time.monotonic() + limit
     last, last_change = progress(), time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - last_change < quiet:
-        try:
-            executor.spin_once(timeout_sec=0.05)
-        except KeyboardInterrupt:
-            break
+        executor.spin_once(timeout_sec=0.05)
         if progress() != last:
             last, last_change = progress(), time.monotonic()
 

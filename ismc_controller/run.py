@@ -80,8 +80,9 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
     data = monitor.data
     metrics = {}
     try:
+        commands = data['cmd_vel'] if lockstep else data['cmd_vel'][monitor.early_commands:]
         metrics = series_metrics(data['ismc/tracking_error'], data['ismc/sliding_surface'],
-                                 data['cmd_vel'])
+                                 commands)
     except ValueError as exc:
         failures.append(f'no metrics: {exc}')
     samples = len({stamp for stamp, _ in data['ismc/tracking_error']})

@@ -18,8 +18,10 @@ the step proceeds with the held (or zero) command and counts as missed.  Before 
 plant waits (up to ``start_timeout``) until something subscribes ``odom`` and ``/clock`` and
 publishes ``cmd_vel``.  The run ends after step N = duration·odom_rate has been answered.
 
-Real time (``lockstep: false``): a timer at ``odom_rate`` on the node clock integrates over the
-elapsed time with the latest command and publishes odometry stamped now.  A command older than
+Real time (``lockstep: false``): once the same peers are there (or ``start_timeout`` passed),
+a timer at ``odom_rate`` on the node clock integrates over the elapsed time and publishes
+odometry stamped now; a command takes effect when it arrives (the state is integrated up to
+that moment with the previous one).  A command older than
 ``cmd_timeout`` (if > 0) brings the robot to rest.
 
 A command with NaN/Inf is refused and counted; the held command stays in force.
@@ -78,6 +80,7 @@ class SimPlantNode(Node):
         self._wall_start: Optional[float] = None
         self.wall_time: Optional[float] = None
 
+        self._created = time.monotonic()
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE_QOS)
@@ -93,7 +96,6 @@ class SimPlantNode(Node):
             poll = min(0.01, self._options.lockstep_timeout / 10.0)
             self.create_timer(poll, self._on_lockstep_timer, clock=steady)
             self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-            self._created = time.monotonic()
         else:
             self._last_tick_ns: Optional[int] = None
             self._origin_ns: Optional[int] = None
@@ -122,6 +124,9 @@ class SimPlantNode(Node):
                 self._advance(self._held)  # the step was answered, with an unusable value
             return
         if not self._options.lockstep:
+            # The wheels react when the command arrives: integrate up to now with the old
+            # command first (else every command would act one odometry period late).
+            self._advance_real_time(self.get_clock().now().nanoseconds)
             self._held = command
             self._last_cmd_receipt = self.get_clock().now().nanoseconds
             if self._resting:
@@ -144,16 +149,8 @@ class SimPlantNode(Node):
         if self.finished:
             return
         if not self.started:
-            ready = (self._odom_pub.get_subscription_count()
-                     >= self._options.min_odom_subscribers
-                     and self._clock_pub.get_subscription_count() >= 1
-                     and self.count_publishers(self.resolve_topic_name('cmd_vel')) >= 1)
-            waited = time.monotonic() - self._created
-            if not ready and waited < self._options.start_timeout:
+            if not self._peers_ready():
                 return
-            if not ready:
-                self.get_logger().warning(f'no controller after {waited:.1f} s: starting '
-                                          'anyway')
             self.started = True
             self._wall_start = time.monotonic()
             self._publish_step()
@@ -171,6 +168,19 @@ class SimPlantNode(Node):
                     f'({self.counters["missed_steps"]} missed)', throttle_duration_sec=1.0)
                 self._held = command
                 self._advance(command)
+
+    def _peers_ready(self) -> bool:
+        """Return True once the run may start: its peers are there, or start_timeout passed."""
+        ready = (self._odom_pub.get_subscription_count() >= self._options.min_odom_subscribers
+                 and self.count_publishers(self.resolve_topic_name('cmd_vel')) >= 1
+                 and (not self._options.lockstep
+                      or self._clock_pub.get_subscription_count() >= 1))
+        waited = time.monotonic() - self._created
+        if not ready and waited < self._options.start_timeout:
+            return False
+        if not ready:
+            self.get_logger().warning(f'no controller after {waited:.1f} s: starting anyway')
+        return True
 
     def _advance(self, command: Tuple[float, float]) -> None:
         self._awaiting = False
@@ -204,6 +214,8 @@ class SimPlantNode(Node):
     # ----------------------------------------------------------------------------- real time
     def _on_realtime_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
+        if self._last_tick_ns is None and not self._peers_ready():
+            return
         if self._last_tick_ns is None or now < self._last_tick_ns:
             if self._last_tick_ns is not None:
                 self.get_logger().warning('clock jumped back: plant time restarts')
@@ -215,7 +227,19 @@ class SimPlantNode(Node):
             return
         if self.finished:
             return
+        command = self._advance_real_time(now)
+        self.counters['steps'] += 1
+        t = seconds(now - self._origin_ns)
+        self._publish_odometry(now, t, command)
+        if self._steps is not None and t >= self.params.duration:
+            self._step = self.counters['steps']
+            self._finish()
+
+    def _advance_real_time(self, now: int) -> Tuple[float, float]:
+        """Integrate from the last integration time to ``now`` with the command in force."""
         command = self._held
+        if self._last_tick_ns is None or self.finished or now <= self._last_tick_ns:
+            return command
         timeout = self._options.cmd_timeout
         if timeout > 0.0 and (self._last_cmd_receipt is None
                               or seconds(now - self._last_cmd_receipt) > timeout):
@@ -227,12 +251,7 @@ class SimPlantNode(Node):
         self.state = integrate(self.state, command, t0, seconds(now - self._last_tick_ns),
                                self._disturbance, self.params.integration_step)
         self._last_tick_ns = now
-        self.counters['steps'] += 1
-        t = seconds(now - self._origin_ns)
-        self._publish_odometry(now, t, command)
-        if self._steps is not None and t >= self.params.duration:
-            self._step = self.counters['steps']
-            self._finish()
+        return command
 
     # ---------------------------------------------------------------------------- publishing
     def _publish_odometry(self, stamp: int, t: float,

@@ -539,7 +539,7 @@ def test_controller_process_stops_the_robot_on_sigint(tmp_path):
             session.spin_until(lambda: is_zero_command(driver.commands[-1]), 2.0)
             _, stderr = child.output()
             assert code == 0, stderr
-            assert 'Traceback' not in stderr, stderr
+            assert 'Traceback' not in stderr and 'Exception in' not in stderr, stderr
             assert is_zero_command(driver.commands[-1]), \
                 f'no zero command after SIGINT: {[command_of(m) for m in driver.commands[-20:]]}'
     finally:
@@ -562,7 +562,7 @@ def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
             code = child.interrupt_and_wait()
             _, stderr = child.output()
             assert code == 0, stderr
-            assert 'Traceback' not in stderr, stderr
+            assert 'Traceback' not in stderr and 'Exception in' not in stderr, stderr
     finally:
         child.kill()
 

@@ -60,6 +60,7 @@ def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
     assert processes_mentioning(str(out)) == []
     for log in (out / 'logs').glob('*.log'):
         assert 'Traceback' not in log.read_text(), log.name
+        assert 'Exception in' not in log.read_text(), log.name
 
 
 def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):

@@ -704,6 +704,9 @@ class _Recording:
     surface: List[Tuple[int, Tuple[float, float, float]]] = dataclasses.field(
         default_factory=list)
     commands: List[Tuple[float, float]] = dataclasses.field(default_factory=list)
+    # cmd_vel messages logged before the first tracking-error sample: in real time these are
+    # the controller's watchdog zeros while it waited for odometry (they answer no sample).
+    early_commands: int = 0
     odom: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     reference: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     diagnostics_mode: Optional[str] = None
@@ -762,6 +765,8 @@ def _read(path: PathLike, namespace: Optional[str]
             elif relative == 'cmd_vel':
                 twist = getattr(message, 'twist', message)  # Twist or TwistStamped
                 recording.commands.append((twist.linear.x, twist.angular.z))
+                if not recording.error:
+                    recording.early_commands += 1
             elif relative == 'odom':
                 recording.odom.append((stamp, _pose(message)))
             elif relative == 'reference':
@@ -815,6 +820,12 @@ def _run_context(report: CheckReport, metadata: Mapping[str, str],
 
 
 def _compute_series(report: CheckReport, recording: _Recording) -> None:
+    if report.run_mode == 'real_time' and recording.early_commands:
+        # In lock-step the controller sends nothing before the first odometry, and a tie in
+        # log time may put sample 0's command first; in real time these are watchdog zeros.
+        report.notes.append(f'{recording.early_commands} command(s) before the first sample '
+                            '(watchdog zeros while waiting for odometry) left out')
+        recording.commands = recording.commands[recording.early_commands:]
     stamps = sorted({stamp for stamp, _ in recording.error})
     usable = len(stamps)
     without_command = max(0, len(stamps) - len(recording.commands))
