@@ -7,7 +7,6 @@ first, siblings sorted, each type once at its first use), following rosbag2's
 that each schema is usable, and decode bytes produced by ``rclpy.serialization``.
 """
 
-import array
 import importlib
 import json
 import math
@@ -17,7 +16,7 @@ from pathlib import Path
 from ismc_controller.bag.schema import (
     DEFINITION_SEPARATOR, find_interface_file, interface_search_path, InterfaceNotFoundError,
     message_definition, parse_dependencies, type_hash)
-import numpy as np
+from message_helpers import assert_same_values
 import pytest
 
 EXPECTED_DEPENDENCIES = {
@@ -208,23 +207,6 @@ def sample_message(type_name: str):
             pose.pose.orientation.w = 1.0
             message.poses.append(pose)
     return message
-
-
-def assert_same_values(expected, actual, where: str = 'msg') -> None:
-    """Compare an rclpy message with a decoded one, field by field."""
-    if hasattr(expected, 'get_fields_and_field_types'):
-        for field in expected.get_fields_and_field_types():
-            assert_same_values(getattr(expected, field), getattr(actual, field),
-                               f'{where}.{field}')
-    elif isinstance(expected, bytes) and len(expected) == 1 and isinstance(actual, int):
-        assert expected[0] == actual, where  # a `byte` scalar: rclpy bytes, readers int
-    elif isinstance(expected, (list, tuple, array.array)) or isinstance(expected, np.ndarray):
-        expected_list, actual_list = list(expected), list(actual)
-        assert len(expected_list) == len(actual_list), where
-        for index, (e, a) in enumerate(zip(expected_list, actual_list)):
-            assert_same_values(e, a, f'{where}[{index}]')
-    else:
-        assert expected == actual, f'{where}: {expected!r} != {actual!r}'
 
 
 @pytest.mark.parametrize('type_name', sorted(EXPECTED_DEPENDENCIES))

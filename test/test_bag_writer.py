@@ -8,7 +8,6 @@ channel's ``topic_type_hash``) and by ``mcap_ros2`` directly.  Values are compar
 decoding, never as serialized bytes.
 """
 
-import array
 import math
 from pathlib import Path
 import struct
@@ -20,7 +19,7 @@ from ismc_controller.bag.schema import message_definition, type_hash
 from ismc_controller.bag.writer import BagWriter, NO_MESSAGE_START_TIME
 from mcap.reader import make_reader
 from mcap.writer import Writer
-import numpy as np
+from message_helpers import assert_same_values
 import pytest
 import yaml
 
@@ -71,22 +70,6 @@ def build_message(topic: str, index: int):
             level=bytes([index % 3]), name='ismc_controller', message=f'tick {index}',
             values=[KeyValue(key='sigma', value=f'{0.01 * index:.3f}')])]
     return message
-
-
-def assert_same_values(expected, actual, where: str = 'msg') -> None:
-    """Compare an rclpy message with a decoded one, field by field."""
-    if hasattr(expected, 'get_fields_and_field_types'):
-        for field in expected.get_fields_and_field_types():
-            assert_same_values(getattr(expected, field), getattr(actual, field),
-                               f'{where}.{field}')
-    elif isinstance(expected, bytes) and len(expected) == 1 and isinstance(actual, int):
-        assert expected[0] == actual, where
-    elif isinstance(expected, (list, tuple, array.array, np.ndarray)):
-        assert len(expected) == len(actual), where
-        for index, (e, a) in enumerate(zip(list(expected), list(actual))):
-            assert_same_values(e, a, f'{where}[{index}]')
-    else:
-        assert expected == actual, f'{where}: {expected!r} != {actual!r}'
 
 
 @pytest.fixture
