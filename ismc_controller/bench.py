@@ -9,7 +9,15 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * real time at 100 Hz: the achieved odometry rate and the odometry → command latency
   (odometry stamp to the command's arrival, on the same clock).
 
-Options: ``--duration S`` (default 10), ``--repeat N`` (default 1; the best run counts).
+Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
+median of the repeats, with the range.
+
+Measured on the 2-core development machine: the cross-process rate is ~630 steps/s with the
+three nodes and ismc_run's monitor, and ~320 steps/s as soon as one more process subscribes
+``odom`` — the recorder recording only ``/clock`` or only ``cmd_vel``, or an idle rclpy node
+with a do-nothing subscription, all cost the same factor of two.  So the "recording overhead"
+printed here is that of a fifth DDS participant, not of writing the bag; the cause lies below
+rclpy (not found yet).
 """
 
 from __future__ import annotations
@@ -24,15 +32,16 @@ from ismc_controller.scenarios import presets
 from ismc_controller.simulation import simulate
 
 
-def _best(values):
-    return max(v for v in values if v is not None)
+def _median(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values), min(values), max(values)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the benchmarks and print the figures."""
     parser = argparse.ArgumentParser(prog='ismc_bench', description=__doc__.strip().split('\n')[0])
     parser.add_argument('--duration', type=float, default=10.0)
-    parser.add_argument('--repeat', type=int, default=1)
+    parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args(argv)
     from ismc_controller.run import run_in_process, run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': args.duration})
@@ -42,19 +51,20 @@ def main(argv: Optional[List[str]] = None) -> int:
     start = time.perf_counter()
     for _ in range(args.repeat):
         simulate(scenario)
-    figures['ros_free'] = steps * args.repeat / (time.perf_counter() - start)
-    figures['in_process_events'] = _best(
+    rate = steps * args.repeat / (time.perf_counter() - start)
+    figures['ros_free'] = (rate, rate, rate)
+    figures['in_process_events'] = _median(
         run_in_process(scenario, executor_kind='events').wall['steps_per_second']
         for _ in range(args.repeat))
-    figures['in_process_single'] = _best(
+    figures['in_process_single'] = _median(
         run_in_process(scenario, executor_kind='single').wall['steps_per_second']
         for _ in range(args.repeat))
     with tempfile.TemporaryDirectory() as directory:
-        figures['processes'] = _best(
+        figures['processes'] = _median(
             run_processes(scenario, work_dir=f'{directory}/plain{i}',
                           log=lambda *_: None).wall['steps_per_second']
             for i in range(args.repeat))
-        figures['processes_recording'] = _best(
+        figures['processes_recording'] = _median(
             run_processes(scenario, work_dir=f'{directory}/rec{i}',
                           record=f'{directory}/rec{i}.mcap',
                           log=lambda *_: None).wall['steps_per_second']
@@ -76,21 +86,22 @@ def main(argv: Optional[List[str]] = None) -> int:
         if index < len(commands):
             latencies.append((commands[index] - stamp) * 1e-6)
 
-    base = figures['ros_free']
-    print(f'case (b), {args.duration:g} s at 200 Hz ({steps} steps), best of {args.repeat}:')
+    base = figures['ros_free'][0]
+    print(f'case (b), {args.duration:g} s at 200 Hz ({steps} steps), median of {args.repeat} '
+          '[range]:')
     rows = [('ROS-free simulation (baseline)', 'ros_free'),
             ('lock-step, one process, EventsExecutor', 'in_process_events'),
             ('lock-step, one process, SingleThreadedExecutor', 'in_process_single'),
             ('lock-step, three processes', 'processes'),
             ('lock-step, three processes + recorder', 'processes_recording')]
     for label, key in rows:
-        value = figures[key]
-        print(f'  {label:48s} {value:9.0f} steps/s  {value / 200.0:7.1f}x real time  '
-              f'{value / base:6.3f} of baseline')
-    overhead = 1.0 - figures['processes_recording'] / figures['processes']
-    print(f'  recording overhead: {100 * overhead:.1f} % of the cross-process speed')
-    print(f'  EventsExecutor / SingleThreadedExecutor: '
-          f'{figures["in_process_events"] / figures["in_process_single"]:.2f}x')
+        value, low, high = figures[key]
+        print(f'  {label:48s} {value:7.0f} steps/s [{low:.0f}, {high:.0f}]  '
+              f'{value / 200.0:6.1f}x real time  {value / base:6.3f} of baseline')
+    overhead = 1.0 - figures['processes_recording'][0] / figures['processes'][0]
+    print(f'  recording overhead (medians): {100 * overhead:.1f} % of the cross-process speed')
+    print(f'  EventsExecutor / SingleThreadedExecutor (medians): '
+          f'{figures["in_process_events"][0] / figures["in_process_single"][0]:.2f}x')
     print(f'real time at 100 Hz for {real_time.plant.duration:g} s: achieved odometry rate '
           f'{achieved:.1f} Hz')
     if latencies:

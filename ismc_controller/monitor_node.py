@@ -22,13 +22,18 @@ class RunMonitor(Node):
     TOPICS = ('odom', 'reference', 'cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error',
               'ismc/nominal_cmd', 'ismc/switching_cmd', 'sim_plant/disturbance')
 
+    # What the metrics need (run_series): enough when a recorder keeps the rest.
+    METRIC_TOPICS = ('cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error')
+
     def __init__(self, stamped_cmd_vel: bool = False, name: str = 'ismc_run_monitor',
+                 topics=TOPICS,
                  **kwargs) -> None:
         """
         Subscribe everything.
 
         :param stamped_cmd_vel: subscribe ``cmd_vel`` as TwistStamped.
         :param name: the node name.
+        :param topics: the topics to keep (default all of :data:`TOPICS`).
         """
         super().__init__(name, **kwargs)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
@@ -82,10 +87,13 @@ class RunMonitor(Node):
                 'ismc/switching_cmd': (TwistStamped, twist_stamped, volatile),
                 'sim_plant/disturbance': (Vector3Stamped, vector, volatile)}
         for topic, (msg_type, convert, qos) in spec.items():
+            if topic not in topics:
+                continue
             self._subscriptions_by_topic[topic] = self.create_subscription(
                 msg_type, topic, keep(topic, convert), qos)
 
     def matched(self, topics=('cmd_vel', 'reference', 'ismc/sliding_surface',
                               'ismc/tracking_error')) -> bool:
         """Return True when every named subscription has at least one publisher."""
-        return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1 for t in topics)
+        return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1
+                   for t in topics if t in self._subscriptions_by_topic)

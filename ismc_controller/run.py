@@ -283,8 +283,11 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     context = rclpy.Context()
     from rclpy.signals import SignalHandlerOptions
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    # With a recorder, the monitor keeps only what the metrics need: every extra subscriber
+    # costs a lock-step run on two cores (the bag has the rest).
     monitor = RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
-                         context=context, namespace=namespace)
+                         context=context, namespace=namespace,
+                         topics=RunMonitor.METRIC_TOPICS if record else RunMonitor.TOPICS)
     executor = _executor('events', context)
     executor.add_node(monitor)
 
@@ -314,7 +317,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
             deadline = started + timeout
             while processes['sim_plant'].poll() is None and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
-                if first is None and monitor.data['odom']:
+                if first is None and monitor.data['ismc/tracking_error']:
                     first = time.monotonic()
                 dead = [n for n, p in processes.items() if n != 'sim_plant'
                         and p.poll() is not None]
