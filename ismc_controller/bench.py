@@ -12,12 +12,14 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
 
-Measured on the 2-core development machine: the cross-process rate is ~630 steps/s with the
-three nodes and ismc_run's monitor, and ~320 steps/s as soon as one more process subscribes
-``odom`` — the recorder recording only ``/clock`` or only ``cmd_vel``, or an idle rclpy node
-with a do-nothing subscription, all cost the same factor of two.  So the "recording overhead"
-printed here is that of a fifth DDS participant, not of writing the bag; the cause lies below
-rclpy (not found yet).
+Seen on the 2-core development machine: the cross-process rate is bimodal, ~320 or ~630
+steps/s for the same run, and which one a session gets varies (the same command gave 627 three
+times in a row, then 316 and 288 later).  In the fast mode, one more process subscribing
+``odom`` drops it to ~320: the recorder recording only ``/clock`` or only ``cmd_vel``, or an
+idle rclpy node with a do-nothing subscription, cost the same as the full recorder.  In the
+slow mode the full recorder costs ~25 %, and the recorder's own writing is not measurable
+(in one process an extra ``odom`` reader costs ≤ 12 %).  The cause lies below rclpy (Fast DDS
+transports: the same with UDPv4 only and SHM only) and was not found.
 """
 
 from __future__ import annotations
