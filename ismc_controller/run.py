@@ -246,6 +246,21 @@ def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
     return command
 
 
+def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool):
+    """Return a factory (context, namespace) → recorder node, for :func:`run_in_process`."""
+    def factory(context, namespace):
+        from rclpy.parameter import Parameter
+
+        from ismc_controller.bag.recorder_node import Recorder
+        stamped = scenario.controller_node.use_stamped_cmd_vel
+        return Recorder(context=context, namespace=namespace, parameter_overrides=[
+            Parameter('output', value=str(output)), Parameter('compression', value='zstd'),
+            Parameter('use_sim_time', value=lockstep),
+            Parameter('stamped_cmd_vel', value=stamped),
+            Parameter('metadata_json', value=json.dumps(run_context(scenario, lockstep)))])
+    return factory
+
+
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
@@ -434,10 +449,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     dump_scenario(scenario, out / 'scenario.yaml')
     lockstep = not args.real_time
     try:
+        record = None if args.no_record else out / f'{scenario.name}.mcap'
         if args.in_process:
-            outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace)
+            extra = [] if record is None else [in_process_recorder(record, scenario, lockstep)]
+            outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace,
+                                     extra_nodes=extra)
+            if record is not None:
+                outcome.wall['bag'] = str(record)
         else:
-            record = None if args.no_record else out / f'{scenario.name}.mcap'
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
                                     work_dir=out / 'logs', record=record)
             if record is not None:
