@@ -41,7 +41,8 @@ from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
-# References kept for lock-step matching; older stamps are pruned as odometry passes them.
+# References (and odometry waiting for its reference) kept for lock-step matching; older
+# stamps are pruned as steps are computed, and the buffers never exceed this many entries.
 _MAX_BUFFERED = 200
 
 
@@ -110,6 +111,8 @@ class IsmcControllerNode(Node):
             reference = self._references.get(stamp)
             if reference is None:
                 self._pending[stamp] = pose
+                if len(self._pending) > _MAX_BUFFERED:  # the reference publisher is gone
+                    del self._pending[min(self._pending)]
                 return
             self._compute(stamp, pose, reference)
             return
