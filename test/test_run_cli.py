@@ -127,3 +127,44 @@ def test_play_filters_remaps_and_offsets(tmp_path):
     stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in received]
     assert stamps[0] == 9_000_000_000 and stamps[-1] == 10_000_000_000
     assert len(stamps) == 201
+
+
+def test_play_loops_until_interrupted(tmp_path):
+    """--loop starts again at the end of the bag; Ctrl-C ends it cleanly."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+
+    from ismc_controller.ros_common import recording_qos
+    from rclpy.qos import DurabilityPolicy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    received = []
+    node = rclpy.create_node('loop_listener', context=context)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    player = None
+    try:
+        subscription = node.create_subscription(Odometry, '/odom', received.append,
+                                                recording_qos(DurabilityPolicy.VOLATILE))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        player = subprocess.Popen(
+            [sys.executable, '-m', 'ismc_controller.bag.player', str(BAGS / 'paper_b.mcap'),
+             '--topics', '/odom', '--start-offset', '9.8', '--rate', '5', '--loop'],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60
+        while len(received) < 3 * 41 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert subscription.get_publisher_count() >= 1
+        player.send_signal(signal.SIGINT)
+        output = player.communicate(timeout=30)[0].decode()
+    finally:
+        if player is not None and player.poll() is None:
+            player.kill()
+        node.destroy_node()
+        context.try_shutdown()
+    assert len(received) >= 3 * 41  # 41 messages per pass (9.8 … 10.0 s), three passes
+    stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in received]
+    assert stamps.count(9_800_000_000) >= 2  # the bag started again
+    assert player.returncode == 0, output
+    assert 'Traceback' not in output and 'looping' in output
