@@ -53,6 +53,8 @@ That discretisation error during the initial transient leaves a small constant o
 larger at lower rates; the switching term then holds s near that offset instead of zero.
 
 * ``‖(Hg)ᵀs‖ = 0`` (at t0, and whenever s is exactly on the surface): udisc is defined as 0.
+* s1 is built from the wrapped θe: if θe crossed ±π during a run (far outside the paper's
+  |θe| < π/2, and not seen in any scenario here) s1 would jump by 2π.
 * Boundary layer φ ≥ 0: udisc = −M·z / max(‖z‖, φ) with z = (Hg)ᵀs, continuous for φ > 0
   (linear inside the layer, unit vector outside, equal at ‖z‖ = φ); φ = 0 is the paper's law.
 * Low-pass filter τ ≥ 0 on udisc (the paper's chattering remedy, Sec. 5, no τ given):
@@ -312,7 +314,9 @@ class IsmcController:
         :param dt: time since the previous step [s]; ignored on the first step after a reset;
             0 repeats the last output.
         :return: the command and the law's internals.
-        :raises ValueError: if dt < 0 or any input is not finite (the state is unchanged).
+        :raises ValueError: if dt < 0, any input is not finite, or the result would not be
+            finite (an absurd but finite input, e.g. a pose 1e300 m away); the state is then
+            unchanged.
         """
         _check_finite('pose', pose)
         _check_finite('reference', reference)
@@ -322,17 +326,18 @@ class IsmcController:
         if self._started and dt == 0.0 and self._last is not None:
             return self._last
         params = self._params
+        # Everything is computed into locals and committed at the end, so that a step that
+        # raises leaves the controller as it was.
         if self._started:
-            self._integral = (self._integral[0] + self._pending[0] * dt,
-                              self._integral[1] + self._pending[1] * dt)
+            integral = (self._integral[0] + self._pending[0] * dt,
+                        self._integral[1] + self._pending[1] * dt)
+        else:
+            integral = (0.0, 0.0)
         error = tracking_error(pose, reference)
         uc = nominal_control(error, reference, params)
         s0 = surface_function(error)
-        if not self._started:
-            self._origin = s0
-            self._integral = (0.0, 0.0)
-        surface = (s0[0] - self._origin[0] - self._integral[0],
-                   s0[1] - self._origin[1] - self._integral[1])
+        origin = self._origin if self._started else s0
+        surface = (s0[0] - origin[0] - integral[0], s0[1] - origin[1] - integral[1])
         if not self._started:
             surface = (0.0, 0.0)  # s(t0) = 0 exactly, whatever rounding says
 
@@ -357,13 +362,17 @@ class IsmcController:
         saturated = False
         if params.a_max > 0.0 or params.alpha_max > 0.0:
             step_dt = dt if self._started else 0.0
-            dv = _clip(v - self._applied[0], params.a_max * step_dt) \
-                if params.a_max > 0.0 else v - self._applied[0]
-            dw = _clip(w - self._applied[1], params.alpha_max * step_dt) \
-                if params.alpha_max > 0.0 else w - self._applied[1]
-            limited = (self._applied[0] + dv, self._applied[1] + dw)
-            saturated = limited != (v, w)
-            v, w = limited
+            # Clip the increments; the command changes only where one was clipped (adding an
+            # unclipped increment back could move it by an ulp and flag a false saturation).
+            for index, limit in ((0, params.a_max), (1, params.alpha_max)):
+                wanted = (v, w)[index] - self._applied[index]
+                allowed = _clip(wanted, limit * step_dt) if limit > 0.0 else wanted
+                if allowed != wanted:
+                    saturated = True
+                    if index == 0:
+                        v = self._applied[0] + allowed
+                    else:
+                        w = self._applied[1] + allowed
         if params.v_max > 0.0 or params.w_max > 0.0:
             limited = (_clip(v, params.v_max), _clip(w, params.w_max))
             saturated = saturated or limited != (v, w)
@@ -374,10 +383,16 @@ class IsmcController:
         drift = error_drift(error, reference)
         row1 = (cos_e, sin_e, -error.x * sin_e + error.y * cos_e)
         # H (f + g uc): row 1 of H is (0, 0, 1); g uc = (cos θe·vc, sin θe·vc, wc).
-        self._pending = (drift[2] + uc_eff[1],
-                         row1[0] * (drift[0] + cos_e * uc_eff[0])
-                         + row1[1] * (drift[1] + sin_e * uc_eff[0])
-                         + row1[2] * (drift[2] + uc_eff[1]))
+        pending = (drift[2] + uc_eff[1],
+                   row1[0] * (drift[0] + cos_e * uc_eff[0])
+                   + row1[1] * (drift[1] + sin_e * uc_eff[0])
+                   + row1[2] * (drift[2] + uc_eff[1]))
+        if not all(math.isfinite(value) for value in (v, w, *surface, *pending, *integral)):
+            raise ValueError(f'the step would not be finite (command {(v, w)!r}, surface '
+                             f'{surface!r}): input out of any physical range')
+        self._integral = integral
+        self._origin = origin
+        self._pending = pending
         self._filtered = udisc
         self._applied = (v, w)
         self._started = True

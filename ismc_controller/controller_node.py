@@ -25,7 +25,7 @@ the law (logged).  On shutdown a zero command is published.
 
 from __future__ import annotations
 
-from typing import Dict, Optional, Tuple
+from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
@@ -77,6 +77,7 @@ class IsmcControllerNode(Node):
 
         self._references: Dict[int, ReferenceSample] = {}
         self._pending: Dict[int, Tuple[float, float, float]] = {}
+        self._refused_references: Set[int] = set()
         self._latest_reference: Optional[ReferenceSample] = None
         self._latest_reference_receipt: Optional[int] = None
         self._last_stamp: Optional[int] = None
@@ -84,7 +85,8 @@ class IsmcControllerNode(Node):
         self._stale = False
         self._safe_command = (0.0, 0.0)
         self.counters = {'steps': 0, 'rejected_odom': 0, 'rejected_reference': 0,
-                         'stale_events': 0, 'time_jumps': 0, 'law_errors': 0}
+                         'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
+                         'tracking_stops': 0}
         mode = 'lock-step' if self._options.lockstep else 'real time'
         self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
                                f'cmd_vel as {self._cmd_type.__name__}')
@@ -109,6 +111,11 @@ class IsmcControllerNode(Node):
         self._last_odom_receipt = self._now_ns()
         if self._options.lockstep:
             reference = self._references.get(stamp)
+            if stamp in self._refused_references:
+                # Its reference was refused: answer the step with the last safe command.
+                self._refused_references.discard(stamp)
+                self._publish_command(*self._safe_command, stamp)
+                return
             if reference is None:
                 self._pending[stamp] = pose
                 if len(self._pending) > _MAX_BUFFERED:  # the reference publisher is gone
@@ -118,8 +125,11 @@ class IsmcControllerNode(Node):
             return
         reference = self._latest_reference
         if reference is None or self._reference_stale():
-            self.get_logger().warning('no fresh reference: zero command',
+            self.get_logger().warning('no fresh reference: zero command, integral reset',
                                       throttle_duration_sec=1.0)
+            # As for stale odometry: the robot stops, and the integral must not later cover
+            # the gap with a uc that was never applied.
+            self._stop_tracking()
             self._publish_command(0.0, 0.0, stamp)
             return
         self._compute(stamp, pose, reference)
@@ -130,6 +140,14 @@ class IsmcControllerNode(Node):
         except ValueError as exc:
             self.counters['rejected_reference'] += 1
             self.get_logger().warning(f'reference refused: {exc}', throttle_duration_sec=1.0)
+            if self._options.lockstep:
+                stamp = stamp_to_ns(msg.header.stamp)
+                if self._pending.pop(stamp, None) is not None:
+                    self._publish_command(*self._safe_command, stamp)
+                else:
+                    self._refused_references.add(stamp)
+                    if len(self._refused_references) > _MAX_BUFFERED:
+                        self._refused_references.discard(min(self._refused_references))
             return
         stamp = stamp_to_ns(msg.header.stamp)
         self._latest_reference = reference
@@ -182,6 +200,14 @@ class IsmcControllerNode(Node):
         self._publish_internals(stamp, out)
         self._publish_command(out.v, out.w, stamp)
 
+    def _stop_tracking(self) -> None:
+        """Reset the law (the next step is a new t0) and make zero the safe command."""
+        if self.law.started:
+            self.counters['tracking_stops'] += 1
+        self.law.reset()
+        self._last_stamp = None
+        self._safe_command = (0.0, 0.0)
+
     def _on_watchdog(self) -> None:
         if self._last_odom_receipt is None:
             if not self._options.lockstep:
@@ -195,9 +221,7 @@ class IsmcControllerNode(Node):
         if not self._stale:
             self._stale = True
             self.counters['stale_events'] += 1
-            self.law.reset()
-            self._last_stamp = None
-            self._safe_command = (0.0, 0.0)
+            self._stop_tracking()
         self.get_logger().warning(f'odometry is {age:.2f} s old (> {self._options.odom_timeout}'
                                   ' s): zero command, integral reset',
                                   throttle_duration_sec=1.0)

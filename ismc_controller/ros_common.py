@@ -303,7 +303,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
     try:
         try:
             node = node_factory()
-        except (ValueError, ParameterException) as exc:  # bad start-up parameter: say why
+        except (ValueError, LookupError, ParameterException) as exc:  # bad start-up: say why
             rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
             return 1
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))

@@ -172,10 +172,12 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         return outcome
     finally:
         for node in nodes:
-            shutdown = getattr(node, 'on_shutdown', None)
-            if shutdown is not None:
-                shutdown()
-            node.destroy_node()
+            try:
+                shutdown = getattr(node, 'on_shutdown', None)
+                if shutdown is not None:
+                    shutdown()
+            finally:
+                node.destroy_node()
         context.try_shutdown()
 
 

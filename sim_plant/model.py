@@ -106,6 +106,8 @@ def integrate(state: State, u: Tuple[float, float], t0: float, dt: float,
     x, y, th = state
     for i in range(n):
         t = t0 + i * h
+        # p(t + h) of one substep is not reused as p(t) of the next: t0 + (i+1)h and
+        # (t0 + ih) + h differ in the last bit, and the sliding mode amplifies such bits.
         p0 = disturbance(t)
         pm = disturbance(t + 0.5 * h)
         p1 = disturbance(t + h)

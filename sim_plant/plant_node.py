@@ -169,6 +169,19 @@ class SimPlantNode(Node):
                 self._held = command
                 self._advance(command)
 
+    def _integrate(self, command: Tuple[float, float], t0: float, dt: float) -> None:
+        """Advance the state; a command so large that the state would overflow is refused."""
+        state = integrate(self.state, command, t0, dt, self._disturbance,
+                          self.params.integration_step)
+        if all(math.isfinite(v) for v in state):
+            self.state = state
+            return
+        self.counters['rejected_commands'] += 1
+        self.get_logger().warning(f'command {command!r} would take the state out of range: '
+                                  'refused, the robot stays where it was',
+                                  throttle_duration_sec=1.0)
+        self._held = (0.0, 0.0)
+
     def _peers_ready(self) -> bool:
         """Return True once the run may start: its peers are there, or start_timeout passed."""
         ready = (self._odom_pub.get_subscription_count() >= self._options.min_odom_subscribers
@@ -188,8 +201,7 @@ class SimPlantNode(Node):
             self._finish()
             return
         t0 = seconds(self._step * self._period_ns)
-        self.state = integrate(self.state, command, t0, seconds(self._period_ns),
-                               self._disturbance, self.params.integration_step)
+        self._integrate(command, t0, seconds(self._period_ns))
         self._step += 1
         self.counters['steps'] += 1
         self._publish_step()
@@ -248,8 +260,7 @@ class SimPlantNode(Node):
             self._resting = self._last_cmd_receipt is not None
             command = (0.0, 0.0)
         t0 = seconds(self._last_tick_ns - self._origin_ns)
-        self.state = integrate(self.state, command, t0, seconds(now - self._last_tick_ns),
-                               self._disturbance, self.params.integration_step)
+        self._integrate(command, t0, seconds(now - self._last_tick_ns))
         self._last_tick_ns = now
         return command
 

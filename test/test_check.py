@@ -60,7 +60,8 @@ def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_ste
     :param steps: write only the first ``steps`` steps (None: all).
     :param skip_topics: relative topic names not to record.
     :param drop_steps: steps whose messages are all lost.
-    :param faults: {'nan_odom_step': k, 'backwards_disturbance_step': k} to inject.
+    :param faults: {'nan_odom_step': k, 'backwards_disturbance_step': k,
+        'plant_missed_steps': n (the plant's /diagnostics report)} to inject.
     :param parameters_scenario: the scenario written to ``ismc_run`` (default: the run's).
     :param namespaces: the run's namespace; several write the same run once per namespace.
     :return: {'scenario', 'result' (the SimulationResult)}.
@@ -119,6 +120,12 @@ def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_ste
             command.linear.x, command.angular.z = float(result.u[k, 0]), float(result.u[k, 1])
             put('cmd_vel', command, stamp)
         put('cmd_vel', Twist(), (count - 1) * period)  # the controller's zero at shutdown
+        if 'plant_missed_steps' in faults:
+            put('/diagnostics', DiagnosticArray(status=[DiagnosticStatus(
+                level=b'\x01', name='sim_plant: plant', message='missed steps',
+                values=[KeyValue(key='missed_steps',
+                                 value=str(faults['plant_missed_steps']))])]),
+                (count - 1) * period)
     return {'scenario': scenario, 'result': result}
 
 
@@ -447,3 +454,15 @@ def test_series_of_the_report_match_the_simulation(bags):
     np.testing.assert_allclose(report.series.odom[:, :2], result.q[:, :2], atol=1e-12)
     np.testing.assert_allclose(np.unwrap(report.series.odom[:, 2]), result.q[:, 2], atol=1e-9)
     np.testing.assert_allclose(report.series.u, result.u, atol=0)
+
+
+def test_missed_steps_the_plant_reports_fail_the_run_even_with_every_sample(tmp_path):
+    """A step answered late still has its sample; the plant's own count decides."""
+    path = tmp_path / 'late.mcap'
+    write_run_bag(path, 'paper_b', faults={'plant_missed_steps': 2})
+    report = check_bag(path)
+    checks = {c.name: c for c in report.checks}
+    assert report.figures['missed_steps'] == 0  # every sample is there
+    assert report.figures['plant_reported_missed_steps'] == 2
+    assert checks['no_missed_steps'].ok is False
+    assert report.verdict['result'] == 'fail'

@@ -592,3 +592,33 @@ def test_set_params_keeps_the_integral_and_applies_the_new_gains_next_step():
         u, uc, udisc, surface = reference_law.step(pose, reference, float(dt))
         np.testing.assert_allclose(out.surface, surface, atol=1e-12)
         np.testing.assert_allclose((out.v, out.w), u, atol=1e-9)
+
+
+def test_an_absurd_but_finite_pose_is_refused_and_leaves_the_law_intact():
+    law, twin = IsmcController(), IsmcController()
+    for controller in (law, twin):
+        controller.step((0.3, -0.2, 0.1), CIRCLE, 0.0)
+    with pytest.raises(ValueError, match='not be finite'):
+        law.step((1e307, 0.0, 0.0), CIRCLE, 0.005)  # vc = vr − kx|vr|xe overflows
+    after = law.step((0.31, -0.2, 0.1), CIRCLE, 0.005)
+    assert after == twin.step((0.31, -0.2, 0.1), CIRCLE, 0.005)
+    assert all(math.isfinite(v) for v in (after.v, after.w, *after.surface))
+
+
+def test_a_rate_limit_that_does_not_bind_changes_nothing_and_flags_nothing():
+    limited = IsmcController(ControllerParams(a_max=1e4, alpha_max=1e4))
+    rng = np.random.default_rng(7)
+    # Commands of very different sizes from step to step: where adding an unclipped
+    # increment back to the last command is not exact in floating point.
+    poses = [tuple(rng.uniform([-1.0, -1.0, -0.5], [1.0, 1.0, 0.5])) for _ in range(300)]
+    limited.step(poses[0], CIRCLE, 0.0)  # the first step of a limited law starts from rest
+    flagged = 0
+    for pose in poses[1:]:
+        out = limited.step(pose, CIRCLE, 0.005)
+        flagged += out.saturated
+        wanted = (out.nominal[0] + out.switching[0], out.nominal[1] + out.switching[1])
+        if not out.saturated:
+            assert (out.v, out.w) == wanted  # bit for bit: no ulp added by the limiter
+    # |Δv| ≤ 2·(kx·|vr|·|xe| + M1) ≈ 63 m/s and |Δw| similar, against 1e4·0.005 = 50 per
+    # step: a few steps may bind; those are flagged, and every other one is exact
+    assert flagged <= 10

@@ -582,3 +582,64 @@ def test_bad_start_up_parameter_ends_the_process_with_a_one_line_reason(tmp_path
     assert 'Traceback' not in output, output
     naming = [line for line in output.splitlines() if name in line]
     assert len(naming) == 1, f'expected one line naming {name}:\n{output}'
+
+
+# ------------------------------------------------------------------ review findings (fixed)
+def test_lockstep_refused_reference_is_answered_with_the_last_safe_command():
+    """Lock-step: the step whose reference is refused still gets an answer, not a stall."""
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session, lockstep=True)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        expected = ExpectedLaw()
+        expected.step(t0)
+        last = track(session, driver, expected, warm_poses(2, start=1))
+        stamp = driver.now_ns()
+        driver.publish_reference(odometry(stamp, **{**REFERENCE, 'x': math.nan}))
+        driver.publish_odom(odometry(stamp, *warm_poses(1, start=3)[0]))
+        assert session.spin_until(lambda: driver.commands_stamped(stamp), WAIT), \
+            'the step of a refused reference was never answered'
+        assert ros_harness.command_of(driver.commands_stamped(stamp)[0]) == last
+        assert controller.counters['rejected_reference'] == 1
+        # and tracking goes on with the law intact
+        track(session, driver, expected, warm_poses(2, start=4))
+
+
+def test_stale_reference_in_real_time_resets_the_law():
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session, reference_timeout=0.2)
+        start_tracking(session, controller, driver, warm_poses(1)[0])
+        assert controller.law.started
+        session.spin_for(0.4)  # the reference goes stale (odometry keeps coming below)
+        stamp = driver.now_ns()
+        driver.publish_odom(odometry(stamp, *warm_poses(1, start=1)[0]))
+        assert session.spin_until(lambda: driver.commands_stamped(stamp), WAIT)
+        assert ros_harness.is_zero_command(driver.commands_stamped(stamp)[0])
+        assert not controller.law.started, 'the integral would cover the gap'
+        assert controller.counters['tracking_stops'] == 1
+        # tracking restarts at a new t0 when the reference returns
+        steps = controller.counters['steps']
+        deadline = time.monotonic() + WAIT
+        while controller.counters['steps'] == steps and time.monotonic() < deadline:
+            msg = odometry(driver.now_ns(), *warm_poses(1, start=2)[0])
+            exchange(session, driver, msg, expect_surface=False)
+        stamp = stamp_to_ns(msg.header.stamp)
+        assert session.spin_until(lambda: driver.surfaces_stamped(stamp), WAIT)
+        surface = driver.surfaces_stamped(stamp)[0].vector
+        assert (surface.x, surface.y) == (0.0, 0.0)
+
+
+def test_plant_refuses_a_command_that_would_overflow_the_state():
+    with ros_harness.ros_session() as session:
+        plant = session.add(SimPlantNode, parameter_overrides=[
+            Parameter('lockstep', value=False), Parameter('use_sim_time', value=False),
+            Parameter('odom_rate', value=50.0), Parameter('duration', value=0.0),
+            Parameter('start_timeout', value=0.0)])
+        driver = session.add(PlantDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        assert session.spin_until(lambda: len(driver.odometry) >= 2, WAIT)
+        driver.send(1e308, 0.0)
+        assert session.spin_until(lambda: plant.counters['rejected_commands'] >= 1, WAIT)
+        count = len(driver.odometry)
+        assert session.spin_until(lambda: len(driver.odometry) >= count + 3, WAIT)
+        assert all(math.isfinite(v) for v in plant.state)
+        assert all(math.isfinite(v) for v in ros_harness.pose_of(driver.odometry[-1]))

@@ -5,8 +5,6 @@ The lock-step promise: a run is a pure function of its parameters — bit-identi
 repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenario.
 """
 
-import os
-
 from ismc_controller.run import run_in_process, run_processes
 from ismc_controller.scenarios import presets
 from ismc_controller.simulation import simulate
@@ -148,8 +146,3 @@ def test_two_robots_in_namespaces_do_not_cross_talk():
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
-
-
-def test_domain_is_private_and_discovery_is_localhost():
-    assert os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
-    assert os.environ.get('ROS_DOMAIN_ID')

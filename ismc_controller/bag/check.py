@@ -41,7 +41,8 @@ Invariants that hold for any run of this package (each can be switched off in a 
 ``finite_values``           no NaN/Inf in any decoded field of the run's topics
 ``monotonic_stamps``        no stamp earlier than its predecessor on any stamped topic
 ``no_missed_steps``         lock-step only: every expected sample present, no ``odom`` gap,
-                            every sample with its surface and its command
+                            every sample with its surface and its command, and no missed
+                            step in the plant's last ``/diagnostics`` report
 ==========================  ===============================================================
 
 The spec: a YAML file; the bag's scenario name (``ismc_run`` → ``scenario``) selects
@@ -1018,6 +1019,11 @@ def _invariant_checks(report: CheckReport) -> List[Check]:
         if figures.get('samples_without_command'):
             problems.append(f'{figures["samples_without_command"]} sample(s) without a '
                             'command')
+        if figures.get('plant_reported_missed_steps'):
+            # A step the plant gave up waiting on may still have its sample (the answer came
+            # late); the plant's own count in /diagnostics is the authority.
+            problems.append(f'the plant reports {figures["plant_reported_missed_steps"]} '
+                            'missed step(s) in /diagnostics')
         add('no_missed_steps', figures['missed_steps'], '0', not problems,
             '; '.join(problems) if problems else
             f'{figures["expected_samples"]} samples, one command each')

@@ -127,12 +127,16 @@ class Recorder(Node):
         self._known = known
         self._unresolved: Dict[str, str] = {}
         self.counts: Dict[str, int] = {}
-        for topic in self.get_parameter('topics').value:
-            resolved = self.resolve_topic_name(topic)
-            if topic in known:
-                self._subscribe(resolved, *known[topic])
-            else:
-                self._unresolved[topic] = resolved
+        try:
+            for topic in self.get_parameter('topics').value:
+                resolved = self.resolve_topic_name(topic)
+                if topic in known:
+                    self._subscribe(resolved, *known[topic])
+                else:
+                    self._unresolved[topic] = resolved
+        except Exception:
+            self.writer.close()  # a finished (empty) file rather than a truncated one
+            raise
         if self._unresolved:
             self.create_timer(0.5, self._resolve_types,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
