@@ -36,7 +36,7 @@ from ismc_controller.ros_common import (COMMAND_QOS, diagnostic_array, DIAGNOSTI
                                         pose_from_odometry, reference_from_odometry,
                                         REFERENCE_QOS, run_node, stamp_to_ns, STATE_QOS,
                                         vector3_stamped, WARN)
-from ismc_controller.simulation import seconds
+from ismc_controller.timing import seconds
 from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry
 from rclpy.node import Node

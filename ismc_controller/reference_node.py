@@ -19,7 +19,7 @@ from ismc_controller.geometry import yaw_to_quaternion
 from ismc_controller.node_params import ReferenceNodeParams
 from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, ParameterTables,
                                         PATH_QOS, REFERENCE_QOS, run_node, stamp_to_ns)
-from ismc_controller.simulation import period_nanoseconds, seconds
+from ismc_controller.timing import period_nanoseconds, seconds
 from ismc_controller.trajectories import Trajectory, TrajectoryParams
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node

@@ -26,7 +26,7 @@ import time
 from typing import Dict, List, Optional
 
 from ismc_controller.scenarios import dump_scenario, load_scenario, Scenario
-from ismc_controller.simulation import period_nanoseconds, seconds, step_count
+from ismc_controller.timing import period_nanoseconds, seconds, step_count
 
 NODES = {'reference_publisher': 'ismc_controller.reference_node',
          'ismc_controller': 'ismc_controller.controller_node',

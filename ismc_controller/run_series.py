@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Dict, List, Sequence, Tuple
 
 from ismc_controller.metrics import compute_metrics, window_for
-from ismc_controller.simulation import seconds
+from ismc_controller.timing import seconds
 import numpy as np
 
 

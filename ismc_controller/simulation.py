@@ -29,43 +29,11 @@ from ismc_controller.control_law import ControlOutput, IsmcController
 from ismc_controller.geometry import yaw_round_trip
 from ismc_controller.metrics import compute_metrics, position_error, window_for
 from ismc_controller.scenarios import Scenario
+from ismc_controller.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.trajectories import ReferenceSample, Trajectory
 import numpy as np
 from sim_plant.disturbances import DisturbanceModel
 from sim_plant.model import integrate
-
-NANOSECONDS_PER_SECOND = 1_000_000_000
-
-
-def seconds(nanoseconds: int) -> float:
-    """
-    Convert integer nanoseconds to seconds — the one conversion every node uses.
-
-    :param nanoseconds: a time or duration [ns].
-    :return: the same in seconds (correctly rounded) [s].
-    """
-    return nanoseconds / NANOSECONDS_PER_SECOND
-
-
-def period_nanoseconds(rate: float) -> int:
-    """
-    Return the integer period of a rate.
-
-    :param rate: [Hz], > 0.
-    :return: round(10⁹ / rate) [ns].
-    """
-    return int(round(NANOSECONDS_PER_SECOND / rate))
-
-
-def step_count(duration: float, period_ns: int) -> int:
-    """
-    Return N, the number of plant steps of a run (samples are N + 1).
-
-    :param duration: [s].
-    :param period_ns: [ns].
-    :return: round(duration / T).
-    """
-    return int(round(duration * NANOSECONDS_PER_SECOND / period_ns))
 
 
 def measured_reference(reference: ReferenceSample) -> ReferenceSample:

@@ -40,7 +40,7 @@ from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, diagnostic_array
                                         DIAGNOSTICS_QOS, fill_odometry, MONITOR_QOS,
                                         ns_to_stamp, OK, ParameterTables, run_node, stamp_to_ns,
                                         STATE_QOS, vector3_stamped, WARN)
-from ismc_controller.simulation import period_nanoseconds, seconds, step_count
+from ismc_controller.timing import period_nanoseconds, seconds, step_count
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node

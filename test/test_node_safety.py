@@ -31,7 +31,7 @@ from ismc_controller.control_law import ControllerParams, IsmcController, tracki
 from ismc_controller.controller_node import IsmcControllerNode
 from ismc_controller.ros_common import (pose_from_odometry, reference_from_odometry,
                                         REFERENCE_QOS, stamp_to_ns, STATE_QOS)
-from ismc_controller.simulation import seconds
+from ismc_controller.timing import seconds
 from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry
 import numpy as np

@@ -88,7 +88,7 @@ from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.metrics import DEFAULT_WINDOW, METRIC_KEYS
 from ismc_controller.run_series import series_metrics
 from ismc_controller.scenarios import Scenario
-from ismc_controller.simulation import period_nanoseconds, seconds, step_count
+from ismc_controller.timing import period_nanoseconds, seconds, step_count
 import numpy as np
 import yaml
 
