@@ -2,8 +2,9 @@
 The ROS-free closed loop, with exactly the discrete-time semantics of the lock-step nodes.
 
 Time is counted in integer nanoseconds, as in ROS messages: step k is at
-t_k = k·T with T = round(10⁹ / odom_rate) ns, converted to seconds by :func:`~ismc_controller.timing.seconds` (one
-function, used by the nodes too, so both see the same floats).  For k = 0 … N
+t_k = k·T with T = round(10⁹ / odom_rate) ns, converted to seconds by
+:func:`~ismc_controller.timing.seconds` (one function, used by the nodes too, so both see the
+same floats).  For k = 0 … N
 (N = round(duration / T)):
 
 1. the plant's pose q_k is measured as a receiver of the odometry message sees it (heading
