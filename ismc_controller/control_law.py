@@ -381,7 +381,7 @@ class IsmcController:
         uc_eff = (v - udisc[0], w - udisc[1]) if saturated else uc
 
         drift = error_drift(error, reference)
-        row1 = (cos_e, sin_e, -error.x * sin_e + error.y * cos_e)
+        row1 = surface_jacobian(error)[1]  # H's second row, eq. (44)
         # H (f + g uc): row 1 of H is (0, 0, 1); g uc = (cos θe·vc, sin θe·vc, wc).
         pending = (drift[2] + uc_eff[1],
                    row1[0] * (drift[0] + cos_e * uc_eff[0])

@@ -45,6 +45,7 @@ from geometry_msgs.msg import Vector3Stamped
 from ismc_controller.geometry import quaternion_to_yaw, yaw_to_quaternion
 from ismc_controller.parameters import from_mapping, specs
 from ismc_controller.scenarios import ros_parameter_name
+from ismc_controller.timing import stamp_nanoseconds
 from ismc_controller.trajectories import ReferenceSample
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -78,9 +79,7 @@ def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
 
 
 # ---------------------------------------------------------------------------- time and stamps
-def stamp_to_ns(stamp: TimeMsg) -> int:
-    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+stamp_to_ns = stamp_nanoseconds  # the one conversion, shared with the ROS-free checker
 
 
 def ns_to_stamp(nanoseconds: int) -> TimeMsg:

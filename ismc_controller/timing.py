@@ -11,6 +11,16 @@ ROS-free core: standard library only.
 NANOSECONDS_PER_SECOND = 1_000_000_000
 
 
+def stamp_nanoseconds(stamp) -> int:
+    """
+    Return a ``builtin_interfaces/Time`` (any object with ``sec`` and ``nanosec``) in ns.
+
+    :param stamp: the stamp, from rclpy or from a bag decoder.
+    :return: sec·10⁹ + nanosec [ns].
+    """
+    return int(stamp.sec) * NANOSECONDS_PER_SECOND + int(stamp.nanosec)
+
+
 def seconds(nanoseconds: int) -> float:
     """
     Convert integer nanoseconds to seconds — the one conversion every node uses.

@@ -88,7 +88,7 @@ from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.metrics import DEFAULT_WINDOW, METRIC_KEYS
 from ismc_controller.run_series import series_metrics
 from ismc_controller.scenarios import Scenario
-from ismc_controller.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.timing import period_nanoseconds, seconds, stamp_nanoseconds, step_count
 import numpy as np
 import yaml
 
@@ -655,7 +655,7 @@ def _stamp_ns(message: Any) -> Optional[int]:
         else getattr(message, 'clock', None)
     if stamp is None:
         return None
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return stamp_nanoseconds(stamp)
 
 
 def _pose(message: Any) -> Tuple[float, float, float, float, float, float]:
