@@ -128,33 +128,33 @@ def test_killed_recorder_file_is_recoverable(tmp_path):
     from ismc_controller.run import run_processes
     bag = tmp_path / 'killed.mcap'
     scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    recorder = subprocess.Popen(
-        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
-         '-p', f'output:={bag}', '-p', 'use_sim_time:=true', '-p', 'flush_period:=0.2'],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    # Started by run_processes as an extra process, so the plant waits for its subscription
+    # before step 0 (started apart, it could join after the start and miss it).
+    command = [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+               '-p', f'output:={bag}', '-p', 'use_sim_time:=true', '-p', 'flush_period:=0.2']
     import threading
     done = threading.Event()
+    killed = []
 
     def kill_when_enough():
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not done.is_set():
             if bag.exists() and bag.stat().st_size > 400_000:
-                os.killpg(recorder.pid, signal.SIGKILL)
+                for pid in recorder_pids(str(bag)):
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
                 return
             time.sleep(0.05)
     killer = threading.Thread(target=kill_when_enough, daemon=True)
     killer.start()
     try:
-        # The run itself is stopped by its timeout once the recorder is dead.
-        run_processes(scenario, work_dir=tmp_path / 'logs', timeout=20)
+        # The run goes on without its recorder; its timeout ends it.
+        run_processes(scenario, work_dir=tmp_path / 'logs', timeout=20,
+                      extra_processes=[command])
     finally:
         done.set()
         killer.join()
-        if recorder.poll() is None:
-            os.killpg(recorder.pid, signal.SIGKILL)
-        recorder.wait()
-    assert recorder.returncode == -signal.SIGKILL
+    assert killed, 'the recorder was never killed'
     size = bag.stat().st_size
     report = recover(bag, tmp_path / 'repaired.mcap')
     assert report.chunks_recovered >= 1
@@ -167,6 +167,20 @@ def test_killed_recorder_file_is_recoverable(tmp_path):
     with pytest.raises(Exception) as excinfo:
         open_bag(bag).topics()
     assert 'Traceback' not in str(excinfo.value)
+
+
+def recorder_pids(output: str) -> list:
+    """Return the PIDs of live recorder processes writing ``output``."""
+    pids = []
+    for entry in pathlib.Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / 'cmdline').read_bytes().decode(errors='replace')
+            except OSError:
+                continue
+            if 'recorder_node' in cmdline and output in cmdline:
+                pids.append(int(entry.name))
+    return pids
 
 
 def test_ctrl_c_finishes_the_file(tmp_path):
