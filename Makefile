@@ -2,7 +2,7 @@
 #
 #   make demo    run the closed-loop demo (controller + simulated plant) on loopback DDS
 #   make test    run the whole test suite (what .ci/run runs)
-#   make bench   run the benchmark (python -m ismc_controller.bench)
+#   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make lint    flake8 and pep257 with ament's settings
 #   make venv    create or refresh .venv (every target above depends on it)
@@ -87,7 +87,7 @@ test: venv
 	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
 
 bench: venv
-	$(BIN)/python -m ismc_controller.bench $(BENCH_ARGS)
+	$(BIN)/python -m ismc_controller.tools.bench $(BENCH_ARGS)
 
 # Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
 BAG_CASES := paper_a paper_b paper_c

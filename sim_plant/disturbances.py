@@ -18,7 +18,7 @@ process).
 
 The profile is one flat parameter table (:class:`DisturbanceParams`, fields
 ``p1_sine_amplitude`` …); as ROS parameters they are ``disturbance.p1.sine_amplitude`` …
-(:func:`ros_name`), so a YAML file can hold a profile in nested form.
+(each field's ``ros_name`` in its spec), so a YAML file can hold a profile in nested form.
 
 ROS-free core: numpy and the standard library.
 """
@@ -29,96 +29,122 @@ import dataclasses
 import math
 from typing import Tuple
 
-from ismc_controller.parameters import from_mapping, spec, to_mapping
+from ismc_controller.core.parameters import (from_mapping, from_ros_mapping, nest, spec,
+                                             to_ros_mapping)
 import numpy as np
 
 CHANNELS = ('p1', 'p2', 'p3')
 MATCHED = ('p1', 'p3')
-_UNITS = {'p1': 'm/s', 'p2': 'm/s', 'p3': 'rad/s'}
-_NAMES = {'p1': 'longitudinal, matched', 'p2': 'lateral, unmatched', 'p3': 'yaw rate, matched'}
+# Fields a parameters file always holds; the channel terms only when they are not zero.
+ALWAYS_WRITTEN = ('mode', 'seed')
+_BIG = 1e3
 
 
-def _channel_fields(channel: str) -> list:
-    unit, name = _UNITS[channel], f'{channel} ({_NAMES[channel]})'
-    big = 1e3
-    return [
-        (f'{channel}_sine_amplitude', float,
-         spec(0.0, f'Amplitude a of the sinusoid on {name}.', unit, minimum=-big, maximum=big)),
-        (f'{channel}_sine_frequency', float,
-         spec(0.0, f'Angular frequency ω of the sinusoid on {name}.', 'rad/s',
-              minimum=0.0, maximum=1e4)),
-        (f'{channel}_sine_phase', float,
-         spec(0.0, f'Phase φ of the sinusoid on {name}.', 'rad',
-              minimum=-2.0 * math.pi, maximum=2.0 * math.pi)),
-        (f'{channel}_bias', float,
-         spec(0.0, f'Constant bias on {name}.', unit, minimum=-big, maximum=big)),
-        (f'{channel}_step_time', float,
-         spec(0.0, f'Time at which the step on {name} starts.', 's', minimum=0.0, maximum=1e6)),
-        (f'{channel}_step_value', float,
-         spec(0.0, f'Height of the step on {name} (0 = no step).', unit,
-              minimum=-big, maximum=big)),
-        (f'{channel}_noise_amplitude', float,
-         spec(0.0, f'Bound of the uniform noise on {name} (0 = no noise).', unit,
-              minimum=0.0, maximum=big)),
-        (f'{channel}_noise_hold', float,
-         spec(0.01, f'How long each noise sample on {name} is held.', 's',
-              minimum=1e-4, maximum=1e3)),
-    ]
-
-
-DisturbanceParams = dataclasses.make_dataclass(
-    'DisturbanceParams',
-    [('mode', str, spec('none', 'Which part of the disturbance acts.',
-                        choices=('both', 'matched', 'unmatched', 'none'))),
-     ('seed', int, spec(0, 'Seed of the noise.', minimum=0, maximum=2 ** 63 - 1))]
-    + [f for channel in CHANNELS for f in _channel_fields(channel)],
-    frozen=True)
-DisturbanceParams.__module__ = __name__
-DisturbanceParams.__doc__ = 'Parameter table of the disturbance profile (all channels).'
-
-
-def ros_name(field_name: str) -> str:
+@dataclasses.dataclass(frozen=True)
+class DisturbanceParams:
     """
-    Return the ROS parameter name of a disturbance field.
+    Parameter table of the disturbance profile (all channels).
 
-    :param field_name: e.g. ``'p1_sine_amplitude'`` or ``'mode'``.
-    :return: e.g. ``'disturbance.p1.sine_amplitude'`` or ``'disturbance.mode'``.
+    As ROS parameters (below the plant's ``disturbance.`` prefix) the channel fields are
+    nested: ``p1_sine_amplitude`` is ``disturbance.p1.sine_amplitude`` (its ``ros_name``).
     """
-    if field_name[:2] in CHANNELS and field_name[2:3] == '_':
-        return f'disturbance.{field_name[:2]}.{field_name[3:]}'
-    return f'disturbance.{field_name}'
+
+    mode: str = spec('none', 'Which part of the disturbance acts.',
+                     choices=('both', 'matched', 'unmatched', 'none'))
+    seed: int = spec(0, 'Seed of the noise.', minimum=0, maximum=2 ** 63 - 1)
+    p1_sine_amplitude: float = spec(
+        0.0, 'Amplitude a of the sinusoid on p1 (longitudinal, matched).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p1.sine_amplitude')
+    p1_sine_frequency: float = spec(
+        0.0, 'Angular frequency ω of the sinusoid on p1 (longitudinal, matched).', 'rad/s',
+        minimum=0.0, maximum=1e4, ros_name='p1.sine_frequency')
+    p1_sine_phase: float = spec(
+        0.0, 'Phase φ of the sinusoid on p1 (longitudinal, matched).', 'rad',
+        minimum=-2.0 * math.pi, maximum=2.0 * math.pi, ros_name='p1.sine_phase')
+    p1_bias: float = spec(
+        0.0, 'Constant bias on p1 (longitudinal, matched).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p1.bias')
+    p1_step_time: float = spec(
+        0.0, 'Time at which the step on p1 (longitudinal, matched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p1.step_time')
+    p1_step_value: float = spec(
+        0.0, 'Height of the step on p1 (longitudinal, matched) (0 = no step).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p1.step_value')
+    p1_noise_amplitude: float = spec(
+        0.0, 'Bound of the uniform noise on p1 (longitudinal, matched) (0 = no noise).', 'm/s',
+        minimum=0.0, maximum=_BIG, ros_name='p1.noise_amplitude')
+    p1_noise_hold: float = spec(
+        0.01, 'How long each noise sample on p1 (longitudinal, matched) is held.', 's',
+        minimum=1e-4, maximum=1e3, ros_name='p1.noise_hold')
+    p2_sine_amplitude: float = spec(
+        0.0, 'Amplitude a of the sinusoid on p2 (lateral, unmatched).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p2.sine_amplitude')
+    p2_sine_frequency: float = spec(
+        0.0, 'Angular frequency ω of the sinusoid on p2 (lateral, unmatched).', 'rad/s',
+        minimum=0.0, maximum=1e4, ros_name='p2.sine_frequency')
+    p2_sine_phase: float = spec(
+        0.0, 'Phase φ of the sinusoid on p2 (lateral, unmatched).', 'rad',
+        minimum=-2.0 * math.pi, maximum=2.0 * math.pi, ros_name='p2.sine_phase')
+    p2_bias: float = spec(
+        0.0, 'Constant bias on p2 (lateral, unmatched).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p2.bias')
+    p2_step_time: float = spec(
+        0.0, 'Time at which the step on p2 (lateral, unmatched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p2.step_time')
+    p2_step_value: float = spec(
+        0.0, 'Height of the step on p2 (lateral, unmatched) (0 = no step).', 'm/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p2.step_value')
+    p2_noise_amplitude: float = spec(
+        0.0, 'Bound of the uniform noise on p2 (lateral, unmatched) (0 = no noise).', 'm/s',
+        minimum=0.0, maximum=_BIG, ros_name='p2.noise_amplitude')
+    p2_noise_hold: float = spec(
+        0.01, 'How long each noise sample on p2 (lateral, unmatched) is held.', 's',
+        minimum=1e-4, maximum=1e3, ros_name='p2.noise_hold')
+    p3_sine_amplitude: float = spec(
+        0.0, 'Amplitude a of the sinusoid on p3 (yaw rate, matched).', 'rad/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p3.sine_amplitude')
+    p3_sine_frequency: float = spec(
+        0.0, 'Angular frequency ω of the sinusoid on p3 (yaw rate, matched).', 'rad/s',
+        minimum=0.0, maximum=1e4, ros_name='p3.sine_frequency')
+    p3_sine_phase: float = spec(
+        0.0, 'Phase φ of the sinusoid on p3 (yaw rate, matched).', 'rad',
+        minimum=-2.0 * math.pi, maximum=2.0 * math.pi, ros_name='p3.sine_phase')
+    p3_bias: float = spec(
+        0.0, 'Constant bias on p3 (yaw rate, matched).', 'rad/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p3.bias')
+    p3_step_time: float = spec(
+        0.0, 'Time at which the step on p3 (yaw rate, matched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p3.step_time')
+    p3_step_value: float = spec(
+        0.0, 'Height of the step on p3 (yaw rate, matched) (0 = no step).', 'rad/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p3.step_value')
+    p3_noise_amplitude: float = spec(
+        0.0, 'Bound of the uniform noise on p3 (yaw rate, matched) (0 = no noise).', 'rad/s',
+        minimum=0.0, maximum=_BIG, ros_name='p3.noise_amplitude')
+    p3_noise_hold: float = spec(
+        0.01, 'How long each noise sample on p3 (yaw rate, matched) is held.', 's',
+        minimum=1e-4, maximum=1e3, ros_name='p3.noise_hold')
 
 
 def from_nested(mapping: dict) -> 'DisturbanceParams':
     """
     Build a profile from nested data ``{mode, seed, p1: {sine_amplitude: …}, …}``.
 
-    :param mapping: the nested mapping (as in a YAML file).
+    :param mapping: the nested mapping (as in a YAML file), keyed by the fields' ROS names.
     :return: a validated :class:`DisturbanceParams`.
-    :raises ismc_controller.parameters.ParameterError: on an unknown key or a bad value.
+    :raises ismc_controller.core.parameters.ParameterError: on an unknown key or a bad value.
     """
-    flat = {}
-    for key, value in (mapping or {}).items():
-        if key in CHANNELS and isinstance(value, dict):
-            flat.update({f'{key}_{k}': v for k, v in value.items()})
-        else:
-            flat[key] = value
-    return from_mapping(DisturbanceParams, flat, what='disturbance profile')
+    return from_ros_mapping(DisturbanceParams, mapping or {}, what='disturbance profile')
 
 
 def to_nested(params: 'DisturbanceParams') -> dict:
     """
-    Return the profile as nested data, omitting fields at their defaults.
+    Return the profile as nested data, omitting channel fields at their defaults.
 
     :param params: the profile.
     :return: ``{mode, seed, p1: {...}, ...}``.
     """
-    defaults = to_mapping(DisturbanceParams())
-    nested: dict = {'mode': params.mode, 'seed': params.seed}
-    for key, value in to_mapping(params).items():
-        if key[:2] in CHANNELS and value != defaults[key]:
-            nested.setdefault(key[:2], {})[key[3:]] = value
-    return nested
+    return nest(to_ros_mapping(params, written=ALWAYS_WRITTEN))
 
 
 def paper_profile(mode: str) -> 'DisturbanceParams':

@@ -29,7 +29,7 @@ import dataclasses
 import math
 from typing import Callable, Tuple
 
-from ismc_controller.parameters import spec
+from ismc_controller.core.parameters import spec
 
 State = Tuple[float, float, float]
 Disturbance = Callable[[float], Tuple[float, float, float]]

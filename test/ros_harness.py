@@ -16,7 +16,7 @@ default ``prepend`` import mode puts the directory of the test file (``test/``) 
   ``cmd_vel`` (Twist or TwistStamped), collects ``odom``, and can answer every odometry
   message by itself (a fake lock-step controller).
 
-The topics use the package's own QoS profiles (:mod:`ismc_controller.ros_common`), so a QoS
+The topics use the package's own QoS profiles (:mod:`ismc_controller.ros.common`), so a QoS
 mismatch in a node shows up here as a matching timeout.
 """
 
@@ -27,9 +27,10 @@ from typing import Callable, Iterator, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.geometry import yaw_to_quaternion
-from ismc_controller.ros_common import (COMMAND_QOS, DIAGNOSTICS_QOS, MONITOR_QOS,
-                                        ns_to_stamp, REFERENCE_QOS, stamp_to_ns, STATE_QOS)
+from ismc_controller.core.geometry import yaw_to_quaternion
+from ismc_controller.ros.conversions import ns_to_stamp, stamp_to_ns
+from ismc_controller.ros.qos import (COMMAND_QOS, DIAGNOSTICS_QOS, MONITOR_QOS, REFERENCE_QOS,
+                                     STATE_QOS)
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -1,10 +1,23 @@
 """
-Architecture test: the ROS-free core imports no ROS, and no matplotlib at import time.
+Architecture test: the folders are layers, imports run downhill, and the ROS-free part stays so.
 
-The core (control law, references, plant, disturbances, simulation, bag analysis) must run and
-be tested with numpy and the standard library alone (STYLE.md, rule 1). Every ``.py`` file
-under ``ismc_controller/`` and ``sim_plant/`` is core, except the ROS adapters matched by
-:data:`ADAPTER_MODULES`. The check reads the source with :mod:`ast`; nothing is imported.
+The layers, bottom up (docs/architecture.md says what each holds):
+
+====  ==========================  ===============================================
+rank  folder                      may import (besides the ranks below it)
+====  ==========================  ===============================================
+0     ``ismc_controller/core``    standard library, numpy
+1     ``sim_plant``               (the plant's model, disturbances, node options)
+2     ``ismc_controller/system``  PyYAML (scenarios, registry, simulation, contract)
+3     ``ismc_controller/bag``     mcap, matplotlib (plots only) - still no ROS
+4     ``ismc_controller/ros``     rclpy and messages: the ROS adapters
+5     ``sim_plant/ros``           the plant's node
+6     ``ismc_controller/tools``   everything (run, bench, demo, docs)
+====  ==========================  ===============================================
+
+A module may import modules of its own folder and of lower ranks only, so the folder graph is
+acyclic. Everything below rank 4 must run and be tested without ROS (STYLE.md, rule 1). The
+check reads the source with :mod:`ast`; nothing is imported.
 """
 
 import ast
@@ -16,17 +29,29 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CORE_PACKAGES = ('ismc_controller', 'sim_plant')
 
-# The ROS adapters: the only modules allowed to import rclpy and message packages. Patterns
-# are matched against the repository-relative path with PurePosixPath.match (segment by
-# segment from the right, so '*' never crosses a '/'). Add a module here only if it converts
-# messages, owns a Node or talks to the ROS graph; the logic it calls belongs in the core.
+# The folders, bottom up: a module belongs to the deepest folder listed that holds it.
+LAYERS = {
+    'ismc_controller': 0,           # only __init__ (the version)
+    'ismc_controller/core': 0,
+    'sim_plant': 1,
+    'ismc_controller/system': 2,
+    'ismc_controller/bag': 3,
+    'ismc_controller/bag/check': 3,
+    'ismc_controller/ros': 4,
+    'sim_plant/ros': 5,
+    'ismc_controller/tools': 6,
+}
+ROS_RANK = 4  # the first rank allowed to import ROS
+
+# The ROS adapters: the only modules allowed to import rclpy and message packages: every
+# module in a folder of rank ROS_RANK or above. Patterns are matched against the
+# repository-relative path with PurePosixPath.match (segment by segment from the right, so
+# '*' never crosses a '/'). A module goes there only if it converts messages, owns a Node or
+# talks to the ROS graph; the logic it calls belongs below.
 ADAPTER_MODULES = (
-    '*_node.py',                     # the Nodes, in any package or subpackage
-    'ismc_controller/run.py',        # starts the nodes as processes / in one executor
-    'ismc_controller/bag/player.py',  # publishes recorded messages on the ROS graph
-    'ismc_controller/ros_*.py',      # message conversion, QoS and parameter helpers
-    'sim_plant/ros_*.py',
-    'ismc_controller/bench.py',      # benchmarks the nodes as well as the core
+    'ismc_controller/ros/*.py',
+    'sim_plant/ros/*.py',
+    'ismc_controller/tools/*.py',
 )
 
 # Top-level modules that are ROS: the client library, the IDL runtime, and messages.
@@ -180,7 +205,7 @@ def test_checker_reports_matplotlib_at_module_level(source):
 @pytest.mark.parametrize('source', [
     'import numpy as np\nimport math\nfrom dataclasses import dataclass\n',
     'from . import geometry\nfrom .parameters import spec\n',
-    'from ismc_controller.geometry import wrap_angle\n',
+    'from ismc_controller.core.geometry import wrap_angle\n',
     'import yaml\nimport mcap\nfrom rosbags.typesys import Stores\n',
     'def plot():\n    import matplotlib.pyplot as plt\n    return plt\n',
     'rclpy_is_mentioned_in_a_name = "import rclpy"\n',
@@ -196,20 +221,22 @@ def test_checker_allows_matplotlib_at_module_level_only_in_the_plotting_module()
 
 
 @pytest.mark.parametrize('relative_path, adapter', [
-    ('ismc_controller/controller_node.py', True),
-    ('ismc_controller/bag/recorder_node.py', True),
-    ('sim_plant/plant_node.py', True),
-    ('ismc_controller/run.py', True),
-    ('ismc_controller/bag/player.py', True),
-    ('ismc_controller/ros_conversions.py', True),
-    ('sim_plant/ros_messages.py', True),
-    ('ismc_controller/bench.py', True),
-    ('ismc_controller/control_law.py', False),
-    ('ismc_controller/bag/check.py', False),
-    ('ismc_controller/bag/ros_schema.py', False),  # ros_* is an adapter only where listed
-    ('ismc_controller/node_params.py', False),
+    ('ismc_controller/ros/controller_node.py', True),
+    ('ismc_controller/ros/recorder_node.py', True),
+    ('sim_plant/ros/plant_node.py', True),
+    ('ismc_controller/tools/run.py', True),
+    ('ismc_controller/ros/player.py', True),
+    ('ismc_controller/ros/conversions.py', True),
+    ('sim_plant/ros/messages.py', True),
+    ('ismc_controller/tools/bench.py', True),
+    ('ismc_controller/core/control_law.py', False),
+    ('ismc_controller/bag/check/rules.py', False),
+    ('ismc_controller/bag/ros_schema.py', False),  # a name is no layer: the folder is
+    ('ismc_controller/core/node_params.py', False),
+    ('ismc_controller/system/contract.py', False),
     ('sim_plant/model.py', False),
     ('sim_plant/run.py', False),
+    ('sim_plant/ros/sub/deeper.py', False),  # a star does not cross a slash
 ])
 def test_adapter_modules_are_exactly_the_listed_ones(relative_path, adapter):
     assert is_adapter(relative_path) is adapter
@@ -228,3 +255,129 @@ def test_core_module_imports_no_ros_and_no_module_level_matplotlib(relative_path
     source = (REPO_ROOT / relative_path).read_text(encoding='utf-8')
     violations = find_violations(source, relative_path)
     assert not violations, '\n'.join(violations)
+
+
+# --- layers: imports run downhill, the folder graph is acyclic ---------------------------------
+
+def folder_of(relative_path: str) -> str:
+    """
+    Return the layer folder a module belongs to (the deepest listed folder holding it).
+
+    :param relative_path: repository-relative path with '/'.
+    :raises KeyError: when no listed folder holds it (a new folder must be given a rank).
+    """
+    parts = relative_path.split('/')[:-1]
+    while parts:
+        folder = '/'.join(parts)
+        if folder in LAYERS:
+            return folder
+        parts.pop()
+    raise KeyError(f'{relative_path}: its folder has no rank in LAYERS')
+
+
+def module_folder(module: str):
+    """
+    Return the layer folder of a dotted module of this package, or None for others.
+
+    ``ismc_controller.core.geometry`` → ``ismc_controller/core``; a package import
+    (``ismc_controller.system``) is its own folder.
+    """
+    parts = module.split('.')
+    if parts[0] not in CORE_PACKAGES:
+        return None
+    for length in range(len(parts), 0, -1):
+        folder = '/'.join(parts[:length])
+        if folder in LAYERS:
+            return folder
+    return None
+
+
+def layer_violations(source: str, relative_path: str) -> list:
+    """
+    Check one module's imports against the layers.
+
+    :param source: the module's source.
+    :param relative_path: its repository-relative path.
+    :return: one ``path:line: reason`` per import that runs uphill or sideways.
+    """
+    own = folder_of(relative_path)
+    tree = ast.parse(source, filename=relative_path)
+    violations = []
+    for node in ast.walk(tree):
+        for module in _imported_modules(node):
+            target = module_folder(module)
+            if target is None or target == own:
+                continue
+            uphill = LAYERS[target] > LAYERS[own]
+            sideways = LAYERS[target] == LAYERS[own] and not own.startswith(target + '/')
+            if uphill or sideways:
+                violations.append(f'{relative_path}:{node.lineno}: {own} (rank '
+                                  f'{LAYERS[own]}) imports {module} from {target} (rank '
+                                  f'{LAYERS[target]})')
+    return violations
+
+
+def all_modules() -> list:
+    """Every module of the two packages, repository-relative, sorted."""
+    return sorted(path.relative_to(REPO_ROOT).as_posix() for package in CORE_PACKAGES
+                  for path in (REPO_ROOT / package).rglob('*.py')
+                  if '__pycache__' not in path.parts)
+
+
+def test_every_module_is_in_a_ranked_folder_and_the_adapters_are_its_ros_ranks():
+    for relative_path in all_modules():
+        assert is_adapter(relative_path) is (LAYERS[folder_of(relative_path)] >= ROS_RANK), \
+            relative_path
+
+
+@pytest.mark.parametrize('relative_path', all_modules())
+def test_imports_run_downhill(relative_path):
+    source = (REPO_ROOT / relative_path).read_text(encoding='utf-8')
+    violations = layer_violations(source, relative_path)
+    assert not violations, '\n'.join(violations)
+
+
+def test_the_folder_graph_is_acyclic():
+    edges = {folder: set() for folder in LAYERS}
+    for relative_path in all_modules():
+        own = folder_of(relative_path)
+        tree = ast.parse((REPO_ROOT / relative_path).read_text(encoding='utf-8'))
+        for node in ast.walk(tree):
+            for module in _imported_modules(node):
+                target = module_folder(module)
+                if target is not None and target != own:
+                    edges[own].add(target)
+    done, active = set(), []
+
+    def visit(folder):
+        assert folder not in active, 'import cycle: ' + ' -> '.join(active + [folder])
+        if folder in done:
+            return
+        active.append(folder)
+        for target in sorted(edges[folder]):
+            visit(target)
+        active.pop()
+        done.add(folder)
+    for folder in LAYERS:
+        visit(folder)
+
+
+@pytest.mark.parametrize('source, path', [
+    ('from ismc_controller.ros.qos import topic_qos\n', 'ismc_controller/system/contract.py'),
+    ('from ismc_controller.system import contract\n', 'ismc_controller/core/geometry.py'),
+    ('import sim_plant.ros.plant_node\n', 'ismc_controller/ros/player.py'),
+    ('def f():\n    from ismc_controller.tools.run import main\n', 'ismc_controller/bag/x.py'),
+    ('from ismc_controller.bag.check import rules\n', 'ismc_controller/bag/writer.py'),
+])
+def test_layer_checker_reports_uphill_and_sideways_imports(source, path):
+    assert layer_violations(source, path)
+
+
+@pytest.mark.parametrize('source, path', [
+    ('from ismc_controller.core.geometry import wrap_angle\n', 'sim_plant/model.py'),
+    ('from ismc_controller.bag.reader import open_bag\n', 'ismc_controller/bag/check/x.py'),
+    ('from ismc_controller.system import contract\n', 'sim_plant/ros/plant_node.py'),
+    ('import numpy\nfrom . import sibling\n', 'ismc_controller/core/x.py'),
+])
+def test_layer_checker_accepts_downhill_imports(source, path):
+    assert layer_violations(source, path) == []

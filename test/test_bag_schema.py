@@ -13,9 +13,9 @@ import math
 import os
 from pathlib import Path
 
-from ismc_controller.bag.schema import (
-    DEFINITION_SEPARATOR, find_interface_file, interface_search_path, InterfaceNotFoundError,
-    message_definition, parse_dependencies, type_hash)
+from ismc_controller.bag.schema import (DEFINITION_SEPARATOR, find_interface_file,
+                                        interface_search_path, InterfaceNotFoundError,
+                                        message_definition, parse_dependencies, type_hash)
 from message_helpers import assert_same_values
 import pytest
 

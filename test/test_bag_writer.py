@@ -12,8 +12,8 @@ import math
 from pathlib import Path
 import struct
 
-from ismc_controller.bag.qos import (
-    from_offered_qos_yaml, INFINITE_DURATION, QosProfile, to_offered_qos_yaml)
+from ismc_controller.bag.qos import (from_offered_qos_yaml, INFINITE_DURATION, QosProfile,
+                                     to_offered_qos_yaml)
 from ismc_controller.bag.reader import BagError, open_bag, read_topics
 from ismc_controller.bag.schema import message_definition, type_hash
 from ismc_controller.bag.writer import BagWriter, NO_MESSAGE_START_TIME

@@ -9,8 +9,8 @@ scenario says what every recorded value must be.
 import pathlib
 
 from ismc_controller.bag.check import check_bag, main as check_main
-from ismc_controller.scenarios import Scenario
-from ismc_controller.simulation import simulate
+from ismc_controller.system.scenarios import Scenario
+from ismc_controller.system.simulation import simulate
 import numpy as np
 import pytest
 import yaml
@@ -131,7 +131,7 @@ def test_checker_verdict_and_metrics(case):
 @pytest.mark.ros
 def test_controller_replay_reproduces_the_recorded_commands(case):
     pytest.importorskip('rclpy')
-    from ismc_controller.bag.player import replay_through_controller
+    from ismc_controller.ros.player import replay_through_controller
     report = replay_through_controller(str(bag_path(case)))
     assert report['answered'] == report['steps'] == 2001
     assert report['agree'], report
@@ -141,8 +141,8 @@ def test_controller_replay_reproduces_the_recorded_commands(case):
 @pytest.mark.ros
 def test_controller_replay_reports_where_a_changed_law_differs(tmp_path):
     pytest.importorskip('rclpy')
-    from ismc_controller.bag.player import replay_through_controller
-    from ismc_controller.scenarios import dump_scenario
+    from ismc_controller.ros.player import replay_through_controller
+    from ismc_controller.system.scenarios import dump_scenario
     changed = recorded_scenario('paper_b').replace(controller={'m1': 2.5})
     params = dump_scenario(changed, tmp_path / 'changed.yaml') and tmp_path / 'changed.yaml'
     report = replay_through_controller(str(bag_path('paper_b')), params_file=str(params))

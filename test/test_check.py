@@ -5,7 +5,7 @@ The bags are written as the nodes and the recorder would write them: the ROS-fre
 of a preset gives the series, rclpy serializes the messages the plant, the reference publisher
 and the controller publish at each step k (stamps and log times k·5 ms), and
 :class:`~ismc_controller.bag.writer.BagWriter` stores them with the recorder's topics, types
-and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.run.run_context`.
+and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.tools.run.run_context`.
 Nothing is read from /tmp or from committed bags.
 """
 
@@ -15,13 +15,13 @@ import math
 from pathlib import Path
 import struct
 
-from ismc_controller.bag.check import (Bound, check_bag, find_spec, load_spec, main,
-                                       parse_spec, recover_and_check, Spec, SpecError)
+from ismc_controller.bag.check import (Bound, check_bag, find_spec, load_spec, main, parse_spec,
+                                       recover_and_check, Spec, SpecError)
 from ismc_controller.bag.qos import QosProfile
 from ismc_controller.bag.writer import BagWriter
-from ismc_controller.metrics import METRIC_KEYS
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import period_nanoseconds, simulate
+from ismc_controller.core.metrics import METRIC_KEYS
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import period_nanoseconds, simulate
 from mcap.reader import make_reader
 from mcap.writer import Writer
 import numpy as np
@@ -31,9 +31,10 @@ rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402,I100
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
-from ismc_controller.bag.recorder_node import bag_qos, KNOWN_TOPICS  # noqa: E402
-from ismc_controller.ros_common import fill_odometry, ns_to_stamp, vector3_stamped  # noqa: E402
-from ismc_controller.run import run_context  # noqa: E402
+from ismc_controller.ros.conversions import fill_odometry  # noqa: E402
+from ismc_controller.ros.conversions import ns_to_stamp, vector3_stamped  # noqa: E402
+from ismc_controller.ros.recorder_node import bag_qos, KNOWN_TOPICS  # noqa: E402
+from ismc_controller.tools.run import run_context  # noqa: E402
 from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402

@@ -6,9 +6,9 @@ At 200 Hz control, τ = 0.02 s, RMS position error over t ∈ [3, 10] s.
 
 import math
 
-from ismc_controller.control_law import ControllerParams, ControlOutput, tracking_error
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import seconds, simulate
+from ismc_controller.core.control_law import ControllerParams, ControlOutput, tracking_error
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import seconds, simulate
 import numpy as np
 import pytest
 

@@ -1,5 +1,5 @@
 """
-Unit tier: the ISMC law of Bessas et al. (2016) (ismc_controller.control_law).
+Unit tier: the ISMC law of Bessas et al. (2016) (ismc_controller.core.control_law).
 
 Independent solutions used here:
 
@@ -16,12 +16,12 @@ Independent solutions used here:
 import dataclasses
 import math
 
-from ismc_controller.control_law import (ControllerParams, error_drift, input_matrix,
-                                         IsmcController, nominal_control, surface_function,
-                                         surface_jacobian, switching_term, tracking_error,
-                                         TrackingError)
-from ismc_controller.parameters import ParameterError
-from ismc_controller.trajectories import ReferenceSample, Trajectory, TrajectoryParams
+from ismc_controller.core.control_law import (ControllerParams, error_drift, input_matrix,
+                                              IsmcController, nominal_control, surface_function,
+                                              surface_jacobian, switching_term, tracking_error,
+                                              TrackingError)
+from ismc_controller.core.parameters import ParameterError
+from ismc_controller.core.trajectories import ReferenceSample, Trajectory, TrajectoryParams
 import numpy as np
 import pytest
 from sim_plant.model import integrate

@@ -7,11 +7,12 @@ the noise is checked by its properties (bounded, held, reproducible, seed-depend
 
 import math
 
-from ismc_controller.parameters import ParameterError, specs
+from ismc_controller.core.parameters import ParameterError, specs
+from ismc_controller.system.registry import role_of
 import numpy as np
 import pytest
 from sim_plant.disturbances import (CHANNELS, DisturbanceModel, DisturbanceParams, from_nested,
-                                    paper_profile, ros_name, to_nested)
+                                    paper_profile, to_nested)
 
 TIMES = [0.0, 0.01, 0.0785, 0.5, 1.0, math.pi / 20, 3.3, 9.999, 10.0]
 
@@ -138,6 +139,7 @@ def test_nested_form_round_trips():
 
 
 def test_ros_name_maps_every_field_to_a_dotted_parameter_and_back():
+    ros_name = role_of(DisturbanceParams).ros_name  # the plant's prefix + each spec's ros_name
     names = [s.name for s in specs(DisturbanceParams)]
     assert ros_name('p1_sine_amplitude') == 'disturbance.p1.sine_amplitude'
     assert ros_name('p3_noise_hold') == 'disturbance.p3.noise_hold'
@@ -158,7 +160,7 @@ def test_ros_name_maps_every_field_to_a_dotted_parameter_and_back():
     ({'p1': {'sine_amplitude': 'big'}}, 'p1_sine_amplitude'),
     ({'p2': {'bias': True}}, 'p2_bias'),
     ({'p1': {'bias': math.nan}}, 'p1_bias'),
-    ({'p1': {'amplitude': 1.0}}, 'p1_amplitude'),
+    ({'p1': {'amplitude': 1.0}}, 'p1.amplitude'),  # named as written: the ROS name
     ({'p4': {'bias': 1.0}}, 'p4'),
     ({'mode': 'all'}, 'mode'),
     ({'seed': -1}, 'seed'),

@@ -1,5 +1,5 @@
 """
-Unit tier: angle wrapping and yaw ↔ quaternion (ismc_controller.geometry).
+Unit tier: angle wrapping and yaw ↔ quaternion (ismc_controller.core.geometry).
 
 Independent checks: wrapped angles are compared through (cos, sin), and quaternions through the
 rotation they apply to the x axis, computed here with the Hamilton product.
@@ -7,10 +7,10 @@ rotation they apply to the x axis, computed here with the Hamilton product.
 
 import math
 
-from ismc_controller.control_law import tracking_error
-from ismc_controller.geometry import (quaternion_to_yaw, wrap_angle, yaw_round_trip,
-                                      yaw_to_quaternion)
-from ismc_controller.trajectories import ReferenceSample
+from ismc_controller.core.control_law import tracking_error
+from ismc_controller.core.geometry import (quaternion_to_yaw, wrap_angle, yaw_round_trip,
+                                           yaw_to_quaternion)
+from ismc_controller.core.trajectories import ReferenceSample
 import numpy as np
 import pytest
 

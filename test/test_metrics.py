@@ -1,8 +1,8 @@
-"""Unit tier: run metrics (ismc_controller.metrics), against small series computed by hand."""
+"""Unit tier: run metrics (ismc_controller.core.metrics), against small series computed by hand."""
 
 import math
 
-from ismc_controller.metrics import compute_metrics, METRIC_KEYS, position_error
+from ismc_controller.core.metrics import compute_metrics, METRIC_KEYS, position_error
 import numpy as np
 import pytest
 

@@ -1,17 +1,17 @@
 """
 Node tier: the safety promises of the controller and plant nodes, in-process and over DDS.
 
-The controller promises (``ismc_controller/controller_node.py`` docstring): no or stale
+The controller promises (``ismc_controller/ros/controller_node.py`` docstring): no or stale
 odometry gives zero commands, a reset law and a diagnostics WARN; a message with NaN/Inf or a
 bad quaternion is refused and answered with the last safe command, leaving the law exactly as
 if the message had never come; time jumping back resets the law; refused parameter changes
 keep the old values everywhere; a zero command goes out on shutdown; a bad start-up parameter
-ends the process with a one-line reason.  The plant promises (``sim_plant/plant_node.py``):
+ends the process with a one-line reason.  The plant promises (``sim_plant/ros/plant_node.py``):
 a command watchdog in real time, refusal of non-finite commands, and in lock-step a missed
 step replaced by the held or zero command and stale stamped commands ignored.
 
 Independent references: the law's expected commands come from a fresh
-:class:`~ismc_controller.control_law.IsmcController` fed the valid messages only; the plant's
+:class:`~ismc_controller.core.control_law.IsmcController` fed the valid messages only; the plant's
 expected poses from a chain of :func:`sim_plant.model.integrate` calls.
 
 In-process tests build every node in a private Context (``ros_harness.ros_session``); the
@@ -27,12 +27,13 @@ import subprocess
 import sys
 import time
 
-from ismc_controller.control_law import ControllerParams, IsmcController, tracking_error
-from ismc_controller.controller_node import IsmcControllerNode
-from ismc_controller.ros_common import (pose_from_odometry, reference_from_odometry,
-                                        REFERENCE_QOS, stamp_to_ns, STATE_QOS)
-from ismc_controller.timing import seconds
-from ismc_controller.trajectories import ReferenceSample
+from ismc_controller.core.control_law import ControllerParams, IsmcController, tracking_error
+from ismc_controller.core.timing import seconds
+from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.ros.controller_node import IsmcControllerNode
+from ismc_controller.ros.conversions import (pose_from_odometry, reference_from_odometry,
+                                             stamp_to_ns)
+from ismc_controller.ros.qos import REFERENCE_QOS, STATE_QOS
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -42,7 +43,7 @@ import ros_harness
 from ros_harness import command_of, ControllerDriver, is_zero_command, odometry, PlantDriver
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import integrate, PlantParams
-from sim_plant.plant_node import SimPlantNode
+from sim_plant.ros.plant_node import SimPlantNode
 
 pytestmark = pytest.mark.ros
 
@@ -509,7 +510,7 @@ class ChildProcess:
 
 def test_controller_process_stops_the_robot_on_sigint(tmp_path):
     # A long odom_timeout: a watchdog zero must not pass for the shutdown command.
-    child = ChildProcess(tmp_path, 'ismc_controller.controller_node', '-p', 'lockstep:=false',
+    child = ChildProcess(tmp_path, 'ismc_controller.ros.controller_node', '-p', 'lockstep:=false',
                          '-p', 'odom_timeout:=100.0')
     try:
         with ros_harness.ros_session() as session:
@@ -547,8 +548,8 @@ def test_controller_process_stops_the_robot_on_sigint(tmp_path):
 
 
 @pytest.mark.parametrize('module, topic, qos', [
-    ('sim_plant.plant_node', 'odom', STATE_QOS),
-    ('ismc_controller.reference_node', 'reference', REFERENCE_QOS)])
+    ('sim_plant.ros.plant_node', 'odom', STATE_QOS),
+    ('ismc_controller.ros.reference_node', 'reference', REFERENCE_QOS)])
 def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
     child = ChildProcess(tmp_path, module, '-p', 'lockstep:=false')
     try:
@@ -570,7 +571,7 @@ def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
 @pytest.mark.parametrize('argument', ['kx:=-5.0', 'kx:=10', 'mode:=bogus'])
 def test_bad_start_up_parameter_ends_the_process_with_a_one_line_reason(tmp_path, argument):
     name = argument.split(':=')[0]
-    child = ChildProcess(tmp_path, 'ismc_controller.controller_node',
+    child = ChildProcess(tmp_path, 'ismc_controller.ros.controller_node',
                          '-p', argument, '-p', 'lockstep:=false')
     try:
         code = child.process.wait(timeout=PROCESS_TIMEOUT)

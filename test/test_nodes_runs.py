@@ -5,9 +5,9 @@ The lock-step promise: a run is a pure function of its parameters — bit-identi
 repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenario.
 """
 
-from ismc_controller.run import run_in_process, run_processes
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import simulate
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import simulate
+from ismc_controller.tools.run import run_in_process, run_processes
 import numpy as np
 import pytest
 
@@ -101,10 +101,10 @@ def test_two_robots_in_namespaces_do_not_cross_talk():
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from ismc_controller.controller_node import IsmcControllerNode
-    from ismc_controller.monitor_node import RunMonitor
-    from ismc_controller.reference_node import ReferencePublisher
-    from sim_plant.plant_node import SimPlantNode
+    from ismc_controller.ros.controller_node import IsmcControllerNode
+    from ismc_controller.ros.monitor_node import RunMonitor
+    from ismc_controller.ros.reference_node import ReferencePublisher
+    from sim_plant.ros.plant_node import SimPlantNode
 
     scenarios = {'/robot1': presets()['paper_b'].replace(plant={'duration': 1.0}),
                  '/robot2': presets()['paper_d'].replace(

@@ -23,13 +23,13 @@ PACKAGE_NAME = 'ismc_controller'
 
 # The console scripts the README, the launch code and the tests rely on: script -> module:main.
 EXPECTED_CONSOLE_SCRIPTS = {
-    'ismc_demo': 'ismc_controller.demo:main',
-    'reference_publisher': 'ismc_controller.reference_node:main',
-    'ismc_controller': 'ismc_controller.controller_node:main',
-    'sim_plant': 'sim_plant.plant_node:main',
-    'ismc_run': 'ismc_controller.run:main',
-    'ismc_record': 'ismc_controller.bag.recorder_node:main',
-    'ismc_play': 'ismc_controller.bag.player:main',
+    'ismc_demo': 'ismc_controller.tools.demo:main',
+    'reference_publisher': 'ismc_controller.ros.reference_node:main',
+    'ismc_controller': 'ismc_controller.ros.controller_node:main',
+    'sim_plant': 'sim_plant.ros.plant_node:main',
+    'ismc_run': 'ismc_controller.tools.run:main',
+    'ismc_record': 'ismc_controller.ros.recorder_node:main',
+    'ismc_play': 'ismc_controller.ros.player:main',
     'ismc_check': 'ismc_controller.bag.check:main',
 }
 

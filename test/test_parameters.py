@@ -1,5 +1,5 @@
 """
-Unit tier: the parameter tables and their spec machinery (ismc_controller.parameters).
+Unit tier: the parameter tables and their spec machinery (ismc_controller.core.parameters).
 
 Every table of the package is exercised through the same functions, so the tests iterate all
 of them: a table added later is covered without a new test.
@@ -8,14 +8,15 @@ of them: a table added later is covered without a new test.
 import dataclasses
 import math
 
-from ismc_controller.control_law import ControllerParams
-from ismc_controller.node_params import ControllerNodeParams, PlantNodeParams, ReferenceNodeParams
-from ismc_controller.parameters import (from_mapping, ParameterError, spec, specs, to_mapping,
-                                        validate)
-from ismc_controller.trajectories import TrajectoryParams
+from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
+from ismc_controller.core.parameters import (from_mapping, ParameterError, spec, specs, to_mapping,
+                                             validate)
+from ismc_controller.core.trajectories import TrajectoryParams
 import pytest
 from sim_plant.disturbances import DisturbanceParams
 from sim_plant.model import PlantParams
+from sim_plant.params import PlantNodeParams
 
 TABLES = [ControllerParams, ControllerNodeParams, PlantParams, PlantNodeParams,
           DisturbanceParams, TrajectoryParams, ReferenceNodeParams]

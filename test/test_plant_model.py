@@ -8,8 +8,8 @@ written in this file, with its own right-hand side, for the disturbed plant.
 from fractions import Fraction
 import math
 
-from ismc_controller.timing import (NANOSECONDS_PER_SECOND, period_nanoseconds, seconds,
-                                    step_count)
+from ismc_controller.core.timing import (NANOSECONDS_PER_SECOND, period_nanoseconds, seconds,
+                                         step_count)
 import numpy as np
 import pytest
 from sim_plant.disturbances import DisturbanceModel, paper_profile

@@ -3,7 +3,7 @@
 import pathlib
 import re
 
-from ismc_controller.docs import BEGIN, END, parameter_tables
+from ismc_controller.tools.docs import BEGIN, END, parameter_tables
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 README = (ROOT / 'README.md').read_text(encoding='utf-8')
@@ -12,7 +12,7 @@ README = (ROOT / 'README.md').read_text(encoding='utf-8')
 def test_readme_parameter_tables_are_generated_from_the_core_tables():
     block = README[README.index(BEGIN) + len(BEGIN):README.index(END)]
     assert block.strip() == parameter_tables().strip(), \
-        'run `python -m ismc_controller.docs --write README.md`'
+        'run `python -m ismc_controller.tools.docs --write README.md`'
 
 
 def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
@@ -24,7 +24,7 @@ def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
 
 
 def test_every_topic_in_the_readme_is_one_the_nodes_use():
-    from ismc_controller.bag.recorder_node import KNOWN_TOPICS
+    from ismc_controller.ros.recorder_node import KNOWN_TOPICS
     table = README[README.index('| topic | type |'):]
     table = table[:table.index('\n\n')]
     names = set()

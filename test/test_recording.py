@@ -9,8 +9,8 @@ import time
 
 from ismc_controller.bag.reader import open_bag
 from ismc_controller.bag.recover import recover
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import simulate
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import simulate
 import numpy as np
 import pytest
 
@@ -32,7 +32,7 @@ def stamps(path, topic):
 @pytest.fixture(scope='module')
 def recorded_run(tmp_path_factory):
     """Record a 2 s lock-step run of case (b), three processes plus a recorder."""
-    from ismc_controller.run import run_processes
+    from ismc_controller.tools.run import run_processes
     directory = tmp_path_factory.mktemp('recorded')
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
     bag = directory / 'run.mcap'
@@ -66,13 +66,13 @@ def test_recorder_loses_nothing_of_a_lockstep_run(recorded_run):
 
 def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_path):
     """Play the bag (with its /clock) into a second recorder: same topics, order, values."""
-    from ismc_controller.bag.player import play
+    from ismc_controller.ros.player import play
     _, bag, _ = recorded_run
     second = tmp_path / 'again.mcap'
     topics = ['/odom', '/reference', '/cmd_vel', '/ismc/sliding_surface', '/clock']
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     recorder = subprocess.Popen(
-        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+        [sys.executable, '-m', 'ismc_controller.ros.recorder_node', '--ros-args',
          '-p', f'output:={second}', '-p', 'use_sim_time:=true',
          '-p', 'topics:=[' + ','.join(topics) + ']'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
@@ -114,7 +114,7 @@ def stamp_of(cdr: bytes, topic: str):
     """Decode the header stamp or values of a message (independent of byte padding)."""
     from rclpy.serialization import deserialize_message
 
-    from ismc_controller.bag.recorder_node import KNOWN_TOPICS, message_class
+    from ismc_controller.ros.recorder_node import KNOWN_TOPICS, message_class
     msg = deserialize_message(cdr, message_class(KNOWN_TOPICS[topic.lstrip('/')
                                                               if topic != '/clock'
                                                               else topic][0]))
@@ -125,12 +125,12 @@ def stamp_of(cdr: bytes, topic: str):
 
 def test_killed_recorder_file_is_recoverable(tmp_path):
     """SIGKILL mid-run: every chunk written before the kill comes back."""
-    from ismc_controller.run import run_processes
+    from ismc_controller.tools.run import run_processes
     bag = tmp_path / 'killed.mcap'
     scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
     # Started by run_processes as an extra process, so the plant waits for its subscription
     # before step 0 (started apart, it could join after the start and miss it).
-    command = [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+    command = [sys.executable, '-m', 'ismc_controller.ros.recorder_node', '--ros-args',
                '-p', f'output:={bag}', '-p', 'use_sim_time:=true', '-p', 'flush_period:=0.2']
     import threading
     done = threading.Event()
@@ -188,7 +188,7 @@ def test_ctrl_c_finishes_the_file(tmp_path):
     bag = tmp_path / 'interrupted.mcap'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     recorder = subprocess.Popen(
-        [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+        [sys.executable, '-m', 'ismc_controller.ros.recorder_node', '--ros-args',
          '-p', f'output:={bag}', '-p', 'topics:=[chatter]'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     from std_msgs.msg import String

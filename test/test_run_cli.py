@@ -35,7 +35,7 @@ def processes_mentioning(text):
 def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
     out = tmp_path / 'run'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    run = subprocess.Popen([sys.executable, '-m', 'ismc_controller.run', 'paper_b',
+    run = subprocess.Popen([sys.executable, '-m', 'ismc_controller.tools.run', 'paper_b',
                             '--duration', '600', '--out', str(out)],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
@@ -66,7 +66,7 @@ def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
 def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
     out = tmp_path / 'short'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    done = subprocess.run([sys.executable, '-m', 'ismc_controller.run', 'paper_b',
+    done = subprocess.run([sys.executable, '-m', 'ismc_controller.tools.run', 'paper_b',
                            '--duration', '1', '--in-process', '--out', str(out)],
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
@@ -78,7 +78,7 @@ def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
 
 
 def test_ismc_run_refuses_an_unknown_scenario(tmp_path):
-    done = subprocess.run([sys.executable, '-m', 'ismc_controller.run', 'paper_z',
+    done = subprocess.run([sys.executable, '-m', 'ismc_controller.tools.run', 'paper_z',
                            '--out', str(tmp_path)], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2
@@ -90,8 +90,8 @@ def test_play_filters_remaps_and_offsets(tmp_path):
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
 
-    from ismc_controller.bag.player import play
-    from ismc_controller.ros_common import recording_qos
+    from ismc_controller.ros.player import play
+    from ismc_controller.ros.qos import recording_qos
     from rclpy.qos import DurabilityPolicy
 
     context = rclpy.Context()
@@ -134,7 +134,7 @@ def test_play_loops_until_interrupted(tmp_path):
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
 
-    from ismc_controller.ros_common import recording_qos
+    from ismc_controller.ros.qos import recording_qos
     from rclpy.qos import DurabilityPolicy
 
     context = rclpy.Context()
@@ -149,7 +149,7 @@ def test_play_loops_until_interrupted(tmp_path):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         player = subprocess.Popen(
-            [sys.executable, '-m', 'ismc_controller.bag.player', str(BAGS / 'paper_b.mcap'),
+            [sys.executable, '-m', 'ismc_controller.ros.player', str(BAGS / 'paper_b.mcap'),
              '--topics', '/odom', '--start-offset', '9.8', '--rate', '5', '--loop'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 60

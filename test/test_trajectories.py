@@ -1,5 +1,5 @@
 """
-Unit tier: reference trajectories and their feed-forward (ismc_controller.trajectories).
+Unit tier: reference trajectories and their feed-forward (ismc_controller.core.trajectories).
 
 Independent checks: finite differences of the sampled pose must reproduce the unicycle
 kinematics (27) driven by the sampled feed-forward, and the circle must equal eq. (45).
@@ -7,8 +7,8 @@ kinematics (27) driven by the sampled feed-forward, and the circle must equal eq
 
 import math
 
-from ismc_controller.parameters import ParameterError
-from ismc_controller.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.core.parameters import ParameterError
+from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 import numpy as np
 import pytest
 

@@ -13,18 +13,18 @@ topic missing.  Errors are one line on stderr, never a traceback.
 What is computed from the recorded topics (relative names resolve in the run's namespace,
 found from the topic ``…/ismc/tracking_error`` or given with ``--namespace``):
 
-* the run metrics of :func:`ismc_controller.run_series.series_metrics` — the same function
+* the run metrics of :func:`ismc_controller.core.run_series.series_metrics` — the same function
   the live monitor uses, over the same series: samples t_k = stamps of
   ``ismc/tracking_error`` (from the first), position error ‖(xe, ye)‖, u = ``cmd_vel`` in
   order, s from ``ismc/sliding_surface``.  RMS / max / final position error over the window
   [3, 10] s, max |s1| [rad], |s2| [m], max |v| [m/s], |w| [rad/s], control total variation,
-  first time under 5 cm, settling time (see :mod:`ismc_controller.metrics`).  When the
+  first time under 5 cm, settling time (see :mod:`ismc_controller.core.metrics`).  When the
   recording ends between a sample and its command (a recovered bag), the samples without a
   command are left out and counted (``samples_without_command``);
 * message count and rate of every topic (rate = (n − 1) / log-time span [Hz]);
 * lock-step completeness: expected samples N + 1 (N = duration·control_rate, from the
   ``parameters`` of the bag's ``ismc_run`` metadata record, as
-  :func:`ismc_controller.run.expected_samples`) against the samples present
+  :func:`ismc_controller.tools.run.expected_samples`) against the samples present
   (``missed_steps``), and gaps in the ``odom`` stamps (a step of more than 1.5 periods);
 * stamp monotonicity of every stamped topic of the run (header stamp; ``/clock``'s clock);
 * NaN/Inf count over every decoded floating-point field of the run's topics.
@@ -85,10 +85,10 @@ from types import SimpleNamespace
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from ismc_controller.bag.reader import BagError, open_bag
-from ismc_controller.metrics import DEFAULT_WINDOW, METRIC_KEYS
-from ismc_controller.run_series import series_metrics
-from ismc_controller.scenarios import Scenario
-from ismc_controller.timing import period_nanoseconds, seconds, stamp_nanoseconds, step_count
+from ismc_controller.core.metrics import DEFAULT_WINDOW, METRIC_KEYS
+from ismc_controller.core.run_series import series_metrics
+from ismc_controller.core.timing import period_nanoseconds, seconds, stamp_nanoseconds, step_count
+from ismc_controller.system.scenarios import Scenario
 import numpy as np
 import yaml
 

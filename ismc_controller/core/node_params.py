@@ -21,11 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ismc_controller.control_law import ControllerParams
-from ismc_controller.parameters import spec
-from ismc_controller.trajectories import TrajectoryParams
-from sim_plant.disturbances import DisturbanceParams
-from sim_plant.model import PlantParams
+from ismc_controller.core.parameters import spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,30 +43,6 @@ class ControllerNodeParams:
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantNodeParams:
-    """ROS-side options of the plant node."""
-
-    lockstep: bool = spec(True, 'Own /clock and advance one step only after the command for '
-                          'the current step has arrived; false integrates on a wall timer.')
-    lockstep_timeout: float = spec(1.0, 'Wall-clock wait for a command in lock-step before the '
-                                   'step proceeds without it (counted as missed).', 's',
-                                   minimum=1e-3, maximum=60.0)
-    missed_command_policy: str = spec('hold', 'What a missed lock-step command is replaced '
-                                      'with.', choices=('hold', 'zero'))
-    start_timeout: float = spec(30.0, 'Wall-clock wait for the controller and reference to '
-                                'appear before a lock-step run starts.', 's',
-                                minimum=0.0, maximum=600.0)
-    min_odom_subscribers: int = spec(1, 'Lock-step waits for this many `odom` subscribers '
-                                     '(controller, monitors, recorders) before step 0.',
-                                     minimum=0, maximum=100)
-    cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
-                              '(0 = off).', 's', minimum=0.0, maximum=1e3)
-    use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')
-    odom_frame_id: str = spec('odom', 'Frame of the odometry pose (REP 105).')
-    base_frame_id: str = spec('base_link', 'Child frame of the odometry (REP 105).')
-
-
-@dataclasses.dataclass(frozen=True)
 class ReferenceNodeParams:
     """ROS-side options of the reference publisher."""
 
@@ -83,12 +55,3 @@ class ReferenceNodeParams:
                                 minimum=0.0, maximum=1e4)
     path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
                                   minimum=1e-3, maximum=10.0)
-
-
-# node name → ((table, ROS parameter prefix), ...)
-NODE_TABLES = {
-    'ismc_controller': ((ControllerParams, ''), (ControllerNodeParams, '')),
-    'sim_plant': ((PlantParams, ''), (PlantNodeParams, ''),
-                  (DisturbanceParams, 'disturbance.')),
-    'reference_publisher': ((TrajectoryParams, ''), (ReferenceNodeParams, '')),
-}

@@ -114,8 +114,9 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
     import rclpy
     from rosgraph_msgs.msg import Clock
 
-    from ismc_controller.bag.recorder_node import message_class
-    from ismc_controller.ros_common import CLOCK_QOS, ns_to_stamp
+    from ismc_controller.ros.recorder_node import message_class
+    from ismc_controller.ros.conversions import ns_to_stamp
+    from ismc_controller.ros.qos import CLOCK_QOS
 
     if not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate!r}')
@@ -171,7 +172,7 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
             if not loop:
                 break
             log('end of bag: looping')
-        from ismc_controller.ros_common import wait_for_acknowledgements
+        from ismc_controller.ros.node_main import wait_for_acknowledgements
         wait_for_acknowledgements(node)
     except KeyboardInterrupt:
         log('interrupted')
@@ -185,7 +186,7 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
 
 # ------------------------------------------------------------------------ controller replay
 def _recorded_scenario(path: str, params_file: Optional[str]):
-    from ismc_controller.scenarios import load_scenario, Scenario
+    from ismc_controller.system.scenarios import load_scenario, Scenario
     if params_file:
         return load_scenario(params_file)
     bag = open_bag(path)
@@ -220,9 +221,9 @@ def replay_through_controller(path: str, *, params_file: Optional[str] = None,
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from ismc_controller.bag.recorder_node import message_class
-    from ismc_controller.controller_node import IsmcControllerNode
-    from ismc_controller.ros_common import COMMAND_QOS, REFERENCE_QOS, STATE_QOS
+    from ismc_controller.ros.recorder_node import message_class
+    from ismc_controller.ros.controller_node import IsmcControllerNode
+    from ismc_controller.ros.qos import COMMAND_QOS, REFERENCE_QOS, STATE_QOS
 
     scenario = _recorded_scenario(path, params_file)
     bag = open_bag(path)

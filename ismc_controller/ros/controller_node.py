@@ -1,7 +1,7 @@
 """
 The ISMC controller node: odometry and reference in, velocity command out.
 
-Thin adapter over :class:`ismc_controller.control_law.IsmcController`: it converts messages,
+Thin adapter over :class:`ismc_controller.core.control_law.IsmcController`: it converts messages,
 reads the clock, calls ``step`` and publishes.
 
 Subscribes ``odom`` (nav_msgs/Odometry), ``reference`` (nav_msgs/Odometry: pose = qr,
@@ -29,15 +29,18 @@ from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.control_law import ControllerParams, ControlOutput, IsmcController
-from ismc_controller.node_params import ControllerNodeParams
-from ismc_controller.ros_common import (COMMAND_QOS, diagnostic_array, DIAGNOSTICS_QOS,
-                                        MONITOR_QOS, ns_to_stamp, OK, ParameterTables,
-                                        pose_from_odometry, reference_from_odometry,
-                                        REFERENCE_QOS, run_node, stamp_to_ns, STATE_QOS,
-                                        vector3_stamped, WARN)
-from ismc_controller.timing import seconds
-from ismc_controller.trajectories import ReferenceSample
+from ismc_controller.core.control_law import ControllerParams, ControlOutput, IsmcController
+from ismc_controller.core.node_params import ControllerNodeParams
+from ismc_controller.core.timing import seconds
+from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.ros.conversions import (diagnostic_array, ns_to_stamp, OK, pose_from_odometry,
+                                             reference_from_odometry, stamp_to_ns, vector3_stamped,
+                                             WARN)
+from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.parameters import ParameterTables
+from ismc_controller.ros.qos import topic_qos
+from ismc_controller.system import contract
+from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
@@ -53,25 +56,27 @@ class IsmcControllerNode(Node):
         """Declare parameters, create the law, the topics and the watchdog."""
         super().__init__('ismc_controller', **kwargs)
         self._parameter_tables = ParameterTables(
-            self, ((ControllerParams, '', True), (ControllerNodeParams, '', False)),
-            on_change=self._on_parameters)
+            self, node_tables('ismc_controller'), on_change=self._on_parameters)
         self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
         self.law = IsmcController(self._parameter_tables.get(ControllerParams))
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
-        self._cmd_pub = self.create_publisher(self._cmd_type, 'cmd_vel', COMMAND_QOS)
+        self._cmd_pub = self.create_publisher(self._cmd_type, contract.CMD_VEL,
+                                              topic_qos(contract.CMD_VEL))
         self._surface_pub = self.create_publisher(
-            Vector3Stamped, 'ismc/sliding_surface', MONITOR_QOS)
+            Vector3Stamped, contract.SLIDING_SURFACE, topic_qos(contract.SLIDING_SURFACE))
         self._error_pub = self.create_publisher(
-            Vector3Stamped, 'ismc/tracking_error', MONITOR_QOS)
-        self._nominal_pub = self.create_publisher(TwistStamped, 'ismc/nominal_cmd', MONITOR_QOS)
-        self._switching_pub = self.create_publisher(TwistStamped, 'ismc/switching_cmd',
-                                                    MONITOR_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                      DIAGNOSTICS_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, STATE_QOS)
-        self.create_subscription(Odometry, 'reference', self._on_reference,
-                                 REFERENCE_QOS)
+            Vector3Stamped, contract.TRACKING_ERROR, topic_qos(contract.TRACKING_ERROR))
+        self._nominal_pub = self.create_publisher(TwistStamped, contract.NOMINAL_CMD,
+                                                  topic_qos(contract.NOMINAL_CMD))
+        self._switching_pub = self.create_publisher(TwistStamped, contract.SWITCHING_CMD,
+                                                    topic_qos(contract.SWITCHING_CMD))
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                                      topic_qos(contract.DIAGNOSTICS))
+        self.create_subscription(Odometry, contract.ODOM, self._on_odom,
+                                 topic_qos(contract.ODOM))
+        self.create_subscription(Odometry, contract.REFERENCE, self._on_reference,
+                                 topic_qos(contract.REFERENCE))
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 

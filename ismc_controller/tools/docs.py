@@ -1,7 +1,7 @@
 """
 Generate the README's parameter tables from the parameter tables of the core.
 
-``python -m ismc_controller.docs`` prints them; ``--write README.md`` replaces the text
+``python -m ismc_controller.tools.docs`` prints them; ``--write README.md`` replaces the text
 between the ``<!-- parameters:begin -->`` and ``<!-- parameters:end -->`` markers.  A test
 checks that the README holds exactly what this prints, so the two cannot drift apart.
 """
@@ -12,8 +12,8 @@ import pathlib
 import sys
 from typing import List, Optional
 
-from ismc_controller.node_params import NODE_TABLES
-from ismc_controller.parameters import specs
+from ismc_controller.core.parameters import specs
+from ismc_controller.system.registry import NODES
 
 BEGIN, END = '<!-- parameters:begin -->', '<!-- parameters:end -->'
 
@@ -39,13 +39,12 @@ def _range(field_spec) -> str:
 
 def parameter_tables() -> str:
     """Return the Markdown tables of every node's parameters."""
-    from ismc_controller.scenarios import ros_parameter_name
     lines: List[str] = []
-    for node, tables in NODE_TABLES.items():
+    for node, roles in NODES.items():
         lines += [f'#### `{node}`', '', '| parameter | default | unit | range | meaning |',
                   '|---|---|---|---|---|']
-        for table, prefix in tables:
-            for field_spec in specs(table):
+        for role in roles:
+            for field_spec in specs(role.table):
                 default = field_spec.default
                 if isinstance(default, float) and field_spec.name == 'initial_theta':
                     default_text = f'{default:.6g} (20°)'
@@ -55,7 +54,7 @@ def parameter_tables() -> str:
                     default_text = str(default).lower()
                 else:
                     default_text = _number(default)
-                name = ros_parameter_name(table, prefix, field_spec.name)
+                name = role.ros_name(field_spec.name)
                 lines.append(f'| `{name}` | {default_text} | {field_spec.unit} | '
                              f'{_range(field_spec)} | '
                              f'{field_spec.description.replace("|", chr(92) + "|")} |')

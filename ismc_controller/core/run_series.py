@@ -6,7 +6,7 @@ odometry they answer, so they give the samples t_k (counted from the first one: 
 lock-step, where sim time starts at 0).  The position error is ‖(xe, ye)‖, equal
 to ‖(x − xr, y − yr)‖ (eq. (30) is a rotation).  ``cmd_vel`` is taken in the order received:
 one command per sample in lock-step.  The metrics are then those of
-:func:`ismc_controller.metrics.compute_metrics`, as for the ROS-free simulation.
+:func:`ismc_controller.core.metrics.compute_metrics`, as for the ROS-free simulation.
 
 ROS-free core: numpy and the standard library.
 """
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from typing import Dict, List, Sequence, Tuple
 
-from ismc_controller.metrics import compute_metrics, window_for
-from ismc_controller.timing import seconds
+from ismc_controller.core.metrics import compute_metrics, window_for
+from ismc_controller.core.timing import seconds
 import numpy as np
 
 
@@ -41,7 +41,7 @@ def series_metrics(error: Sequence[Tuple[int, Sequence[float]]],
     :param surface: (stamp [ns], (s1, s2, 0)) from ``ismc/sliding_surface``.
     :param commands: (v, w) from ``cmd_vel``, in order; if there are more than samples (a
         zero command at shutdown, a watchdog zero) only the first len(samples) count.
-    :param window: the RMS window [s]; None: :func:`~ismc_controller.metrics.window_for`.
+    :param window: the RMS window [s]; None: :func:`~ismc_controller.core.metrics.window_for`.
     :return: the metrics dict, plus ``commands_received`` and ``samples_missing_surface``.
     :raises ValueError: when there are no samples or fewer commands than samples.
     """

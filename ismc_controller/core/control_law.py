@@ -83,9 +83,9 @@ import dataclasses
 import math
 from typing import NamedTuple, Optional, Tuple
 
-from ismc_controller.geometry import wrap_angle
-from ismc_controller.parameters import from_mapping, ParameterError, spec, validate
-from ismc_controller.trajectories import ReferenceSample
+from ismc_controller.core.geometry import wrap_angle
+from ismc_controller.core.parameters import from_mapping, ParameterError, spec, validate
+from ismc_controller.core.trajectories import ReferenceSample
 
 Vector2 = Tuple[float, float]
 Vector3 = Tuple[float, float, float]
@@ -257,7 +257,7 @@ class IsmcController:
         Create the controller.
 
         :param params: gains and options; defaults are Table 1's.
-        :raises ismc_controller.parameters.ParameterError: if ``params`` is invalid.
+        :raises ismc_controller.core.parameters.ParameterError: if ``params`` is invalid.
         """
         self._params = ControllerParams()
         self.set_params(params if params is not None else ControllerParams())
@@ -273,7 +273,7 @@ class IsmcController:
         Replace the parameters; the integral and filter state are kept.
 
         :param params: the new parameter table.
-        :raises ismc_controller.parameters.ParameterError: if invalid (the old ones stay).
+        :raises ismc_controller.core.parameters.ParameterError: if invalid (the old ones stay).
         """
         problems = validate(params)
         if problems:

@@ -3,12 +3,12 @@ The ROS-free closed loop, with exactly the discrete-time semantics of the lock-s
 
 Time is counted in integer nanoseconds, as in ROS messages: step k is at
 t_k = k·T with T = round(10⁹ / odom_rate) ns, converted to seconds by
-:func:`~ismc_controller.timing.seconds` (one function, used by the nodes too, so both see the
+:func:`~ismc_controller.core.timing.seconds` (one function, used by the nodes too, so both see the
 same floats).  For k = 0 … N
 (N = round(duration / T)):
 
 1. the plant's pose q_k is measured as a receiver of the odometry message sees it (heading
-   through yaw → quaternion → yaw, :func:`~ismc_controller.geometry.yaw_round_trip`);
+   through yaw → quaternion → yaw, :func:`~ismc_controller.core.geometry.yaw_round_trip`);
 2. the reference qr(t_k), ur(t_k) likewise (its heading through the same round trip);
 3. the controller steps with dt = seconds(t_k − t_{k−1}) and returns u_k;
 4. for k < N, the plant integrates from t_k to t_{k+1} with u_k held (RK4 substeps, the
@@ -26,12 +26,12 @@ import dataclasses
 import math
 from typing import Optional, Protocol
 
-from ismc_controller.control_law import ControlOutput, IsmcController
-from ismc_controller.geometry import yaw_round_trip
-from ismc_controller.metrics import compute_metrics, position_error, window_for
-from ismc_controller.scenarios import Scenario
-from ismc_controller.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.trajectories import ReferenceSample, Trajectory
+from ismc_controller.core.control_law import ControlOutput, IsmcController
+from ismc_controller.core.geometry import yaw_round_trip
+from ismc_controller.core.metrics import compute_metrics, position_error, window_for
+from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.core.trajectories import ReferenceSample, Trajectory
+from ismc_controller.system.scenarios import Scenario
 import numpy as np
 from sim_plant.disturbances import DisturbanceModel
 from sim_plant.model import integrate
@@ -72,7 +72,7 @@ class SimulationResult:
 
     def metrics(self, window=None) -> dict:
         """
-        Return :func:`~ismc_controller.metrics.compute_metrics` of this run.
+        Return :func:`~ismc_controller.core.metrics.compute_metrics` of this run.
 
         :param window: the RMS window; None: [3, 10] s, or the last 70 % of a shorter run.
         """

@@ -35,18 +35,21 @@ from typing import Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.node_params import PlantNodeParams
-from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, diagnostic_array,
-                                        DIAGNOSTICS_QOS, fill_odometry, MONITOR_QOS,
-                                        ns_to_stamp, OK, ParameterTables, run_node, stamp_to_ns,
-                                        STATE_QOS, vector3_stamped, WARN)
-from ismc_controller.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.ros.conversions import (diagnostic_array, fill_odometry, ns_to_stamp, OK,
+                                             stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.parameters import ParameterTables
+from ismc_controller.ros.qos import topic_qos
+from ismc_controller.system import contract
+from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import integrate, PlantParams
+from sim_plant.params import PlantNodeParams
 
 
 class SimPlantNode(Node):
@@ -56,9 +59,7 @@ class SimPlantNode(Node):
         """Declare parameters, set the initial state, start (or wait to start) the run."""
         super().__init__('sim_plant', **kwargs)
         self._parameter_tables = ParameterTables(
-            self, ((PlantParams, '', False), (PlantNodeParams, '', False),
-                   (DisturbanceParams, 'disturbance.', True)),
-            on_change=self._on_parameters)
+            self, node_tables('sim_plant'), on_change=self._on_parameters)
         self.params: PlantParams = self._parameter_tables.get(PlantParams)
         self._options: PlantNodeParams = self._parameter_tables.get(PlantNodeParams)
         self._disturbance = DisturbanceModel(self._parameter_tables.get(DisturbanceParams))
@@ -83,15 +84,18 @@ class SimPlantNode(Node):
         self._created = time.monotonic()
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
-        self._odom_pub = self.create_publisher(Odometry, 'odom', STATE_QOS)
-        self._disturbance_pub = self.create_publisher(Vector3Stamped, 'sim_plant/disturbance',
-                                                      MONITOR_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                      DIAGNOSTICS_QOS)
-        self.create_subscription(self._cmd_type, 'cmd_vel', self._on_cmd, COMMAND_QOS)
+        self._odom_pub = self.create_publisher(Odometry, contract.ODOM,
+                                               topic_qos(contract.ODOM))
+        self._disturbance_pub = self.create_publisher(Vector3Stamped, contract.DISTURBANCE,
+                                                      topic_qos(contract.DISTURBANCE))
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                                      topic_qos(contract.DIAGNOSTICS))
+        self.create_subscription(self._cmd_type, contract.CMD_VEL, self._on_cmd,
+                                 topic_qos(contract.CMD_VEL))
         self._odom = Odometry()
         if self._options.lockstep:
-            self._clock_pub = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+            self._clock_pub = self.create_publisher(Clock, contract.CLOCK,
+                                                    topic_qos(contract.CLOCK))
             steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
             poll = min(0.01, self._options.lockstep_timeout / 10.0)
             self.create_timer(poll, self._on_lockstep_timer, clock=steady)

@@ -37,6 +37,12 @@ class FieldSpec:
     minimum: Optional[float]
     maximum: Optional[float]
     choices: Optional[tuple]
+    ros_name: str = ''
+
+    def __post_init__(self) -> None:
+        """Make the ROS name default to the field name."""
+        if not self.ros_name:
+            object.__setattr__(self, 'ros_name', self.name)
 
     def check(self, value: Any) -> Optional[str]:
         """
@@ -73,7 +79,7 @@ class FieldSpec:
 
 def spec(default: Any, description: str, unit: str = '', *,
          minimum: Optional[float] = None, maximum: Optional[float] = None,
-         choices: Optional[Sequence] = None) -> Any:
+         choices: Optional[Sequence] = None, ros_name: Optional[str] = None) -> Any:
     """
     Declare one parameter field with its spec.
 
@@ -83,10 +89,14 @@ def spec(default: Any, description: str, unit: str = '', *,
     :param minimum: the inclusive lower bound, or None.
     :param maximum: the inclusive upper bound, or None.
     :param choices: the allowed values of a string parameter, or None.
+    :param ros_name: the parameter's name on the ROS side (below its table's prefix), when it
+        is not the field name: dots make it nested in a parameters file
+        (``p1.sine_amplitude``).  The one place a field's ROS name is written.
     :return: a :func:`dataclasses.field` carrying the spec in its metadata.
     """
     meta = {'description': description, 'unit': unit, 'minimum': minimum,
-            'maximum': maximum, 'choices': tuple(choices) if choices is not None else None}
+            'maximum': maximum, 'choices': tuple(choices) if choices is not None else None,
+            'ros_name': ros_name or ''}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -104,7 +114,7 @@ def specs(cls_or_instance: Any) -> Iterator[FieldSpec]:
         yield FieldSpec(name=f.name, value_type=type(f.default), default=f.default,
                         description=f.metadata['description'], unit=f.metadata['unit'],
                         minimum=f.metadata['minimum'], maximum=f.metadata['maximum'],
-                        choices=f.metadata['choices'])
+                        choices=f.metadata['choices'], ros_name=f.metadata['ros_name'])
 
 
 def validate(instance: Any) -> list:
@@ -192,3 +202,78 @@ def to_mapping(instance: Any) -> dict:
     :return: a new dict, suitable for YAML.
     """
     return {s.name: coerce(s, getattr(instance, s.name)) for s in specs(instance)}
+
+
+def from_ros_mapping(cls: Type[T], mapping: Optional[Mapping[str, Any]], *,
+                     base: Optional[T] = None, what: str = 'parameters') -> T:
+    """
+    Build and validate a parameter table from ROS names (``p1.sine_amplitude`` …).
+
+    :param cls: the parameter dataclass.
+    :param mapping: ROS name (below the table's prefix) or nested mapping → value.
+    :param base: start from this instance instead of the defaults.
+    :param what: a name for error messages.
+    :return: a validated instance.
+    :raises ParameterError: on an unknown name or a bad value.
+    """
+    by_ros_name = {s.ros_name: s.name for s in specs(cls)}
+    flat = flatten(mapping or {})
+    unknown = [f'{key}: unknown parameter (known: {", ".join(by_ros_name)})'
+               for key in flat if key not in by_ros_name]
+    if unknown:
+        raise ParameterError(unknown, what)
+    return from_mapping(cls, {by_ros_name[k]: v for k, v in flat.items()}, base=base,
+                        what=what)
+
+
+def to_ros_mapping(instance: Any, *, written: Any = True) -> dict:
+    """
+    Return a parameter table as a flat mapping of ROS names (below its prefix).
+
+    :param instance: an instance of a parameter dataclass.
+    :param written: True: every field; otherwise a collection of the field names that are
+        always written, the others only when they differ from their defaults.
+    :return: ROS name → value, in declaration order.
+    """
+    defaults = to_mapping(type(instance)())
+    out = {}
+    for field_spec in specs(instance):
+        value = coerce(field_spec, getattr(instance, field_spec.name))
+        if written is True or field_spec.name in written \
+                or value != defaults[field_spec.name]:
+            out[field_spec.ros_name] = value
+    return out
+
+
+def flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict:
+    """
+    Return a nested mapping as dotted keys (``{'p1': {'bias': 1}}`` → ``{'p1.bias': 1}``).
+
+    :param mapping: the nested mapping (as a YAML parameters file holds it).
+    :param prefix: prepended to every key.
+    :return: a new flat dict.
+    """
+    flat: dict = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def nest(flat: Mapping[str, Any]) -> dict:
+    """
+    Return dotted keys as a nested mapping, the inverse of :func:`flatten`.
+
+    :param flat: dotted key → value.
+    :return: a new nested dict, keys in first-seen order.
+    """
+    nested: dict = {}
+    for key, value in flat.items():
+        *parents, leaf = key.split('.')
+        node = nested
+        for parent in parents:
+            node = node.setdefault(parent, {})
+        node[leaf] = value
+    return nested

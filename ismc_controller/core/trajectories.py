@@ -31,7 +31,7 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-from ismc_controller.parameters import from_mapping, spec
+from ismc_controller.core.parameters import from_mapping, spec
 
 
 class ReferenceSample(NamedTuple):
@@ -86,7 +86,7 @@ class Trajectory:
         """
         Build from a plain mapping of :class:`TrajectoryParams` fields.
 
-        :raises ismc_controller.parameters.ParameterError: on a bad value.
+        :raises ismc_controller.core.parameters.ParameterError: on a bad value.
         """
         return cls(from_mapping(TrajectoryParams, mapping, what='trajectory parameters'))
 

@@ -1,5 +1,5 @@
 """
-The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.trajectories`.
+The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.core.trajectories`.
 
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
@@ -15,12 +15,16 @@ first tick.
 from __future__ import annotations
 
 from geometry_msgs.msg import PoseStamped
-from ismc_controller.geometry import yaw_to_quaternion
-from ismc_controller.node_params import ReferenceNodeParams
-from ismc_controller.ros_common import (CLOCK_QOS, fill_odometry, ns_to_stamp, ParameterTables,
-                                        PATH_QOS, REFERENCE_QOS, run_node, stamp_to_ns)
-from ismc_controller.timing import period_nanoseconds, seconds
-from ismc_controller.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.core.geometry import yaw_to_quaternion
+from ismc_controller.core.node_params import ReferenceNodeParams
+from ismc_controller.core.timing import period_nanoseconds, seconds
+from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.ros.conversions import fill_odometry, ns_to_stamp, stamp_to_ns
+from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.parameters import ParameterTables
+from ismc_controller.ros.qos import topic_qos
+from ismc_controller.system import contract
+from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -32,19 +36,21 @@ class ReferencePublisher(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the trajectory, start publishing."""
         super().__init__('reference_publisher', **kwargs)
-        self._parameter_tables = ParameterTables(
-            self, ((TrajectoryParams, '', False), (ReferenceNodeParams, '', False)))
+        self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
         self._trajectory = Trajectory(self._parameter_tables.get(TrajectoryParams))
-        self._reference_pub = self.create_publisher(Odometry, 'reference', REFERENCE_QOS)
-        self._path_pub = self.create_publisher(Path, 'reference_path', PATH_QOS)
+        self._reference_pub = self.create_publisher(Odometry, contract.REFERENCE,
+                                                    topic_qos(contract.REFERENCE))
+        self._path_pub = self.create_publisher(Path, contract.REFERENCE_PATH,
+                                               topic_qos(contract.REFERENCE_PATH))
         self._message = Odometry()
         self._origin_ns = None
         self._last_tick_ns = None
         self.published = 0
         self._publish_path()
         if self._options.lockstep:
-            self.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
+            self.create_subscription(Clock, contract.CLOCK, self._on_clock,
+                                     topic_qos(contract.CLOCK))
         else:
             self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
         timing = ('lock-step on /clock' if self._options.lockstep

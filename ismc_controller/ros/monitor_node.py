@@ -2,7 +2,7 @@
 A monitor node: collects what the three nodes publish, for the run's metrics.
 
 Used by ``ismc_run`` and the tests; it only stores message values (no computation in the
-callbacks) and hands them to :mod:`ismc_controller.run_series`.
+callbacks) and hands them to :mod:`ismc_controller.core.run_series`.
 """
 
 from __future__ import annotations
@@ -10,7 +10,9 @@ from __future__ import annotations
 from typing import Dict, List
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.ros_common import recording_qos, stamp_to_ns
+from ismc_controller.ros.conversions import stamp_to_ns
+from ismc_controller.ros.qos import recording_qos
+from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
@@ -19,11 +21,12 @@ from rclpy.qos import DurabilityPolicy
 class RunMonitor(Node):
     """Subscribes every run topic and keeps the values."""
 
-    TOPICS = ('odom', 'reference', 'cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error',
-              'ismc/nominal_cmd', 'ismc/switching_cmd', 'sim_plant/disturbance')
+    TOPICS = (contract.ODOM, contract.REFERENCE, contract.CMD_VEL, contract.SLIDING_SURFACE,
+              contract.TRACKING_ERROR, contract.NOMINAL_CMD, contract.SWITCHING_CMD,
+              contract.DISTURBANCE)
 
     # What the metrics need (run_series): enough when a recorder keeps the rest.
-    METRIC_TOPICS = ('cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error')
+    METRIC_TOPICS = contract.METRIC_TOPICS
 
     def __init__(self, stamped_cmd_vel: bool = False, name: str = 'ismc_run_monitor',
                  topics=TOPICS,
@@ -38,12 +41,12 @@ class RunMonitor(Node):
         super().__init__(name, **kwargs)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
         # Arrival times (node clock, ns) of odom and cmd_vel, for latency figures.
-        self.arrivals: Dict[str, List[int]] = {'odom': [], 'cmd_vel': []}
+        self.arrivals: Dict[str, List[int]] = {contract.ODOM: [], contract.CMD_VEL: []}
         self._subscriptions_by_topic = {}
         cmd_type = TwistStamped if stamped_cmd_vel else Twist
 
         clock = self.get_clock()
-        errors = self.data['ismc/tracking_error']
+        errors = self.data[contract.TRACKING_ERROR]
         # cmd_vel received before the first tracking-error sample (real time: the watchdog's
         # zeros while the controller waited for odometry; they answer no sample).
         self.early_commands = 0
@@ -53,7 +56,7 @@ class RunMonitor(Node):
             arrivals = self.arrivals.get(topic)
 
             def callback(msg):
-                if topic == 'cmd_vel' and not errors:
+                if topic == contract.CMD_VEL and not errors:
                     self.early_commands += 1
                 store.append(convert(msg))
                 if arrivals is not None:
@@ -78,22 +81,22 @@ class RunMonitor(Node):
 
         latched = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL)
         volatile = recording_qos(DurabilityPolicy.VOLATILE)
-        spec = {'odom': (Odometry, odometry, volatile),
-                'reference': (Odometry, odometry, latched),
-                'cmd_vel': (cmd_type, command, volatile),
-                'ismc/sliding_surface': (Vector3Stamped, vector, volatile),
-                'ismc/tracking_error': (Vector3Stamped, vector, volatile),
-                'ismc/nominal_cmd': (TwistStamped, twist_stamped, volatile),
-                'ismc/switching_cmd': (TwistStamped, twist_stamped, volatile),
-                'sim_plant/disturbance': (Vector3Stamped, vector, volatile)}
+        spec = {contract.ODOM: (Odometry, odometry, volatile),
+                contract.REFERENCE: (Odometry, odometry, latched),
+                contract.CMD_VEL: (cmd_type, command, volatile),
+                contract.SLIDING_SURFACE: (Vector3Stamped, vector, volatile),
+                contract.TRACKING_ERROR: (Vector3Stamped, vector, volatile),
+                contract.NOMINAL_CMD: (TwistStamped, twist_stamped, volatile),
+                contract.SWITCHING_CMD: (TwistStamped, twist_stamped, volatile),
+                contract.DISTURBANCE: (Vector3Stamped, vector, volatile)}
         for topic, (msg_type, convert, qos) in spec.items():
             if topic not in topics:
                 continue
             self._subscriptions_by_topic[topic] = self.create_subscription(
                 msg_type, topic, keep(topic, convert), qos)
 
-    def matched(self, topics=('cmd_vel', 'reference', 'ismc/sliding_surface',
-                              'ismc/tracking_error')) -> bool:
+    def matched(self, topics=(contract.CMD_VEL, contract.REFERENCE, contract.SLIDING_SURFACE,
+                              contract.TRACKING_ERROR)) -> bool:
         """Return True when every named subscription has at least one publisher."""
         return all(self._subscriptions_by_topic[t].get_publisher_count() >= 1
                    for t in topics if t in self._subscriptions_by_topic)

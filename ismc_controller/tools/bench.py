@@ -30,8 +30,8 @@ import tempfile
 import time
 from typing import List, Optional
 
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import simulate
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import simulate
 
 
 def _median(values):
@@ -45,7 +45,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=10.0)
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args(argv)
-    from ismc_controller.run import run_in_process, run_processes
+    from ismc_controller.tools.run import run_in_process, run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': args.duration})
     steps = int(round(args.duration * scenario.plant.odom_rate)) + 1
 

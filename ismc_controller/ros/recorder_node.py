@@ -8,7 +8,7 @@ The ``ros2 bag record`` of this package (rosbag2 is not available here), built o
   relative names resolve in the node's namespace.  The types of this package's topics are
   known; any other topic's type is taken from the graph once a publisher appears.
 * Subscriptions are raw (the CDR bytes are written as received), reliable and deep
-  (:func:`ismc_controller.ros_common.recording_qos`), transient-local for the latched topics.
+  (:func:`ismc_controller.ros.qos.recording_qos`), transient-local for the latched topics.
   Channel metadata ``offered_qos_profiles`` holds the QoS the publishers offer.
 * ``log_time`` = receive time on the node clock (sim time when ``use_sim_time``).
   ``publish_time`` = the DDS source timestamp when ``source_timestamps`` is true; rclpy 7.1.6's
@@ -32,27 +32,17 @@ from typing import Dict, Optional
 
 from ismc_controller.bag.qos import QosProfile
 from ismc_controller.bag.writer import BagWriter
-from ismc_controller.ros_common import (CLOCK_QOS, COMMAND_QOS, MONITOR_QOS, PATH_QOS,
-                                        recording_qos, REFERENCE_QOS, run_node, STATE_QOS)
+from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.qos import recording_qos, to_rclpy
+from ismc_controller.system import contract
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
-# This package's topics: type and the QoS their publishers offer (from ros_common).
-KNOWN_TOPICS = {
-    'odom': ('nav_msgs/msg/Odometry', STATE_QOS),
-    'reference': ('nav_msgs/msg/Odometry', REFERENCE_QOS),
-    'reference_path': ('nav_msgs/msg/Path', PATH_QOS),
-    'cmd_vel': ('geometry_msgs/msg/Twist', COMMAND_QOS),
-    'ismc/sliding_surface': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
-    'ismc/tracking_error': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
-    'ismc/nominal_cmd': ('geometry_msgs/msg/TwistStamped', MONITOR_QOS),
-    'ismc/switching_cmd': ('geometry_msgs/msg/TwistStamped', MONITOR_QOS),
-    'sim_plant/disturbance': ('geometry_msgs/msg/Vector3Stamped', MONITOR_QOS),
-    '/clock': ('rosgraph_msgs/msg/Clock', CLOCK_QOS),
-    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', QoSProfile(depth=10)),
-}
+# This package's topics: type and the QoS their publishers offer (the run contract).
+KNOWN_TOPICS = {name: (topic.message_type, to_rclpy(topic.qos))
+                for name, topic in contract.TOPICS.items()}
 DEFAULT_TOPICS = list(KNOWN_TOPICS)
 
 
@@ -102,7 +92,7 @@ class Recorder(Node):
             description='cmd_vel is TwistStamped.', read_only=True))
         self.declare_parameter('metadata_json', '{}', ParameterDescriptor(
             description='Run context (JSON object of strings) stored as the MCAP metadata '
-            'record "ismc_run".', read_only=True))
+            f'record "{contract.RUN_RECORD}".', read_only=True))
         output = self.get_parameter('output').value
         compression = self.get_parameter('compression').value
         flush_period = self.get_parameter('flush_period').value
@@ -117,13 +107,14 @@ class Recorder(Node):
         import pathlib
         pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
         self.writer = BagWriter(output, compression=compression, overwrite=True)
-        self.writer.add_metadata('ismc_run', {str(k): str(v) for k, v in context.items()})
+        self.writer.add_metadata(contract.RUN_RECORD,
+                                 {str(k): str(v) for k, v in context.items()})
         self.path = output
         self._source_timestamps = self.get_parameter('source_timestamps').value
         self.executor_kind = 'single' if self._source_timestamps else 'events'
         known = dict(KNOWN_TOPICS)
         if self.get_parameter('stamped_cmd_vel').value:
-            known['cmd_vel'] = ('geometry_msgs/msg/TwistStamped', COMMAND_QOS)
+            known[contract.CMD_VEL] = (contract.cmd_vel_type(True), known[contract.CMD_VEL][1])
         self._known = known
         self._unresolved: Dict[str, str] = {}
         self.counts: Dict[str, int] = {}

@@ -19,8 +19,8 @@ import pathlib
 import sys
 from typing import List, Optional
 
-from ismc_controller.scenarios import presets
-from ismc_controller.simulation import simulate
+from ismc_controller.system.scenarios import presets
+from ismc_controller.system.simulation import simulate
 
 SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched')
 DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c')
@@ -73,7 +73,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from ismc_controller.bag import plots
     from ismc_controller.bag.check import check_bag
-    from ismc_controller.run import format_metrics, run_processes
+    from ismc_controller.tools.run import format_metrics, run_processes
     failed = False
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)

@@ -29,21 +29,18 @@ import dataclasses
 import pathlib
 from typing import Any, Dict, Mapping, Optional
 
-from ismc_controller.control_law import ControllerParams
-from ismc_controller.node_params import (ControllerNodeParams, NODE_TABLES, PlantNodeParams,
-                                         ReferenceNodeParams)
-from ismc_controller.parameters import (from_mapping, ParameterError, specs, to_mapping)
-from ismc_controller.trajectories import TrajectoryParams
-from sim_plant.disturbances import (DisturbanceParams, paper_profile, to_nested)
+from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
+from ismc_controller.core.parameters import (flatten, from_mapping, nest, ParameterError,
+                                             to_ros_mapping)
+from ismc_controller.core.trajectories import TrajectoryParams
+from ismc_controller.system.registry import NODES, owner, scenario_fields
+from sim_plant.disturbances import DisturbanceParams, paper_profile
 from sim_plant.model import PlantParams
+from sim_plant.params import PlantNodeParams
 
 # Parameters every ROS node has; allowed in a parameters file and ignored here.
 ROS_COMMON_PARAMETERS = ('use_sim_time', 'start_type_description_service')
-# The field of Scenario that holds each table.
-_TABLE_FIELDS = {ControllerParams: 'controller', ControllerNodeParams: 'controller_node',
-                 PlantParams: 'plant', PlantNodeParams: 'plant_node',
-                 DisturbanceParams: 'disturbance', TrajectoryParams: 'trajectory',
-                 ReferenceNodeParams: 'reference_node'}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,19 +78,13 @@ class Scenario:
     def to_ros_parameters(self) -> dict:
         """Return the scenario as a ROS 2 parameters-file mapping (node → ros__parameters)."""
         out: Dict[str, Any] = {}
-        for node, tables in NODE_TABLES.items():
-            params: Dict[str, Any] = {}
-            for table, prefix in tables:
-                value = getattr(self, _TABLE_FIELDS[table])
-                if table is DisturbanceParams:
-                    params['disturbance'] = to_nested(value)
-                    continue
-                defaults = to_mapping(table())
-                always = table in (ControllerParams, PlantParams, TrajectoryParams)
-                for key, item in to_mapping(value).items():
-                    if always or item != defaults[key]:
-                        params[prefix + key] = item
-            out[node] = {'ros__parameters': params}
+        for node, roles in NODES.items():
+            flat: Dict[str, Any] = {}
+            for role in roles:
+                values = to_ros_mapping(getattr(self, role.scenario_field),
+                                        written=role.written)
+                flat.update({role.prefix + key: item for key, item in values.items()})
+            out[node] = {'ros__parameters': nest(flat)}
         return out
 
     def node_parameters(self, node: str) -> Dict[str, Any]:
@@ -104,10 +95,9 @@ class Scenario:
         :return: ROS parameter name → value, every parameter of the node's tables.
         """
         flat: Dict[str, Any] = {}
-        for table, prefix in NODE_TABLES[node]:
-            value = getattr(self, _TABLE_FIELDS[table])
-            for key, item in to_mapping(value).items():
-                flat[ros_parameter_name(table, prefix, key)] = item
+        for role in NODES[node]:
+            values = to_ros_mapping(getattr(self, role.scenario_field))
+            flat.update({role.prefix + key: item for key, item in values.items()})
         return flat
 
     @classmethod
@@ -138,62 +128,43 @@ class Scenario:
                 problems.append(f'{node_key}: expected exactly one key, ros__parameters, '
                                 'holding a mapping')
                 continue
-            flat = _flatten(params)
+            flat = flatten(params)
             if node == '**':
                 problems.extend(f'/**: {key}: only common ROS parameters may be set for all '
                                 'nodes' for key in flat if key not in ROS_COMMON_PARAMETERS)
                 continue
-            if node not in NODE_TABLES:
-                problems.append(f'{node_key}: unknown node (known: {", ".join(NODE_TABLES)})')
+            if node not in NODES:
+                problems.append(f'{node_key}: unknown node (known: {", ".join(NODES)})')
                 continue
             for key, value in flat.items():
                 if key in ROS_COMMON_PARAMETERS:
                     continue
-                owner = _owner(node, key)
-                if owner is None:
+                found = owner(node, key)
+                if found is None:
                     problems.append(f'{node}: {key}: unknown parameter')
                     continue
-                table, field = owner
-                tables.setdefault(_TABLE_FIELDS[table], {})[field] = value
+                role, field = found
+                tables.setdefault(role.scenario_field, {})[field] = value
         if problems:
             raise ParameterError(problems, 'scenario')
         disturbance = tables.pop('disturbance', None)
         scenario = cls(name=name, description=description).replace(**tables)
-        if disturbance is not None:
+        if disturbance is not None:  # a profile in a file replaces the default one whole
             scenario = dataclasses.replace(scenario, disturbance=from_mapping(
                 DisturbanceParams, disturbance, what='disturbance profile'))
         return scenario
 
 
-def ros_parameter_name(table: type, prefix: str, field_name: str) -> str:
-    """Return the ROS parameter name of a table field."""
-    if table is DisturbanceParams:
-        from sim_plant.disturbances import ros_name
-        return ros_name(field_name)
-    return prefix + field_name
+def _check_registry() -> None:
+    """Fail at import if Scenario's fields and the registry disagree (one source of truth)."""
+    declared = {f.name: f.type for f in dataclasses.fields(Scenario)
+                if f.name not in ('name', 'description')}
+    expected = {name: table.__name__ for name, table in scenario_fields().items()}
+    if declared != expected:
+        raise AssertionError(f'Scenario fields {declared} differ from the registry {expected}')
 
 
-def _flatten(params: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:
-    flat: Dict[str, Any] = {}
-    for key, value in params.items():
-        if isinstance(value, Mapping):
-            flat.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            flat[f'{prefix}{key}'] = value
-    return flat
-
-
-def _owner(node: str, ros_name: str):
-    """Return (table, field name) owning a node's ROS parameter, or None."""
-    for table, prefix in NODE_TABLES[node]:
-        if prefix and not ros_name.startswith(prefix):
-            continue
-        name = ros_name[len(prefix):]
-        if table is DisturbanceParams:
-            name = name.replace('.', '_', 1)
-        if name in {s.name for s in specs(table)}:
-            return table, name
-    return None
+_check_registry()
 
 
 def _paper(name: str, description: str, mode: str, disturbance: str) -> Scenario:
@@ -258,7 +229,8 @@ def dump_scenario(scenario: Scenario, path: Optional[pathlib.Path] = None) -> st
     """
     import yaml  # noqa: PLC0415 - only the file form needs PyYAML
     text = (f'# {scenario.description or scenario.name}\n'
-            '# Generated by `python -m ismc_controller.scenarios`; a ROS 2 parameters file for '
+            '# Generated by `python -m ismc_controller.system.scenarios`; a ROS 2 parameters file '
+            'for '
             'the three nodes.\n'
             + yaml.safe_dump(scenario.to_ros_parameters(), sort_keys=False,
                              default_flow_style=False))
@@ -268,7 +240,7 @@ def dump_scenario(scenario: Scenario, path: Optional[pathlib.Path] = None) -> st
 
 
 def main(argv: Optional[list] = None) -> int:
-    """Write the presets as parameter files: ``python -m ismc_controller.scenarios DIR``."""
+    """Write the presets as parameter files: ``python -m ismc_controller.system.scenarios DIR``."""
     import sys
     args = sys.argv[1:] if argv is None else argv
     directory = pathlib.Path(args[0] if args else 'config')

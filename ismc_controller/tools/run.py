@@ -25,12 +25,12 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
-from ismc_controller.scenarios import dump_scenario, load_scenario, Scenario
-from ismc_controller.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.system.scenarios import dump_scenario, load_scenario, Scenario
 
-NODES = {'reference_publisher': 'ismc_controller.reference_node',
-         'ismc_controller': 'ismc_controller.controller_node',
-         'sim_plant': 'sim_plant.plant_node'}
+NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
+         'ismc_controller': 'ismc_controller.ros.controller_node',
+         'sim_plant': 'sim_plant.ros.plant_node'}
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 STOP_GRACE = 10.0        # [s] wall: SIGINT → SIGKILL
 
@@ -76,7 +76,7 @@ def prepare(scenario: Scenario, lockstep: bool, extra_odom_subscribers: int) -> 
 
 def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
                failures: List[str]) -> RunOutcome:
-    from ismc_controller.run_series import series_metrics
+    from ismc_controller.core.run_series import series_metrics
     data = monitor.data
     metrics = {}
     try:
@@ -115,10 +115,10 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     import rclpy
     from rclpy.parameter import Parameter
 
-    from ismc_controller.controller_node import IsmcControllerNode
-    from ismc_controller.monitor_node import RunMonitor
-    from ismc_controller.reference_node import ReferencePublisher
-    from sim_plant.plant_node import SimPlantNode
+    from ismc_controller.ros.controller_node import IsmcControllerNode
+    from ismc_controller.ros.monitor_node import RunMonitor
+    from ismc_controller.ros.reference_node import ReferencePublisher
+    from sim_plant.ros.plant_node import SimPlantNode
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     extra = list(extra_nodes)
@@ -237,7 +237,7 @@ def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
     """Return the command line of an ``ismc_record`` process for this run."""
     import yaml
     context = json.dumps(run_context(scenario, lockstep))
-    command = [sys.executable, '-m', 'ismc_controller.bag.recorder_node', '--ros-args',
+    command = [sys.executable, '-m', 'ismc_controller.ros.recorder_node', '--ros-args',
                '-p', f'output:={output}', '-p', f'compression:={compression}',
                '-p', f'use_sim_time:={"true" if lockstep else "false"}',
                '-p', 'stamped_cmd_vel:='
@@ -253,7 +253,7 @@ def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool
     def factory(context, namespace):
         from rclpy.parameter import Parameter
 
-        from ismc_controller.bag.recorder_node import Recorder
+        from ismc_controller.ros.recorder_node import Recorder
         stamped = scenario.controller_node.use_stamped_cmd_vel
         return Recorder(context=context, namespace=namespace, parameter_overrides=[
             Parameter('output', value=str(output)), Parameter('compression', value='zstd'),
@@ -283,7 +283,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     """
     import rclpy
 
-    from ismc_controller.monitor_node import RunMonitor
+    from ismc_controller.ros.monitor_node import RunMonitor
 
     env = ros_environment()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

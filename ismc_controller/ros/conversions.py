@@ -1,0 +1,102 @@
+"""
+Message conversions shared by the nodes: stamps, odometry, vectors, diagnostics.
+
+Each function refuses bad input with a ``ValueError`` that says what is wrong; the nodes count
+and log what they refuse.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Tuple
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from ismc_controller.core.geometry import quaternion_to_yaw, yaw_to_quaternion
+from ismc_controller.core.timing import stamp_nanoseconds
+from ismc_controller.core.trajectories import ReferenceSample
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+
+stamp_to_ns = stamp_nanoseconds  # the one conversion, shared with the ROS-free checker
+
+
+def ns_to_stamp(nanoseconds: int) -> TimeMsg:
+    """Return integer nanoseconds as a ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+# --------------------------------------------------------------------------- message helpers
+def pose_from_odometry(msg: Odometry) -> Tuple[float, float, float]:
+    """
+    Return (x, y, θ) of an odometry message, refusing bad input.
+
+    :param msg: the odometry.
+    :return: (x [m], y [m], θ [rad] in (−π, π]).
+    :raises ValueError: on a non-finite position or a bad quaternion.
+    """
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        raise ValueError(f'position is not finite: ({p.x!r}, {p.y!r})')
+    return (p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w))
+
+
+def reference_from_odometry(msg: Odometry) -> ReferenceSample:
+    """
+    Return the reference sample carried by a ``reference`` message.
+
+    :param msg: pose = qr, twist = (vr, wr).
+    :return: the sample (θr wrapped, as the quaternion carries it).
+    :raises ValueError: on non-finite values or a bad quaternion.
+    """
+    x, y, theta = pose_from_odometry(msg)
+    v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
+    if not (math.isfinite(v) and math.isfinite(w)):
+        raise ValueError(f'feed-forward is not finite: ({v!r}, {w!r})')
+    return ReferenceSample(x, y, theta, v, w)
+
+
+def fill_odometry(msg: Odometry, stamp_ns: int, frame_id: str, child_frame_id: str,
+                  x: float, y: float, theta: float, v: float, w: float,
+                  v_lateral: float = 0.0) -> Odometry:
+    """Fill an odometry message (pose in ``frame_id``, twist in ``child_frame_id``)."""
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    msg.pose.pose.position.z = 0.0
+    qx, qy, qz, qw = yaw_to_quaternion(theta)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.linear.y = v_lateral
+    msg.twist.twist.angular.z = w
+    return msg
+
+
+def vector3_stamped(stamp_ns: int, frame_id: str, x: float, y: float,
+                    z: float = 0.0) -> Vector3Stamped:
+    """Build a ``geometry_msgs/Vector3Stamped``."""
+    msg = Vector3Stamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.vector.x, msg.vector.y, msg.vector.z = float(x), float(y), float(z)
+    return msg
+
+
+def diagnostic_array(node: Node, name: str, level: int, message: str,
+                     values: Dict[str, Any]) -> DiagnosticArray:
+    """Build a one-status ``/diagnostics`` message stamped with the node's clock."""
+    status = DiagnosticStatus(level=bytes([level]), name=f'{node.get_name()}: {name}',
+                              message=message, hardware_id=node.get_fully_qualified_name(),
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels

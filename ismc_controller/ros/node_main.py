@@ -1,0 +1,122 @@
+"""
+The standard ``main()`` of a node: spin, Ctrl-C and SIGTERM, a clean shutdown.
+
+Also :func:`wait_for_acknowledgements`, which a process calls before it exits so that a reader
+that was behind (a recorder) still gets the last samples.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, Optional
+
+from rclpy.node import Node
+
+
+def run_node(node_factory: Callable[..., Node], args=None,
+             until: Optional[Callable[[Node], bool]] = None) -> int:
+    """
+    Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
+
+    rclpy's own signal handler would shut the context down before the node could publish its
+    last (zero) command, so SIGINT and SIGTERM are handled here: while spinning they only set a
+    flag that ends the spin loop (an exception raised inside a callback would be caught and
+    logged by the EventsExecutor as a "FATAL Exception in callback"), before that they raise
+    KeyboardInterrupt; then the node's ``on_shutdown()`` runs while the context is valid.
+
+    :param node_factory: builds the node (called after ``rclpy.init``).
+    :param args: command-line arguments for ``rclpy.init``.
+    :param until: stop spinning once this returns True (the plant's end of run).
+    :return: the process exit code: 0, or 1 if the node could not start (bad parameters).
+
+    The executor is rclpy's EventsExecutor (about 4× faster than the SingleThreadedExecutor
+    here; always spun with a finite timeout, as it never dispatches with None), or the
+    SingleThreadedExecutor when ``ISMC_EXECUTOR=single`` or the node's ``executor_kind`` is
+    ``'single'`` (the recorder: the EventsExecutor of rclpy 7.1.6 fails on raw subscriptions
+    with "SystemError: null argument to internal routine").
+    """
+    import signal
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    state = {'spinning': False, 'stop': False}
+
+    def interrupt(signum, frame):
+        state['stop'] = True
+        if not state['spinning']:
+            raise KeyboardInterrupt
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_factory()
+        except (ValueError, LookupError, ParameterException) as exc:  # bad start-up: say why
+            rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
+            return 1
+        kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
+        executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
+        executor.add_node(node)
+        state['spinning'] = True
+        while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
+            executor.spin_once(timeout_sec=0.1)
+        if state['stop']:
+            # A recorder drains what is still queued before it finishes its file.
+            drain = getattr(node, 'drain_on_shutdown', None)
+            if drain is not None and rclpy.ok():
+                _drain(executor, drain)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        state['spinning'] = False
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            try:
+                node.on_shutdown()
+                wait_for_acknowledgements(node)
+            except Exception as exc:  # noqa: BLE001 - report, but still shut down cleanly
+                node.get_logger().error(f'shutdown action failed: {exc}')
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,
+           limit: float = 5.0) -> None:
+    """Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s)."""
+    import time
+    deadline = time.monotonic() + limit
+    last, last_change = progress(), time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - last_change < quiet:
+        executor.spin_once(timeout_sec=0.05)
+        if progress() != last:
+            last, last_change = progress(), time.monotonic()
+
+
+def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:
+    """
+    Wait until every reliable publisher of the node has its samples acknowledged.
+
+    A process that exits right after publishing destroys its DDS writers, and a reader that
+    was behind (a recorder) never gets the last samples.  Bounded by ``timeout`` in total.
+
+    :param node: the node.
+    :param timeout: the longest wait [s] (wall).
+    :return: True if everything was acknowledged in time.
+    """
+    import time
+
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    done = True
+    for publisher in list(node.publishers):
+        remaining = max(0.0, deadline - time.monotonic())
+        done = publisher.wait_for_all_acked(Duration(seconds=remaining)) and done
+    return done

@@ -1,0 +1,41 @@
+"""
+The run contract's QoS as ``rclpy.qos.QoSProfile``: one conversion, one profile per topic.
+
+The choices and their reasons are in :mod:`ismc_controller.system.contract`; this module only
+turns that plain data into rclpy's profiles.
+"""
+
+from __future__ import annotations
+
+from ismc_controller.system import contract
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+HISTORY_DEPTH = contract.HISTORY_DEPTH
+RECORDING_DEPTH = contract.RECORDING_DEPTH
+
+
+def to_rclpy(qos: contract.Qos) -> QoSProfile:
+    """Return the rclpy profile of a contract QoS (keep-last)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
+                      reliability=ReliabilityPolicy[qos.reliability.upper()],
+                      durability=DurabilityPolicy[qos.durability.upper()])
+
+
+def topic_qos(name: str) -> QoSProfile:
+    """Return the QoS a publisher of one of the run's topics offers."""
+    return to_rclpy(contract.TOPICS[name].qos)
+
+
+STATE_QOS = to_rclpy(contract.STATE_QOS)
+REFERENCE_QOS = to_rclpy(contract.REFERENCE_QOS)
+COMMAND_QOS = to_rclpy(contract.COMMAND_QOS)
+MONITOR_QOS = to_rclpy(contract.MONITOR_QOS)
+PATH_QOS = to_rclpy(contract.PATH_QOS)
+CLOCK_QOS = to_rclpy(contract.CLOCK_QOS)
+DIAGNOSTICS_QOS = to_rclpy(contract.DIAGNOSTICS_QOS)
+
+
+def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
+    """Return a monitor's or recorder's subscription QoS: reliable, deep, given durability."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDING_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)

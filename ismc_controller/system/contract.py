@@ -1,0 +1,230 @@
+"""
+The run contract: what the nodes publish, under which names, types and QoS, and the run record.
+
+One table of topics (:data:`TOPICS`) is read by every part that needs it: the nodes create
+their publishers and subscriptions from it (through :mod:`ismc_controller.ros.qos`), the
+recorder knows the types and offered QoS of this package's topics from it, the run monitor and
+the checker take their topic lists from it.  A new topic goes here, once.
+
+Names are relative (they resolve in the node's namespace) except ``/clock`` and
+``/diagnostics``.  QoS is given as plain data (:class:`Qos`); the ROS layer turns it into
+``rclpy.qos.QoSProfile`` and the bag layer into the offered-QoS record rosbag2 stores.
+
+QoS choices (why each):
+
+* ``odom``: reliable, volatile.  Before step 0 the lock-step plant waits until its ``odom``
+  has the subscribers it expects, so nothing is lost to late discovery; volatile, so a late
+  joiner does not get a burst of stale odometry.
+* ``reference``: reliable, transient-local, so a controller that matches the reference
+  publisher a moment late (DDS discovery of a late joiner takes seconds here) still gets the
+  references of the first steps instead of stalling the loop.
+* ``cmd_vel``: reliable, volatile (as turtlesim and diff_drive_controller): a command is never
+  replayed to a late-joining base.
+* ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile.
+* ``reference_path``: reliable, transient-local, depth 1 (one latched message with the whole
+  trajectory, as map servers publish maps).
+* ``/clock`` from the plant: reliable, transient-local, so a reference publisher that matches
+  late still gets the tick the plant is waiting on.  rclpy's time source subscribes
+  best-effort and volatile, which this publisher serves.
+* ``/diagnostics``: rclpy's default (reliable, volatile, depth 10).
+
+Every publisher keeps a deep history (:data:`HISTORY_DEPTH` = 1000 samples).  A lock-step run
+publishes far faster than real time, and with DDS keep-last a reliable reader that falls
+behind by more than the *writer's* depth loses samples for good: a recorder sharing two cores
+with four other processes stalls for tens of milliseconds at a time (measured: gaps of up to
+68 steps with depth 10).  1000 samples cover 5 s of a 200 Hz run.  Monitors and recorders
+subscribe with :data:`RECORDING_DEPTH`.
+
+The run record
+--------------
+``ismc_run`` writes the run's context into the bag as the MCAP metadata record
+:data:`RUN_RECORD` (all values strings): :class:`RunRecord` is its one encoder and decoder,
+used by the recorder's caller, the checker and the player.
+
+ROS-free: standard library, PyYAML (for the parameters), and the scenario layer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Dict, Mapping, Optional, Tuple
+
+from ismc_controller.system.scenarios import dump_scenario, Scenario
+
+#: Depth of every publisher's keep-last history.
+HISTORY_DEPTH = 1000
+#: Depth of a monitor's or recorder's subscription.
+RECORDING_DEPTH = 100_000
+
+
+@dataclasses.dataclass(frozen=True)
+class Qos:
+    """A QoS profile as plain data (rmw policy names)."""
+
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+    depth: int = HISTORY_DEPTH
+
+
+STATE_QOS = Qos()
+REFERENCE_QOS = Qos(durability='transient_local')
+COMMAND_QOS = Qos()
+MONITOR_QOS = Qos()
+PATH_QOS = Qos(durability='transient_local', depth=1)
+CLOCK_QOS = Qos(durability='transient_local')
+DIAGNOSTICS_QOS = Qos(depth=10)
+
+
+@dataclasses.dataclass(frozen=True)
+class Topic:
+    """
+    One topic of a run.
+
+    :ivar name: relative (namespaced) or absolute (``/clock``) name.
+    :ivar types: accepted message types, the default first (``cmd_vel``: Twist or
+        TwistStamped).
+    :ivar qos: what its publisher offers.
+    :ivar publisher: the node that publishes it.
+    """
+
+    name: str
+    types: Tuple[str, ...]
+    qos: Qos
+    publisher: str
+
+    @property
+    def message_type(self) -> str:
+        """Return the default message type."""
+        return self.types[0]
+
+
+ODOM = 'odom'
+REFERENCE = 'reference'
+REFERENCE_PATH = 'reference_path'
+CMD_VEL = 'cmd_vel'
+SLIDING_SURFACE = 'ismc/sliding_surface'
+TRACKING_ERROR = 'ismc/tracking_error'
+NOMINAL_CMD = 'ismc/nominal_cmd'
+SWITCHING_CMD = 'ismc/switching_cmd'
+DISTURBANCE = 'sim_plant/disturbance'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+
+TWIST = 'geometry_msgs/msg/Twist'
+TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
+_ODOMETRY = 'nav_msgs/msg/Odometry'
+_VECTOR = 'geometry_msgs/msg/Vector3Stamped'
+
+#: Every topic of a run, in the order a recorder lists them.
+TOPICS: Dict[str, Topic] = {t.name: t for t in (
+    Topic(ODOM, (_ODOMETRY,), STATE_QOS, 'sim_plant'),
+    Topic(REFERENCE, (_ODOMETRY,), REFERENCE_QOS, 'reference_publisher'),
+    Topic(REFERENCE_PATH, ('nav_msgs/msg/Path',), PATH_QOS, 'reference_publisher'),
+    Topic(CMD_VEL, (TWIST, TWIST_STAMPED), COMMAND_QOS, 'ismc_controller'),
+    Topic(SLIDING_SURFACE, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
+    Topic(TRACKING_ERROR, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
+    Topic(NOMINAL_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
+    Topic(SWITCHING_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
+    Topic(DISTURBANCE, (_VECTOR,), MONITOR_QOS, 'sim_plant'),
+    Topic(CLOCK, ('rosgraph_msgs/msg/Clock',), CLOCK_QOS, 'sim_plant'),
+    Topic(DIAGNOSTICS, ('diagnostic_msgs/msg/DiagnosticArray',), DIAGNOSTICS_QOS,
+          'ismc_controller, sim_plant'),
+)}
+
+#: The run's own topics (everything but the shared ``/diagnostics``).
+RUN_TOPICS = tuple(name for name in TOPICS if name != DIAGNOSTICS)
+#: What the metrics of a run are computed from.
+METRIC_TOPICS = (CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR)
+#: The topics a bag must hold to be checked.
+REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
+#: The topic whose full name gives the namespace of a run in a bag.
+ANCHOR_TOPIC = TRACKING_ERROR
+
+
+def cmd_vel_type(stamped: bool) -> str:
+    """Return the type of ``cmd_vel`` for ``use_stamped_cmd_vel``."""
+    return TWIST_STAMPED if stamped else TWIST
+
+
+# ------------------------------------------------------------------------------ run record
+#: Name of the MCAP metadata record holding the run's context.
+RUN_RECORD = 'ismc_run'
+RUN_MODES = ('lockstep', 'real_time')
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """
+    The run's context as stored in a bag (the ``ismc_run`` metadata record).
+
+    :ivar scenario: the scenario's name.
+    :ivar description: its one-line description.
+    :ivar mode: ``lockstep`` or ``real_time`` ('' when unknown).
+    :ivar control_rate: the odometry (control) rate [Hz], as ``repr`` of a float.
+    :ivar parameters: the scenario as a ROS 2 parameters file (YAML text).
+    :ivar disturbance: the disturbance profile as JSON (field name → value), a copy of what
+        ``parameters`` holds for readers that do not parse parameters files.
+    :ivar package_version: ``ismc_controller.__version__``.
+    :ivar git_commit: the commit of the source tree, or ``unknown``.
+    """
+
+    scenario: str = ''
+    description: str = ''
+    mode: str = ''
+    control_rate: str = ''
+    parameters: str = ''
+    disturbance: str = ''
+    package_version: str = ''
+    git_commit: str = ''
+
+    @classmethod
+    def for_run(cls, scenario, lockstep: bool, *, version: str,
+                commit: str) -> 'RunRecord':
+        """
+        Build the record of a run.
+
+        :param scenario: the run's :class:`~ismc_controller.system.scenarios.Scenario`.
+        :param lockstep: the run mode.
+        :param version: the package version.
+        :param commit: the source commit ('' → ``unknown``).
+        """
+        return cls(scenario=scenario.name, description=scenario.description,
+                   mode='lockstep' if lockstep else 'real_time',
+                   control_rate=repr(scenario.plant.odom_rate),
+                   parameters=dump_scenario(scenario),
+                   disturbance=json.dumps(dataclasses.asdict(scenario.disturbance)),
+                   package_version=version, git_commit=commit or 'unknown')
+
+    def encode(self) -> Dict[str, str]:
+        """Return the record's string map, in field order."""
+        return {f.name: str(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def decode(cls, mapping: Mapping[str, str]) -> 'RunRecord':
+        """Read a record's string map; unknown keys are ignored, missing ones left empty."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: str(v) for k, v in mapping.items() if k in known})
+
+    @property
+    def run_mode(self) -> Optional[str]:
+        """``lockstep``, ``real_time`` or None."""
+        return self.mode if self.mode in RUN_MODES else None
+
+    def rebuild_scenario(self, name: Optional[str] = None):
+        """
+        Return the scenario the run used, from ``parameters``.
+
+        :param name: the name to give it (default: the recorded name, or ``custom``).
+        :raises ValueError: when the record has no parameters or they do not parse (the
+            message says which).
+        """
+        import yaml  # noqa: PLC0415 - only rebuilding needs PyYAML
+        if not self.parameters:
+            raise ValueError(f'{RUN_RECORD!r} has no parameters')
+        try:
+            data = yaml.safe_load(self.parameters)
+        except yaml.YAMLError as exc:
+            raise ValueError(f'not YAML ({exc})') from None
+        return Scenario.from_ros_parameters(data or {}, name=name or self.scenario or 'custom',
+                                            description=self.description)

@@ -1,0 +1,120 @@
+"""
+Which node owns which parameter tables: the one registry.
+
+Each node's full parameter set is the union of its tables:
+
+=======================  ===================================================================
+node                     tables (Scenario field; ROS prefix; changeable at run time)
+=======================  ===================================================================
+``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams
+``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``;
+                         run time)
+``reference_publisher``  TrajectoryParams, ReferenceNodeParams
+=======================  ===================================================================
+
+Everything that needs this fact reads it here: the nodes declare their parameters from
+:func:`node_tables`, :class:`~ismc_controller.system.scenarios.Scenario` reads and writes
+parameters files with it, and the README's tables are generated from it.  A field's ROS name is
+its table's prefix followed by the field's ``ros_name`` (its spec, one place).
+
+ROS-free: standard library and the core's tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Collection, Dict, Optional, Tuple, Union
+
+from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
+from ismc_controller.core.parameters import specs
+from ismc_controller.core.trajectories import TrajectoryParams
+from sim_plant.disturbances import ALWAYS_WRITTEN, DisturbanceParams
+from sim_plant.model import PlantParams
+from sim_plant.params import PlantNodeParams
+
+
+@dataclasses.dataclass(frozen=True)
+class TableRole:
+    """
+    One parameter table as one node holds it.
+
+    :ivar table: the parameter dataclass.
+    :ivar scenario_field: the field of ``Scenario`` that holds its value.
+    :ivar prefix: prepended to each field's ``ros_name`` to make the ROS parameter name.
+    :ivar dynamic: whether the node accepts changes while running.
+    :ivar written: which fields a generated parameters file holds: True for all, otherwise
+        the names always written (the others only when not at their defaults).
+    """
+
+    table: type
+    scenario_field: str
+    prefix: str = ''
+    dynamic: bool = False
+    written: Union[bool, Collection[str]] = ()
+
+    def ros_name(self, field_name: str) -> str:
+        """Return the ROS parameter name of one of the table's fields."""
+        for field_spec in specs(self.table):
+            if field_spec.name == field_name:
+                return self.prefix + field_spec.ros_name
+        raise KeyError(f'{self.table.__name__} has no field {field_name!r}')
+
+
+NODES: Dict[str, Tuple[TableRole, ...]] = {
+    'ismc_controller': (
+        TableRole(ControllerParams, 'controller', dynamic=True, written=True),
+        TableRole(ControllerNodeParams, 'controller_node')),
+    'sim_plant': (
+        TableRole(PlantParams, 'plant', written=True),
+        TableRole(PlantNodeParams, 'plant_node'),
+        TableRole(DisturbanceParams, 'disturbance', prefix='disturbance.', dynamic=True,
+                  written=ALWAYS_WRITTEN)),
+    'reference_publisher': (
+        TableRole(TrajectoryParams, 'trajectory', written=True),
+        TableRole(ReferenceNodeParams, 'reference_node')),
+}
+
+
+def node_tables(node: str) -> Tuple[TableRole, ...]:
+    """
+    Return the tables one node declares.
+
+    :param node: ``ismc_controller``, ``sim_plant`` or ``reference_publisher``.
+    :raises KeyError: for another name.
+    """
+    return NODES[node]
+
+
+def all_roles() -> Tuple[TableRole, ...]:
+    """Return every table of every node, in registry order."""
+    return tuple(role for roles in NODES.values() for role in roles)
+
+
+def owner(node: str, ros_name: str) -> Optional[Tuple[TableRole, str]]:
+    """
+    Return (table role, field name) owning a node's ROS parameter, or None.
+
+    :param node: the node's name.
+    :param ros_name: the full ROS parameter name, e.g. ``disturbance.p1.bias``.
+    """
+    for role in NODES[node]:
+        if not ros_name.startswith(role.prefix):
+            continue
+        for field_spec in specs(role.table):
+            if role.prefix + field_spec.ros_name == ros_name:
+                return role, field_spec.name
+    return None
+
+
+def role_of(table: type) -> TableRole:
+    """Return the role of a table (each table belongs to exactly one node)."""
+    for role in all_roles():
+        if role.table is table:
+            return role
+    raise KeyError(table)
+
+
+def scenario_fields() -> Dict[str, Any]:
+    """Return Scenario field name → table class, as the registry defines them."""
+    return {role.scenario_field: role.table for role in all_roles()}

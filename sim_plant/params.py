@@ -1,0 +1,35 @@
+"""
+ROS-side options of the plant node (everything that is not the physics or the disturbance).
+
+ROS-free: a plain parameter table; the plant node declares it as ROS parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ismc_controller.core.parameters import spec
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantNodeParams:
+    """ROS-side options of the plant node."""
+
+    lockstep: bool = spec(True, 'Own /clock and advance one step only after the command for '
+                          'the current step has arrived; false integrates on a wall timer.')
+    lockstep_timeout: float = spec(1.0, 'Wall-clock wait for a command in lock-step before the '
+                                   'step proceeds without it (counted as missed).', 's',
+                                   minimum=1e-3, maximum=60.0)
+    missed_command_policy: str = spec('hold', 'What a missed lock-step command is replaced '
+                                      'with.', choices=('hold', 'zero'))
+    start_timeout: float = spec(30.0, 'Wall-clock wait for the controller and reference to '
+                                'appear before a lock-step run starts.', 's',
+                                minimum=0.0, maximum=600.0)
+    min_odom_subscribers: int = spec(1, 'Lock-step waits for this many `odom` subscribers '
+                                     '(controller, monitors, recorders) before step 0.',
+                                     minimum=0, maximum=100)
+    cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
+                              '(0 = off).', 's', minimum=0.0, maximum=1e3)
+    use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')
+    odom_frame_id: str = spec('odom', 'Frame of the odometry pose (REP 105).')
+    base_frame_id: str = spec('base_link', 'Child frame of the odometry (REP 105).')
