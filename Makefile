@@ -4,7 +4,7 @@
 #   make test    run the whole test suite (what .ci/run runs)
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
-#   make lint    flake8 and pep257 with ament's settings
+#   make lint    flake8 and pep257 with ament's settings, and the license headers
 #   make venv    create or refresh .venv (every target above depends on it)
 #   make clean   remove .venv and build artefacts (not runs/, which holds your results)
 #   make requirements   regenerate requirements.txt from a fresh venv (maintainers)
@@ -104,6 +104,7 @@ lint: venv
 	@status=0; \
 	$(BIN)/ament_flake8 $(LINT_PATHS) || status=1; \
 	$(BIN)/ament_pep257 $(LINT_PATHS) || status=1; \
+	$(BIN)/python test/copyright_check.py $(LINT_PATHS) || status=1; \
 	exit $$status
 
 clean:

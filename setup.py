@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Build script of the ismc_controller ament_python package."""
 
 from glob import glob
@@ -42,7 +56,7 @@ setup(
             'ismc_run = ismc_controller.tools.run:main',
             'ismc_record = ismc_controller.ros.recorder_node:main',
             'ismc_play = ismc_controller.ros.player:main',
-            'ismc_check = ismc_controller.bag.check:main',
+            'ismc_check = ismc_controller.bag.check.cli:main',
         ],
     },
 )

@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Tests of ``ismc_check`` (ismc_controller.bag.check) on bags built in the test session.
 
@@ -5,7 +19,7 @@ The bags are written as the nodes and the recorder would write them: the ROS-fre
 of a preset gives the series, rclpy serializes the messages the plant, the reference publisher
 and the controller publish at each step k (stamps and log times k·5 ms), and
 :class:`~ismc_controller.bag.writer.BagWriter` stores them with the recorder's topics, types
-and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.tools.run.run_context`.
+and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.tools.launch.run_context`.
 Nothing is read from /tmp or from committed bags.
 """
 
@@ -34,7 +48,7 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from ismc_controller.ros.conversions import fill_odometry  # noqa: E402
 from ismc_controller.ros.conversions import ns_to_stamp, vector3_stamped  # noqa: E402
 from ismc_controller.ros.recorder_node import bag_qos, KNOWN_TOPICS  # noqa: E402
-from ismc_controller.tools.run import run_context  # noqa: E402
+from ismc_controller.tools.launch import run_context  # noqa: E402
 from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -354,7 +368,7 @@ def test_an_unexpected_library_error_is_one_line_and_exit_2(bags, monkeypatch, c
     def explode(*args, **kwargs):
         raise struct.error('unpack requires a buffer of 8 bytes')
 
-    monkeypatch.setattr('ismc_controller.bag.check._read', explode)
+    monkeypatch.setattr('ismc_controller.bag.check.extract.read', explode)
     assert main([str(bags['paper_b']['path'])]) == 2
     assert_one_line_error(capsys, 'paper_b.mcap', 'unexpected error', 'buffer of 8 bytes')
 
@@ -441,11 +455,14 @@ def test_the_shipped_specs_load_and_record_the_papers_verdict(case, verdict):
 
 
 def test_check_imports_plots_and_matplotlib_only_when_plotting():
-    tree = ast.parse((REPO_ROOT / 'ismc_controller' / 'bag' / 'check.py').read_text('utf-8'))
-    for node in tree.body:
-        if isinstance(node, (ast.Import, ast.ImportFrom)):
-            names = [a.name for a in node.names] + [getattr(node, 'module', '') or '']
-            assert not any('plots' in n or 'matplotlib' in n for n in names), names
+    modules = sorted((REPO_ROOT / 'ismc_controller' / 'bag' / 'check').glob('*.py'))
+    assert modules
+    for module in modules:
+        tree = ast.parse(module.read_text('utf-8'))
+        for node in tree.body:
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] + [getattr(node, 'module', '') or '']
+                assert not any('plots' in n or 'matplotlib' in n for n in names), names
 
 
 def test_series_of_the_report_match_the_simulation(bags):

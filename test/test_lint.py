@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Code-style tests with ament's settings, as ``colcon test`` runs them for a ROS 2 package.
 
@@ -46,3 +60,28 @@ def test_pep257(in_repo_root):
     main = pytest.importorskip('ament_pep257.main')
     rc = main.main(argv=existing_lint_paths())
     assert rc == 0, 'Found docstring style errors (listed in the captured stdout above)'
+
+
+@pytest.mark.linter
+def test_copyright_headers():
+    # ament_copyright is not on PyPI; test/copyright_check.py applies its apache2 rule.
+    from copyright_check import main
+    assert main([str(REPO_ROOT / path) for path in existing_lint_paths()]) == 0
+
+
+@pytest.mark.parametrize('text', [
+    '"""No header."""\n',
+    '# Copyright 2026 someone\n"""Docstring."""\n',
+    '# SPDX-License-Identifier: Apache-2.0\n',
+    '# Licensed under the Apache License, Version 2.0 (the "License");\n',
+])
+def test_copyright_check_refuses_a_missing_or_partial_header(text):
+    from copyright_check import header_problem
+    assert header_problem(text) is not None
+
+
+def test_copyright_check_accepts_the_header_after_a_shebang():
+    from copyright_check import header_problem, LICENSE_LINES
+    header = '#!/usr/bin/env python3\n# Copyright 2026 ismc_controller contributors\n#\n' + \
+        ''.join(f'# {line}\n' if line else '#\n' for line in LICENSE_LINES)
+    assert header_problem(header + '\n"""Docstring."""\n') is None

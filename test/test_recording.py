@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Recorder and player tier: what a run records is complete, replayable and recoverable."""
 
 import os
@@ -32,7 +46,7 @@ def stamps(path, topic):
 @pytest.fixture(scope='module')
 def recorded_run(tmp_path_factory):
     """Record a 2 s lock-step run of case (b), three processes plus a recorder."""
-    from ismc_controller.tools.run import run_processes
+    from ismc_controller.tools.launch import run_processes
     directory = tmp_path_factory.mktemp('recorded')
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
     bag = directory / 'run.mcap'
@@ -125,7 +139,7 @@ def stamp_of(cdr: bytes, topic: str):
 
 def test_killed_recorder_file_is_recoverable(tmp_path):
     """SIGKILL mid-run: every chunk written before the kill comes back."""
-    from ismc_controller.tools.run import run_processes
+    from ismc_controller.tools.launch import run_processes
     bag = tmp_path / 'killed.mcap'
     scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
     # Started by run_processes as an extra process, so the plant waits for its subscription

@@ -1,5 +1,5 @@
 # Spec of paper case (a): nominal law uc only, matched and unmatched disturbance (Bessas et
-# al. 2016, Figs. 4-7 (a)). Read by `ismc_check` (ismc_controller/bag/check.py documents the
+# al. 2016, Figs. 4-7 (a)). Read by `ismc_check` (ismc_controller/bag/check/spec.py documents the
 # schema). The bounds are the tracking goal that (b) and (c) meet; the paper's point is that
 # (a) does NOT meet it: it never settles below 5 cm on the circle. So the expected verdict is
 # FAIL, and `ismc_check` exits 1 on this case by design.

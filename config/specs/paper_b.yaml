@@ -1,5 +1,5 @@
 # Spec of paper case (b): ISMC, matched disturbance only (Bessas et al. 2016, Figs. 4-7 (b)).
-# Read by `ismc_check` (ismc_controller/bag/check.py documents the schema). A bound is
+# Read by `ismc_check` (ismc_controller/bag/check/spec.py documents the schema). A bound is
 # {min, max} (inclusive; a null value fails them), is_null (true: must be null, false: must
 # not be) and why. Invariants not listed keep their defaults.
 scenario: paper_b

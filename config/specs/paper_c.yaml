@@ -1,5 +1,5 @@
 # Spec of paper case (c): ISMC, matched and unmatched disturbance (Bessas et al. 2016,
-# Figs. 4-7 (c)). Read by `ismc_check` (ismc_controller/bag/check.py documents the schema).
+# Figs. 4-7 (c)). Read by `ismc_check` (ismc_controller/bag/check/spec.py documents the schema).
 # Theory: ISMC rejects p1, p3 and passes the unmatched p2 through unchanged, so (c) tracks as
 # the nominal law with p2 only (preset nominal_unmatched): RMS error 0.0364 m, the yardstick.
 scenario: paper_c

@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 A monitor node: collects what the three nodes publish, for the run's metrics.
 
@@ -39,6 +53,7 @@ class RunMonitor(Node):
         :param topics: the topics to keep (default all of :data:`TOPICS`).
         """
         super().__init__(name, **kwargs)
+        self.topics = tuple(t for t in self.TOPICS if t in topics)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
         # Arrival times (node clock, ns) of odom and cmd_vel, for latency figures.
         self.arrivals: Dict[str, List[int]] = {contract.ODOM: [], contract.CMD_VEL: []}

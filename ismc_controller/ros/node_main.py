@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 The standard ``main()`` of a node: spin, Ctrl-C and SIGTERM, a clean shutdown.
 
@@ -53,7 +67,6 @@ def run_node(node_factory: Callable[..., Node], args=None,
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
-    code = 0
     try:
         try:
             node = node_factory()
@@ -85,7 +98,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
                 node.get_logger().error(f'shutdown action failed: {exc}')
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
 
 
 def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,

@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 ``ismc_play``: republish a bag's messages, or replay its inputs through a fresh controller.
 
@@ -34,6 +48,7 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.bag.reader import BagError, open_bag
+from ismc_controller.system.contract import RUN_RECORD, RunRecord
 
 
 def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
@@ -186,20 +201,21 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
 
 # ------------------------------------------------------------------------ controller replay
 def _recorded_scenario(path: str, params_file: Optional[str]):
-    from ismc_controller.system.scenarios import load_scenario, Scenario
+    from ismc_controller.system.scenarios import load_scenario
     if params_file:
         return load_scenario(params_file)
     bag = open_bag(path)
     try:
         try:
-            context = bag.metadata('ismc_run')
+            record = RunRecord.decode(bag.metadata(RUN_RECORD))
         except KeyError:
-            raise BagError(path, "no 'ismc_run' metadata: pass --params-file") from None
+            raise BagError(path, f'no {RUN_RECORD!r} metadata: pass --params-file') from None
     finally:
         bag.close()
-    import yaml
-    return Scenario.from_ros_parameters(yaml.safe_load(context['parameters']),
-                                        name=context.get('scenario', 'recorded'))
+    try:
+        return record.rebuild_scenario(name=record.scenario or 'recorded')
+    except ValueError as exc:
+        raise BagError(path, f'{RUN_RECORD!r}: {exc}; pass --params-file') from None
 
 
 def replay_through_controller(path: str, *, params_file: Optional[str] = None,

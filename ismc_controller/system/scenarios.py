@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Scenarios: one run's complete parameters, and the paper's cases as named presets.
 
@@ -208,12 +222,13 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ParameterError([f'{name_or_path!r} is neither a preset '
                               f'({", ".join(table)}) nor a file'], 'scenario')
     import yaml  # noqa: PLC0415 - only the file form needs PyYAML
+    text = path.read_text(encoding='utf-8')
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ParameterError([f'{path}: not valid YAML ({exc})'], 'scenario') from None
     description = ''
-    first = path.read_text(encoding='utf-8').splitlines()[:1]
+    first = text.splitlines()[:1]
     if first and first[0].startswith('#'):
         description = first[0].lstrip('# ').strip()
     return Scenario.from_ros_parameters(data or {}, name=path.stem, description=description)

@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 ``make bench``: speed figures of the loop, as ratios against baselines measured in the same run.
 
@@ -45,7 +59,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=10.0)
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args(argv)
-    from ismc_controller.tools.run import run_in_process, run_processes
+    from ismc_controller.tools.launch import run_in_process, run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': args.duration})
     steps = int(round(args.duration * scenario.plant.odom_rate)) + 1
 
@@ -63,13 +77,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         for _ in range(args.repeat))
     with tempfile.TemporaryDirectory() as directory:
         figures['processes'] = _median(
-            run_processes(scenario, work_dir=f'{directory}/plain{i}',
-                          log=lambda *_: None).wall['steps_per_second']
+            run_processes(scenario, work_dir=f'{directory}/plain{i}').wall['steps_per_second']
             for i in range(args.repeat))
         figures['processes_recording'] = _median(
             run_processes(scenario, work_dir=f'{directory}/rec{i}',
-                          record=f'{directory}/rec{i}.mcap',
-                          log=lambda *_: None).wall['steps_per_second']
+                          record=f'{directory}/rec{i}.mcap').wall['steps_per_second']
             for i in range(args.repeat))
     real_time = scenario.replace(plant={'odom_rate': 100.0,
                                         'duration': min(args.duration, 5.0)})

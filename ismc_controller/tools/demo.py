@@ -1,3 +1,17 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 ``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked, plotted.
 
@@ -73,7 +87,8 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from ismc_controller.bag import plots
     from ismc_controller.bag.check import check_bag
-    from ismc_controller.tools.run import format_metrics, run_processes
+    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.tools.run import format_metrics
     failed = False
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,118 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``ismc_check`` command: check a recorded run offline, against the paper and a spec.
+
+Usage::
+
+    ismc_check BAG [--spec SPEC] [--json OUT] [--plots DIR] [--namespace NS]
+               [--recover [--repaired OUT.mcap]]
+
+Exit status: 0 the run passes, 1 it fails (a bound or an invariant), 2 the bag (or the spec)
+cannot be used — missing, not MCAP, truncated, corrupt, not ``ros2``, undecodable, a required
+topic missing.  Errors are one line on stderr, never a traceback.
+
+matplotlib is imported only by ``--plots`` (:mod:`ismc_controller.bag.plots`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+import sys
+from typing import Optional, Sequence
+
+from ismc_controller.bag.check.report import check_bag, recover_and_check
+from ismc_controller.bag.check.spec import SpecError
+from ismc_controller.bag.reader import BagError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='ismc_check', description='Check a recorded ISMC run (MCAP) against the '
+        "paper's claims and a spec of bounds. Exit 0 pass, 1 fail, 2 unusable bag or spec.")
+    parser.add_argument('bag', help='the .mcap file (or a bag directory holding one)')
+    parser.add_argument('--spec', help='a spec YAML, or a shipped spec name (default: the '
+                        "bag's scenario)")
+    parser.add_argument('--json', type=Path, metavar='OUT', help='write the report as JSON')
+    parser.add_argument('--plots', type=Path, metavar='DIR',
+                        help="write the paper's Figs. 4-7 as PNGs")
+    parser.add_argument('--namespace', help='the run namespace (default: found in the bag)')
+    parser.add_argument('--recover', action='store_true',
+                        help='recover an unfinished bag first, then check the repaired copy')
+    parser.add_argument('--repaired', type=Path, metavar='OUT.mcap',
+                        help='where --recover writes the copy (default BAG.recovered.mcap)')
+    return parser
+
+
+def _one_line(text: str) -> str:
+    return ' '.join(str(text).split())
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``ismc_check``.
+
+    :param argv: the arguments (default ``sys.argv[1:]``).
+    :return: 0 pass, 1 fail, 2 the bag or the spec cannot be used.
+    """
+    args = _parser().parse_args(argv)
+    if args.repaired is not None and not args.recover:
+        print('ismc_check: --repaired needs --recover', file=sys.stderr)
+        return 2
+    try:
+        if args.recover:
+            report = recover_and_check(args.bag, args.repaired, args.spec,
+                                       namespace=args.namespace)
+            print(report.recovery.summary())
+            print()
+        else:
+            report = check_bag(args.bag, args.spec, namespace=args.namespace)
+        print(report.to_text())
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(report.to_json(), indent=2) + '\n',
+                                 encoding='utf-8')
+            print(f'JSON report written to {args.json}')
+        if args.plots is not None:
+            try:
+                from ismc_controller.bag import plots
+            except ImportError as error:
+                print(f'ismc_check: --plots needs matplotlib ({error})', file=sys.stderr)
+                return 2
+            written = plots.write_figures(report, args.plots)
+            print(f'plots written to {args.plots}: {", ".join(p.name for p in written)}')
+    except BagError as error:
+        hint = ''
+        if not args.recover and ('unfinished' in str(error) or 'truncated' in str(error)):
+            hint = f'; or check what it holds: ismc_check --recover {args.bag}'
+        print(f'ismc_check: {_one_line(error)}{hint}', file=sys.stderr)
+        return 2
+    except SpecError as error:
+        print(f'ismc_check: {_one_line(error)}', file=sys.stderr)
+        return 2
+    except (OSError, ValueError) as error:
+        print(f'ismc_check: {args.bag}: {_one_line(f"{type(error).__name__}: {error}")}',
+              file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('ismc_check: interrupted', file=sys.stderr)
+        return 130
+    except Exception as error:  # noqa: B902 - a corrupt file must never give a traceback
+        print(f'ismc_check: {args.bag}: unexpected {type(error).__name__} while checking: '
+              f'{_one_line(error)}', file=sys.stderr)
+        return 2
+    return 0 if report.passed else 1

@@ -1,0 +1,547 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``ismc_run``: start the reference publisher, the controller and the plant, run, report.
+
+The ``ros2 launch`` of this package (not available here).  By default the three nodes run as
+**separate processes** talking over DDS; ``--in-process`` spins them in one executor instead.
+Both follow one sequence (:func:`_run_sequence`): a monitor node in this process, then any
+extra participants (a recorder) and the reference publisher and controller, a bounded wait
+until the monitor sees them, then the plant, which owns the run; when it has finished, the
+last messages are awaited (bounded), the others are stopped (SIGINT, then SIGKILL after a
+grace period), the metrics are printed and written as JSON to ``--out`` (wall-clock figures
+under the key ``wall``, so every other key is comparable between runs).  The exit code is
+non-zero if a node failed.
+
+The library functions take the environment as they find it and refuse to start when
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset (DDS would multicast beyond loopback); the
+``ismc_run`` command sets it to ``LOCALHOST`` for itself and its children unless the caller
+set it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Dict, List, Optional
+
+from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.system import contract
+from ismc_controller.system.scenarios import Scenario
+
+NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
+         'ismc_controller': 'ismc_controller.ros.controller_node',
+         'sim_plant': 'sim_plant.ros.plant_node'}
+RECORDER_MODULE = 'ismc_controller.ros.recorder_node'
+MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
+SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
+STOP_GRACE = 10.0        # [s] wall: SIGINT → SIGKILL
+DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+
+
+@dataclasses.dataclass
+class RunOutcome:
+    """
+    What a run produced.
+
+    :ivar scenario: the scenario as run (run-mode parameters set).
+    :ivar metrics: the run's metrics (comparable between runs).
+    :ivar wall: wall-clock figures only (run seconds, speed, steps/s).
+    :ivar monitor_data: the series the monitor kept, topic → list (and ``arrivals``).
+    :ivar failures: what went wrong, one line each.
+    :ivar plant_counters: the plant's counters (in-process runs).
+    :ivar work_dir: where logs and the parameters file went (process runs).
+    :ivar bag: the recorded bag, if any.
+    """
+
+    scenario: Scenario
+    metrics: dict
+    wall: dict
+    monitor_data: dict
+    failures: List[str]
+    plant_counters: dict = dataclasses.field(default_factory=dict)
+    work_dir: Optional[str] = None
+    bag: Optional[str] = None
+
+    def to_json(self) -> dict:
+        """Return the JSON report: the scenario, metrics, failures, and wall figures apart."""
+        report = {'scenario': self.scenario.name, 'metrics': self.metrics,
+                  'failures': self.failures, 'wall': self.wall}
+        if self.bag is not None:
+            report['bag'] = self.bag
+        return report
+
+
+def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
+    """Return a copy of os.environ with LOCALHOST discovery (unless set) and the domain."""
+    env = dict(os.environ)
+    env.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    return env
+
+
+def _require_discovery_range() -> None:
+    if not os.environ.get(DISCOVERY_VARIABLE):
+        raise RuntimeError(f'{DISCOVERY_VARIABLE} is not set: DDS would discover beyond this '
+                           'machine; set it (LOCALHOST on one machine; `ismc_run` and `make` '
+                           'do)')
+
+
+def expected_samples(scenario: Scenario) -> int:
+    """N + 1 samples of a lock-step run."""
+    return step_count(scenario.plant.duration, period_nanoseconds(scenario.plant.odom_rate)) + 1
+
+
+def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int) -> Scenario:
+    """
+    Set the run-mode parameters of all three nodes consistently.
+
+    :param scenario: the scenario.
+    :param lockstep: the run mode.
+    :param odom_subscribers: how many ``odom`` subscribers the lock-step plant waits for.
+    """
+    return scenario.replace(
+        plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers},
+        controller_node={'lockstep': lockstep},
+        reference_node={'lockstep': lockstep})
+
+
+def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
+    """Return the run's ``ismc_run`` metadata record (all strings)."""
+    from ismc_controller import __version__
+    commit = ''
+    try:
+        commit = subprocess.run(['git', 'rev-parse', 'HEAD'], capture_output=True, text=True,
+                                cwd=pathlib.Path(__file__).resolve().parent,
+                                timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return contract.RunRecord.for_run(scenario, lockstep, version=__version__,
+                                      commit=commit).encode()
+
+
+def recorder_parameters(output: pathlib.Path, scenario: Scenario, lockstep: bool,
+                        compression: str = 'zstd') -> Dict[str, object]:
+    """Return the recorder's parameters for this run (one place, both run paths)."""
+    return {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
+            'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
+            'metadata_json': json.dumps(run_context(scenario, lockstep))}
+
+
+def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
+                     namespace: str = '', compression: str = 'zstd') -> List[str]:
+    """Return the command line of an ``ismc_record`` process for this run."""
+    import yaml
+    command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
+    for name, value in recorder_parameters(output, scenario, lockstep, compression).items():
+        if isinstance(value, bool):
+            text = 'true' if value else 'false'
+        elif name == 'metadata_json':
+            text = yaml.safe_dump(value, default_style="'").strip()
+        else:
+            text = str(value)
+        command += ['-p', f'{name}:={text}']
+    if namespace:
+        command += ['-r', f'__ns:={namespace}']
+    return command
+
+
+def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool):
+    """Return a factory (context, namespace) → recorder node, for :func:`run_in_process`."""
+    def factory(context, namespace):
+        from rclpy.parameter import Parameter
+
+        from ismc_controller.ros.recorder_node import Recorder
+        return Recorder(context=context, namespace=namespace, parameter_overrides=[
+            Parameter(name, value=value) for name, value
+            in recorder_parameters(output, scenario, lockstep).items()])
+    return factory
+
+
+def node_command(module: str, params_file: pathlib.Path, lockstep: bool,
+                 namespace: str = '') -> List[str]:
+    """Return the command line of one node process."""
+    command = [sys.executable, '-m', module, '--ros-args', '--params-file', str(params_file),
+               '-p', f'use_sim_time:={"true" if lockstep else "false"}']
+    if namespace:
+        command += ['-r', f'__ns:={namespace}']
+    return command
+
+
+def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
+    """Write the scenario as a parameters file whose keys match any namespace."""
+    import yaml
+    data = {f'/**/{node}': entry for node, entry in scenario.to_ros_parameters().items()}
+    path.write_text(f'# {scenario.description or scenario.name}\n'
+                    + yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
+    return path
+
+
+# ------------------------------------------------------------------------------ the sequence
+class _Launcher:
+    """How the participants of a run are started, watched and stopped (one per layout)."""
+
+    def start_peers(self) -> None:
+        """Start the extra participants, the reference publisher and the controller."""
+        raise NotImplementedError
+
+    def peer_failures(self) -> List[str]:
+        """Return why a peer is gone, if one is (checked while waiting and running)."""
+        return []
+
+    def start_plant(self) -> None:
+        """Start the plant: the run begins."""
+        raise NotImplementedError
+
+    def plant_running(self) -> bool:
+        """Tell whether the plant is still running."""
+        raise NotImplementedError
+
+    def plant_failures(self) -> List[str]:
+        """Return why the plant's run failed, once it has stopped."""
+        return []
+
+    def stop(self, interrupted: bool) -> List[str]:
+        """Stop everything; return what failed on the way."""
+        return []
+
+
+def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
+                  lockstep: bool, timeout: float) -> tuple:
+    """
+    Run the one sequence both layouts share.
+
+    :return: (wall seconds of the run from the first sample, failures).
+    """
+    failures: List[str] = []
+    interrupted = False
+    wall_run = 0.0
+    try:
+        launcher.start_peers()
+        deadline = time.monotonic() + MATCH_TIMEOUT
+        while not monitor.matched() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            failures += launcher.peer_failures()
+            if failures:
+                break
+        if not failures:
+            launcher.start_plant()
+            started = time.monotonic()
+            first = None
+            deadline = started + timeout
+            while launcher.plant_running() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+                if first is None and monitor.data[contract.TRACKING_ERROR]:
+                    first = time.monotonic()
+                gone = launcher.peer_failures()
+                if gone:
+                    failures += gone
+                    break
+            wall_run = time.monotonic() - (first or started)
+            if launcher.plant_running():
+                failures.append(f'the run did not finish within {timeout:g} s')
+            else:
+                failures += launcher.plant_failures()
+            # The last messages (bounded; no fixed sleep).
+            expected = expected_samples(scenario) if lockstep else 0
+            settle = time.monotonic() + SETTLE_TIMEOUT
+            while time.monotonic() < settle and not _complete(monitor, expected):
+                executor.spin_once(timeout_sec=0.05)
+    except KeyboardInterrupt:
+        interrupted = True
+        failures.append('interrupted')
+    finally:
+        failures += launcher.stop(interrupted)
+    return wall_run, failures
+
+
+def _complete(monitor, expected: int) -> bool:
+    data = monitor.data
+    return min(len(data[topic]) for topic in contract.METRIC_TOPICS) >= expected
+
+
+def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
+               failures: List[str]) -> RunOutcome:
+    from ismc_controller.core.run_series import series_metrics
+    data = monitor.data
+    metrics = {}
+    commands = data[contract.CMD_VEL] if lockstep \
+        else data[contract.CMD_VEL][monitor.early_commands:]
+    try:
+        metrics = series_metrics(data[contract.TRACKING_ERROR],
+                                 data[contract.SLIDING_SURFACE], commands)
+    except ValueError as exc:
+        failures.append(f'no metrics: {exc}')
+    samples = len({stamp for stamp, _ in data[contract.TRACKING_ERROR]})
+    if lockstep:
+        expected = expected_samples(scenario)
+        metrics['expected_samples'] = expected
+        metrics['missed_steps'] = expected - samples
+    simulated = seconds(period_nanoseconds(scenario.plant.odom_rate)) * max(samples - 1, 0)
+    wall = {'run_seconds': wall_run,
+            'speed_vs_real_time': simulated / wall_run if wall_run > 0 else None,
+            'steps_per_second': samples / wall_run if wall_run > 0 else None}
+    data = dict(data)
+    data['arrivals'] = {k: list(v) for k, v in monitor.arrivals.items()}
+    return RunOutcome(scenario, metrics, wall, data, failures)
+
+
+def _executor(kind: str, context):
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool):
+    from ismc_controller.ros.monitor_node import RunMonitor
+    return RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
+                      context=context, namespace=namespace,
+                      topics=RunMonitor.METRIC_TOPICS if metrics_only else RunMonitor.TOPICS)
+
+
+def _odom_subscribers(monitor, extra: int) -> int:
+    """Count the controller, the monitor if it reads ``odom``, and every extra participant."""
+    return 1 + (1 if contract.ODOM in monitor.topics else 0) + extra
+
+
+def _private_context(domain_id: Optional[int] = None):
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    init_kwargs = {'domain_id': domain_id} if domain_id is not None else {}
+    # Ctrl-C must reach the caller as KeyboardInterrupt, with the context still valid.
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO, **init_kwargs)
+    return context
+
+
+# ------------------------------------------------------------------------- one process
+class _InProcess(_Launcher):
+    def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra):
+        self._scenario, self._lockstep = scenario, lockstep
+        self._common = {'context': context, 'namespace': namespace}
+        self._executor, self._nodes, self._extra = executor, nodes, extra
+        self.plant = None
+
+    def _overrides(self, node_name):
+        from rclpy.parameter import Parameter
+        params = [Parameter(k, value=v)
+                  for k, v in self._scenario.node_parameters(node_name).items()]
+        return params + [Parameter('use_sim_time', value=self._lockstep)]
+
+    def _add(self, node):
+        self._nodes.append(node)
+        self._executor.add_node(node)
+        return node
+
+    def start_peers(self):
+        from ismc_controller.ros.controller_node import IsmcControllerNode
+        from ismc_controller.ros.reference_node import ReferencePublisher
+        for factory in self._extra:
+            self._add(factory(self._common['context'], self._common['namespace']))
+        self._add(ReferencePublisher(parameter_overrides=self._overrides('reference_publisher'),
+                                     **self._common))
+        self._add(IsmcControllerNode(parameter_overrides=self._overrides('ismc_controller'),
+                                     **self._common))
+
+    def start_plant(self):
+        from sim_plant.ros.plant_node import SimPlantNode
+        self.plant = self._add(SimPlantNode(parameter_overrides=self._overrides('sim_plant'),
+                                            **self._common))
+
+    def plant_running(self):
+        return not self.plant.finished
+
+    def stop(self, interrupted):
+        failures = []
+        for node in self._nodes:
+            try:
+                shutdown = getattr(node, 'on_shutdown', None)
+                if shutdown is not None:
+                    shutdown()
+            except Exception as exc:  # noqa: BLE001 - every node is destroyed regardless
+                failures.append(f'{node.get_name()}: shutdown failed: {exc}')
+            finally:
+                node.destroy_node()
+        return failures
+
+
+def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
+                   timeout: float = 600.0, domain_id: Optional[int] = None,
+                   executor_kind: str = 'events', extra_nodes=()) -> RunOutcome:
+    """
+    Run the three nodes and a monitor in one executor with a private context.
+
+    :param scenario: the run's parameters.
+    :param lockstep: lock-step (deterministic) or real time.
+    :param namespace: a namespace for all nodes (e.g. ``/robot1``).
+    :param timeout: wall-clock limit [s].
+    :param domain_id: ROS domain of the private context (None: ROS_DOMAIN_ID).
+    :param executor_kind: ``events`` (rclpy.experimental.EventsExecutor) or ``single``.
+    :param extra_nodes: callables (context, namespace) → Node added to the executor; each
+        counts as one more ``odom`` subscriber the plant waits for.
+    :return: the outcome.
+    :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
+    """
+    _require_discovery_range()
+    extra = list(extra_nodes)
+    context = _private_context(domain_id)
+    nodes: list = []
+    try:
+        monitor = _monitor(scenario, context, namespace, metrics_only=False)
+        executor = _executor(executor_kind, context)
+        executor.add_node(monitor)
+        nodes.append(monitor)
+        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)))
+        launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra)
+        wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
+                                           timeout)
+        plant = launcher.plant
+        wall_run = (plant.wall_time or 0.0) if plant is not None else wall_run
+        outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
+        if plant is not None:
+            outcome.plant_counters = dict(plant.counters)
+            outcome.monitor_data['plant_final_state'] = plant.state
+        return outcome
+    finally:
+        context.try_shutdown()
+
+
+# --------------------------------------------------------------------------- processes
+class _Processes(_Launcher):
+    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env):
+        self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
+        self._work_dir, self._extra, self._env = work_dir, extra, env
+        self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
+        self.processes: Dict[str, subprocess.Popen] = {}
+        self._logs: Dict[str, object] = {}
+
+    def _start(self, name, command):
+        self._logs[name] = open(self._work_dir / f'{name.replace("/", "_")}.log', 'w',
+                                encoding='utf-8')
+        self.processes[name] = subprocess.Popen(
+            command, env=self._env, stdout=self._logs[name], stderr=subprocess.STDOUT,
+            start_new_session=True)
+
+    def _node(self, name):
+        self._start(name, node_command(NODES[name], self._params_file, self._lockstep,
+                                       self._namespace))
+
+    def start_peers(self):
+        for index, command in enumerate(self._extra):
+            self._start(f'extra_{index}', command)
+        for name in ('reference_publisher', 'ismc_controller'):
+            self._node(name)
+
+    def peer_failures(self):
+        return [f'{name} exited early with {process.returncode}'
+                for name, process in self.processes.items()
+                if name != 'sim_plant' and process.poll() is not None]
+
+    def start_plant(self):
+        self._node('sim_plant')
+
+    def plant_running(self):
+        return self.processes['sim_plant'].poll() is None
+
+    def plant_failures(self):
+        code = self.processes['sim_plant'].returncode
+        return [f'sim_plant exited with {code}'] if code != 0 else []
+
+    def stop(self, interrupted):
+        nodes_first = {n: p for n, p in self.processes.items() if not n.startswith('extra_')}
+        codes = stop_processes(nodes_first)
+        codes.update(stop_processes({n: p for n, p in self.processes.items()
+                                     if n.startswith('extra_')}))
+        for handle in self._logs.values():
+            handle.close()
+        if interrupted:
+            return []
+        return [f'{name} exited with {code} (log: {self._work_dir}/{name}.log)'
+                for name, code in codes.items() if code not in (0, None) and name != 'sim_plant']
+
+
+def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
+                  timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
+                  extra_processes=(), record: Optional[pathlib.Path] = None) -> RunOutcome:
+    """
+    Run the three nodes as separate processes; a monitor in this process collects.
+
+    :param scenario: the run's parameters.
+    :param lockstep: lock-step or real time.
+    :param namespace: a namespace for all nodes.
+    :param timeout: wall-clock limit [s].
+    :param work_dir: where the parameters file and node logs go (a temp dir if None).
+    :param extra_processes: further commands (lists) started with the nodes; each counts as
+        one more ``odom`` subscriber the plant waits for, and is stopped after the nodes.
+    :param record: record the run to this ``.mcap`` file (an ``ismc_record`` process); the
+        monitor then keeps only what the metrics need (the bag has the rest).
+    :return: the outcome.
+    :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
+    """
+    _require_discovery_range()
+    extra = [list(c) for c in extra_processes]
+    if record is not None:
+        extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace))
+    work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_run_'))
+    work_dir.mkdir(parents=True, exist_ok=True)
+    context = _private_context()
+    try:
+        # With a recorder, the monitor keeps only what the metrics need: every extra
+        # subscriber costs a lock-step run on two cores (the bag has the rest).
+        monitor = _monitor(scenario, context, namespace, metrics_only=record is not None)
+        executor = _executor('events', context)
+        executor.add_node(monitor)
+        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)))
+        launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
+                              ros_environment())
+        wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
+                                           timeout)
+        outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
+        monitor.destroy_node()
+    finally:
+        context.try_shutdown()
+    outcome.work_dir = str(work_dir)
+    if record is not None:
+        outcome.bag = str(record)
+    return outcome
+
+
+def stop_processes(processes: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
+    """SIGINT every running process, wait, SIGKILL what is left; return the exit codes."""
+    for process in processes.values():
+        if process.poll() is None:
+            try:
+                os.killpg(process.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + STOP_GRACE
+    codes = {}
+    for name, process in processes.items():
+        try:
+            codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            codes[name] = process.wait()
+    return codes
