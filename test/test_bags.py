@@ -165,13 +165,32 @@ def test_controller_replay_reports_where_a_changed_law_differs(tmp_path):
     assert report['fields']['linear.x']['first_step_over'] > 0  # s(t0) = 0: step 0 agrees
 
 
+def _first_chunk_records(data: bytes) -> range:
+    """Return the byte range of the first Chunk record's (compressed) records."""
+    import struct
+    position = 8  # after the magic
+    while position < len(data):
+        opcode = data[position]
+        length = struct.unpack_from('<Q', data, position + 1)[0]
+        if opcode == 0x06:  # Chunk: start, end, size, crc, compression, records
+            body = position + 9
+            compression_length = struct.unpack_from('<I', data, body + 28)[0]
+            records_at = body + 32 + compression_length + 8
+            return range(records_at, body + length)
+        position += 9 + length
+    raise AssertionError('no chunk in the bag')
+
+
 def test_truncated_and_corrupted_copies_are_refused_in_one_line(tmp_path, capsys):
     data = bag_path('paper_b').read_bytes()
     truncated = tmp_path / 'truncated.mcap'
     truncated.write_bytes(data[:len(data) // 2])
     corrupted = tmp_path / 'corrupted.mcap'
     damaged = bytearray(data)
-    damaged[len(data) // 3] ^= 0xFF
+    # Damage the data itself: a byte in the middle of the first chunk's records. (A fixed
+    # offset such as len/3 can land in a message index, which a reader need not use: the
+    # data is then intact and reading it is right.)
+    damaged[_first_chunk_records(data).start + 100] ^= 0xFF
     corrupted.write_bytes(bytes(damaged))
     for path in (truncated, corrupted):
         assert check_main([str(path)]) == 2

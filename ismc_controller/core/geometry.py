@@ -74,7 +74,24 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ValueError(f'quaternion is not a unit quaternion (norm {norm:.6g})')
-    return wrap_angle(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return wrap_angle(planar_yaw(x, y, z, w))
+
+
+def planar_yaw(x, y, z, w, atan2=math.atan2):
+    """
+    Return the heading of a quaternion's x axis on the ground plane, without validation.
+
+    The one yaw formula of the package: :func:`quaternion_to_yaw` validates and calls it on
+    floats; the checker calls it on numpy columns with ``atan2=numpy.arctan2``.
+
+    :param x: quaternion x (a float or an array).
+    :param y: quaternion y.
+    :param z: quaternion z.
+    :param w: quaternion w.
+    :param atan2: the two-argument arctangent to use.
+    :return: yaw in [−π, π] [rad].
+    """
+    return atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def yaw_round_trip(yaw: float) -> float:

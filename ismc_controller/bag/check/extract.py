@@ -55,6 +55,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ismc_controller.bag.check.spec import PathLike
 from ismc_controller.bag.reader import BagError, open_bag
+from ismc_controller.core.geometry import planar_yaw
 from ismc_controller.core.metrics import METRIC_KEYS
 from ismc_controller.core.run_series import series_metrics
 from ismc_controller.core.timing import period_nanoseconds, seconds, stamp_nanoseconds, step_count
@@ -113,7 +114,7 @@ def _pose(message: Any) -> Tuple[float, float, float, float, float, float]:
 def _yaw(quaternions: np.ndarray) -> np.ndarray:
     """Heading of (x, y, z, w) rows [rad], wrapped to (−π, π]."""
     x, y, z, w = (quaternions[:, i] for i in range(4))
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return planar_yaw(x, y, z, w, atan2=np.arctan2)
 
 
 def _resolve_namespace(path: PathLike, topics: Sequence[str],
