@@ -3,6 +3,7 @@
 #   make demo    run the closed-loop demo (controller + simulated plant) on loopback DDS
 #   make test    run the whole test suite (what .ci/run runs)
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
+#   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make lint    flake8 and pep257 with ament's settings, and the license headers
 #   make venv    create or refresh .venv (every target above depends on it)
@@ -59,10 +60,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv demo test bench bags lint clean requirements
+.PHONY: help venv demo test bench realtime bags lint clean requirements
 
 help:
-	@sed -n '3,11p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,12p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -88,6 +89,11 @@ test: venv
 
 bench: venv
 	$(BIN)/python -m ismc_controller.tools.bench $(BENCH_ARGS)
+
+# The real-time loop at 100, 200, 500 and 1000 Hz, three runs each (about 3 minutes); the
+# figures, not a pass/fail. REALTIME_ARGS=--stress burns one core meanwhile.
+realtime: venv
+	$(BIN)/python -m ismc_controller.tools.realtime $(REALTIME_ARGS)
 
 # Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
 BAG_CASES := paper_a paper_b paper_c

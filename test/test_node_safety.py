@@ -43,7 +43,7 @@ import time
 
 from ismc_controller.core.control_law import ControllerParams, IsmcController, tracking_error
 from ismc_controller.core.timing import seconds
-from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros.controller_node import IsmcControllerNode
 from ismc_controller.ros.conversions import (pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns)
@@ -66,16 +66,26 @@ MATCH_TIMEOUT = ros_harness.MATCH_TIMEOUT
 WAIT = 10.0          # [s] wall: bound on any in-process condition (generous: loaded machine)
 PROCESS_TIMEOUT = 30.0   # [s] wall: bound on a child process starting or stopping
 
-# The reference of the in-process controller tests: a constant sample, so that which
-# `reference` message the controller holds when an `odom` arrives cannot matter.
+# The reference of the in-process controller tests: a constant sample.  In real time the
+# controller moves the reference it holds to the odometry stamp (along vr, wr), and so does
+# ExpectedLaw, with the stamp of the reference last sent.
 REFERENCE = {'x': 0.0, 'y': 0.0, 'theta': 0.0, 'v': 1.0, 'w': 0.5}
 
 
 # ------------------------------------------------------------------------------ helpers
 def controller_overrides(**values):
-    """Return the controller parameters of the real-time tests, updated with ``values``."""
+    """
+    Return the controller parameters of the real-time tests, updated with ``values``.
+
+    The driver here does not move the robot it reports, so the sliding surface drifts by
+    design: the sliding-loss guard is off (it has its own tests, test_guard.py), and so is the
+    latency prediction, so that each step compares exactly with the law's own (the law sees
+    the pose as sent).  Odometry stamped long ago on purpose is allowed through
+    (``max_odom_age``).
+    """
     base = {'lockstep': False, 'use_sim_time': False, 'odom_timeout': 0.3,
-            'watchdog_rate': 50.0}
+            'watchdog_rate': 50.0, 'surface_guard': 0.0, 'latency_compensation': 'none',
+            'max_odom_age': 10.0}
     base.update(values)
     return [Parameter(name, value=value) for name, value in base.items()]
 
@@ -92,6 +102,7 @@ def exact_controller(session, **values):
     controller = session.add(IsmcControllerNode,
                              parameter_overrides=controller_overrides(**options))
     driver = session.add(ControllerDriver, stamped_cmd_vel=True)
+    driver.controller = controller
     assert session.spin_until(driver.matched, MATCH_TIMEOUT), 'controller topics not matched'
     return controller, driver
 
@@ -106,6 +117,13 @@ def exchange(session, driver, odom_msg, with_reference=True, expect_surface=True
     stamp = stamp_to_ns(odom_msg.header.stamp)
     if with_reference:
         driver.publish_reference(odometry(stamp, **REFERENCE))
+        driver.held_reference_stamp = stamp
+        controller = getattr(driver, 'controller', None)
+        if controller is not None and not controller.get_parameter('lockstep').value:
+            # Real time: the reference must be held before the odometry is handled (the two
+            # subscriptions' callbacks may run in either order), since it is moved to the
+            # odometry stamp: which one is held matters.
+            assert session.spin_until(lambda: controller.reference_stamp == stamp, WAIT)
     driver.publish_odom(odom_msg)
     assert session.spin_until(
         lambda: driver.commands_stamped(stamp)
@@ -143,13 +161,20 @@ class ExpectedLaw:
         self.law = IsmcController(params or ControllerParams())
         self.last_stamp = None
 
-    def step(self, odom_msg):
-        """Feed one valid odometry message (with the constant reference); return the output."""
+    def step(self, odom_msg, reference_stamp=None):
+        """
+        Feed one valid odometry message; return the output.
+
+        The reference is the constant sample, stamped ``reference_stamp`` (default: the
+        odometry's); as the node does, it is moved to the odometry stamp along its own arc.
+        """
         stamp = stamp_to_ns(odom_msg.header.stamp)
         dt = 0.0 if self.last_stamp is None else seconds(stamp - self.last_stamp)
         self.last_stamp = stamp
-        return self.law.step(pose_from_odometry(odom_msg),
-                             reference_from_odometry(odometry(stamp, **REFERENCE)), dt)
+        held = stamp if reference_stamp is None else reference_stamp
+        reference = propagate(reference_from_odometry(odometry(held, **REFERENCE)),
+                              seconds(stamp - held))
+        return self.law.step(pose_from_odometry(odom_msg), reference, dt)
 
 
 def track(session, driver, expected, poses, with_reference=True):
@@ -158,7 +183,7 @@ def track(session, driver, expected, poses, with_reference=True):
         msg = odometry(driver.now_ns(), *pose)
         command, surface = exchange(session, driver, msg, with_reference)
         with_reference = True
-        out = expected.step(msg)
+        out = expected.step(msg, driver.held_reference_stamp)
         assert command == (out.v, out.w)
         assert surface == out.surface
     return command
@@ -571,8 +596,15 @@ def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
             listener = session.add(Node, node_name='listener')
             received = []
             subscription = listener.create_subscription(Odometry, topic, received.append, qos)
-            assert session.spin_until(lambda: subscription.get_publisher_count() >= 1
-                                      and received, MATCH_TIMEOUT + PROCESS_TIMEOUT), \
+            # In real time the reference starts at the first odometry (its t = 0): send it.
+            odom_pub = listener.create_publisher(Odometry, 'odom', STATE_QOS)
+
+            def started():
+                if topic == 'reference' and not received:
+                    odom_pub.publish(odometry(listener.get_clock().now().nanoseconds,
+                                              0.0, 0.0, 0.0))
+                return subscription.get_publisher_count() >= 1 and received
+            assert session.spin_until(started, MATCH_TIMEOUT + PROCESS_TIMEOUT), \
                 f'{module} was not discovered'
             code = child.interrupt_and_wait()
             _, stderr = child.output()

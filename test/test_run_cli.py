@@ -182,3 +182,19 @@ def test_play_loops_until_interrupted(tmp_path):
     assert stamps.count(9_800_000_000) >= 2  # the bag started again
     assert player.returncode == 0, output
     assert 'Traceback' not in output and 'looping' in output
+
+
+def test_ismc_run_prints_the_verdict_and_exits_non_zero_when_the_run_fails_its_spec(tmp_path):
+    # Case (b)'s scenario, but with M1 below a matched bias: the guard trips, the check fails.
+    from ismc_controller.system.scenarios import dump_scenario, presets
+    failing = presets()['paper_b'].replace(controller={'m1': 0.5},
+                                           disturbance={'p1_bias': 1.0})
+    dump_scenario(failing, tmp_path / 'paper_b.yaml')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    done = subprocess.run([sys.executable, '-m', 'ismc_controller.tools.run',
+                           str(tmp_path / 'paper_b.yaml'), '--in-process',
+                           '--out', str(tmp_path / 'out')],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert 'verdict: FAIL' in done.stdout
+    assert 'guard tripped' in done.stdout, done.stdout

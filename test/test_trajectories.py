@@ -158,3 +158,28 @@ def test_non_finite_reference_time_is_refused(t):
     trajectory = Trajectory(TrajectoryParams())
     with pytest.raises(ValueError):
         trajectory.sample(t)
+
+
+@pytest.mark.parametrize('kind', ['circle', 'line'])
+@pytest.mark.parametrize('dt', [-0.01, 0.001, 0.01, 0.5])
+def test_propagate_is_exact_for_the_circle_and_the_line(kind, dt):
+    from ismc_controller.core.trajectories import propagate
+    trajectory = Trajectory(TrajectoryParams(kind=kind))
+    for t in (0.0, 1.3, 4.0):
+        moved = propagate(trajectory.sample(t), dt)
+        exact = trajectory.sample(t + dt)
+        assert moved.x == pytest.approx(exact.x, abs=1e-9)
+        assert moved.y == pytest.approx(exact.y, abs=1e-9)
+        assert math.remainder(moved.theta - exact.theta, 2 * math.pi) == \
+            pytest.approx(0.0, abs=1e-9)
+
+
+def test_propagate_on_the_figure_eight_stays_within_its_stated_bound():
+    from ismc_controller.core.trajectories import propagate
+    trajectory = Trajectory(TrajectoryParams(kind='figure_eight'))
+    worst = max(math.hypot(propagate(trajectory.sample(t), 0.01).x
+                           - trajectory.sample(t + 0.01).x,
+                           propagate(trajectory.sample(t), 0.01).y
+                           - trajectory.sample(t + 0.01).y)
+                for t in [k * 0.05 for k in range(400)])
+    assert 0.0 < worst < 2e-4  # not exact (ur varies): 0.13 mm at 10 ms, the docstring says

@@ -53,7 +53,29 @@ class ControllerNodeParams:
                                 minimum=0.1, maximum=1000.0)
     lockstep: bool = spec(True, 'Compute on each odometry message only once the reference '
                           'of the same stamp has arrived (deterministic runs); false uses '
-                          'the latest reference (real time).')
+                          'the latest reference moved to the odometry stamp (real time).')
+    max_odom_age: float = spec(0.05, 'Real time: odometry older than this on arrival (node '
+                               'clock − stamp) is skipped, not answered (the robot holds the '
+                               'last command).', 's', minimum=1e-4, maximum=1e3)
+    latency_compensation: str = spec(
+        'predict', 'Real time: how the odometry-to-command latency L is handled.  predict: the '
+        'law is evaluated for t_k + L̂ (the pose moved along the command the robot holds '
+        'meanwhile, the reference at that time), so each command is held over the interval '
+        'the integral assumes; none: the law is evaluated for t_k.',
+        choices=('predict', 'none'))
+    command_transport: float = spec(0.0003, 'Real time: the assumed time from publishing a '
+                                    'command to the robot applying it, added to the measured '
+                                    'odometry transport and compute time in L̂.', 's',
+                                    minimum=0.0, maximum=1.0)
+    surface_guard: float = spec(0.25, 'Sliding-loss guard: when max(|s1|, |s2|) exceeds this '
+                                '(ISMC mode), the controller declares a fault, commands zero '
+                                'and restarts tracking (s(t0) = 0) once the fault has cleared '
+                                'for guard_clear_time; 0 = off.  Default: twice the bound '
+                                '(M + d̄)·(T + τ) ≈ 0.13 of the paper case at 200 Hz.',
+                                minimum=0.0, maximum=1e6)
+    guard_clear_time: float = spec(0.5, 'How long odometry and reference must flow after a '
+                                   'guard trip before tracking restarts.', 's',
+                                   minimum=0.0, maximum=1e3)
 
 
 @dataclasses.dataclass(frozen=True)

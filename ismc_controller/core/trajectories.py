@@ -163,3 +163,29 @@ def _continuous_heading(dx: float, dy: float, omega: float) -> float:
     if omega < 0.0 and theta < -0.5 * math.pi:
         return theta + 2.0 * math.pi
     return theta
+
+
+def propagate(sample: ReferenceSample, dt: float) -> ReferenceSample:
+    """
+    Move a reference sample by dt along the unicycle arc of its own feed-forward (vr, wr).
+
+    θ(t + dt) = θ + wr·dt and (x, y) moves along the chord of that arc, of length
+    vr·dt·sin(wr·dt/2)/(wr·dt/2) in the direction θ + wr·dt/2.  This is the exact solution of
+    the unicycle with ur held, so it is exact for the circle (45) and the line (constant
+    ur); for the figure-eight, whose ur changes, the position error is bounded by
+    about ½·max‖u̇r‖·dt²·(1 + vr·dt) (at the default size and dt = 10 ms: 0.13 mm at worst,
+    against 20 mm for using the sample 10 ms old as it is).  dt may be negative.
+
+    :param sample: qr and ur at some instant t.
+    :param dt: the offset [s].
+    :return: the sample at t + dt, with the same feed-forward.
+    """
+    if dt == 0.0:
+        return sample
+    half = 0.5 * sample.w * dt
+    factor = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
+    distance = sample.v * dt * factor
+    heading = sample.theta + half
+    return ReferenceSample(sample.x + distance * math.cos(heading),
+                           sample.y + distance * math.sin(heading),
+                           sample.theta + sample.w * dt, sample.v, sample.w)

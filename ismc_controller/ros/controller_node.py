@@ -27,8 +27,31 @@ outputs is the stamp of the odometry they answer.
 
 Timing: one command per odometry message, dt = difference of odometry stamps.  In lock-step
 (``lockstep``, the default) the command is computed once the reference with the same stamp
-has arrived; in real time the latest reference is used if younger than
-``reference_timeout``.
+has arrived.  In real time the reference is **aligned by time**: the latest reference
+message carries qr(tr), vr(tr), wr(tr), and qr at the odometry stamp tk follows from the
+unicycle kinematics with ur held (:func:`~ismc_controller.core.trajectories.propagate`):
+exact for the circle and the line, within ½·max‖u̇r‖·(tk − tr)² for the figure-eight
+(0.13 mm at 10 ms) — where using the sample as it is would be vr·(tk − tr) off (20 mm at
+2 m/s and 10 ms).  A reference whose stamp is more than ``reference_timeout`` from the
+odometry stamp, either way, is not used (zero command, as for no reference).  Real-time
+readers keep depth 1 (the newest sample; a queue of old states is only delay), and odometry
+older than ``max_odom_age`` on arrival is skipped.
+
+Latency (real time, ``latency_compensation: predict``): a command computed from the state at
+tk acts from tk + L (odometry transport, compute, command transport: 2–6 ms here), while the
+integral of (10) assumes it acts over [tk, tk+1).  The law is therefore evaluated for
+tk + L̂ — the pose moved along the command the robot holds until then, the reference at that
+time, dt between those instants — so the interval the integral counts is the one the command
+is held over.  L̂ = the measured odometry age on arrival + a running mean of the compute time
++ ``command_transport``.  Measured on 2 cores at 200 Hz: 7.5 mm RMS against 11.9 without.
+``ismc/tracking_error`` stays the error at tk (what the metrics compare).
+
+Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
+controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
+and restarts tracking with s(t0) = 0 only after odometry and reference have flowed for
+``guard_clear_time`` since.  In sliding, |s| stays within about (M + d̄)·(T + τ) (d̄ the
+matched disturbance bound, T the control period, τ the filter): 0.13 for the paper's case at
+200 Hz, so the default 0.25 never trips there, and does when M < d̄ (the guard test).
 
 Safety: odometry older than ``odom_timeout`` (or none yet, in real time) → zero command,
 integral reset, throttled warning, diagnostics WARN; tracking restarts (s(t0) = 0) when it
@@ -43,16 +66,17 @@ from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.core.control_law import ControllerParams, ControlOutput, IsmcController
+from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
+                                              tracking_error)
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
-from ismc_controller.core.trajectories import ReferenceSample
-from ismc_controller.ros.conversions import (diagnostic_array, ns_to_stamp, OK, pose_from_odometry,
-                                             reference_from_odometry, stamp_to_ns, vector3_stamped,
-                                             WARN)
+from ismc_controller.core.trajectories import propagate, ReferenceSample
+from ismc_controller.ros.conversions import (diagnostic_array, ERROR, ns_to_stamp, OK,
+                                             pose_from_odometry, reference_from_odometry,
+                                             stamp_to_ns, vector3_stamped, WARN)
 from ismc_controller.ros.node_main import run_node
 from ismc_controller.ros.parameters import ParameterTables
-from ismc_controller.ros.qos import topic_qos
+from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
@@ -87,10 +111,11 @@ class IsmcControllerNode(Node):
                                                     topic_qos(contract.SWITCHING_CMD))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                       topic_qos(contract.DIAGNOSTICS))
+        lockstep = self._options.lockstep
         self.create_subscription(Odometry, contract.ODOM, self._on_odom,
-                                 topic_qos(contract.ODOM))
+                                 reader_qos(contract.ODOM, lockstep))
         self.create_subscription(Odometry, contract.REFERENCE, self._on_reference,
-                                 topic_qos(contract.REFERENCE))
+                                 reader_qos(contract.REFERENCE, lockstep))
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -99,13 +124,19 @@ class IsmcControllerNode(Node):
         self._refused_references: Set[int] = set()
         self._latest_reference: Optional[ReferenceSample] = None
         self._latest_reference_receipt: Optional[int] = None
+        self._latest_reference_stamp: Optional[int] = None
+        self._fault: Optional[str] = None          # why the guard tripped, while it holds
+        self._fault_since: Optional[int] = None    # odometry stamp from which it may clear
+        self._last_law_time: Optional[int] = None  # the instant the last step was for [ns]
+        self._compute_time = 0.0                   # running mean, odometry receipt → command
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
         self._stale = False
         self._safe_command = (0.0, 0.0)
         self.counters = {'steps': 0, 'rejected_odom': 0, 'rejected_reference': 0,
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
-                         'tracking_stops': 0}
+                         'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
+                         'reference_misaligned': 0}
         mode = 'lock-step' if self._options.lockstep else 'real time'
         self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
                                f'cmd_vel as {self._cmd_type.__name__}')
@@ -114,6 +145,11 @@ class IsmcControllerNode(Node):
     def _on_parameters(self, changed) -> None:
         if ControllerParams in changed:
             self.law.set_params(changed[ControllerParams])
+
+    @property
+    def reference_stamp(self) -> Optional[int]:
+        """Return the stamp [ns] of the reference held (real time), or None."""
+        return self._latest_reference_stamp
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -142,16 +178,45 @@ class IsmcControllerNode(Node):
                 return
             self._compute(stamp, pose, reference)
             return
+        age = seconds(self._last_odom_receipt - stamp)
+        if abs(age) > self._options.odom_timeout:
+            # Stamped on another clock (or very late): the stale check holds the robot.
+            self.counters['rejected_odom'] += 1
+            self.get_logger().warning(
+                f'odometry stamp is {age:+.3f} s from the clock of this node (more than '
+                f'odom_timeout {self._options.odom_timeout} s): not used; are the plant and '
+                'the controller on one clock (use_sim_time, NTP)?', throttle_duration_sec=1.0)
+            return
+        if age > self._options.max_odom_age:
+            self.counters['late_odom'] += 1
+            self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
+                                      f'max_odom_age): skipped', throttle_duration_sec=1.0)
+            return
         reference = self._latest_reference
-        if reference is None or self._reference_stale():
-            self.get_logger().warning('no fresh reference: zero command, integral reset',
-                                      throttle_duration_sec=1.0)
+        offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
+        if reference is None or self._reference_stale() \
+                or abs(offset) > self._options.reference_timeout:
+            if offset is not None and abs(offset) > self._options.reference_timeout:
+                self.counters['reference_misaligned'] += 1
+            self.get_logger().warning(
+                'no fresh reference' + ('' if offset is None else
+                                        f' (its stamp is {offset:+.3f} s from the odometry)')
+                + ': zero command, integral reset', throttle_duration_sec=1.0)
             # As for stale odometry: the robot stops, and the integral must not later cover
             # the gap with a uc that was never applied.
             self._stop_tracking()
             self._publish_command(0.0, 0.0, stamp)
             return
-        self._compute(stamp, pose, reference)
+        aligned = propagate(reference, offset)
+        if self._options.latency_compensation != 'predict':
+            self._compute(stamp, pose, aligned)
+            return
+        lead = min(max(age, 0.0) + self._compute_time + self._options.command_transport,
+                   self._options.max_odom_age)
+        moved = propagate(ReferenceSample(*pose, *self._safe_command), lead)
+        self._compute(stamp, (moved.x, moved.y, moved.theta), propagate(reference, offset + lead),
+                      law_time=stamp + int(round(lead * 1e9)),
+                      measured=tracking_error(pose, aligned))
 
     def _on_reference(self, msg: Odometry) -> None:
         try:
@@ -171,6 +236,7 @@ class IsmcControllerNode(Node):
         stamp = stamp_to_ns(msg.header.stamp)
         self._latest_reference = reference
         self._latest_reference_receipt = self._now_ns()
+        self._latest_reference_stamp = stamp
         if not self._options.lockstep:
             return
         self._references[stamp] = reference
@@ -186,7 +252,20 @@ class IsmcControllerNode(Node):
         age = seconds(self._now_ns() - self._latest_reference_receipt)
         return age > self._options.reference_timeout
 
-    def _compute(self, stamp: int, pose, reference: ReferenceSample) -> None:
+    def _compute(self, stamp: int, pose, reference: ReferenceSample,
+                 law_time: Optional[int] = None, measured=None) -> None:
+        """
+        Run one control step and publish it.
+
+        :param stamp: the odometry stamp the outputs carry [ns].
+        :param pose: the pose the law sees.
+        :param reference: the reference the law sees.
+        :param law_time: the instant the law is evaluated for (real time with prediction:
+            stamp + L̂); None: the stamp.
+        :param measured: the tracking error at the stamp, published instead of the law's
+            (with prediction); None: the law's.
+        """
+        law_time = stamp if law_time is None else law_time
         if self._stale:
             self._stale = False
             self.get_logger().info('odometry is back: tracking restarts (s(t0) = 0)')
@@ -198,8 +277,14 @@ class IsmcControllerNode(Node):
             self.law.reset()
             self._last_stamp = None
             self._references = {k: v for k, v in self._references.items() if k <= stamp}
+        if self._fault is not None:
+            if not self._fault_cleared(stamp):
+                self._publish_command(0.0, 0.0, stamp)
+                return
         dt = 0.0 if (self._last_stamp is None or not self.law.started) \
-            else seconds(stamp - self._last_stamp)
+            else seconds(law_time - self._last_law_time)
+        if dt < 0.0:  # a shorter lead than last time cannot move the law back in time
+            dt = 0.0
         try:
             out = self.law.step(pose, reference, dt)
         except ValueError as exc:
@@ -208,16 +293,54 @@ class IsmcControllerNode(Node):
             self._publish_command(*self._safe_command, stamp)
             return
         self._last_stamp = stamp
+        self._last_law_time = law_time
         self.counters['steps'] += 1
+        if self._guard_trips(stamp, out):
+            self._publish_internals(stamp, out)
+            self._publish_command(0.0, 0.0, stamp)
+            return
         for old in [k for k in self._references if k < stamp]:
             del self._references[old]
         for old in [k for k in self._pending if k < stamp]:
             del self._pending[old]
         self._safe_command = (out.v, out.w)
+        if measured is not None:
+            out = out._replace(error=measured)
         # Internals first: once cmd_vel is out the plant moves on, and a recorder should
         # already have this step's internals.
         self._publish_internals(stamp, out)
         self._publish_command(out.v, out.w, stamp)
+        if not self._options.lockstep and self._last_odom_receipt is not None:
+            spent = seconds(self._now_ns() - self._last_odom_receipt)
+            self._compute_time += 0.1 * (spent - self._compute_time)
+
+    def _guard_trips(self, stamp: int, out: ControlOutput) -> bool:
+        bound = self._options.surface_guard
+        if bound <= 0.0 or self.law.params.mode != 'ismc':
+            return False
+        s1, s2 = out.surface
+        if not max(abs(s1), abs(s2)) > bound:
+            return False
+        self.counters['guard_trips'] += 1
+        self._fault = (f'sliding lost at t = {seconds(stamp):.3f} s: |s| = ({abs(s1):.3g}, '
+                       f'{abs(s2):.3g}) > surface_guard {bound:g}')
+        self._fault_since = stamp
+        self.get_logger().error(self._fault + ': zero command; tracking restarts with '
+                                f's(t0) = 0 after {self._options.guard_clear_time:g} s')
+        self._stop_tracking()
+        self._publish_diagnostics()
+        return True
+
+    def _fault_cleared(self, stamp: int) -> bool:
+        if seconds(stamp - self._fault_since) < self._options.guard_clear_time:
+            return False
+        self.get_logger().info(f'guard fault cleared ({self._fault}): tracking restarts, '
+                               's(t0) = 0')
+        self._fault = None
+        self._fault_since = None
+        self.law.reset()
+        self._last_stamp = None
+        return True
 
     def _stop_tracking(self) -> None:
         """Reset the law (the next step is a new t0) and make zero the safe command."""
@@ -272,7 +395,9 @@ class IsmcControllerNode(Node):
             publisher.publish(msg)
 
     def _publish_diagnostics(self) -> None:
-        if self._stale or self._last_odom_receipt is None:
+        if self._fault is not None:
+            level, message = ERROR, self._fault
+        elif self._stale or self._last_odom_receipt is None:
             level, message = WARN, 'no fresh odometry: holding the robot'
         else:
             level, message = OK, 'tracking'
@@ -282,8 +407,9 @@ class IsmcControllerNode(Node):
         self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))
 
     def on_shutdown(self) -> None:
-        """Publish a zero command before the node goes."""
+        """Publish a zero command (and the final counters) before the node goes."""
         self._publish_command(0.0, 0.0, self._now_ns())
+        self._publish_diagnostics()
         self.get_logger().info('zero command sent; controller stopped')
 
 

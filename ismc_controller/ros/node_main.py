@@ -41,7 +41,8 @@ def run_node(node_factory: Callable[..., Node], args=None,
     :param node_factory: builds the node (called after ``rclpy.init``).
     :param args: command-line arguments for ``rclpy.init``.
     :param until: stop spinning once this returns True (the plant's end of run).
-    :return: the process exit code: 0, or 1 if the node could not start (bad parameters).
+    :return: the process exit code: 0; 1 if the node could not start (bad parameters); or
+        the node's own ``exit_code`` (the plant's, when a lock-step run could not start).
 
     The executor is rclpy's EventsExecutor (about 4× faster than the SingleThreadedExecutor
     here; always spun with a finite timeout, as it never dispatches with None), or the
@@ -98,7 +99,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
                 node.get_logger().error(f'shutdown action failed: {exc}')
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return int(getattr(node, 'exit_code', 0) or 0) if node is not None else 0
 
 
 def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,

@@ -40,6 +40,11 @@ def topic_qos(name: str) -> QoSProfile:
     return to_rclpy(contract.TOPICS[name].qos)
 
 
+def reader_qos(name: str, lockstep: bool) -> QoSProfile:
+    """Return the QoS a node of the loop subscribes a topic with (see the contract)."""
+    return to_rclpy(contract.reader_qos(name, lockstep))
+
+
 STATE_QOS = to_rclpy(contract.STATE_QOS)
 REFERENCE_QOS = to_rclpy(contract.REFERENCE_QOS)
 COMMAND_QOS = to_rclpy(contract.COMMAND_QOS)
@@ -47,6 +52,25 @@ MONITOR_QOS = to_rclpy(contract.MONITOR_QOS)
 PATH_QOS = to_rclpy(contract.PATH_QOS)
 CLOCK_QOS = to_rclpy(contract.CLOCK_QOS)
 DIAGNOSTICS_QOS = to_rclpy(contract.DIAGNOSTICS_QOS)
+
+
+def clock_subscription_qos(offered) -> QoSProfile:
+    """
+    Return a ``/clock`` subscription profile that matches every offered profile.
+
+    Reliable only if every publisher is reliable; transient-local only if every publisher is
+    (then a reader that matches late still gets the tick the plant waits on); depth 1 beyond
+    that would only queue old time.
+
+    :param offered: the publishers' ``rclpy.qos.QoSProfile`` (from the graph).
+    """
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH if reliable else 1,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
 
 def recording_qos(durability: DurabilityPolicy) -> QoSProfile:

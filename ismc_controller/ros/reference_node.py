@@ -36,10 +36,11 @@ from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros.conversions import fill_odometry, ns_to_stamp, stamp_to_ns
 from ismc_controller.ros.node_main import run_node
 from ismc_controller.ros.parameters import ParameterTables
-from ismc_controller.ros.qos import topic_qos
+from ismc_controller.ros.qos import clock_subscription_qos, reader_qos, topic_qos
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -62,10 +63,22 @@ class ReferencePublisher(Node):
         self._last_tick_ns = None
         self.published = 0
         self._publish_path()
+        self._clock_subscription = None
+        self._odom_subscription = None
         if self._options.lockstep:
-            self.create_subscription(Clock, contract.CLOCK, self._on_clock,
-                                     topic_qos(contract.CLOCK))
+            # Subscribe /clock as its publisher offers it, once one is seen (a simulator
+            # bridge offers reliable + volatile, `ros2 bag play --clock` best effort, the
+            # plant reliable + transient-local): a fixed request would match none of some.
+            # (A wall-clock timer: on sim time it would wait for the /clock it looks for.)
+            self._clock_probe = self.create_timer(
+                0.02, self._subscribe_clock, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
         else:
+            # t = 0 at the stamp of the first odometry: the plant's start, as in lock-step.
+            # (Counting from this node's own first tick started the trajectory 3–7 s before
+            # the robot, so each run began from another, often large, initial error.)
+            self._odom_subscription = self.create_subscription(
+                Odometry, contract.ODOM, self._on_first_odom,
+                reader_qos(contract.ODOM, lockstep=False))
             self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
         timing = ('lock-step on /clock' if self._options.lockstep
                   else f'{self._options.publish_rate:g} Hz')
@@ -88,9 +101,36 @@ class ReferencePublisher(Node):
         self._last_tick_ns = stamp_ns
         self._publish_at(stamp_ns, seconds(stamp_ns))
 
+    def _subscribe_clock(self) -> None:
+        offered = [info.qos_profile for info in
+                   self.get_publishers_info_by_topic(self.resolve_topic_name(contract.CLOCK))]
+        if not offered:
+            return
+        self._clock_probe.cancel()
+        self.destroy_timer(self._clock_probe)
+        qos = clock_subscription_qos(offered)
+        self._clock_subscription = self.create_subscription(Clock, contract.CLOCK,
+                                                            self._on_clock, qos)
+        self.get_logger().info(f'/clock subscribed {qos.reliability.name.lower()}, '
+                               f'{qos.durability.name.lower()} (as its publisher offers)')
+
+    def _on_first_odom(self, msg: Odometry) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._origin_ns is not None:
+            return
+        self._origin_ns = stamp_ns
+        self.get_logger().info('odometry started: reference t = 0 at its first stamp')
+        self._publish_at(stamp_ns, 0.0)
+        # One message was all it needed: do not pay for odometry at the control rate.
+        self.destroy_subscription(self._odom_subscription)
+        self._odom_subscription = None
+
     def _on_timer(self) -> None:
+        if self._origin_ns is None:
+            return  # no odometry yet: the trajectory has not started
         now_ns = self.get_clock().now().nanoseconds
-        if self._origin_ns is None or now_ns < self._origin_ns:
+        if now_ns < self._origin_ns:
+            self.get_logger().warning('clock jumped back: reference restarts at that time')
             self._origin_ns = now_ns
         self._publish_at(now_ns, seconds(now_ns - self._origin_ns))
 

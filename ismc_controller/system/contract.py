@@ -88,6 +88,11 @@ MONITOR_QOS = Qos()
 PATH_QOS = Qos(durability='transient_local', depth=1)
 CLOCK_QOS = Qos(durability='transient_local')
 DIAGNOSTICS_QOS = Qos(depth=10)
+#: Real time: what a reader of ``odom``, ``reference`` or ``cmd_vel`` keeps.  Only the newest
+#: sample matters; with the deep lock-step queues a reader that falls behind works through a
+#: backlog of ever older states (measured at 1 kHz on 2 cores: odometry → command 0.7 s at the
+#: median) and the loop, whose gain kx·|vr| is 20 1/s, diverges.
+REAL_TIME_READER_QOS = Qos(depth=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,6 +159,20 @@ METRIC_TOPICS = (CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR)
 REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
 #: The topic whose full name gives the namespace of a run in a bag.
 ANCHOR_TOPIC = TRACKING_ERROR
+
+
+def reader_qos(name: str, lockstep: bool) -> Qos:
+    """
+    Return the QoS a node of the loop subscribes one of the run's topics with.
+
+    Lock-step: the publisher's own profile (deep, nothing lost).  Real time: ``odom``,
+    ``reference`` and ``cmd_vel`` are read depth 1 (the durability stays the publisher's, so
+    a latched reference still reaches a late controller).
+    """
+    qos = TOPICS[name].qos
+    if lockstep or name not in (ODOM, REFERENCE, CMD_VEL):
+        return qos
+    return dataclasses.replace(qos, depth=REAL_TIME_READER_QOS.depth)
 
 
 def cmd_vel_type(stamped: bool) -> str:

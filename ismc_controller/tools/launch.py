@@ -69,6 +69,7 @@ class RunOutcome:
     :ivar monitor_data: the series the monitor kept, topic → list (and ``arrivals``).
     :ivar failures: what went wrong, one line each.
     :ivar plant_counters: the plant's counters (in-process runs).
+    :ivar controller_counters: the controller's counters (in-process runs).
     :ivar work_dir: where logs and the parameters file went (process runs).
     :ivar bag: the recorded bag, if any.
     """
@@ -79,6 +80,7 @@ class RunOutcome:
     monitor_data: dict
     failures: List[str]
     plant_counters: dict = dataclasses.field(default_factory=dict)
+    controller_counters: dict = dataclasses.field(default_factory=dict)
     work_dir: Optional[str] = None
     bag: Optional[str] = None
 
@@ -112,18 +114,37 @@ def expected_samples(scenario: Scenario) -> int:
     return step_count(scenario.plant.duration, period_nanoseconds(scenario.plant.odom_rate)) + 1
 
 
-def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int) -> Scenario:
+#: Real time: the command limits applied when a scenario sets none (the paper's presets are
+#: unlimited: their first command is 38 m/s).  Twice the paper's vr and 6 rad/s: the circle
+#: needs 2 m/s and 1 rad/s; case (b) at 200 Hz tracks at 4.4 mm with them (3.4 unlimited).
+REAL_TIME_LIMITS = {'v_max': 4.0, 'w_max': 6.0}
+
+
+def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
+            reference_rate: Optional[float] = None) -> Scenario:
     """
     Set the run-mode parameters of all three nodes consistently.
+
+    In real time the reference is published at the control rate (nothing is left at a
+    default that contradicts the requested rate) and the command limits of
+    :data:`REAL_TIME_LIMITS` apply where the scenario has none: a robot is never commanded the
+    paper's unlimited start-up spike.
 
     :param scenario: the scenario.
     :param lockstep: the run mode.
     :param odom_subscribers: how many ``odom`` subscribers the lock-step plant waits for.
+    :param reference_rate: real time: the reference's rate [Hz] instead of the control rate.
     """
+    reference = {'lockstep': lockstep}
+    controller = {}
+    if not lockstep:
+        reference['publish_rate'] = reference_rate or scenario.plant.odom_rate
+        controller = {name: value for name, value in REAL_TIME_LIMITS.items()
+                      if getattr(scenario.controller, name) == 0.0}
     return scenario.replace(
         plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers},
-        controller_node={'lockstep': lockstep},
-        reference_node={'lockstep': lockstep})
+        controller_node={'lockstep': lockstep}, controller=controller,
+        reference_node=reference)
 
 
 def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
@@ -301,9 +322,47 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
     wall = {'run_seconds': wall_run,
             'speed_vs_real_time': simulated / wall_run if wall_run > 0 else None,
             'steps_per_second': samples / wall_run if wall_run > 0 else None}
+    if not lockstep:
+        wall.update(real_time_figures(scenario, monitor))
     data = dict(data)
     data['arrivals'] = {k: list(v) for k, v in monitor.arrivals.items()}
     return RunOutcome(scenario, metrics, wall, data, failures)
+
+
+def real_time_figures(scenario: Scenario, monitor) -> dict:
+    """
+    Return what a real-time run reached: the control rate, how regular it was, the latency.
+
+    ``rate_reached`` [Hz] and ``periods_within_10_percent`` come from the stamps of the
+    answered samples (``ismc/tracking_error`` carries the odometry stamp it answers), not from
+    the wall time, which would count the start-up and shutdown.  ``latency_p50`` /
+    ``latency_p99`` / ``latency_max`` [s]: odometry stamp → the answering command's arrival at
+    the monitor (same clock), when the monitor subscribes ``odom``.
+    """
+    import bisect
+    figures: dict = {}
+    stamps = sorted({stamp for stamp, _ in monitor.data[contract.TRACKING_ERROR]})
+    if len(stamps) < 2:
+        return figures
+    nominal = period_nanoseconds(scenario.plant.odom_rate)
+    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    figures['rate_reached'] = len(periods) / seconds(stamps[-1] - stamps[0])
+    figures['periods_within_10_percent'] = sum(
+        1 for p in periods if abs(p - nominal) <= 0.1 * nominal) / len(periods)
+    odom = monitor.data.get(contract.ODOM) or []
+    commands = monitor.arrivals.get(contract.CMD_VEL) or []
+    latencies = []
+    for row, arrival in zip(odom, monitor.arrivals.get(contract.ODOM) or []):
+        index = bisect.bisect_left(commands, arrival)
+        if index < len(commands):
+            latencies.append(seconds(commands[index] - row[0]))
+    if latencies:
+        latencies.sort()
+        figures['latency_p50'] = latencies[len(latencies) // 2]
+        figures['latency_p99'] = latencies[min(len(latencies) - 1,
+                                               int(0.99 * len(latencies)))]
+        figures['latency_max'] = latencies[-1]
+    return figures
 
 
 def _executor(kind: str, context):
@@ -314,11 +373,21 @@ def _executor(kind: str, context):
     return SingleThreadedExecutor(context=context)
 
 
-def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool):
+def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
+             lockstep: bool = True):
+    """
+    Return the run's monitor.
+
+    It keeps what the metrics need; everything too in an unrecorded lock-step run; in real
+    time also ``odom`` (for the latency figures) but not the rest: each subscriber costs the
+    loop CPU on two cores.
+    """
     from ismc_controller.ros.monitor_node import RunMonitor
+    topics = RunMonitor.METRIC_TOPICS if metrics_only else RunMonitor.TOPICS
+    if not lockstep and not metrics_only:
+        topics = RunMonitor.METRIC_TOPICS + (contract.ODOM,)
     return RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
-                      context=context, namespace=namespace,
-                      topics=RunMonitor.METRIC_TOPICS if metrics_only else RunMonitor.TOPICS)
+                      context=context, namespace=namespace, topics=topics)
 
 
 def _odom_subscribers(monitor, extra: int) -> int:
@@ -343,6 +412,7 @@ class _InProcess(_Launcher):
         self._common = {'context': context, 'namespace': namespace}
         self._executor, self._nodes, self._extra = executor, nodes, extra
         self.plant = None
+        self.controller = None
 
     def _overrides(self, node_name):
         from rclpy.parameter import Parameter
@@ -362,8 +432,8 @@ class _InProcess(_Launcher):
             self._add(factory(self._common['context'], self._common['namespace']))
         self._add(ReferencePublisher(parameter_overrides=self._overrides('reference_publisher'),
                                      **self._common))
-        self._add(IsmcControllerNode(parameter_overrides=self._overrides('ismc_controller'),
-                                     **self._common))
+        self.controller = self._add(IsmcControllerNode(
+            parameter_overrides=self._overrides('ismc_controller'), **self._common))
 
     def start_plant(self):
         from sim_plant.ros.plant_node import SimPlantNode
@@ -372,6 +442,10 @@ class _InProcess(_Launcher):
 
     def plant_running(self):
         return not self.plant.finished
+
+    def plant_failures(self):
+        code = getattr(self.plant, 'exit_code', 0)
+        return [f'sim_plant ended with {code} (see its log)'] if code else []
 
     def stop(self, interrupted):
         failures = []
@@ -389,7 +463,8 @@ class _InProcess(_Launcher):
 
 def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                    timeout: float = 600.0, domain_id: Optional[int] = None,
-                   executor_kind: str = 'events', extra_nodes=()) -> RunOutcome:
+                   executor_kind: str = 'events', extra_nodes=(),
+                   reference_rate: Optional[float] = None) -> RunOutcome:
     """
     Run the three nodes and a monitor in one executor with a private context.
 
@@ -401,6 +476,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     :param executor_kind: ``events`` (rclpy.experimental.EventsExecutor) or ``single``.
     :param extra_nodes: callables (context, namespace) → Node added to the executor; each
         counts as one more ``odom`` subscriber the plant waits for.
+    :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -409,17 +485,20 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     context = _private_context(domain_id)
     nodes: list = []
     try:
-        monitor = _monitor(scenario, context, namespace, metrics_only=False)
+        monitor = _monitor(scenario, context, namespace, metrics_only=False, lockstep=lockstep)
         executor = _executor(executor_kind, context)
         executor.add_node(monitor)
         nodes.append(monitor)
-        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)))
+        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
+                           reference_rate)
         launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         plant = launcher.plant
         wall_run = (plant.wall_time or 0.0) if plant is not None else wall_run
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
+        if launcher.controller is not None:
+            outcome.controller_counters = dict(launcher.controller.counters)
         if plant is not None:
             outcome.plant_counters = dict(plant.counters)
             outcome.monitor_data['plant_final_state'] = plant.state
@@ -484,7 +563,8 @@ class _Processes(_Launcher):
 
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
-                  extra_processes=(), record: Optional[pathlib.Path] = None) -> RunOutcome:
+                  extra_processes=(), record: Optional[pathlib.Path] = None,
+                  reference_rate: Optional[float] = None) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -497,6 +577,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         one more ``odom`` subscriber the plant waits for, and is stopped after the nodes.
     :param record: record the run to this ``.mcap`` file (an ``ismc_record`` process); the
         monitor then keeps only what the metrics need (the bag has the rest).
+    :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -510,10 +591,12 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
         # subscriber costs a lock-step run on two cores (the bag has the rest).
-        monitor = _monitor(scenario, context, namespace, metrics_only=record is not None)
+        monitor = _monitor(scenario, context, namespace, metrics_only=record is not None,
+                           lockstep=lockstep)
         executor = _executor('events', context)
         executor.add_node(monitor)
-        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)))
+        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
+                           reference_rate)
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
                               ros_environment())
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,

@@ -48,8 +48,20 @@ def format_metrics(outcome: RunOutcome) -> str:
             value = m[key]
             lines.append(f'  {key:28s} {value:.6g}' if isinstance(value, float)
                          else f'  {key:28s} {value}')
+    rate = outcome.wall.get('rate_reached')
+    if rate is not None:
+        requested = outcome.scenario.plant.odom_rate
+        within = outcome.wall['periods_within_10_percent']
+        lines.append(f'  control rate reached {rate:.1f} Hz of {requested:g} Hz; '
+                     f'{100 * within:.1f} % of the periods within 10 %'
+                     + ('' if within >= 0.99 else ' — the rate was NOT held'))
+        if 'latency_p50' in outcome.wall:
+            lines.append('  odometry → command latency p50 '
+                         f'{outcome.wall["latency_p50"] * 1e3:.2f} ms, p99 '
+                         f'{outcome.wall["latency_p99"] * 1e3:.2f} ms, max '
+                         f'{outcome.wall["latency_max"] * 1e3:.2f} ms')
     speed = outcome.wall.get('speed_vs_real_time')
-    if speed:
+    if speed and rate is None:
         lines.append(f'  ran {speed:.1f}× faster than real time '
                      f'({outcome.wall["steps_per_second"]:.0f} steps/s)')
     for failure in outcome.failures:
@@ -68,6 +80,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--real-time', action='store_true', help='wall-clock plant')
     parser.add_argument('--namespace', default='', help='namespace of all nodes')
     parser.add_argument('--no-record', action='store_true', help='do not record an MCAP bag')
+    parser.add_argument('--reference-rate', type=float, metavar='HZ',
+                        help='real time: publish the reference at HZ (default: the control '
+                        'rate); the controller moves each reference to the odometry stamp')
     args = parser.parse_args(argv)
 
     def interrupt(signum, frame):
@@ -85,6 +100,9 @@ def main(argv: Optional[List[str]] = None) -> int:
             plant['duration'] = args.duration
         if plant:
             scenario = scenario.replace(plant=plant)
+        changed = [f'{flag} {value:g}' for flag, value in
+                   (('--control-rate', args.control_rate), ('--duration', args.duration))
+                   if value]
     except ValueError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
@@ -98,12 +116,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.in_process:
             extra = [] if record is None else [in_process_recorder(record, scenario, lockstep)]
             outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace,
-                                     extra_nodes=extra)
+                                     extra_nodes=extra, reference_rate=args.reference_rate)
             if record is not None:
                 outcome.bag = str(record)
         else:
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
-                                    work_dir=out / 'logs', record=record)
+                                    work_dir=out / 'logs', record=record,
+                                    reference_rate=args.reference_rate)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
@@ -113,7 +132,58 @@ def main(argv: Optional[List[str]] = None) -> int:
     print(f'  metrics written to {out / "metrics.json"}')
     if outcome.bag is not None:
         print(f'  recorded to {outcome.bag} (check it: ismc_check {outcome.bag})')
-    return 1 if outcome.failures else 0
+    if 'interrupted' in outcome.failures:
+        return 130
+    passed, lines = verdict(outcome, use_spec=not changed,
+                            why_not=f'the run is not {scenario.name} as specified '
+                            f'({", ".join(changed)}): invariants only')
+    for line in lines:
+        print(line)
+    return 1 if outcome.failures or not passed else 0
+
+
+def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = ''):
+    """
+    Return (passed, lines): ``ismc_check``'s verdict on the recorded bag, or on the live metrics.
+
+    Without a bag the spec's metric bounds are applied to the monitor's metrics (the
+    invariants need the bag).  A scenario without a shipped spec passes unless it failed.
+    A run that is not the scenario its spec was written for (another rate or duration:
+    ``use_spec`` false) is checked against the invariants only, and says so.  A spec that
+    expects the run to fail (case (a): the paper's nominal law does not settle) passes when
+    it fails as expected.
+    """
+    from ismc_controller.bag.check import check_bag
+    from ismc_controller.bag.check.spec import find_spec, load_spec, SpecError
+    from ismc_controller.bag.reader import BagError
+    from ismc_controller.bag.check.spec import Spec
+    skipped = [f'  ({why_not})'] if not use_spec else []
+    if outcome.bag is not None:
+        try:
+            from ismc_controller.core.metrics import window_for
+            invariants_only = Spec(window=window_for(outcome.scenario.plant.duration))
+            report = check_bag(outcome.bag, None if use_spec else invariants_only)
+        except (BagError, SpecError) as exc:
+            return False, [f'  verdict: FAIL (the bag cannot be checked: {exc})']
+        result = report.verdict.get('result', 'fail')
+        expected = report.verdict.get('expected')
+        note = ' — as the spec expects' if expected == result == 'fail' else ''
+        lines = [f'  verdict: {result.upper()}{note} (ismc_check on {outcome.bag})']
+        lines += [f'    {reason}' for reason in report.verdict.get('reasons', [])][:10]
+        return result == (expected or 'pass'), lines + skipped
+    path = find_spec(outcome.scenario.name) if use_spec else None
+    if path is None:
+        return True, ['  verdict: PASS, not bounded (no spec applies; record the run for the '
+                      'invariants)'] + skipped
+    spec = load_spec(path)
+    failed = [f'    {b.metric} = {outcome.metrics.get(b.metric)!r}: {b.describe()} ({b.why})'
+              for b in spec.bounds if b.metric in outcome.metrics
+              and not b.holds(outcome.metrics.get(b.metric))]
+    result = 'fail' if failed else 'pass'
+    note = ' — as the spec expects' if spec.expected_verdict == result == 'fail' else ''
+    return result == (spec.expected_verdict or 'pass'), [
+        f'  verdict: {result.upper()}{note} (live metrics against {path.name}; record the run '
+        'for the invariants)'] + failed
 
 
 if __name__ == '__main__':

@@ -54,7 +54,7 @@ from ismc_controller.ros.conversions import (diagnostic_array, fill_odometry, ns
                                              stamp_to_ns, vector3_stamped, WARN)
 from ismc_controller.ros.node_main import run_node
 from ismc_controller.ros.parameters import ParameterTables
-from ismc_controller.ros.qos import topic_qos
+from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
@@ -91,7 +91,8 @@ class SimPlantNode(Node):
         self.finished = False
         self.started = False
         self.counters = {'steps': 0, 'missed_steps': 0, 'rejected_commands': 0,
-                         'ignored_commands': 0}
+                         'ignored_commands': 0, 'off_rate_periods': 0}
+        self.exit_code = 0
         self._wall_start: Optional[float] = None
         self.wall_time: Optional[float] = None
 
@@ -104,8 +105,9 @@ class SimPlantNode(Node):
                                                       topic_qos(contract.DISTURBANCE))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                       topic_qos(contract.DIAGNOSTICS))
-        self.create_subscription(self._cmd_type, contract.CMD_VEL, self._on_cmd,
-                                 topic_qos(contract.CMD_VEL))
+        self._cmd_subscription = self.create_subscription(
+            self._cmd_type, contract.CMD_VEL, self._on_cmd,
+            reader_qos(contract.CMD_VEL, self._options.lockstep))
         self._odom = Odometry()
         if self._options.lockstep:
             self._clock_pub = self.create_publisher(Clock, contract.CLOCK,
@@ -202,15 +204,33 @@ class SimPlantNode(Node):
 
     def _peers_ready(self) -> bool:
         """Return True once the run may start: its peers are there, or start_timeout passed."""
-        ready = (self._odom_pub.get_subscription_count() >= self._options.min_odom_subscribers
-                 and self.count_publishers(self.resolve_topic_name('cmd_vel')) >= 1
-                 and (not self._options.lockstep
-                      or self._clock_pub.get_subscription_count() >= 1))
+        missing = []
+        subscribers = self._odom_pub.get_subscription_count()
+        if subscribers < self._options.min_odom_subscribers:
+            missing.append(f'{self._options.min_odom_subscribers - subscribers} of '
+                           f'{self._options.min_odom_subscribers} odom subscribers')
+        # The controller's cmd_vel writer must be *matched* with this reader, not only seen
+        # in the graph: else its first commands wait in DDS until it matches (measured in real
+        # time: the first 16 commands of a 200 Hz run applied 80 ms late, all at once, while
+        # the controller's integral took them as applied — s2 = 1.9 after 55 ms).
+        if self._cmd_subscription.get_publisher_count() < 1:
+            missing.append('a cmd_vel publisher (the controller)')
+        if self._options.lockstep and self._clock_pub.get_subscription_count() < 1:
+            missing.append('a /clock subscriber (the reference publisher)')
+        if not missing:
+            return True
         waited = time.monotonic() - self._created
-        if not ready and waited < self._options.start_timeout:
+        if waited < self._options.start_timeout:
             return False
-        if not ready:
-            self.get_logger().warning(f'no controller after {waited:.1f} s: starting anyway')
+        if self._options.lockstep:
+            # A lock-step run without its peers would only count missed steps: refuse it.
+            self.get_logger().error(f'after {waited:.1f} s still missing '
+                                    f'{"; ".join(missing)}: the lock-step run does not start')
+            self.exit_code = 1
+            self.finished = True
+            return False
+        self.get_logger().warning(f'after {waited:.1f} s still missing {"; ".join(missing)}: '
+                                  'starting anyway (real time)')
         return True
 
     def _advance(self, command: Tuple[float, float]) -> None:
@@ -257,6 +277,9 @@ class SimPlantNode(Node):
             return
         if self.finished:
             return
+        interval = now - self._last_tick_ns
+        if abs(interval - self._period_ns) > 0.1 * self._period_ns:
+            self.counters['off_rate_periods'] += 1
         command = self._advance_real_time(now)
         self.counters['steps'] += 1
         t = seconds(now - self._origin_ns)
@@ -299,6 +322,13 @@ class SimPlantNode(Node):
         missed = self.counters['missed_steps']
         level = WARN if missed or self.counters['rejected_commands'] else OK
         message = f'{missed} missed steps' if missed else 'running'
+        steps = self.counters['steps']
+        if not self._options.lockstep and steps:
+            within = 1.0 - self.counters['off_rate_periods'] / steps
+            if within < 0.99:
+                level = WARN
+                message = (f'rate not held: {100 * within:.1f} % of the odometry periods '
+                           f'within 10 % of {seconds(self._period_ns) * 1e3:g} ms')
         values = dict(self.counters, step=self._step, finished=self.finished,
                       x=self.state[0], y=self.state[1], theta=self.state[2])
         self._diagnostics_pub.publish(diagnostic_array(self, 'plant', level, message, values))

@@ -161,6 +161,7 @@ class Recording:
     :ivar reference: (stamp, (x, y, qx, qy, qz, qw)) of ``reference``.
     :ivar diagnostics_mode: the controller's ``mode`` from ``/diagnostics``, or None.
     :ivar plant_missed_steps: the plant's last ``missed_steps`` in ``/diagnostics``, or None.
+    :ivar guard_trips: the controller's largest ``guard_trips`` in ``/diagnostics``, or None.
     """
 
     namespace: str = ''
@@ -181,6 +182,7 @@ class Recording:
     reference: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     diagnostics_mode: Optional[str] = None
     plant_missed_steps: Optional[int] = None
+    guard_trips: Optional[int] = None
 
 
 def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
@@ -262,6 +264,8 @@ def _read_diagnostics(message: Any, recording: Recording) -> None:
                 recording.diagnostics_mode = pair.value
             elif pair.key == 'missed_steps' and str(pair.value).isdigit():
                 recording.plant_missed_steps = int(pair.value)
+            elif pair.key == 'guard_trips' and str(pair.value).isdigit():
+                recording.guard_trips = max(int(pair.value), recording.guard_trips or 0)
 
 
 # ----------------------------------------------------------------------------- the context
@@ -526,7 +530,8 @@ def step_figures(recording: Recording, measures: SeriesMeasures,
             1 for s in {s for s, _ in recording.error} if s not in surfaces)
     figures.update({'expected_samples': None, 'missed_steps': None, 'odom_stamp_gaps': None,
                     'odom_missing_steps': None,
-                    'plant_reported_missed_steps': recording.plant_missed_steps})
+                    'plant_reported_missed_steps': recording.plant_missed_steps,
+                    'guard_trips': recording.guard_trips})
     if not context.control_rate or context.control_rate <= 0:
         return figures
     period = period_nanoseconds(context.control_rate)

@@ -38,6 +38,9 @@ Invariants that hold for any run of this package (each can be switched off in a 
 ``no_missed_steps``         lock-step only: every expected sample present, no ``odom`` gap,
                             every sample with its surface and its command, and no missed
                             step in the plant's last ``/diagnostics`` report
+``no_guard_trips``          the controller's sliding-loss guard never tripped (its
+                            ``guard_trips`` in ``/diagnostics``); skipped for bags whose
+                            controller reports no such counter
 ==========================  ===============================================================
 
 An invariant that does not apply to the run (a nominal law, no limits set, a real-time run)
@@ -298,10 +301,22 @@ def no_missed_steps(evidence: Evidence, settings: Mapping[str, Any]) -> Check:
         f'{figures["expected_samples"]} samples, one command each'), settings)
 
 
+def no_guard_trips(evidence: Evidence, settings: Mapping[str, Any]) -> Check:
+    """Check that the sliding-loss guard never stopped the robot."""
+    trips = evidence.figures.get('guard_trips')
+    if trips is None:
+        return Check('no_guard_trips', 'invariant', None, '0', None,
+                     'the controller reports no guard counter in /diagnostics')
+    return unless_switched_off(Check(
+        'no_guard_trips', 'invariant', trips, '0', trips == 0,
+        f'the sliding-loss guard tripped {trips} time(s): |s| left surface_guard and the '
+        'controller stopped the robot' if trips else 'the guard never tripped'), settings)
+
+
 #: The invariant rules, in the order of the verdict table.
 INVARIANT_RULES: Tuple[Callable[[Evidence, Mapping[str, Any]], Check], ...] = (
     surface_starts_at_zero, surface_bound, command_limits, finite_values, monotonic_stamps,
-    no_missed_steps)
+    no_missed_steps, no_guard_trips)
 
 
 # ----------------------------------------------------------------------------- the verdict

@@ -62,12 +62,13 @@ DEFAULT_INVARIANTS: Mapping[str, Any] = {
     'finite_values': True,
     'monotonic_stamps': True,
     'no_missed_steps': True,
+    'no_guard_trips': True,
 }
 #: Bag-level figures a spec may bound besides the metrics of :data:`METRIC_KEYS`.
 BAG_FIGURES = ('commands_received', 'samples_missing_surface', 'samples_without_command',
                'expected_samples', 'missed_steps', 'odom_stamp_gaps', 'odom_missing_steps',
                'non_finite_values', 'max_abs_command_v', 'max_abs_command_w',
-               'plant_reported_missed_steps')
+               'plant_reported_missed_steps', 'guard_trips')
 #: Every name a spec may bound.
 SPEC_METRICS = tuple(METRIC_KEYS) + BAG_FIGURES
 

@@ -1,0 +1,91 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Node tier: lock-step with a ``/clock`` that is not ours.
+
+The reference publisher and the controller run against :mod:`independent_plant`, a plant
+written from the public interface only, whose ``/clock`` is offered reliable + volatile (a
+simulator bridge), best effort + volatile (rclcpp's ClockQoS, ``ros2 bag play --clock``) or
+reliable + transient-local (this package's plant).  Each must start the loop, answer every
+step, and track.  (Before, a volatile ``/clock`` left the reference publisher deaf: it asked
+for transient-local, "offering incompatible QoS … DURABILITY", and the loop never started.)
+"""
+
+import math
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip('rclpy')
+
+from independent_plant import BEST_EFFORT, MiniPlant  # noqa: E402,I100
+from independent_plant import RELIABLE_LATCHED, RELIABLE_VOLATILE  # noqa: E402
+from ismc_controller.core.trajectories import Trajectory  # noqa: E402
+from ismc_controller.ros.controller_node import IsmcControllerNode  # noqa: E402
+from ismc_controller.ros.reference_node import ReferencePublisher  # noqa: E402
+from ismc_controller.system.scenarios import presets  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+
+@pytest.mark.parametrize('clock_qos', [RELIABLE_VOLATILE, BEST_EFFORT, RELIABLE_LATCHED],
+                         ids=['reliable_volatile', 'best_effort', 'reliable_transient_local'])
+def test_reference_and_controller_run_in_lock_step_on_a_foreign_clock(clock_qos):
+    scenario = presets()['paper_d'].replace(controller={'mode': 'ismc'})
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    nodes = []
+    try:
+        def params(node):
+            return [Parameter(k, value=v) for k, v in scenario.node_parameters(node).items()
+                    ] + [Parameter('use_sim_time', value=True)]
+        plant = MiniPlant(clock_qos, steps=400, context=context)
+        nodes.append(plant)
+        nodes.append(ReferencePublisher(parameter_overrides=params('reference_publisher'),
+                                        context=context))
+        nodes.append(IsmcControllerNode(parameter_overrides=params('ismc_controller'),
+                                        context=context))
+        executor = EventsExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + 20.0
+        while not plant.peers_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert plant.peers_ready(), 'the reference publisher never subscribed /clock'
+        plant.start()
+        deadline = time.monotonic() + 60.0
+        last_step, last_change = plant.step, time.monotonic()
+        while not plant.finished and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if plant.step != last_step:
+                last_step, last_change = plant.step, time.monotonic()
+            elif time.monotonic() - last_change > 0.2:
+                # The reference publisher subscribes /clock once it has seen its publisher;
+                # a volatile tick sent before that is gone, so the clock ticks again (as a
+                # bridge's does); the odometry is not resent.
+                plant.republish_clock()
+                last_change = time.monotonic()
+        assert plant.finished, f'the loop stalled at step {plant.step} of 400'
+        trajectory = Trajectory(scenario.trajectory)
+        errors = [math.hypot(x - trajectory.sample(stamp * 1e-9).x,
+                             y - trajectory.sample(stamp * 1e-9).y)
+                  for stamp, x, y, _ in plant.poses]
+        # From (2, 0.5, 20°) the undisturbed loop settles below 5 cm within about 1.5 s.
+        assert errors[0] > 0.1 and max(errors[-50:]) < 0.05, (errors[0], max(errors[-50:]))
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
