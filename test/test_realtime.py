@@ -19,11 +19,11 @@ Bounds on errors, never on time.  What is asserted, and why these bounds:
 
 * never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s);
 * at 200 Hz, RMS[3, 10] ≤ 4× the lock-step RMS of the ROS-free simulation at that rate.
-  Measured on the 2-core machine: 1.8–2.6× (``make realtime``), 2.6× with a core burnt
-  by another process.  The issue's target is 2×; the leftover is the 2–4 ms loop latency
-  and a start-up transient in some runs (see the README's real-time table);
+  Measured on the 2-core machine: 1.8–3.2× (``make realtime``, idle to loaded), 2.6–3.1×
+  with a core burnt by another process.  The issue's target is 2×; the leftover is the
+  2–4 ms loop latency and tick jitter (see the README's real-time table);
 * at 1 kHz, which four Python processes cannot hold on two cores (the plant reaches about
-  400–630 Hz and says so), the loop must stay bounded (RMS < 0.5 m; before the fixes it
+  340–630 Hz and says so), the loop must stay bounded (RMS < 0.5 m; before the fixes it
   reached 661 mm to 125 m) and the run must report the rate it reached.
 """
 

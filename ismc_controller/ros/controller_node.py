@@ -192,6 +192,14 @@ class IsmcControllerNode(Node):
             self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
                                       f'max_odom_age): skipped', throttle_duration_sec=1.0)
             return
+        if self._cmd_pub.get_subscription_count() < 1:
+            # DDS matching is per side: the plant may see this writer before this writer sees
+            # it, and a command sent meanwhile is lost while the integral counts it as applied
+            # (measured: s1 growing at the command's 6 rad/s for 50 ms, then the guard).
+            self.get_logger().warning('no cmd_vel subscriber matched yet: not tracking',
+                                      throttle_duration_sec=1.0)
+            self._stop_tracking()
+            return
         reference = self._latest_reference
         offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
         if reference is None or self._reference_stale() \

@@ -215,6 +215,15 @@ class SimPlantNode(Node):
         # the controller's integral took them as applied — s2 = 1.9 after 55 ms).
         if self._cmd_subscription.get_publisher_count() < 1:
             missing.append('a cmd_vel publisher (the controller)')
+        elif not self._options.lockstep and self._last_cmd_receipt is None:
+            # Matching is per side: this reader may see the controller's writer before the
+            # writer sees this reader, and commands sent meanwhile never arrive (measured: the
+            # robot drifting with the disturbance under v = w = 0 while the controller's
+            # integral counted its −4 m/s, −6 rad/s as applied; the guard tripped at 50 ms).
+            # The controller holds the robot with zero commands until odometry comes: one of
+            # them arriving proves the path.
+            missing.append('a first command on cmd_vel (the controller holds with zeros before '
+                           'odometry)')
         if self._options.lockstep and self._clock_pub.get_subscription_count() < 1:
             missing.append('a /clock subscriber (the reference publisher)')
         if not missing:
