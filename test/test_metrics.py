@@ -149,3 +149,21 @@ def test_a_transposed_command_array_is_refused_not_misread():
     # reshaped into N bogus (v, w) pairs.
     with pytest.raises(ValueError):
         metrics(u=np.vstack([V, W]))
+
+
+def test_real_time_figures_count_the_rate_the_regularity_and_the_latency():
+    from ismc_controller.core.run_series import real_time_figures
+    period = 5_000_000  # 200 Hz
+    # 11 samples over 50 ms, one period late by 30 % (and the next one short by 30 %).
+    stamps = [k * period for k in range(11)]
+    stamps[5] += 1_500_000
+    odom = [k * period for k in range(4)]
+    arrivals = [s + 1_000_000 for s in odom]             # odometry 1 ms in transit
+    commands = [s + 3_000_000 for s in odom]             # each answered 3 ms after its stamp
+    figures = real_time_figures(stamps, period, odom, arrivals, commands)
+    assert figures['rate_reached'] == pytest.approx(200.0)
+    assert figures['periods_within_10_percent'] == pytest.approx(8 / 10)
+    assert figures['latency_p50'] == pytest.approx(0.003)
+    assert figures['latency_max'] == pytest.approx(0.003)
+    assert real_time_figures(stamps[:1], period, [], [], []) == {}
+    assert 'latency_p50' not in real_time_figures(stamps, period, [], [], [])

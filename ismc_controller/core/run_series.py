@@ -75,3 +75,40 @@ def series_metrics(error: Sequence[Tuple[int, Sequence[float]]],
     metrics['commands_received'] = len(commands)
     metrics['samples_missing_surface'] = sum(1 for s in stamps if s not in surfaces)
     return metrics
+
+
+def real_time_figures(stamps: Sequence[int], nominal_period: int, odom_stamps: Sequence[int],
+                      odom_arrivals: Sequence[int], command_arrivals: Sequence[int]) -> dict:
+    """
+    Return what a real-time run reached: the control rate, how regular it was, the latency.
+
+    :param stamps: sorted stamps [ns] of the answered samples (``ismc/tracking_error``
+        carries the odometry stamp it answers) — not the wall time, which would count the
+        start-up and the shutdown.
+    :param nominal_period: the requested period [ns].
+    :param odom_stamps: stamps [ns] of the odometry a monitor received, in arrival order.
+    :param odom_arrivals: their arrival times [ns] at the monitor (same clock as the stamps).
+    :param command_arrivals: sorted arrival times [ns] of ``cmd_vel`` at the monitor.
+    :return: ``rate_reached`` [Hz], ``periods_within_10_percent`` (share), and, when odometry
+        was monitored, ``latency_p50`` / ``latency_p99`` / ``latency_max`` [s]: odometry stamp
+        → the first command that arrives after it.
+    """
+    import bisect
+    figures: dict = {}
+    if len(stamps) < 2:
+        return figures
+    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    figures['rate_reached'] = len(periods) / seconds(stamps[-1] - stamps[0])
+    figures['periods_within_10_percent'] = sum(
+        1 for p in periods if abs(p - nominal_period) <= 0.1 * nominal_period) / len(periods)
+    latencies = []
+    for stamp, arrival in zip(odom_stamps, odom_arrivals):
+        index = bisect.bisect_left(command_arrivals, arrival)
+        if index < len(command_arrivals):
+            latencies.append(seconds(command_arrivals[index] - stamp))
+    if latencies:
+        latencies.sort()
+        figures['latency_p50'] = latencies[len(latencies) // 2]
+        figures['latency_p99'] = latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))]
+        figures['latency_max'] = latencies[-1]
+    return figures

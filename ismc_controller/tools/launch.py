@@ -330,39 +330,13 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
 
 
 def real_time_figures(scenario: Scenario, monitor) -> dict:
-    """
-    Return what a real-time run reached: the control rate, how regular it was, the latency.
-
-    ``rate_reached`` [Hz] and ``periods_within_10_percent`` come from the stamps of the
-    answered samples (``ismc/tracking_error`` carries the odometry stamp it answers), not from
-    the wall time, which would count the start-up and shutdown.  ``latency_p50`` /
-    ``latency_p99`` / ``latency_max`` [s]: odometry stamp → the answering command's arrival at
-    the monitor (same clock), when the monitor subscribes ``odom``.
-    """
-    import bisect
-    figures: dict = {}
-    stamps = sorted({stamp for stamp, _ in monitor.data[contract.TRACKING_ERROR]})
-    if len(stamps) < 2:
-        return figures
-    nominal = period_nanoseconds(scenario.plant.odom_rate)
-    periods = [b - a for a, b in zip(stamps, stamps[1:])]
-    figures['rate_reached'] = len(periods) / seconds(stamps[-1] - stamps[0])
-    figures['periods_within_10_percent'] = sum(
-        1 for p in periods if abs(p - nominal) <= 0.1 * nominal) / len(periods)
-    odom = monitor.data.get(contract.ODOM) or []
-    commands = monitor.arrivals.get(contract.CMD_VEL) or []
-    latencies = []
-    for row, arrival in zip(odom, monitor.arrivals.get(contract.ODOM) or []):
-        index = bisect.bisect_left(commands, arrival)
-        if index < len(commands):
-            latencies.append(seconds(commands[index] - row[0]))
-    if latencies:
-        latencies.sort()
-        figures['latency_p50'] = latencies[len(latencies) // 2]
-        figures['latency_p99'] = latencies[min(len(latencies) - 1,
-                                               int(0.99 * len(latencies)))]
-        figures['latency_max'] = latencies[-1]
-    return figures
+    """Return what a real-time run reached (see :func:`run_series.real_time_figures`)."""
+    from ismc_controller.core.run_series import real_time_figures as figures
+    return figures(sorted({stamp for stamp, _ in monitor.data[contract.TRACKING_ERROR]}),
+                   period_nanoseconds(scenario.plant.odom_rate),
+                   [row[0] for row in monitor.data.get(contract.ODOM) or []],
+                   monitor.arrivals.get(contract.ODOM) or [],
+                   monitor.arrivals.get(contract.CMD_VEL) or [])
 
 
 def _executor(kind: str, context):
