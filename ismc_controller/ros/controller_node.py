@@ -129,6 +129,7 @@ class IsmcControllerNode(Node):
         self._fault_since: Optional[int] = None    # odometry stamp from which it may clear
         self._last_law_time: Optional[int] = None  # the instant the last step was for [ns]
         self._compute_time = 0.0                   # running mean, odometry receipt → command
+        self._cmd_matched = False                  # cmd_vel has had a matched subscriber
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
         self._stale = False
@@ -192,7 +193,7 @@ class IsmcControllerNode(Node):
             self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
                                       f'max_odom_age): skipped', throttle_duration_sec=1.0)
             return
-        if self._cmd_pub.get_subscription_count() < 1:
+        if not self._cmd_matched and self._cmd_pub.get_subscription_count() < 1:
             # DDS matching is per side: the plant may see this writer before this writer sees
             # it, and a command sent meanwhile is lost while the integral counts it as applied
             # (measured: s1 growing at the command's 6 rad/s for 50 ms, then the guard).
@@ -200,11 +201,12 @@ class IsmcControllerNode(Node):
                                       throttle_duration_sec=1.0)
             self._stop_tracking()
             return
+        self._cmd_matched = True  # asked once per run, not on every odometry message
         reference = self._latest_reference
         offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
-        if reference is None or self._reference_stale() \
-                or abs(offset) > self._options.reference_timeout:
-            if offset is not None and abs(offset) > self._options.reference_timeout:
+        misaligned = offset is not None and abs(offset) > self._options.reference_timeout
+        if reference is None or misaligned or self._reference_stale(self._last_odom_receipt):
+            if misaligned:
                 self.counters['reference_misaligned'] += 1
             self.get_logger().warning(
                 'no fresh reference' + ('' if offset is None else
@@ -254,10 +256,10 @@ class IsmcControllerNode(Node):
         if pose is not None:
             self._compute(stamp, pose, reference)
 
-    def _reference_stale(self) -> bool:
+    def _reference_stale(self, now: int) -> bool:
         if self._latest_reference_receipt is None:
             return True
-        age = seconds(self._now_ns() - self._latest_reference_receipt)
+        age = seconds(now - self._latest_reference_receipt)
         return age > self._options.reference_timeout
 
     def _compute(self, stamp: int, pose, reference: ReferenceSample,
@@ -344,10 +346,8 @@ class IsmcControllerNode(Node):
             return False
         self.get_logger().info(f'guard fault cleared ({self._fault}): tracking restarts, '
                                's(t0) = 0')
-        self._fault = None
+        self._fault = None  # the law was reset at the trip and has not stepped since
         self._fault_since = None
-        self.law.reset()
-        self._last_stamp = None
         return True
 
     def _stop_tracking(self) -> None:
