@@ -45,5 +45,10 @@ class PlantNodeParams:
     cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
                               '(0 = off).', 's', minimum=0.0, maximum=1e3)
     use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')
+    command_latch: str = spec(
+        'tick', 'Real time: when a command takes effect.  tick: at the next odometry tick '
+        '(held from there for a period, as a ros2_control base or the DiffDrive system of '
+        'Gazebo samples cmd_vel in its update cycle); arrival: the moment it arrives.',
+        choices=('tick', 'arrival'))
     odom_frame_id: str = spec('odom', 'Frame of the odometry pose (REP 105).')
     base_frame_id: str = spec('base_link', 'Child frame of the odometry (REP 105).')

@@ -58,11 +58,18 @@ class ControllerNodeParams:
                                'clock − stamp) is skipped, not answered (the robot holds the '
                                'last command).', 's', minimum=1e-4, maximum=1e3)
     latency_compensation: str = spec(
-        'predict', 'Real time: how the odometry-to-command latency L is handled.  predict: the '
-        'law is evaluated for t_k + L̂ (the pose moved along the command the robot holds '
-        'meanwhile, the reference at that time), so each command is held over the interval '
-        'the integral assumes; none: the law is evaluated for t_k.',
+        'predict', 'Real time: how the odometry-to-command latency L is handled.  predict: '
+        'the robot latches commands at its ticks, so the command answering the odometry at '
+        't_k takes effect at t_k+n, n = floor(L̂/T̂) + 1; the law is evaluated for t_k+n (the '
+        'pose predicted with the measured twist and the commands not yet in force, the '
+        'reference at that time), so each command is held over the interval the integral '
+        'assumes; none: the law is evaluated for t_k.',
         choices=('predict', 'none'))
+    prediction_twist: str = spec(
+        'odometry', 'Real time, predict: the body twist the prediction starts from.  odometry: '
+        'the twist of the odometry message (the command in force plus the disturbance, '
+        'REP 105); command: the commands sent (for odometry without a twist; the disturbance '
+        'is then not predicted).', choices=('odometry', 'command'))
     command_transport: float = spec(0.0003, 'Real time: the assumed time from publishing a '
                                     'command to the robot applying it, added to the measured '
                                     'odometry transport and compute time in L̂.', 's',

@@ -37,13 +37,19 @@ odometry stamp, either way, is not used (zero command, as for no reference).  Re
 readers keep depth 1 (the newest sample; a queue of old states is only delay), and odometry
 older than ``max_odom_age`` on arrival is skipped.
 
-Latency (real time, ``latency_compensation: predict``): a command computed from the state at
-tk acts from tk + L (odometry transport, compute, command transport: 2–6 ms here), while the
-integral of (10) assumes it acts over [tk, tk+1).  The law is therefore evaluated for
-tk + L̂ — the pose moved along the command the robot holds until then, the reference at that
-time, dt between those instants — so the interval the integral counts is the one the command
-is held over.  L̂ = the measured odometry age on arrival + a running mean of the compute time
-+ ``command_transport``.  Measured on 2 cores at 200 Hz: 7.5 mm RMS against 11.9 without.
+Latency (real time, ``latency_compensation: predict``): a robot base latches its command at
+its own ticks (ros2_control's update cycle, Gazebo's DiffDrive, this package's plant), so the
+command computed from the odometry at tk takes effect at tk+n, n = ⌊L̂/T̂⌋ + 1, with L̂ the
+loop latency (the measured odometry age on arrival + a running mean of the compute time +
+``command_transport``) and T̂ the tick period (a running mean of the odometry stamp
+intervals).  The law is evaluated for tk+n: the pose predicted with the odometry's twist over
+the first period and the commands sent but not yet in force (plus the disturbance estimate
+p̂ = measured twist − command in force) over the others, the reference at that time, dt
+between those instants — so the interval the integral counts is the one the command is held
+over (:mod:`ismc_controller.core.latency`, with its error bound and the ROS-free figures:
+3.6 mm at 200 Hz with one period of delay, against 3.5 mm lock-step and 16.1 mm
+unpredicted).  ``prediction_twist: command`` predicts from the commands alone, for odometry
+without a twist.
 ``ismc/tracking_error`` stays the error at tk (what the metrics compare).
 
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
@@ -62,12 +68,15 @@ the law (logged).  On shutdown a zero command is published.
 
 from __future__ import annotations
 
+import collections
+import math
 from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
                                               tracking_error)
+from ismc_controller.core.latency import latch_periods, predict_pose
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -85,6 +94,9 @@ from rclpy.node import Node
 # References (and odometry waiting for its reference) kept for lock-step matching; older
 # stamps are pruned as steps are computed, and the buffers never exceed this many entries.
 _MAX_BUFFERED = 200
+# Real time: the longest delay, in robot ticks, the predictor models (a longer one is held at
+# it; odometry older than max_odom_age is skipped anyway).
+_MAX_LATCH_PERIODS = 8
 
 
 class IsmcControllerNode(Node):
@@ -114,8 +126,9 @@ class IsmcControllerNode(Node):
         lockstep = self._options.lockstep
         self.create_subscription(Odometry, contract.ODOM, self._on_odom,
                                  reader_qos(contract.ODOM, lockstep))
-        self.create_subscription(Odometry, contract.REFERENCE, self._on_reference,
-                                 reader_qos(contract.REFERENCE, lockstep))
+        self._reference_sub = self.create_subscription(
+            Odometry, contract.REFERENCE, self._on_reference,
+            reader_qos(contract.REFERENCE, lockstep))
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -129,6 +142,9 @@ class IsmcControllerNode(Node):
         self._fault_since: Optional[int] = None    # odometry stamp from which it may clear
         self._last_law_time: Optional[int] = None  # the instant the last step was for [ns]
         self._compute_time = 0.0                   # running mean, odometry receipt → command
+        self._sent = collections.deque(maxlen=_MAX_LATCH_PERIODS)  # real time: commands sent
+        self._last_odom_stamp: Optional[int] = None
+        self._period_estimate: Optional[float] = None  # the robot's tick period [s]
         self._cmd_matched = False                  # cmd_vel has had a matched subscriber
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
@@ -202,6 +218,14 @@ class IsmcControllerNode(Node):
             self._stop_tracking()
             return
         self._cmd_matched = True  # asked once per run, not on every odometry message
+        period = self._tick_period(stamp)
+        predict = self._options.latency_compensation == 'predict'
+        if predict and period is None:
+            # The first odometry: the robot's tick period is not known yet, so when this
+            # command would take effect is not either; the robot holds still one period.
+            self._stop_tracking()
+            self._publish_command(0.0, 0.0, stamp)
+            return
         reference = self._latest_reference
         offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
         misaligned = offset is not None and abs(offset) > self._options.reference_timeout
@@ -218,15 +242,35 @@ class IsmcControllerNode(Node):
             self._publish_command(0.0, 0.0, stamp)
             return
         aligned = propagate(reference, offset)
-        if self._options.latency_compensation != 'predict':
+        if not predict:
             self._compute(stamp, pose, aligned)
             return
-        lead = min(max(age, 0.0) + self._compute_time + self._options.command_transport,
-                   self._options.max_odom_age)
-        moved = propagate(ReferenceSample(*pose, *self._safe_command), lead)
-        self._compute(stamp, (moved.x, moved.y, moved.theta), propagate(reference, offset + lead),
+        latency = max(age, 0.0) + self._compute_time + self._options.command_transport
+        periods = latch_periods(latency, period, _MAX_LATCH_PERIODS)
+        sent = list(self._sent)
+        in_force = sent[-periods] if len(sent) >= periods else (0.0, 0.0)
+        pending = sent[len(sent) - periods + 1:] if periods > 1 else []
+        twist = (msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z)
+        if self._options.prediction_twist == 'command' or not all(map(math.isfinite, twist)):
+            twist = (in_force[0], 0.0, in_force[1])
+        lead = periods * period
+        moved = predict_pose(pose, twist, pending, in_force, period)
+        self._compute(stamp, moved, propagate(reference, offset + lead),
                       law_time=stamp + int(round(lead * 1e9)),
                       measured=tracking_error(pose, aligned))
+
+    def _tick_period(self, stamp: int) -> Optional[float]:
+        """Update and return the estimate of the robot's tick period from odometry stamps."""
+        last, self._last_odom_stamp = self._last_odom_stamp, stamp
+        if last is None:
+            return self._period_estimate
+        interval = seconds(stamp - last)
+        if 0.0 < interval <= 0.2:
+            if self._period_estimate is None:
+                self._period_estimate = interval
+            else:
+                self._period_estimate += 0.05 * (interval - self._period_estimate)
+        return self._period_estimate
 
     def _on_reference(self, msg: Odometry) -> None:
         try:
@@ -361,9 +405,15 @@ class IsmcControllerNode(Node):
     def _on_watchdog(self) -> None:
         if self._last_odom_receipt is None:
             if not self._options.lockstep:
-                # Real time, nothing yet: hold the robot.  (In lock-step the plant waits for
-                # us, so a command now would be taken as the answer to its first step.)
-                self._publish_command(0.0, 0.0, self._now_ns())
+                # Real time, nothing yet: hold the robot — once a reference publisher is
+                # matched, since a simulated plant starts on our first command, and tracking
+                # must be able to start with it.  (In lock-step the plant waits for us, so a
+                # command now would be taken as the answer to its first step.)
+                if self._reference_sub.get_publisher_count() >= 1:
+                    self._publish_command(0.0, 0.0, self._now_ns())
+                else:
+                    self.get_logger().info('waiting for a reference publisher before the first '
+                                           'command', throttle_duration_sec=2.0)
             return
         age = seconds(self._now_ns() - self._last_odom_receipt)
         if age <= self._options.odom_timeout:
@@ -389,6 +439,8 @@ class IsmcControllerNode(Node):
         twist.linear.x = float(v)
         twist.angular.z = float(w)
         self._cmd_pub.publish(msg)
+        if not self._options.lockstep:
+            self._sent.append((float(v), float(w)))
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
         frame = self._options.base_frame_id

@@ -42,6 +42,7 @@ from typing import Optional, Protocol
 
 from ismc_controller.core.control_law import ControlOutput, IsmcController
 from ismc_controller.core.geometry import yaw_round_trip
+from ismc_controller.core.latency import predict_pose
 from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import ReferenceSample, Trajectory
@@ -136,3 +137,63 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
                             ur=data[:, 7:9], u=data[:, 9:11], uc=data[:, 11:13],
                             udisc=data[:, 13:15], s=data[:, 15:17], qe=data[:, 17:20],
                             p=data[:, 20:23])
+
+
+def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twist') -> dict:
+    """
+    Run the closed loop against a robot that latches its command n periods late.
+
+    The delay model of :mod:`ismc_controller.core.latency`: the command computed from the
+    pose at t_k takes effect at t_{k+n} (n = ``delay_periods``); before the first one the
+    robot holds zero.  This is the ideal of the real-time loop (no jitter, no losses) and the
+    check of its predictor.
+
+    :param scenario: the scenario (rate = ``plant.odom_rate``).
+    :param delay_periods: n ≥ 0; 0 is the lock-step loop.
+    :param predict: ``twist`` (the measured body twist, then the pending commands plus p̂:
+        what the controller node does), ``command`` (the commands only, p̂ = 0) or ``none``
+        (the law sees t_k).
+    :return: {'rms_position_error', 'max_surface', 'steps'} over [3, 10] s (or
+        :func:`~ismc_controller.core.metrics.window_for` of a shorter run).
+    """
+    if delay_periods < 0 or predict not in ('twist', 'command', 'none'):
+        raise ValueError(f'bad delay_periods {delay_periods!r} or predict {predict!r}')
+    plant = scenario.plant
+    period_ns = period_nanoseconds(plant.odom_rate)
+    steps = step_count(plant.duration, period_ns)
+    period = seconds(period_ns)
+    trajectory = Trajectory(scenario.trajectory)
+    disturbance = DisturbanceModel(scenario.disturbance)
+    law = IsmcController(scenario.controller)
+    state = (plant.initial_x, plant.initial_y, plant.initial_theta)
+    queue = [(0.0, 0.0)] * delay_periods   # sent, not yet in force; queue[0] is next
+    held = (0.0, 0.0)
+    times, errors, surface = [], [], 0.0
+    for k in range(steps + 1):
+        t = seconds(k * period_ns)
+        if delay_periods:
+            held = queue.pop(0)
+        reference = trajectory.sample(t)
+        times.append(t)
+        errors.append(math.hypot(state[0] - reference.x, state[1] - reference.y))
+        pose = (state[0], state[1], yaw_round_trip(state[2]))
+        law_time = t
+        if delay_periods and predict != 'none':
+            p = disturbance(t) if predict == 'twist' else (0.0, 0.0, 0.0)
+            twist = (held[0] + p[0], p[1], held[1] + p[2])
+            pose = predict_pose(pose, twist, queue, held, period)
+            law_time = t + delay_periods * period
+        out = law.step(pose, measured_reference(trajectory.sample(law_time)),
+                       period if k else 0.0)
+        surface = max(surface, abs(out.surface[0]), abs(out.surface[1]))
+        if delay_periods:
+            queue.append((out.v, out.w))
+        else:
+            held = (out.v, out.w)
+        if k < steps:
+            state = integrate(state, held, t, period, disturbance, plant.integration_step)
+    t_array, e_array = np.asarray(times), np.asarray(errors)
+    start, end = window_for(float(t_array[-1]))
+    mask = (t_array >= start) & (t_array <= end)
+    return {'rms_position_error': float(np.sqrt(np.mean(e_array[mask] ** 2))),
+            'max_surface': surface, 'steps': steps}

@@ -47,6 +47,7 @@ from typing import Dict, List, Optional
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
+from ismc_controller.tools import scheduling
 
 NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
          'ismc_controller': 'ismc_controller.ros.controller_node',
@@ -438,7 +439,7 @@ class _InProcess(_Launcher):
 def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                    timeout: float = 600.0, domain_id: Optional[int] = None,
                    executor_kind: str = 'events', extra_nodes=(),
-                   reference_rate: Optional[float] = None) -> RunOutcome:
+                   reference_rate: Optional[float] = None, rt_priority: int = 0) -> RunOutcome:
     """
     Run the three nodes and a monitor in one executor with a private context.
 
@@ -451,11 +452,20 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     :param extra_nodes: callables (context, namespace) → Node added to the executor; each
         counts as one more ``odom`` subscriber the plant waits for.
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
+    :param rt_priority: real time: run under SCHED_FIFO at this priority (0: normal;
+        :mod:`ismc_controller.tools.scheduling`).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
-    extra = list(extra_nodes)
+    with scheduling.this_thread(0 if lockstep else
+                                scheduling.priority_for('sim_plant', rt_priority)):
+        return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
+                               executor_kind, list(extra_nodes), reference_rate)
+
+
+def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
+                    reference_rate) -> RunOutcome:
     context = _private_context(domain_id)
     nodes: list = []
     try:
@@ -483,9 +493,10 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
 
 # --------------------------------------------------------------------------- processes
 class _Processes(_Launcher):
-    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env):
+    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
         self._work_dir, self._extra, self._env = work_dir, extra, env
+        self._priorities = priorities or {}   # process name → SCHED_FIFO priority (0: normal)
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}
@@ -495,7 +506,8 @@ class _Processes(_Launcher):
                                 encoding='utf-8')
         self.processes[name] = subprocess.Popen(
             command, env=self._env, stdout=self._logs[name], stderr=subprocess.STDOUT,
-            start_new_session=True)
+            start_new_session=True,
+            preexec_fn=scheduling.preexec(self._priorities.get(name, 0)))
 
     def _node(self, name):
         self._start(name, node_command(NODES[name], self._params_file, self._lockstep,
@@ -538,7 +550,7 @@ class _Processes(_Launcher):
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
-                  reference_rate: Optional[float] = None) -> RunOutcome:
+                  reference_rate: Optional[float] = None, rt_priority: int = 0) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -552,15 +564,32 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :param record: record the run to this ``.mcap`` file (an ``ismc_record`` process); the
         monitor then keeps only what the metrics need (the bag has the rest).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
+    :param rt_priority: real time: the base SCHED_FIFO priority of the nodes, the recorder
+        and this process's monitor (0: normal; :mod:`ismc_controller.tools.scheduling`);
+        the extra processes keep the normal scheduler.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    base = 0 if lockstep else rt_priority
+    priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     extra = [list(c) for c in extra_processes]
     if record is not None:
+        priorities[f'extra_{len(extra)}'] = scheduling.priority_for('recorder', base)
         extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace))
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_run_'))
     work_dir.mkdir(parents=True, exist_ok=True)
+    with scheduling.this_thread(scheduling.priority_for('monitor', base)):
+        outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
+                                 record, reference_rate, priorities)
+    outcome.work_dir = str(work_dir)
+    if record is not None:
+        outcome.bag = str(record)
+    return outcome
+
+
+def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
+                   reference_rate, priorities) -> RunOutcome:
     context = _private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
@@ -572,16 +601,13 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate)
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment())
+                              ros_environment(), priorities)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
         monitor.destroy_node()
     finally:
         context.try_shutdown()
-    outcome.work_dir = str(work_dir)
-    if record is not None:
-        outcome.bag = str(record)
     return outcome
 
 

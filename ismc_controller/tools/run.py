@@ -33,6 +33,7 @@ import sys
 from typing import List, Optional
 
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
+from ismc_controller.tools import scheduling
 from ismc_controller.tools.launch import (DISCOVERY_VARIABLE, in_process_recorder,
                                           run_in_process, run_processes, RunOutcome)
 
@@ -83,6 +84,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
+    parser.add_argument('--rt-priority', default='auto', metavar='P',
+                        help='real time: run the nodes under SCHED_FIFO, the plant and the '
+                        'controller at priority P, the reference at P-1, the monitor and '
+                        'recorder at P-2 (auto: %d if permitted, else normal and said so; '
+                        'off: normal)' % scheduling.DEFAULT_PRIORITY)
     args = parser.parse_args(argv)
 
     def interrupt(signum, frame):
@@ -93,6 +99,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     signal.signal(signal.SIGINT, interrupt)
     try:
         scenario = load_scenario(args.scenario)
+        rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, args.real_time)
+        specified = scenario.plant
         plant = {}
         if args.control_rate:
             plant['odom_rate'] = args.control_rate
@@ -100,9 +108,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             plant['duration'] = args.duration
         if plant:
             scenario = scenario.replace(plant=plant)
-        changed = [f'{flag} {value:g}' for flag, value in
-                   (('--control-rate', args.control_rate), ('--duration', args.duration))
-                   if value]
+        changed = [f'{flag} {value:g}' for flag, value, default in
+                   (('--control-rate', args.control_rate, specified.odom_rate),
+                    ('--duration', args.duration, specified.duration))
+                   if value and value != default]
     except ValueError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
@@ -116,19 +125,23 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.in_process:
             extra = [] if record is None else [in_process_recorder(record, scenario, lockstep)]
             outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace,
-                                     extra_nodes=extra, reference_rate=args.reference_rate)
+                                     extra_nodes=extra, reference_rate=args.reference_rate,
+                                     rt_priority=rt_priority)
             if record is not None:
                 outcome.bag = str(record)
         else:
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
                                     work_dir=out / 'logs', record=record,
-                                    reference_rate=args.reference_rate)
+                                    reference_rate=args.reference_rate,
+                                    rt_priority=rt_priority)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
     (out / 'metrics.json').write_text(json.dumps(outcome.to_json(), indent=2) + '\n',
                                       encoding='utf-8')
     print(format_metrics(outcome))
+    if not lockstep:
+        print(f'  {scheduling_line}')
     print(f'  metrics written to {out / "metrics.json"}')
     if outcome.bag is not None:
         print(f'  recorded to {outcome.bag} (check it: ismc_check {outcome.bag})')

@@ -34,8 +34,12 @@ publishes ``cmd_vel``.  The run ends after step N = duration·odom_rate has been
 
 Real time (``lockstep: false``): once the same peers are there (or ``start_timeout`` passed),
 a timer at ``odom_rate`` on the node clock integrates over the elapsed time and publishes
-odometry stamped now; a command takes effect when it arrives (the state is integrated up to
-that moment with the previous one).  A command older than
+odometry stamped now.  ``command_latch: tick`` (default): the newest command received takes
+effect at the next tick and is held until the one after, as a ros2_control base samples
+``cmd_vel`` once per update cycle (the delay is then a whole number of periods, which the
+controller predicts, :mod:`ismc_controller.core.latency`); the odometry's twist is the one in
+force from its stamp on.  ``arrival``: a command takes effect when it arrives (the state is
+integrated up to that moment with the previous one).  A command older than
 ``cmd_timeout`` (if > 0) brings the robot to rest.
 
 A command with NaN/Inf is refused and counted; the held command stays in force.
@@ -84,6 +88,7 @@ class SimPlantNode(Node):
             if self.params.duration > 0.0 else None
         self._step = 0
         self._held = (0.0, 0.0)
+        self._received = (0.0, 0.0)    # real time, command_latch tick: latched at the next tick
         self._last_cmd_receipt: Optional[int] = None
         self._resting = False
         self._awaiting = False
@@ -144,10 +149,15 @@ class SimPlantNode(Node):
                 self._advance(self._held)  # the step was answered, with an unusable value
             return
         if not self._options.lockstep:
-            # The wheels react when the command arrives: integrate up to now with the old
-            # command first (else every command would act one odometry period late).
-            self._advance_real_time(self.get_clock().now().nanoseconds)
-            self._held = command
+            if self._options.command_latch == 'arrival':
+                # The wheels react when the command arrives: integrate up to now with the old
+                # command first.
+                self._advance_real_time(self.get_clock().now().nanoseconds)
+                self._held = command
+            else:
+                # Latched at the next tick, as a ros2_control base reads cmd_vel once per
+                # update cycle: the delay is a whole number of periods, not a random one.
+                self._received = command
             self._last_cmd_receipt = self.get_clock().now().nanoseconds
             if self._resting:
                 self._resting = False
@@ -290,6 +300,10 @@ class SimPlantNode(Node):
         if abs(interval - self._period_ns) > 0.1 * self._period_ns:
             self.counters['off_rate_periods'] += 1
         command = self._advance_real_time(now)
+        if self._options.command_latch == 'tick' and not self._resting:
+            # The newest command takes effect now; the odometry reports the twist in force
+            # from its stamp on (REP 105: the body velocity at the stamp).
+            self._held = command = self._received
         self.counters['steps'] += 1
         t = seconds(now - self._origin_ns)
         self._publish_odometry(now, t, command)

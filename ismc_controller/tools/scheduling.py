@@ -1,0 +1,140 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Real-time scheduling (Linux ``SCHED_FIFO``) for the processes of a real-time run.
+
+Why: on a shared 2-core machine, a real-time loop at the normal priority competes with every
+other process; measured here with a load average of 8–10 from other work, case (b) at 200 Hz
+reached 110–190 Hz with 38–69 % of the periods within 10 % (RMS 9–270 mm), and with the nodes
+under ``SCHED_FIFO`` the same hour 199–200 Hz, 98–100 % within 10 %, 5.8 mm.  A robot's
+control loop runs so (ros2_control's controller manager asks for ``SCHED_FIFO`` too).
+
+The priorities, from a base P (``ismc_run --rt-priority P``): the plant and the controller P
+(the loop), the reference publisher P − 1, the run's monitor and the recorder P − 2 (they may
+lag; their queues are deep).  Threads inherit the policy of the thread that creates them, so
+a process is switched before it starts (``preexec_fn``) and DDS's threads follow.  The
+kernel's real-time throttling (``sched_rt_runtime_us``, 95 % by default) keeps a runaway
+process from freezing the machine.  Lock-step runs never use it: they run as fast as they
+can, and a busy loop under ``SCHED_FIFO`` would starve everything else.
+
+Permission: root, ``CAP_SYS_NICE`` or an ``rtprio`` limit (``/etc/security/limits.conf``,
+``@realtime - rtprio 98``, as the ros2_control real-time guide sets it).  Without it
+:func:`permitted` says why and the run uses the normal scheduler (and says so).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from typing import Callable, Dict, Optional
+
+#: Priority offsets from the base, per role.
+OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'reference_publisher': -1,
+                           'monitor': -2, 'recorder': -2}
+#: The base used when ``--rt-priority auto`` finds it permitted.
+DEFAULT_PRIORITY = 20
+MAX_PRIORITY = 98
+
+
+def priority_for(role: str, base: int) -> int:
+    """Return the SCHED_FIFO priority of a role (1 … 98), or 0 if base is 0 (off)."""
+    if base <= 0:
+        return 0
+    return max(1, min(MAX_PRIORITY, base + OFFSETS.get(role, -2)))
+
+
+def permitted(priority: int = 1) -> Optional[str]:
+    """
+    Tell whether this process may switch a thread to SCHED_FIFO at ``priority``.
+
+    Tried on a throwaway thread (the policy is per thread on Linux), so nothing else changes.
+
+    :return: None if it may, else the reason.
+    """
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'this platform has no sched_setscheduler'
+    outcome: Dict[str, Optional[str]] = {'error': None}
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError as exc:
+            outcome['error'] = (f'SCHED_FIFO {priority} not permitted ({exc.strerror}; needs '
+                                'root, CAP_SYS_NICE or an rtprio limit)')
+
+    thread = threading.Thread(target=attempt, name='rt-probe')
+    thread.start()
+    thread.join()
+    return outcome['error']
+
+
+def preexec(priority: int) -> Optional[Callable[[], None]]:
+    """Return a ``preexec_fn`` that puts a child process under SCHED_FIFO, or None if 0."""
+    if priority <= 0:
+        return None
+
+    def switch() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    return switch
+
+
+@contextlib.contextmanager
+def this_thread(priority: int):
+    """Run the block with the calling thread under SCHED_FIFO (threads it starts inherit)."""
+    if priority <= 0:
+        yield
+        return
+    previous = (os.sched_getscheduler(0), os.sched_getparam(0))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, previous[0], previous[1])
+
+
+def resolve(request: str, real_time: bool) -> tuple:
+    """
+    Turn ``--rt-priority`` into a base priority and a line for the run's report.
+
+    :param request: ``auto`` (DEFAULT_PRIORITY if permitted, else off), ``0``/``off``, or
+        a number 1 … 98 (an error if not permitted).
+    :param real_time: lock-step runs never use real-time scheduling.
+    :return: (base, message).
+    :raises ValueError: on a bad request, or an explicit priority that is not permitted.
+    """
+    text = str(request).strip().lower()
+    if not real_time or text in ('0', 'off'):
+        return 0, 'scheduling: normal' + ('' if real_time else ' (lock-step)')
+    if text == 'auto':
+        base = DEFAULT_PRIORITY
+    else:
+        try:
+            base = int(text)
+        except ValueError:
+            raise ValueError(f'--rt-priority must be auto, off or 1…{MAX_PRIORITY}, '
+                             f'got {request!r}') from None
+        if not 1 <= base <= MAX_PRIORITY:
+            raise ValueError(f'--rt-priority must be auto, off or 1…{MAX_PRIORITY}, '
+                             f'got {request!r}')
+    reason = permitted(base)
+    if reason is not None:
+        if text == 'auto':
+            return 0, (f'scheduling: normal — {reason}; the rate may not be held on a loaded '
+                       'machine (see the README, Real time)')
+        raise ValueError(reason)
+    return base, (f'scheduling: SCHED_FIFO, priority {priority_for("sim_plant", base)} plant '
+                  f'and controller, {priority_for("reference_publisher", base)} reference, '
+                  f'{priority_for("monitor", base)} monitor and recorder')
