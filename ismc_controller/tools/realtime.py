@@ -38,6 +38,7 @@ from typing import List, Optional
 
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
+from ismc_controller.tools import scheduling
 
 
 def _burn(stop_at: float) -> None:
@@ -47,7 +48,7 @@ def _burn(stop_at: float) -> None:
 
 
 def run_rate(rate: float, repeat: int, duration: float, stress: bool,
-             reference_rate: Optional[float] = None) -> List[dict]:
+             reference_rate: Optional[float] = None, rt_priority: int = 0) -> List[dict]:
     """Run case (b) in real time at one rate ``repeat`` times; return one row per run."""
     from ismc_controller.tools.launch import run_processes
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate, 'duration': duration})
@@ -62,7 +63,8 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
         try:
             with tempfile.TemporaryDirectory() as work:
                 outcome = run_processes(scenario, lockstep=False, work_dir=pathlib.Path(work),
-                                        reference_rate=reference_rate)
+                                        reference_rate=reference_rate,
+                                        rt_priority=rt_priority)
         finally:
             if burner is not None:
                 burner.terminate()
@@ -72,6 +74,8 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
         rms = m.get('rms_position_error')
         rows.append({
             'rate': rate, 'run': index + 1, 'stress': stress,
+            'scheduling': f'SCHED_FIFO {rt_priority}' if rt_priority else 'normal',
+            'load_average': os.getloadavg()[0],
             'rms_position_error': rms, 'lockstep_rms': lockstep_rms,
             'ratio_to_lockstep': rms / lockstep_rms if rms is not None else None,
             'max_abs_s1': m.get('max_abs_s1'), 'max_abs_s2': m.get('max_abs_s2'),
@@ -89,8 +93,9 @@ def format_table(rows: List[dict]) -> str:
     def f(value, scale=1.0, digits=1):
         return '-' if value is None else f'{value * scale:.{digits}f}'
     lines = ['| rate | run | RMS [mm] | lock-step [mm] | ratio | max\\|s1\\| | max\\|s2\\| | '
-             'max\\|v\\| | rate reached [Hz] | periods ±10 % | latency p50 / p99 [ms] |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             'max\\|v\\| | rate reached [Hz] | periods ±10 % | latency p50 / p99 [ms] | '
+             'load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         lines.append(
             f'| {r["rate"]:g} Hz | {r["run"]} | {f(r["rms_position_error"], 1e3)} | '
@@ -98,7 +103,8 @@ def format_table(rows: List[dict]) -> str:
             f'{f(r["max_abs_s1"], 1, 3)} | {f(r["max_abs_s2"], 1, 3)} | '
             f'{f(r["max_abs_v"], 1, 2)} | {f(r["rate_reached"])} | '
             f'{f(r["periods_within_10_percent"], 100)} % | '
-            f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)} |')
+            f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)} | '
+            f'{f(r.get("load_average"), 1, 1)} |')
     return '\n'.join(lines)
 
 
@@ -112,14 +118,24 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--duration', type=float, default=10.0, help='run length [s]')
     parser.add_argument('--stress', action='store_true', help='burn one core meanwhile')
     parser.add_argument('--reference-rate', type=float, help='reference rate [Hz]')
+    parser.add_argument('--rt-priority', default='auto', metavar='P',
+                        help='SCHED_FIFO base priority of the nodes, as ismc_run (auto, off, '
+                        '1-98)')
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('realtime.json'))
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    try:
+        rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, True)
+    except ValueError as exc:
+        parser.error(str(exc))
+    print(scheduling_line, flush=True)
     rows = []
     for rate in args.rates:
-        rows += run_rate(rate, args.repeat, args.duration, args.stress, args.reference_rate)
+        rows += run_rate(rate, args.repeat, args.duration, args.stress, args.reference_rate,
+                         rt_priority)
         print(format_table(rows[-args.repeat:]).split('\n', 2)[-1], flush=True)
-    machine = {'cores': os.cpu_count(), 'load_average': os.getloadavg()}
+    machine = {'cores': os.cpu_count(), 'load_average': os.getloadavg(),
+               'scheduling': scheduling_line}
     args.out.write_text(json.dumps({'machine': machine, 'rows': rows}, indent=2) + '\n',
                         encoding='utf-8')
     print()

@@ -22,11 +22,16 @@ under ``SCHED_FIFO`` the same hour 199–200 Hz, 98–100 % within 10 %, 5.8 mm.
 control loop runs so (ros2_control's controller manager asks for ``SCHED_FIFO`` too).
 
 The priorities, from a base P (``ismc_run --rt-priority P``): the plant and the controller P
-(the loop), the reference publisher P − 1, the run's monitor and the recorder P − 2 (they may
-lag; their queues are deep).  Threads inherit the policy of the thread that creates them, so
-a process is switched before it starts (``preexec_fn``) and DDS's threads follow.  The
-kernel's real-time throttling (``sched_rt_runtime_us``, 95 % by default) keeps a runaway
-process from freezing the machine.  Lock-step runs never use it: they run as fast as they
+(the loop), the reference publisher P − 1, the run's monitor and the recorder 1 — the lowest
+real-time priority: above every normal process, so that they keep up with the loop under a
+foreign load (measured at 500 Hz with a load average of 15 from other jobs: at nice −10 on the
+normal scheduler they lost 90–100 % of the samples; at priority 1 none), and below the loop,
+which they cannot delay.  The caveat: their work is not periodic (a backlog of deep queues),
+and when the real-time threads together use up the kernel's real-time budget
+(``sched_rt_runtime_us``, 95 % of each second by default) the throttling stops *every*
+real-time thread for the rest of that second — seen as 40–53 ms stalls of the loop at
+500 Hz–1 kHz on this machine when the CPU was short.  Threads inherit the policy of the thread that creates
+them, so a process is switched before it starts (``preexec_fn``) and DDS's threads follow.  Lock-step runs never use it: they run as fast as they
 can, and a busy loop under ``SCHED_FIFO`` would starve everything else.
 
 Permission: root, ``CAP_SYS_NICE`` or an ``rtprio`` limit (``/etc/security/limits.conf``,
@@ -41,19 +46,27 @@ import os
 import threading
 from typing import Callable, Dict, Optional
 
-#: Priority offsets from the base, per role.
-OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'reference_publisher': -1,
-                           'monitor': -2, 'recorder': -2}
+#: Priority offsets from the base, per role (the loop's periodic processes).
+OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'reference_publisher': -1}
+#: The priority of the roles with deep queues (the monitor, the recorder).
+OBSERVER_PRIORITY = 1
 #: The base used when ``--rt-priority auto`` finds it permitted.
 DEFAULT_PRIORITY = 20
 MAX_PRIORITY = 98
 
 
 def priority_for(role: str, base: int) -> int:
-    """Return the SCHED_FIFO priority of a role (1 … 98), or 0 if base is 0 (off)."""
+    """
+    Return the SCHED_FIFO priority of a role (1 … 98).
+
+    :return: 0 if base is 0 (off); :data:`OBSERVER_PRIORITY` for a role off the loop
+        (monitor, recorder).
+    """
     if base <= 0:
         return 0
-    return max(1, min(MAX_PRIORITY, base + OFFSETS.get(role, -2)))
+    if role not in OFFSETS:
+        return OBSERVER_PRIORITY
+    return max(1, min(MAX_PRIORITY, base + OFFSETS[role]))
 
 
 def permitted(priority: int = 1) -> Optional[str]:
@@ -82,7 +95,7 @@ def permitted(priority: int = 1) -> Optional[str]:
 
 
 def preexec(priority: int) -> Optional[Callable[[], None]]:
-    """Return a ``preexec_fn`` that puts a child process under SCHED_FIFO, or None if 0."""
+    """Return a ``preexec_fn`` for :func:`priority_for`'s value (None if 0)."""
     if priority <= 0:
         return None
 
@@ -93,7 +106,7 @@ def preexec(priority: int) -> Optional[Callable[[], None]]:
 
 @contextlib.contextmanager
 def this_thread(priority: int):
-    """Run the block with the calling thread under SCHED_FIFO (threads it starts inherit)."""
+    """Run the block at :func:`priority_for`'s value (threads started in it inherit it)."""
     if priority <= 0:
         yield
         return
@@ -137,4 +150,4 @@ def resolve(request: str, real_time: bool) -> tuple:
         raise ValueError(reason)
     return base, (f'scheduling: SCHED_FIFO, priority {priority_for("sim_plant", base)} plant '
                   f'and controller, {priority_for("reference_publisher", base)} reference, '
-                  f'{priority_for("monitor", base)} monitor and recorder')
+                  f'{OBSERVER_PRIORITY} monitor and recorder')
