@@ -30,9 +30,10 @@ which they cannot delay.  The caveat: their work is not periodic (a backlog of d
 and when the real-time threads together use up the kernel's real-time budget
 (``sched_rt_runtime_us``, 95 % of each second by default) the throttling stops *every*
 real-time thread for the rest of that second — seen as 40–53 ms stalls of the loop at
-500 Hz–1 kHz on this machine when the CPU was short.  Threads inherit the policy of the thread that creates
-them, so a process is switched before it starts (``preexec_fn``) and DDS's threads follow.  Lock-step runs never use it: they run as fast as they
-can, and a busy loop under ``SCHED_FIFO`` would starve everything else.
+500 Hz–1 kHz on this machine when the CPU was short.  Threads inherit the policy of the
+thread that creates them, so a process is switched before it starts (``preexec_fn``) and
+DDS's threads follow.  Lock-step runs never use it: they run as fast as they can, and a busy
+loop under ``SCHED_FIFO`` would starve everything else.
 
 Permission: root, ``CAP_SYS_NICE`` or an ``rtprio`` limit (``/etc/security/limits.conf``,
 ``@realtime - rtprio 98``, as the ros2_control real-time guide sets it).  Without it
