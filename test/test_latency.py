@@ -18,7 +18,8 @@ import dataclasses
 import math
 import random
 
-from ismc_controller.core.latency import body_propagate, latch_periods, predict_pose
+from ismc_controller.core.latency import (body_propagate, input_gain, integral_correction,
+                                          latch_periods, predict_pose)
 from ismc_controller.system.scenarios import load_scenario
 from ismc_controller.system.simulation import simulate, simulate_latched
 import pytest
@@ -112,3 +113,59 @@ def test_simulate_latched_refuses_bad_arguments():
         simulate_latched(_paper_b(200.0), -1)
     with pytest.raises(ValueError):
         simulate_latched(_paper_b(200.0), 1, 'guess')
+
+
+def test_input_gain_is_h_times_g():
+    from ismc_controller.core.control_law import input_matrix, surface_jacobian, TrackingError
+    error = TrackingError(0.3, -0.2, 0.4)
+    rows, columns = surface_jacobian(error), input_matrix(error)
+    expected = [sum(r[i] * c[i] for i in range(3)) for r in rows for c in columns]
+    assert [value for row in input_gain(error) for value in row] == \
+        pytest.approx(expected, abs=1e-15)
+
+
+def test_integral_correction_is_zero_when_the_assumed_command_was_applied():
+    gain = ((0.0, 1.0), (1.0, 0.3))
+    applied = [(0, (1.0, 0.5)), (5_000_000, (1.0, 0.5)), (10_000_000, (2.0, 0.0))]
+    assert integral_correction(5_000_000, 10_000_000, (1.0, 0.5), gain, applied) == (0.0, 0.0)
+
+
+def test_integral_correction_counts_the_time_another_command_was_held():
+    gain = ((0.0, 1.0), (1.0, 0.5))
+    # Assumed (2, 1) over [10, 20) ms; the robot held (1, 0) until 14 ms, then (2, 1).
+    applied = [(5_000_000, (1.0, 0.0)), (14_000_000, (2.0, 1.0)), (30_000_000, (0.0, 0.0))]
+    delta = integral_correction(10_000_000, 20_000_000, (2.0, 1.0), gain, applied)
+    dv, dw = -1.0 * 0.004, -1.0 * 0.004
+    assert delta == pytest.approx((dw, dv + 0.5 * dw), abs=1e-15)
+
+
+def test_integral_correction_of_an_empty_interval_is_zero():
+    assert integral_correction(5, 5, (1.0, 1.0), ((0, 1), (1, 0)), [(0, (0.0, 0.0))]) == \
+        (0.0, 0.0)
+
+
+def test_adjust_integral_moves_s_by_minus_the_correction():
+    from ismc_controller.core.control_law import IsmcController
+    from ismc_controller.core.trajectories import ReferenceSample
+    law, twin = IsmcController(), IsmcController()
+    reference = ReferenceSample(0.0, 0.0, 0.0, 1.0, 0.0)
+    for controller in (law, twin):
+        controller.step((0.1, 0.05, 0.02), reference, 0.0)
+    law.adjust_integral((0.01, -0.02))
+    s_law = law.step((0.1, 0.05, 0.02), reference, 0.005).surface
+    s_twin = twin.step((0.1, 0.05, 0.02), reference, 0.005).surface
+    assert s_law == pytest.approx((s_twin[0] - 0.01, s_twin[1] + 0.02), abs=1e-12)
+    with pytest.raises(ValueError):
+        law.adjust_integral((float('nan'), 0.0))
+
+
+@pytest.mark.parametrize('rate', [200.0, 500.0])
+def test_correcting_the_integral_keeps_sliding_through_late_commands(rate):
+    """20 % of the commands miss their tick: uncorrected, s jumps; corrected, it stays."""
+    scenario = _paper_b(rate)
+    plain = simulate_latched(scenario, 1, late=0.2, seed=1)
+    corrected = simulate_latched(scenario, 1, late=0.2, correct=True, seed=1)
+    assert plain['late_commands'] == corrected['late_commands'] > 0
+    assert corrected['max_surface'] <= 0.03, corrected
+    assert plain['max_surface'] >= 2.0 * corrected['max_surface'], (plain, corrected)
+    assert corrected['rms_position_error'] <= plain['rms_position_error']

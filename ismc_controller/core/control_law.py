@@ -319,6 +319,22 @@ class IsmcController:
         """Return the output of the last step, or None after a reset."""
         return self._last
 
+    def adjust_integral(self, delta: Vector2) -> None:
+        """
+        Add a correction to the integral Σ H (f + g uc) dt of (10) (real time).
+
+        For a period in which the robot held another command than the one the law assumed
+        (a command late or never applied): delta = Hg·∫(u_applied − u_assumed) dt, so that
+        the integral counts what happened and s keeps measuring the disturbance alone
+        (:func:`ismc_controller.core.latency.integral_correction`).
+
+        :param delta: (Δ for s1, Δ for s2).
+        :raises ValueError: if delta is not finite; nothing changes then.
+        """
+        _check_finite('delta', delta)
+        if self._started:
+            self._integral = (self._integral[0] + delta[0], self._integral[1] + delta[1])
+
     def step(self, pose: Vector3, reference: ReferenceSample, dt: float) -> ControlOutput:
         """
         Compute the command for one sample.

@@ -66,6 +66,19 @@ of the motion unpredicted: 8.4 mm at 200 Hz, n = 1.
 The integral of (10) then also counts what happened: command k is held exactly over the
 interval between its law time and the next one, which is what the integral assumes.
 
+When it was not (a command late by a tick, one superseded before it took effect, a stall):
+the robot held u(t) ≠ u_k over part of [L_k, L_{k+1}), and s = s0 − s0(t0) − ∫H(f + g·uc)
+would grow as Hg·(u(t) − u_k) — a transport glitch read as a disturbance, which the switching
+term then fights (and the sliding-loss guard may trip on).  Where the robot reports what it
+applied and when (this package's plant: ``sim_plant/applied_cmd``), the integral is corrected
+by
+
+    Δ_k = Hg(qe_k) · ∫_{L_k}^{L_{k+1}} (u(t) − u_k) dt,   Hg = [[0, 1], [1, b]],
+    b = −xe sin θe + ye cos θe                                                      (P2)
+
+(:func:`integral_correction`), so that ṡ = Hg·(udisc + d) holds over every period, whatever
+the transport did.
+
 ROS-free core: standard library only.
 """
 
@@ -137,3 +150,47 @@ def predict_pose(pose: Pose, measured_twist: Twist, pending: Sequence[Command],
     for v, w in pending:
         predicted = body_propagate(predicted, (v + p1, p2, w + p3), period)
     return predicted
+
+
+Gain = Tuple[Tuple[float, float], Tuple[float, float]]
+
+
+def input_gain(error: Tuple[float, float, float]) -> Gain:
+    """
+    Return Hg of (P2) for the error (xe, ye, θe): the rows for s1 and s2.
+
+    :param error: qe at the law step.
+    :return: ((0, 1), (1, b)) with b = −xe sin θe + ye cos θe.
+    """
+    xe, ye, theta = error
+    return ((0.0, 1.0), (1.0, -xe * math.sin(theta) + ye * math.cos(theta)))
+
+
+def integral_correction(start: int, end: int, assumed: Command, gain: Gain,
+                        applied: Sequence[Tuple[int, Command]]) -> Tuple[float, float]:
+    """
+    Return Δ of (P2) for one law interval.
+
+    :param start: L_k [ns].
+    :param end: L_{k+1} [ns].
+    :param assumed: u_k, the command the law assumed held over [start, end).
+    :param gain: Hg at step k (:func:`input_gain`).
+    :param applied: (tick [ns], command) the robot applied from each tick on, oldest first;
+        the command in force at ``start`` must be known (a tick at or before it), else the
+        part before the first tick counts as the assumed command.
+    :return: (Δ for s1, Δ for s2).
+    """
+    if end <= start:
+        return (0.0, 0.0)
+    dv = dw = 0.0
+    for index, (tick, command) in enumerate(applied):
+        if tick >= end:
+            break
+        following = applied[index + 1][0] if index + 1 < len(applied) else end
+        lo, hi = max(tick, start), min(following, end)
+        if hi <= lo:
+            continue
+        span = (hi - lo) * 1e-9
+        dv += (command[0] - assumed[0]) * span
+        dw += (command[1] - assumed[1]) * span
+    return (gain[0][0] * dv + gain[0][1] * dw, gain[1][0] * dv + gain[1][1] * dw)

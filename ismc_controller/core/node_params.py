@@ -70,6 +70,10 @@ class ControllerNodeParams:
         'the twist of the odometry message (the command in force plus the disturbance, '
         'REP 105); command: the commands sent (for odometry without a twist; the disturbance '
         'is then not predicted).', choices=('odometry', 'command'))
+    use_applied_command: bool = spec(
+        True, 'Real time, predict: correct the integral by what the robot reports it applied '
+        '(sim_plant/applied_cmd), so that a command late or never applied does not show in s '
+        'as a disturbance; without such a publisher nothing changes.')
     command_transport: float = spec(0.0003, 'Real time: the assumed time from publishing a '
                                     'command to the robot applying it, added to the measured '
                                     'odometry transport and compute time in L̂.', 's',

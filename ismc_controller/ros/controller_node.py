@@ -69,6 +69,7 @@ the law (logged).  On shutdown a zero command is published.
 from __future__ import annotations
 
 import collections
+import itertools
 import math
 from typing import Dict, Optional, Set, Tuple
 
@@ -76,7 +77,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
                                               tracking_error)
-from ismc_controller.core.latency import latch_periods, predict_pose
+from ismc_controller.core.latency import (input_gain, integral_correction, latch_periods,
+                                          predict_pose)
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -129,6 +131,9 @@ class IsmcControllerNode(Node):
         self._reference_sub = self.create_subscription(
             Odometry, contract.REFERENCE, self._on_reference,
             reader_qos(contract.REFERENCE, lockstep))
+        if not lockstep:
+            self.create_subscription(TwistStamped, contract.APPLIED_CMD, self._on_applied,
+                                     topic_qos(contract.APPLIED_CMD))
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -145,6 +150,10 @@ class IsmcControllerNode(Node):
         self._sent = collections.deque(maxlen=_MAX_LATCH_PERIODS)  # real time: commands sent
         self._last_odom_stamp: Optional[int] = None
         self._period_estimate: Optional[float] = None  # the robot's tick period [s]
+        # Real time: what the robot reports it applied, (tick ns, (v, w)), and the law's
+        # intervals not yet corrected by it, (law time ns, command, Hg) (core/latency.py, P2).
+        self._applied: collections.deque = collections.deque(maxlen=256)
+        self._intervals: collections.deque = collections.deque(maxlen=256)
         self._cmd_matched = False                  # cmd_vel has had a matched subscriber
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
@@ -153,7 +162,7 @@ class IsmcControllerNode(Node):
         self.counters = {'steps': 0, 'rejected_odom': 0, 'rejected_reference': 0,
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
                          'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
-                         'reference_misaligned': 0}
+                         'reference_misaligned': 0, 'integral_corrections': 0}
         mode = 'lock-step' if self._options.lockstep else 'real time'
         self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
                                f'cmd_vel as {self._cmd_type.__name__}')
@@ -255,9 +264,41 @@ class IsmcControllerNode(Node):
             twist = (in_force[0], 0.0, in_force[1])
         lead = periods * period
         moved = predict_pose(pose, twist, pending, in_force, period)
-        self._compute(stamp, moved, propagate(reference, offset + lead),
-                      law_time=stamp + int(round(lead * 1e9)),
+        law_time = stamp + int(round(lead * 1e9))
+        self._correct_integral(law_time)
+        self._compute(stamp, moved, propagate(reference, offset + lead), law_time=law_time,
                       measured=tracking_error(pose, aligned))
+
+    def _on_applied(self, msg: TwistStamped) -> None:
+        command = (msg.twist.linear.x, msg.twist.angular.z)
+        if not all(map(math.isfinite, command)):
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._applied and stamp < self._applied[-1][0]:
+            self._applied.clear()  # the plant restarted
+        self._applied.append((stamp, command))
+
+    def _correct_integral(self, law_time: int) -> None:
+        """
+        Correct the integral for the intervals the robot's reports now cover (P2).
+
+        An interval [L_j, L_{j+1}) is corrected once a reported tick has reached L_j: the
+        command latched then is held to L_{j+1}, as the prediction assumes.
+        """
+        if not self._options.use_applied_command or not self._applied or not self.law.started:
+            return
+        applied = self._applied
+        while self._intervals and self._intervals[0][0] <= applied[-1][0]:
+            start, command, gain = self._intervals.popleft()
+            end = self._intervals[0][0] if self._intervals else law_time
+            # Reports from the last tick at or before start on (few: usually one or two).
+            while len(applied) > 1 and applied[1][0] <= start:
+                applied.popleft()
+            delta = integral_correction(start, end, command, gain,
+                                        list(itertools.islice(applied, 0, 8)))
+            if delta != (0.0, 0.0):
+                self.counters['integral_corrections'] += 1
+                self.law.adjust_integral(delta)
 
     def _tick_period(self, stamp: int) -> Optional[float]:
         """Update and return the estimate of the robot's tick period from odometry stamps."""
@@ -339,6 +380,8 @@ class IsmcControllerNode(Node):
             else seconds(law_time - self._last_law_time)
         if dt < 0.0:  # a shorter lead than last time cannot move the law back in time
             dt = 0.0
+        if not self.law.started:
+            self._intervals.clear()  # a new t0: nothing before it is corrected
         try:
             out = self.law.step(pose, reference, dt)
         except ValueError as exc:
@@ -358,6 +401,8 @@ class IsmcControllerNode(Node):
         for old in [k for k in self._pending if k < stamp]:
             del self._pending[old]
         self._safe_command = (out.v, out.w)
+        if not self._options.lockstep and (dt > 0.0 or not self._intervals):
+            self._intervals.append((law_time, (out.v, out.w), input_gain(out.error)))
         if measured is not None:
             out = out._replace(error=measured)
         # Internals first: once cmd_vel is out the plant moves on, and a recorder should
@@ -401,6 +446,7 @@ class IsmcControllerNode(Node):
         self.law.reset()
         self._last_stamp = None
         self._safe_command = (0.0, 0.0)
+        self._intervals.clear()
 
     def _on_watchdog(self) -> None:
         if self._last_odom_receipt is None:

@@ -127,6 +127,7 @@ TRACKING_ERROR = 'ismc/tracking_error'
 NOMINAL_CMD = 'ismc/nominal_cmd'
 SWITCHING_CMD = 'ismc/switching_cmd'
 DISTURBANCE = 'sim_plant/disturbance'
+APPLIED_CMD = 'sim_plant/applied_cmd'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 
@@ -146,6 +147,9 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
     Topic(NOMINAL_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
     Topic(SWITCHING_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
     Topic(DISTURBANCE, (_VECTOR,), MONITOR_QOS, 'sim_plant'),
+    # Real time only: the command the plant applied from the stamp on (each tick, or each
+    # arrival with command_latch arrival); the controller corrects its integral with it.
+    Topic(APPLIED_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'sim_plant'),
     Topic(CLOCK, ('rosgraph_msgs/msg/Clock',), CLOCK_QOS, 'sim_plant'),
     Topic(DIAGNOSTICS, ('diagnostic_msgs/msg/DiagnosticArray',), DIAGNOSTICS_QOS,
           'ismc_controller, sim_plant'),

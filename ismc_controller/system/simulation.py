@@ -38,11 +38,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 from typing import Optional, Protocol
 
 from ismc_controller.core.control_law import ControlOutput, IsmcController
 from ismc_controller.core.geometry import yaw_round_trip
-from ismc_controller.core.latency import predict_pose
+from ismc_controller.core.latency import input_gain, integral_correction, predict_pose
 from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import ReferenceSample, Trajectory
@@ -139,25 +140,34 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
                             p=data[:, 20:23])
 
 
-def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twist') -> dict:
+def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twist',
+                     late: float = 0.0, correct: bool = False, seed: int = 0) -> dict:
     """
     Run the closed loop against a robot that latches its command n periods late.
 
     The delay model of :mod:`ismc_controller.core.latency`: the command computed from the
     pose at t_k takes effect at t_{k+n} (n = ``delay_periods``); before the first one the
-    robot holds zero.  This is the ideal of the real-time loop (no jitter, no losses) and the
-    check of its predictor.
+    robot holds zero.  With ``late`` > 0 each command misses its tick with that probability
+    (seeded) and arrives one tick later, where a newer command may supersede it — the
+    glitches of a real transport.  This is the ideal of the real-time loop and the check of
+    its predictor and of the integral's correction (P2).
 
     :param scenario: the scenario (rate = ``plant.odom_rate``).
     :param delay_periods: n ≥ 0; 0 is the lock-step loop.
     :param predict: ``twist`` (the measured body twist, then the pending commands plus p̂:
         what the controller node does), ``command`` (the commands only, p̂ = 0) or ``none``
         (the law sees t_k).
-    :return: {'rms_position_error', 'max_surface', 'steps'} over [3, 10] s (or
-        :func:`~ismc_controller.core.metrics.window_for` of a shorter run).
+    :param late: probability that a command misses its tick (n ≥ 1 only).
+    :param correct: correct the integral by what the robot applied (P2).
+    :param seed: seed of the late draws.
+    :return: {'rms_position_error', 'max_surface', 'steps', 'late_commands'} over [3, 10] s
+        (or :func:`~ismc_controller.core.metrics.window_for` of a shorter run).
     """
-    if delay_periods < 0 or predict not in ('twist', 'command', 'none'):
-        raise ValueError(f'bad delay_periods {delay_periods!r} or predict {predict!r}')
+    if delay_periods < 0 or predict not in ('twist', 'command', 'none') or \
+            not 0.0 <= late < 1.0 or (late and not delay_periods):
+        raise ValueError(f'bad delay_periods {delay_periods!r}, predict {predict!r} or late '
+                         f'{late!r}')
+    rng = random.Random(seed)
     plant = scenario.plant
     period_ns = period_nanoseconds(plant.odom_rate)
     steps = step_count(plant.duration, period_ns)
@@ -166,13 +176,18 @@ def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twi
     disturbance = DisturbanceModel(scenario.disturbance)
     law = IsmcController(scenario.controller)
     state = (plant.initial_x, plant.initial_y, plant.initial_theta)
-    queue = [(0.0, 0.0)] * delay_periods   # sent, not yet in force; queue[0] is next
-    held = (0.0, 0.0)
-    times, errors, surface = [], [], 0.0
+    sent = [(0.0, 0.0)] * delay_periods     # what the controller sent, oldest first
+    arrivals = {}                           # tick → [(index, command)] that arrive by it
+    held, held_index = (0.0, 0.0), -1
+    applied, intervals = [], []             # (tick ns, command); (law ns, command, Hg)
+    times, errors, surface, late_count = [], [], 0.0, 0
     for k in range(steps + 1):
         t = seconds(k * period_ns)
         if delay_periods:
-            held = queue.pop(0)
+            for index, command in arrivals.pop(k, []):
+                if index > held_index:
+                    held, held_index = command, index
+            applied.append((k * period_ns, held))
         reference = trajectory.sample(t)
         times.append(t)
         errors.append(math.hypot(state[0] - reference.x, state[1] - reference.y))
@@ -181,13 +196,32 @@ def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twi
         if delay_periods and predict != 'none':
             p = disturbance(t) if predict == 'twist' else (0.0, 0.0, 0.0)
             twist = (held[0] + p[0], p[1], held[1] + p[2])
-            pose = predict_pose(pose, twist, queue, held, period)
+            believed = sent[-delay_periods]
+            if predict == 'command':
+                twist = (believed[0], 0.0, believed[1])
+            pose = predict_pose(pose, twist, sent[len(sent) - delay_periods + 1:], believed,
+                                period)
             law_time = t + delay_periods * period
+        if correct:
+            # An interval whose start a logged tick has reached: the command latched then is
+            # held to the interval's end (the next law time), as the prediction assumes.
+            law_ns = int(round(law_time * 1e9))
+            while intervals and intervals[0][0] <= applied[-1][0]:
+                start, command, gain = intervals.pop(0)
+                end = intervals[0][0] if intervals else law_ns
+                law.adjust_integral(integral_correction(start, end, command, gain, applied))
         out = law.step(pose, measured_reference(trajectory.sample(law_time)),
                        period if k else 0.0)
         surface = max(surface, abs(out.surface[0]), abs(out.surface[1]))
         if delay_periods:
-            queue.append((out.v, out.w))
+            sent.append((out.v, out.w))
+            tick = k + delay_periods
+            if late and rng.random() < late:
+                tick += 1
+                late_count += 1
+            arrivals.setdefault(tick, []).append((k, (out.v, out.w)))
+            intervals.append((int(round(law_time * 1e9)), (out.v, out.w),
+                              input_gain(out.error)))
         else:
             held = (out.v, out.w)
         if k < steps:
@@ -196,4 +230,4 @@ def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twi
     start, end = window_for(float(t_array[-1]))
     mask = (t_array >= start) & (t_array <= end)
     return {'rms_position_error': float(np.sqrt(np.mean(e_array[mask] ** 2))),
-            'max_surface': surface, 'steps': steps}
+            'max_surface': surface, 'steps': steps, 'late_commands': late_count}

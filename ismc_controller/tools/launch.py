@@ -55,6 +55,7 @@ NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
 RECORDER_MODULE = 'ismc_controller.ros.recorder_node'
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
+DRAIN_IDLE = 0.3         # [s] wall: real time, the monitor is drained after this long idle
 STOP_GRACE = 10.0        # [s] wall: SIGINT → SIGKILL
 DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
@@ -284,11 +285,22 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 failures.append(f'the run did not finish within {timeout:g} s')
             else:
                 failures += launcher.plant_failures()
-            # The last messages (bounded; no fixed sleep).
+            # The last messages (bounded; no fixed sleep).  Real time: until the monitor's
+            # queues are drained (no new sample for DRAIN_IDLE) — a monitor that lagged
+            # behind the loop still holds up to its queue depth of unread samples.
             expected = expected_samples(scenario) if lockstep else 0
             settle = time.monotonic() + SETTLE_TIMEOUT
-            while time.monotonic() < settle and not _complete(monitor, expected):
+            count, idle_since = -1, time.monotonic()
+            while time.monotonic() < settle:
+                if lockstep and _complete(monitor, expected):
+                    break
                 executor.spin_once(timeout_sec=0.05)
+                if not lockstep:
+                    now_count = len(monitor.data[contract.TRACKING_ERROR])
+                    if now_count != count:
+                        count, idle_since = now_count, time.monotonic()
+                    elif time.monotonic() - idle_since > DRAIN_IDLE:
+                        break
     except KeyboardInterrupt:
         interrupted = True
         failures.append('interrupted')

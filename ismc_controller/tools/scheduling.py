@@ -22,15 +22,17 @@ under ``SCHED_FIFO`` the same hour 199–200 Hz, 98–100 % within 10 %, 5.8 mm.
 control loop runs so (ros2_control's controller manager asks for ``SCHED_FIFO`` too).
 
 The priorities, from a base P (``ismc_run --rt-priority P``): the plant and the controller P
-(the loop), the reference publisher P − 1, the run's monitor and the recorder 1 — the lowest
-real-time priority: above every normal process, so that they keep up with the loop under a
-foreign load (measured at 500 Hz with a load average of 15 from other jobs: at nice −10 on the
-normal scheduler they lost 90–100 % of the samples; at priority 1 none), and below the loop,
-which they cannot delay.  The caveat: their work is not periodic (a backlog of deep queues),
-and when the real-time threads together use up the kernel's real-time budget
-(``sched_rt_runtime_us``, 95 % of each second by default) the throttling stops *every*
-real-time thread for the rest of that second — seen as 40–53 ms stalls of the loop at
-500 Hz–1 kHz on this machine when the CPU was short.  Threads inherit the policy of the
+(the loop), the reference publisher P − 1.  The run's monitor and the recorder stay on the
+normal scheduler (at nice −10 where permitted), as a robot runs its recorder.  Both choices
+were measured on this 2-core machine at 500 Hz (CPU of the loop alone: controller 82 %,
+plant 47 %, reference 22 %; the monitor 34 %): with the observers under SCHED_FIFO 1 they
+kept every sample under a foreign load, but their backlog used up the kernel's real-time
+budget (``sched_rt_runtime_us``, 95 % of each second) and the throttling then stopped *every*
+real-time thread for the rest of the second — 52–80 ms stalls of the plant, each a loss of
+sliding (max|s| 0.08–0.12).  On the normal scheduler they cannot stall the loop; under a heavy
+foreign load (a load average of 15 here) they lose samples instead, which the run reports
+(``samples``, ``ismc_check``'s message counts) — the loop's data is what a robot cannot lose.
+Threads inherit the policy of the
 thread that creates them, so a process is switched before it starts (``preexec_fn``) and
 DDS's threads follow.  Lock-step runs never use it: they run as fast as they can, and a busy
 loop under ``SCHED_FIFO`` would starve everything else.
@@ -49,8 +51,8 @@ from typing import Callable, Dict, Optional
 
 #: Priority offsets from the base, per role (the loop's periodic processes).
 OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'reference_publisher': -1}
-#: The priority of the roles with deep queues (the monitor, the recorder).
-OBSERVER_PRIORITY = 1
+#: Roles with deep queues (the monitor, the recorder): the normal scheduler at this nice.
+BACKGROUND_NICE = -10
 #: The base used when ``--rt-priority auto`` finds it permitted.
 DEFAULT_PRIORITY = 20
 MAX_PRIORITY = 98
@@ -60,14 +62,21 @@ def priority_for(role: str, base: int) -> int:
     """
     Return the SCHED_FIFO priority of a role (1 … 98).
 
-    :return: 0 if base is 0 (off); :data:`OBSERVER_PRIORITY` for a role off the loop
-        (monitor, recorder).
+    :return: 0 if base is 0 (off); −1 for a role off the loop (monitor, recorder): the
+        normal scheduler at :data:`BACKGROUND_NICE`.
     """
     if base <= 0:
         return 0
     if role not in OFFSETS:
-        return OBSERVER_PRIORITY
+        return -1
     return max(1, min(MAX_PRIORITY, base + OFFSETS[role]))
+
+
+def _background() -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, BACKGROUND_NICE)
+    except OSError:
+        pass  # not permitted: the normal nice value
 
 
 def permitted(priority: int = 1) -> Optional[str]:
@@ -97,8 +106,10 @@ def permitted(priority: int = 1) -> Optional[str]:
 
 def preexec(priority: int) -> Optional[Callable[[], None]]:
     """Return a ``preexec_fn`` for :func:`priority_for`'s value (None if 0)."""
-    if priority <= 0:
+    if priority == 0:
         return None
+    if priority < 0:
+        return _background
 
     def switch() -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -108,8 +119,19 @@ def preexec(priority: int) -> Optional[Callable[[], None]]:
 @contextlib.contextmanager
 def this_thread(priority: int):
     """Run the block at :func:`priority_for`'s value (threads started in it inherit it)."""
-    if priority <= 0:
+    if priority == 0:
         yield
+        return
+    if priority < 0:
+        previous = os.getpriority(os.PRIO_PROCESS, 0)
+        _background()
+        try:
+            yield
+        finally:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, previous)
+            except OSError:
+                pass
         return
     previous = (os.sched_getscheduler(0), os.sched_getparam(0))
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -150,5 +172,5 @@ def resolve(request: str, real_time: bool) -> tuple:
                        'machine (see the README, Real time)')
         raise ValueError(reason)
     return base, (f'scheduling: SCHED_FIFO, priority {priority_for("sim_plant", base)} plant '
-                  f'and controller, {priority_for("reference_publisher", base)} reference, '
-                  f'{OBSERVER_PRIORITY} monitor and recorder')
+                  f'and controller, {priority_for("reference_publisher", base)} reference; '
+                  f'monitor and recorder normal (nice {BACKGROUND_NICE})')

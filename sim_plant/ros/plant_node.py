@@ -20,8 +20,9 @@ Thin adapter over :mod:`sim_plant.model` and :mod:`sim_plant.disturbances`.
 Subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``use_stamped_cmd_vel``).
 Publishes ``odom`` (nav_msgs/Odometry: pose in ``odom_frame_id``, true body twist
 (v + p1, p2, w + p3) in ``base_frame_id``, REP 105), ``sim_plant/disturbance``
-(Vector3Stamped: p1, p2, p3 as applied at the stamp), ``/clock`` in lock-step, and
-``/diagnostics``.
+(Vector3Stamped: p1, p2, p3 as applied at the stamp), ``/clock`` in lock-step, in real time
+``sim_plant/applied_cmd`` (TwistStamped: the command in force from the stamp on, published
+at each tick — or at each arrival with ``command_latch: arrival``), and ``/diagnostics``.
 
 Lock-step (``lockstep``, default): the plant owns the clock.  Step k publishes ``/clock`` = t_k,
 then ``odom`` at t_k, and waits for the command; with it, it integrates to t_{k+1} (RK4
@@ -122,6 +123,10 @@ class SimPlantNode(Node):
             self.create_timer(poll, self._on_lockstep_timer, clock=steady)
             self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         else:
+            self._applied_pub = self.create_publisher(TwistStamped, contract.APPLIED_CMD,
+                                                      topic_qos(contract.APPLIED_CMD))
+            self._applied = TwistStamped()
+            self._applied.header.frame_id = self._options.base_frame_id
             self._last_tick_ns: Optional[int] = None
             self._origin_ns: Optional[int] = None
             self.create_timer(1.0 / self.params.odom_rate, self._on_realtime_timer)
@@ -152,8 +157,11 @@ class SimPlantNode(Node):
             if self._options.command_latch == 'arrival':
                 # The wheels react when the command arrives: integrate up to now with the old
                 # command first.
-                self._advance_real_time(self.get_clock().now().nanoseconds)
+                now = self.get_clock().now().nanoseconds
+                self._advance_real_time(now)
                 self._held = command
+                if self._last_tick_ns is not None:
+                    self._publish_applied(now, command)
             else:
                 # Latched at the next tick, as a ros2_control base reads cmd_vel once per
                 # update cycle: the delay is a whole number of periods, not a random one.
@@ -292,6 +300,9 @@ class SimPlantNode(Node):
             self._last_tick_ns = now
             self.started = True
             self._wall_start = time.monotonic()
+            if self._options.command_latch == 'tick':
+                self._held = self._received
+            self._publish_applied(now, self._held)
             self._publish_odometry(now, 0.0)
             return
         if self.finished:
@@ -306,6 +317,8 @@ class SimPlantNode(Node):
             self._held = command = self._received
         self.counters['steps'] += 1
         t = seconds(now - self._origin_ns)
+        if self._options.command_latch == 'tick':
+            self._publish_applied(now, command)
         self._publish_odometry(now, t, command)
         if self._steps is not None and t >= self.params.duration:
             self._step = self.counters['steps']
@@ -340,6 +353,12 @@ class SimPlantNode(Node):
         self._odom_pub.publish(self._odom)
         self._disturbance_pub.publish(
             vector3_stamped(stamp, self._options.base_frame_id, *p))
+
+    def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
+        """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
+        self._applied.header.stamp = ns_to_stamp(stamp)
+        self._applied.twist.linear.x, self._applied.twist.angular.z = command
+        self._applied_pub.publish(self._applied)
 
     def _publish_diagnostics(self) -> None:
         missed = self.counters['missed_steps']
