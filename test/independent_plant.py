@@ -13,13 +13,19 @@
 # limitations under the License.
 
 """
-A lock-step unicycle written from the public interface only: topics, types and QoS.
+Unicycles written from the public interface only: topics, types and QoS.
 
-It imports nothing of this package: it is what a user's simulator bridge looks like to the
-controller.  Each step it publishes ``/clock`` (with the QoS it is given: a bridge's reliable
-+ volatile, ``ros2 bag play --clock``'s best effort, ...) and then ``odom`` stamped with that
-time, waits for the ``cmd_vel`` answer, and moves the robot along the exact arc of the held
-(v, w) over one period.
+They import nothing of this package: they are what a user's simulator bridge or robot looks
+like to the controller.
+
+* :class:`MiniPlant`, lock-step: each step it publishes ``/clock`` (with the QoS it is given:
+  a bridge's reliable + volatile, ``ros2 bag play --clock``'s best effort, ...) and then
+  ``odom`` stamped with that time, waits for the ``cmd_vel`` answer, and moves the robot
+  along the exact arc of the held (v, w) over one period.
+* :class:`RealTimeMiniPlant`, real time: a timer on the node clock publishes ``odom``
+  stamped now; a command acts from the moment it arrives (not at a tick, unlike the
+  package's plant), and the odometry's twist is left empty unless asked for.  It publishes
+  nothing else (no applied-command report).
 """
 
 import math
@@ -109,3 +115,61 @@ class MiniPlant(Node):
         self.step += 1
         if not self.finished:
             self._tick()
+
+
+class RealTimeMiniPlant(Node):
+    """A real-time unicycle that applies each command when it arrives."""
+
+    def __init__(self, *, rate: float = 100.0, pose=(2.0, 0.5, math.radians(20.0)),
+                 with_twist: bool = False, **kwargs) -> None:
+        """Create the topics; ticking starts with :meth:`start`."""
+        super().__init__('mini_rt_plant', **kwargs)
+        self.rate, self.with_twist = rate, with_twist
+        self.pose = list(pose)
+        self.command = (0.0, 0.0)
+        self.poses = []
+        self._last = None
+        self._odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE_VOLATILE)
+        self._cmd_sub = self.create_subscription(Twist, 'cmd_vel', self._on_cmd,
+                                                 RELIABLE_VOLATILE)
+        self._timer = None
+
+    def peers_ready(self) -> bool:
+        """Tell whether a controller is matched both ways."""
+        return (self._odom_pub.get_subscription_count() >= 1
+                and self._cmd_sub.get_publisher_count() >= 1)
+
+    def start(self) -> None:
+        """Start ticking."""
+        self._last = self.get_clock().now().nanoseconds
+        self._timer = self.create_timer(1.0 / self.rate, self._tick)
+
+    def _advance(self, now: int) -> None:
+        dt = (now - self._last) * 1e-9
+        v, w = self.command
+        x, y, theta = self.pose
+        half = 0.5 * w * dt
+        chord = v * dt * (math.sin(half) / half if abs(half) > 1e-9 else 1.0)
+        self.pose = [x + chord * math.cos(theta + half), y + chord * math.sin(theta + half),
+                     theta + w * dt]
+        self._last = now
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        self._advance(now)
+        odom = Odometry()
+        odom.header.stamp.sec, odom.header.stamp.nanosec = divmod(now, 1_000_000_000)
+        odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+        x, y, theta = self.pose
+        odom.pose.pose.position.x, odom.pose.pose.position.y = x, y
+        odom.pose.pose.orientation.z = math.sin(theta / 2.0)
+        odom.pose.pose.orientation.w = math.cos(theta / 2.0)
+        if self.with_twist:
+            odom.twist.twist.linear.x, odom.twist.twist.angular.z = self.command
+        self.poses.append((now, x, y, theta))
+        self._odom_pub.publish(odom)
+
+    def _on_cmd(self, msg: Twist) -> None:
+        if self._last is not None:
+            self._advance(self.get_clock().now().nanoseconds)
+        self.command = (msg.linear.x, msg.angular.z)

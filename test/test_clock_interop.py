@@ -31,12 +31,13 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
 
-from independent_plant import BEST_EFFORT, MiniPlant  # noqa: E402,I100
+from independent_plant import BEST_EFFORT, MiniPlant, RealTimeMiniPlant  # noqa: E402,I100
 from independent_plant import RELIABLE_LATCHED, RELIABLE_VOLATILE  # noqa: E402
 from ismc_controller.core.trajectories import Trajectory  # noqa: E402
 from ismc_controller.ros.controller_node import IsmcControllerNode  # noqa: E402
 from ismc_controller.ros.reference_node import ReferencePublisher  # noqa: E402
 from ismc_controller.system.scenarios import presets  # noqa: E402
+from ismc_controller.tools.launch import REAL_TIME_LIMITS  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -85,6 +86,53 @@ def test_reference_and_controller_run_in_lock_step_on_a_foreign_clock(clock_qos)
                   for stamp, x, y, _ in plant.poses]
         # From (2, 0.5, 20°) the undisturbed loop settles below 5 cm within about 1.5 s.
         assert errors[0] > 0.1 and max(errors[-50:]) < 0.05, (errors[0], max(errors[-50:]))
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+
+
+@pytest.mark.parametrize('with_twist', [False, True], ids=['no_twist', 'twist'])
+def test_controller_tracks_a_foreign_real_time_robot(with_twist):
+    """A robot that is not ours: applies commands on arrival, maybe no twist, no reports."""
+    # With the limits ismc_run ships for real time (the paper's first command is 38 m/s).
+    scenario = presets()['paper_d'].replace(controller=dict(REAL_TIME_LIMITS, mode='ismc'),
+                                            plant={'odom_rate': 100.0})
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    nodes = []
+    try:
+        def params(node):
+            overrides = dict(scenario.node_parameters(node), lockstep=False)
+            return [Parameter(k, value=v) for k, v in overrides.items()]
+        plant = RealTimeMiniPlant(rate=100.0, with_twist=with_twist, context=context)
+        reference = ReferencePublisher(
+            parameter_overrides=params('reference_publisher')
+            + [Parameter('publish_rate', value=100.0)], context=context)
+        controller = IsmcControllerNode(parameter_overrides=params('ismc_controller'),
+                                        context=context)
+        nodes += [plant, reference, controller]
+        executor = EventsExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + 20.0
+        while not plant.peers_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert plant.peers_ready()
+        plant.start()
+        stop = time.monotonic() + 4.0
+        while time.monotonic() < stop:
+            executor.spin_once(timeout_sec=0.01)
+        origin = reference._origin_ns  # noqa: SLF001 - the reference's t = 0 [ns]
+        assert origin is not None, 'the reference never started'
+        trajectory = Trajectory(scenario.trajectory)
+        errors = [(stamp, math.hypot(x - trajectory.sample((stamp - origin) * 1e-9).x,
+                                     y - trajectory.sample((stamp - origin) * 1e-9).y))
+                  for stamp, x, y, _ in plant.poses if stamp >= origin]
+        late = [e for stamp, e in errors if stamp - origin > 2.5e9]
+        assert late and max(late) < 0.05, max(late, default=None)
+        assert controller.counters['guard_trips'] == 0, controller.counters
+        assert controller.counters['integral_corrections'] == 0  # nothing reported
     finally:
         for node in nodes:
             node.destroy_node()

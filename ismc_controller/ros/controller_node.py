@@ -260,7 +260,10 @@ class IsmcControllerNode(Node):
         in_force = sent[-periods] if len(sent) >= periods else (0.0, 0.0)
         pending = sent[len(sent) - periods + 1:] if periods > 1 else []
         twist = (msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z)
-        if self._options.prediction_twist == 'command' or not all(map(math.isfinite, twist)):
+        if self._options.prediction_twist == 'command' or not all(map(math.isfinite, twist)) \
+                or (twist == (0.0, 0.0, 0.0) and in_force != (0.0, 0.0)):
+            # No usable twist (an odometry that leaves it empty reads exactly zero while the
+            # robot is commanded to move): predict from the commands alone.
             twist = (in_force[0], 0.0, in_force[1])
         lead = periods * period
         moved = predict_pose(pose, twist, pending, in_force, period)
