@@ -100,7 +100,9 @@ def test_stamped_cmd_vel_lockstep_is_also_exact(paper_b):
 def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs):
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
     lockstep = run_in_process(short)
-    real_time = run_in_process(short, lockstep=False)
+    # With the scheduling ismc_run uses (SCHED_FIFO where permitted; tools/scheduling.py).
+    from ismc_controller.tools.scheduling import resolve
+    real_time = run_in_process(short, lockstep=False, rt_priority=resolve('auto', True)[0])
     assert not real_time.failures, real_time.failures
     assert real_time.metrics['samples'] >= 0.8 * 5.0 * 100.0
     assert real_time.metrics['rms_position_error'] <= \

@@ -55,8 +55,10 @@ class RunMonitor(Node):
         super().__init__(name, **kwargs)
         self.topics = tuple(t for t in self.TOPICS if t in topics)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
-        # Arrival times (node clock, ns) of odom and cmd_vel, for latency figures.
-        self.arrivals: Dict[str, List[int]] = {contract.ODOM: [], contract.CMD_VEL: []}
+        # Arrival times (node clock, ns) of odom, tracking_error and cmd_vel, for latency
+        # figures (tracking_error carries the odometry stamp it answers).
+        self.arrivals: Dict[str, List[int]] = {contract.ODOM: [], contract.CMD_VEL: [],
+                                               contract.TRACKING_ERROR: []}
         self._subscriptions_by_topic = {}
         cmd_type = TwistStamped if stamped_cmd_vel else Twist
 

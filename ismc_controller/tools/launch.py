@@ -345,10 +345,13 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
 def real_time_figures(scenario: Scenario, monitor) -> dict:
     """Return what a real-time run reached (see :func:`run_series.real_time_figures`)."""
     from ismc_controller.core.run_series import real_time_figures as figures
-    return figures(sorted({stamp for stamp, _ in monitor.data[contract.TRACKING_ERROR]}),
+    # The latency: from the odometry stamp a tracking-error sample carries (published just
+    # before its command) to the first command that arrives after that sample.
+    errors = monitor.data[contract.TRACKING_ERROR]
+    return figures(sorted({stamp for stamp, _ in errors}),
                    period_nanoseconds(scenario.plant.odom_rate),
-                   [row[0] for row in monitor.data.get(contract.ODOM) or []],
-                   monitor.arrivals.get(contract.ODOM) or [],
+                   [stamp for stamp, _ in errors],
+                   monitor.arrivals.get(contract.TRACKING_ERROR) or [],
                    monitor.arrivals.get(contract.CMD_VEL) or [])
 
 
@@ -366,13 +369,13 @@ def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
     Return the run's monitor.
 
     It keeps what the metrics need; everything too in an unrecorded lock-step run; in real
-    time also ``odom`` (for the latency figures) but not the rest: each subscriber costs the
-    loop CPU on two cores.
+    time only that (the latency figures come from the tracking-error stamps and the command
+    arrivals): each subscriber costs CPU the loop needs on two cores — at 500 Hz the loop
+    alone takes 1.5 of the 2 cores, and a monitor that falls behind its queue depth loses
+    samples.
     """
     from ismc_controller.ros.monitor_node import RunMonitor
-    topics = RunMonitor.METRIC_TOPICS if metrics_only else RunMonitor.TOPICS
-    if not lockstep and not metrics_only:
-        topics = RunMonitor.METRIC_TOPICS + (contract.ODOM,)
+    topics = RunMonitor.METRIC_TOPICS if metrics_only or not lockstep else RunMonitor.TOPICS
     return RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
                       context=context, namespace=namespace, topics=topics)
 
