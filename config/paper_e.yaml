@@ -15,6 +15,10 @@ ismc_controller:
     a_max: 0.0
     alpha_max: 0.0
     theta_e_tan_limit: 1.4
+    wheel_radius: 0.1
+    wheel_separation: 0.5
+    wheel_speed_max: 0.0
+    wheel_acceleration_max: 0.0
 sim_plant:
   ros__parameters:
     initial_x: 2.0
@@ -35,6 +39,8 @@ sim_plant:
       p3:
         sine_amplitude: 0.8
         sine_frequency: 8.0
+    wheels:
+      enabled: false
 reference_publisher:
   ros__parameters:
     kind: circle

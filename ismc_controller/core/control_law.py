@@ -83,6 +83,10 @@ larger at lower rates; the switching term then holds s near that offset instead 
   wind up while the command is clipped (it grows as Hg·(u_applied − uc)) and, once out of
   saturation, a reaching phase would follow.  When nothing is clipped this is exactly uc, so the
   unsaturated law is the paper's.
+* Wheel limits (``wheel_speed_max``, ``wheel_acceleration_max`` with ``wheel_radius``,
+  ``wheel_separation``; 0 = off): after the limits above the command is scaled to fit the
+  wheels keeping its curvature w/v (:mod:`ismc_controller.core.wheel_shaping`); a scaled
+  command counts as saturated, so the integral follows it too.
 
 Symbols and units: kx ↔ ``kx`` [1/m], ky ↔ ``ky`` [1/m²], kθ ↔ ``k_theta`` [1/m], M1 ↔ ``m1``
 [m/s], M2 ↔ ``m2`` [rad/s], τ ↔ ``tau`` [s], φ ↔ ``phi`` [1] (the unit of ‖z‖ mixes rad and m;
@@ -100,6 +104,7 @@ from typing import NamedTuple, Optional, Tuple
 from ismc_controller.core.geometry import wrap_angle
 from ismc_controller.core.parameters import from_mapping, ParameterError, spec, validate
 from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.core.wheel_shaping import shape_command
 
 Vector2 = Tuple[float, float]
 Vector3 = Tuple[float, float, float]
@@ -136,6 +141,16 @@ class ControllerParams:
     theta_e_tan_limit: float = spec(1.4, 'tan θe in (36) is evaluated at θe clipped to '
                                     '±this, avoiding the singularity at π/2.', 'rad',
                                     minimum=0.1, maximum=1.5)
+    wheel_radius: float = spec(0.1, 'Wheel radius r the command shaping assumes.', 'm',
+                               minimum=1e-3, maximum=10.0)
+    wheel_separation: float = spec(0.5, 'Wheel separation b the command shaping assumes.',
+                                   'm', minimum=1e-3, maximum=100.0)
+    wheel_speed_max: float = spec(0.0, 'Wheel speed limit: a command whose wheel speeds '
+                                  'exceed it is scaled down, curvature kept; 0 = off.',
+                                  'rad/s', minimum=0.0, maximum=1e5)
+    wheel_acceleration_max: float = spec(0.0, 'Wheel acceleration limit of the command '
+                                         'shaping; 0 = off.', 'rad/s^2', minimum=0.0,
+                                         maximum=1e7)
 
 
 class TrackingError(NamedTuple):
@@ -407,6 +422,12 @@ class IsmcController:
             limited = (_clip(v, params.v_max), _clip(w, params.w_max))
             saturated = saturated or limited != (v, w)
             v, w = limited
+        if params.wheel_speed_max > 0.0 or params.wheel_acceleration_max > 0.0:
+            (v, w), scaled = shape_command(
+                (v, w), self._applied if self._started else None,
+                dt if self._started else 0.0, params.wheel_radius, params.wheel_separation,
+                params.wheel_speed_max, params.wheel_acceleration_max)
+            saturated = saturated or scaled
         # The integral's input: uc, or under saturation the nominal share of what was applied.
         uc_eff = (v - udisc[0], w - udisc[1]) if saturated else uc
 

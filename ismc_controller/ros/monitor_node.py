@@ -37,7 +37,7 @@ class RunMonitor(Node):
 
     TOPICS = (contract.ODOM, contract.REFERENCE, contract.CMD_VEL, contract.SLIDING_SURFACE,
               contract.TRACKING_ERROR, contract.NOMINAL_CMD, contract.SWITCHING_CMD,
-              contract.DISTURBANCE)
+              contract.DISTURBANCE, contract.GROUND_TRUTH)
 
     # What the metrics need (run_series): enough when a recorder keeps the rest.
     METRIC_TOPICS = contract.METRIC_TOPICS
@@ -103,7 +103,8 @@ class RunMonitor(Node):
                 contract.TRACKING_ERROR: (Vector3Stamped, vector, volatile),
                 contract.NOMINAL_CMD: (TwistStamped, twist_stamped, volatile),
                 contract.SWITCHING_CMD: (TwistStamped, twist_stamped, volatile),
-                contract.DISTURBANCE: (Vector3Stamped, vector, volatile)}
+                contract.DISTURBANCE: (Vector3Stamped, vector, volatile),
+                contract.GROUND_TRUTH: (Odometry, odometry, volatile)}
         for topic, (msg_type, convert, qos) in spec.items():
             if topic not in topics:
                 continue

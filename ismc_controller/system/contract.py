@@ -35,6 +35,8 @@ QoS choices (why each):
 * ``cmd_vel``: reliable, volatile (as turtlesim and diff_drive_controller): a command is never
   replayed to a late-joining base.
 * ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile.
+* ``ground_truth``, ``joint_states`` (the wheel layer only): reliable, volatile, like
+  ``odom`` (robot_state_publisher subscribes ``joint_states`` reliable).
 * ``reference_path``: reliable, transient-local, depth 1 (one latched message with the whole
   trajectory, as map servers publish maps).
 * ``/clock`` from the plant: reliable, transient-local, so a reference publisher that matches
@@ -128,6 +130,8 @@ NOMINAL_CMD = 'ismc/nominal_cmd'
 SWITCHING_CMD = 'ismc/switching_cmd'
 DISTURBANCE = 'sim_plant/disturbance'
 APPLIED_CMD = 'sim_plant/applied_cmd'
+GROUND_TRUTH = 'ground_truth'
+JOINT_STATES = 'joint_states'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
 
@@ -150,6 +154,8 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
     # Real time only: the command the plant applied from the stamp on (each tick, or each
     # arrival with command_latch arrival); the controller corrects its integral with it.
     Topic(APPLIED_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'sim_plant'),
+    Topic(GROUND_TRUTH, (_ODOMETRY,), STATE_QOS, 'sim_plant'),
+    Topic(JOINT_STATES, ('sensor_msgs/msg/JointState',), STATE_QOS, 'sim_plant'),
     Topic(CLOCK, ('rosgraph_msgs/msg/Clock',), CLOCK_QOS, 'sim_plant'),
     Topic(DIAGNOSTICS, ('diagnostic_msgs/msg/DiagnosticArray',), DIAGNOSTICS_QOS,
           'ismc_controller, sim_plant'),
@@ -159,6 +165,8 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
 RUN_TOPICS = tuple(name for name in TOPICS if name != DIAGNOSTICS)
 #: What the metrics of a run are computed from.
 METRIC_TOPICS = (CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR)
+#: Published only with the wheel layer on (``wheels.enabled``).
+WHEEL_TOPICS = (GROUND_TRUTH, JOINT_STATES)
 #: The topics a bag must hold to be checked.
 REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
 #: The topic whose full name gives the namespace of a run in a bag.

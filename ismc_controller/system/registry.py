@@ -22,7 +22,7 @@ node                     tables (Scenario field; ROS prefix; changeable at run t
 =======================  ===================================================================
 ``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams
 ``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``;
-                         run time)
+                         run time), WheelParams (``wheels.``)
 ``reference_publisher``  TrajectoryParams, ReferenceNodeParams
 =======================  ===================================================================
 
@@ -46,6 +46,7 @@ from ismc_controller.core.trajectories import TrajectoryParams
 from sim_plant.disturbances import ALWAYS_WRITTEN, DisturbanceParams
 from sim_plant.model import PlantParams
 from sim_plant.params import PlantNodeParams
+from sim_plant.wheels import WheelParams
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +84,8 @@ NODES: Dict[str, Tuple[TableRole, ...]] = {
         TableRole(PlantParams, 'plant', written=True),
         TableRole(PlantNodeParams, 'plant_node'),
         TableRole(DisturbanceParams, 'disturbance', prefix='disturbance.', dynamic=True,
-                  written=ALWAYS_WRITTEN)),
+                  written=ALWAYS_WRITTEN),
+        TableRole(WheelParams, 'wheels', prefix='wheels.', written=('enabled',))),
     'reference_publisher': (
         TableRole(TrajectoryParams, 'trajectory', written=True),
         TableRole(ReferenceNodeParams, 'reference_node')),

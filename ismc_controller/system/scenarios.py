@@ -34,6 +34,29 @@ paper_e uc only      matched only           what (b) rejects
 nominal_unmatched uc only  unmatched only   the yardstick of (c)
 ======  ===========  =====================  ==================================
 
+The same loop on a differential-drive base (the wheel layer, :mod:`sim_plant.wheels`), with the
+controller shaping its commands to the same wheel limits
+(:mod:`ismc_controller.core.wheel_shaping`):
+
+=======================  =================================================================
+preset                   what it shows
+=======================  =================================================================
+diff_drive_b             case (b) on wheels r = 0.1 m, b = 0.5 m, ≤ 60 rad/s, ≤ 3000 rad/s²
+                         (the circle needs 17.5 / 22.5 rad/s); the pose from an external
+                         localisation (``odometry_source: ground_truth``): the slip of (46)
+                         is matched and rejected
+diff_drive_slip          case (c) on the same base, (46) as wheel slip (p1, p3) and skid
+                         (p2), the pose from encoder odometry (4096 ticks/rev, radii off by
+                         +0.2 % / −0.2 %, separation by +1 %): the encoders do not see the
+                         slip, so the estimate tracks and the true pose drifts
+diff_drive_small_base    a small base (r = 0.033 m, b = 0.16 m, 6.67 rad/s: 0.22 m/s, the
+                         TurtleBot3 Burger), stamped cmd_vel, a feasible circle R = 0.5 m at
+                         0.15 m/s, encoder odometry
+diff_drive_limits        the small base asked for 0.3 m/s: the shaping scales the commands
+                         down (curvature kept), the surface stays bounded, the check reports
+                         the saturation
+=======================  =================================================================
+
 ROS-free core (PyYAML is imported only by the file functions).
 """
 
@@ -52,6 +75,7 @@ from ismc_controller.system.registry import NODES, owner, scenario_fields
 from sim_plant.disturbances import DisturbanceParams, paper_profile
 from sim_plant.model import PlantParams
 from sim_plant.params import PlantNodeParams
+from sim_plant.wheels import WheelParams
 
 # Parameters every ROS node has; allowed in a parameters file and ignored here.
 ROS_COMMON_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -70,6 +94,7 @@ class Scenario:
     plant: PlantParams = PlantParams()
     plant_node: PlantNodeParams = PlantNodeParams()
     disturbance: DisturbanceParams = DisturbanceParams()
+    wheels: WheelParams = WheelParams()
 
     def replace(self, **tables: Mapping[str, Any]) -> 'Scenario':
         """
@@ -190,6 +215,52 @@ def _paper(name: str, description: str, mode: str, disturbance: str) -> Scenario
                     disturbance=paper_profile(disturbance))
 
 
+#: The paper's base for the wheel presets: r, b and the limits (controller and plant alike).
+_PAPER_BASE = {'wheel_radius': 0.1, 'wheel_separation': 0.5, 'wheel_speed_max': 60.0,
+               'wheel_acceleration_max': 3000.0}
+#: A small base (TurtleBot3 Burger: 0.22 m/s, Dynamixel 4096 ticks/rev).
+_SMALL_BASE = {'wheel_radius': 0.033, 'wheel_separation': 0.16, 'wheel_speed_max': 6.67,
+               'wheel_acceleration_max': 60.0}
+
+
+def _diff_drive(name: str, description: str, base: Scenario, wheels: Mapping[str, Any],
+                shaping: Mapping[str, float], **changes: Mapping[str, Any]) -> Scenario:
+    tables = dict(changes)
+    tables['controller'] = dict(shaping, **tables.get('controller', {}))
+    tables['wheels'] = dict(shaping, enabled=True, **wheels)
+    return dataclasses.replace(base.replace(**tables), name=name, description=description)
+
+
+def _diff_drive_presets(paper: Dict[str, Scenario]) -> Dict[str, Scenario]:
+    slip_odometry = {'encoder_resolution': 4096, 'left_wheel_radius_multiplier': 1.002,
+                     'right_wheel_radius_multiplier': 0.998,
+                     'wheel_separation_multiplier': 1.01}
+    small = {'plant': {'initial_x': 0.1, 'initial_y': -0.1, 'initial_theta': 0.35,
+                       'duration': 20.0},
+             'controller': {'m1': 0.02, 'm2': 0.2},
+             'controller_node': {'use_stamped_cmd_vel': True},
+             'plant_node': {'use_stamped_cmd_vel': True}}
+    return {preset.name: preset for preset in (
+        _diff_drive('diff_drive_b', 'Case (b) on a differential-drive base with wheel '
+                    'limits, the pose from ground truth: wheel slip rejected.',
+                    paper['paper_b'], {'odometry_source': 'ground_truth'}, _PAPER_BASE),
+        _diff_drive('diff_drive_slip', 'Case (c) as wheel slip and skid on a '
+                    'differential-drive base, the pose from encoder odometry: the '
+                    'estimate tracks, the true pose drifts.', paper['paper_c'],
+                    slip_odometry, _PAPER_BASE),
+        _diff_drive('diff_drive_small_base', 'A small differential-drive base (0.22 m/s) '
+                    'on a feasible circle, encoder odometry, stamped cmd_vel.',
+                    paper['paper_d'].replace(controller={'mode': 'ismc'}),
+                    {'encoder_resolution': 4096}, _SMALL_BASE,
+                    trajectory={'radius': 0.5, 'angular_frequency': 0.3}, **small),
+        _diff_drive('diff_drive_limits', 'The small base asked for 0.3 m/s, more than its '
+                    'wheels allow: commands scaled, curvature kept, surface bounded.',
+                    paper['paper_d'].replace(controller={'mode': 'ismc'}),
+                    {'encoder_resolution': 4096}, _SMALL_BASE,
+                    trajectory={'radius': 0.5, 'angular_frequency': 0.6}, **small),
+    )}
+
+
 def presets() -> Dict[str, Scenario]:
     """Return the named presets, a new dict each call (scenarios are immutable)."""
     cases = (
@@ -203,7 +274,8 @@ def presets() -> Dict[str, Scenario]:
         ('nominal_unmatched', 'Nominal law, unmatched disturbance p2 only (the yardstick of '
          'case (c)).', 'nominal', 'unmatched'),
     )
-    return {name: _paper(name, text, mode, dist) for name, text, mode, dist in cases}
+    paper = {name: _paper(name, text, mode, dist) for name, text, mode, dist in cases}
+    return dict(paper, **_diff_drive_presets(paper))
 
 
 def load_scenario(name_or_path: str) -> Scenario:

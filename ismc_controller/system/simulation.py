@@ -23,13 +23,17 @@ same floats).  For k = 0 … N
 
 1. the plant's pose q_k is measured as a receiver of the odometry message sees it (heading
    through yaw → quaternion → yaw, :func:`~ismc_controller.core.geometry.yaw_round_trip`);
+   with the wheel layer on (:mod:`sim_plant.wheels`) the measured pose is what ``odom``
+   carries, the encoder estimate (or the true pose with ``odometry_source: ground_truth``);
 2. the reference qr(t_k), ur(t_k) likewise (its heading through the same round trip);
 3. the controller steps with dt = seconds(t_k − t_{k−1}) and returns u_k;
 4. for k < N, the plant integrates from t_k to t_{k+1} with u_k held (RK4 substeps, the
-   disturbance evaluated at the substep times).
+   disturbance evaluated at the substep times) — through the wheel layer's
+   :func:`sim_plant.wheels.step`, which is :func:`sim_plant.model.integrate` when the layer is
+   off, exactly as the plant node calls it.
 
-The recorded series are the true plant state (continuous heading) and the controller's outputs
-at every t_k, so a run of 10 s at 200 Hz has 2001 samples, the last at t = 10 s.
+The recorded series are the true plant state (continuous heading), the measured pose, the
+wheel speeds and the controller's outputs at every t_k, so a run of 10 s at 200 Hz has 2001 samples, the last at t = 10 s.
 
 ROS-free core: numpy and the standard library.
 """
@@ -51,6 +55,7 @@ from ismc_controller.system.scenarios import Scenario
 import numpy as np
 from sim_plant.disturbances import DisturbanceModel
 from sim_plant.model import integrate
+from sim_plant.wheels import initial_state, measured_pose, slip_disturbance, step
 
 
 def measured_reference(reference: ReferenceSample) -> ReferenceSample:
@@ -71,7 +76,7 @@ class SimulationResult:
 
     scenario: Scenario
     t: np.ndarray             # (N+1,) [s]
-    q: np.ndarray             # (N+1, 3) plant x, y [m], θ continuous [rad]
+    q: np.ndarray             # (N+1, 3) true plant x, y [m], θ continuous [rad]
     qr: np.ndarray            # (N+1, 3) reference pose, θr continuous [rad]
     ur: np.ndarray            # (N+1, 2) feed-forward vr [m/s], wr [rad/s]
     u: np.ndarray             # (N+1, 2) applied command v, w
@@ -79,12 +84,26 @@ class SimulationResult:
     udisc: np.ndarray         # (N+1, 2) switching command (filtered)
     s: np.ndarray             # (N+1, 2) sliding variable s1 [rad], s2 [m]
     qe: np.ndarray            # (N+1, 3) tracking error xe, ye [m], θe [rad]
-    p: np.ndarray             # (N+1, 3) disturbance at t_k
+    p: np.ndarray             # (N+1, 3) disturbance at t_k, as applied
+    q_measured: np.ndarray    # (N+1, 3) the pose on ``odom`` (= q without the wheel layer)
+    wheel_speeds: np.ndarray  # (N+1, 2) ωL, ωR [rad/s] at t_k
+    saturated: np.ndarray     # (N+1,) the controller clipped or scaled the command
 
     @property
     def position_error(self) -> np.ndarray:
-        """‖(x, y) − (xr, yr)‖ at each sample [m]."""
+        """‖(x, y) − (xr, yr)‖ of the measured pose at each sample [m] (what the law sees)."""
+        return position_error(self.q_measured, self.qr)
+
+    @property
+    def true_position_error(self) -> np.ndarray:
+        """‖(x, y) − (xr, yr)‖ of the true pose at each sample [m]."""
         return position_error(self.q, self.qr)
+
+    @property
+    def odometry_drift(self) -> np.ndarray:
+        """‖odom − ground truth‖ of the position at each sample [m]."""
+        return np.hypot(self.q_measured[:, 0] - self.q[:, 0],
+                        self.q_measured[:, 1] - self.q[:, 1])
 
     def metrics(self, window=None) -> dict:
         """
@@ -116,28 +135,33 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
     trajectory = Trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
     law = controller if controller is not None else IsmcController(scenario.controller)
-    state = (plant.initial_x, plant.initial_y, plant.initial_theta)
+    wheels = scenario.wheels
+    drive = initial_state((plant.initial_x, plant.initial_y, plant.initial_theta))
     rows = []
     period = seconds(period_ns)
     for k in range(steps + 1):
         t = seconds(k * period_ns)
         reference = trajectory.sample(t)
-        pose = (state[0], state[1], yaw_round_trip(state[2]))
+        state = drive.pose
+        measured = measured_pose(wheels, drive)
+        pose = (measured[0], measured[1], yaw_round_trip(measured[2]))
         out = law.step(pose, measured_reference(reference), period if k else 0.0)
         rows.append((t, *state, reference.x, reference.y, reference.theta, reference.v,
                      reference.w, out.v, out.w, *out.nominal, *out.switching, *out.surface,
-                     *out.error, *disturbance(t)))
+                     *out.error, *slip_disturbance(wheels, drive.wheel_speeds, disturbance(t)),
+                     *measured, *drive.wheel_speeds, float(out.saturated)))
         if stop_error is not None and math.hypot(state[0] - reference.x,
                                                  state[1] - reference.y) > stop_error:
             break
         if k < steps:
-            state = integrate(state, (out.v, out.w), t, period, disturbance,
-                              plant.integration_step)
+            drive = step(wheels, drive, (out.v, out.w), t, period, disturbance,
+                         plant.integration_step)
     data = np.array(rows, dtype=float)
     return SimulationResult(scenario=scenario, t=data[:, 0], q=data[:, 1:4], qr=data[:, 4:7],
                             ur=data[:, 7:9], u=data[:, 9:11], uc=data[:, 11:13],
                             udisc=data[:, 13:15], s=data[:, 15:17], qe=data[:, 17:20],
-                            p=data[:, 20:23])
+                            p=data[:, 20:23], q_measured=data[:, 23:26],
+                            wheel_speeds=data[:, 26:28], saturated=data[:, 28] > 0.0)
 
 
 def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twist',

@@ -24,6 +24,14 @@ Publishes ``odom`` (nav_msgs/Odometry: pose in ``odom_frame_id``, true body twis
 ``sim_plant/applied_cmd`` (TwistStamped: the command in force from the stamp on, published
 at each tick — or at each arrival with ``command_latch: arrival``), and ``/diagnostics``.
 
+With the wheel layer on (``wheels.enabled``, :mod:`sim_plant.wheels`) the command drives two
+wheels with their limits and slip, ``odom`` carries the encoder odometry (pose and twist as
+estimated from the ticks; or the true pose with ``wheels.odometry_source: ground_truth``),
+``ground_truth`` (nav_msgs/Odometry) the true pose and body twist, and ``joint_states``
+(sensor_msgs/JointState) the wheels' encoder positions [rad] and speeds [rad/s] under the
+joint names ``wheels.left_joint_name`` / ``wheels.right_joint_name``; ``sim_plant/disturbance``
+is p as applied (slip and skid mapped onto p1, p2, p3).
+
 Lock-step (``lockstep``, default): the plant owns the clock.  Step k publishes ``/clock`` = t_k,
 then ``odom`` at t_k, and waits for the command; with it, it integrates to t_{k+1} (RK4
 substeps, command held) and publishes step k + 1.  Which command answers step k: with
@@ -66,9 +74,12 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from sim_plant import wheels
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
-from sim_plant.model import integrate, PlantParams
+from sim_plant.model import PlantParams
 from sim_plant.params import PlantNodeParams
+from sim_plant.wheels import WheelParams
 
 
 class SimPlantNode(Node):
@@ -85,6 +96,8 @@ class SimPlantNode(Node):
         self.state: Tuple[float, float, float] = (
             self.params.initial_x, self.params.initial_y, self.params.initial_theta)
         self._period_ns = period_nanoseconds(self.params.odom_rate)
+        self._wheels: WheelParams = self._parameter_tables.get(WheelParams)
+        self._drive = wheels.initial_state(self.state)
         self._steps = step_count(self.params.duration, self._period_ns) \
             if self.params.duration > 0.0 else None
         self._step = 0
@@ -115,6 +128,15 @@ class SimPlantNode(Node):
             self._cmd_type, contract.CMD_VEL, self._on_cmd,
             reader_qos(contract.CMD_VEL, self._options.lockstep))
         self._odom = Odometry()
+        if self._wheels.enabled:
+            self._ground_truth_pub = self.create_publisher(
+                Odometry, contract.GROUND_TRUTH, topic_qos(contract.GROUND_TRUTH))
+            self._joint_states_pub = self.create_publisher(
+                JointState, contract.JOINT_STATES, topic_qos(contract.JOINT_STATES))
+            self._ground_truth = Odometry()
+            self._joint_states = JointState()
+            self._joint_states.name = [self._wheels.left_joint_name,
+                                       self._wheels.right_joint_name]
         if self._options.lockstep:
             self._clock_pub = self.create_publisher(Clock, contract.CLOCK,
                                                     topic_qos(contract.CLOCK))
@@ -209,10 +231,11 @@ class SimPlantNode(Node):
 
     def _integrate(self, command: Tuple[float, float], t0: float, dt: float) -> None:
         """Advance the state; a command so large that the state would overflow is refused."""
-        state = integrate(self.state, command, t0, dt, self._disturbance,
-                          self.params.integration_step)
-        if all(math.isfinite(v) for v in state):
-            self.state = state
+        drive = wheels.step(self._wheels, self._drive, command, t0, dt, self._disturbance,
+                            self.params.integration_step)
+        if all(math.isfinite(v) for v in (*drive.pose, *drive.odometry, *drive.wheel_speeds)):
+            self._drive = drive
+            self.state = drive.pose
             return
         self.counters['rejected_commands'] += 1
         self.get_logger().warning(f'command {command!r} would take the state out of range: '
@@ -345,12 +368,29 @@ class SimPlantNode(Node):
     def _publish_odometry(self, stamp: int, t: float,
                           command: Optional[Tuple[float, float]] = None) -> None:
         command = self._held if command is None else command
-        p = self._disturbance(t)
+        profile = self._disturbance(t)
+        p = wheels.slip_disturbance(self._wheels, self._drive.wheel_speeds, profile)
         x, y, theta = self.state
+        forward, lateral, yaw_rate = wheels.true_twist(self._wheels, self._drive, command,
+                                                       profile)
+        if self._wheels.enabled:
+            fill_odometry(self._ground_truth, stamp, self._options.odom_frame_id,
+                          self._options.base_frame_id, x, y, theta, forward, yaw_rate,
+                          v_lateral=lateral)
+            if self._wheels.odometry_source == 'encoders':
+                x, y, theta = self._drive.odometry
+                forward, yaw_rate = self._drive.odometry_twist
+                lateral = 0.0
         fill_odometry(self._odom, stamp, self._options.odom_frame_id,
                       self._options.base_frame_id, x, y, theta,
-                      command[0] + p[0], command[1] + p[2], v_lateral=p[1])
+                      forward, yaw_rate, v_lateral=lateral)
         self._odom_pub.publish(self._odom)
+        if self._wheels.enabled:
+            self._ground_truth_pub.publish(self._ground_truth)
+            self._joint_states.header.stamp = ns_to_stamp(stamp)
+            self._joint_states.position = [float(a) for a in self._drive.encoder_angles]
+            self._joint_states.velocity = [float(w) for w in self._drive.wheel_speeds]
+            self._joint_states_pub.publish(self._joint_states)
         self._disturbance_pub.publish(
             vector3_stamped(stamp, self._options.base_frame_id, *p))
 
