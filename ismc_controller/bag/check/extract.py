@@ -40,7 +40,14 @@ What is then computed from the recorded topics:
   (``missed_steps``), and gaps in the ``odom`` stamps (a step of more than 1.5 periods)
   (:func:`step_figures`);
 * stamp monotonicity of every stamped topic of the run (header stamp; ``/clock``'s clock);
-* NaN/Inf count over every decoded floating-point field of the run's topics.
+* NaN/Inf count over every decoded floating-point field of the run's topics;
+* with the wheel layer (``ground_truth`` and ``joint_states`` in the bag,
+  :func:`wheel_figures`): the largest wheel speed |ωi| and acceleration |Δωi|/Δt from
+  ``joint_states``, the fraction of samples with a wheel at its speed limit or accelerating at
+  its acceleration limit (the limits from the ``wheels.`` parameters; a scaled command puts a
+  wheel exactly on a limit, a command the motor clips too), the odometry drift
+  ‖odom − ground_truth‖ (end and max, matched by stamp) and the position error of the true
+  pose against the reference (RMS and max over the window, final), matched by stamp.
 
 ROS-free: the bag is decoded by mcap_ros2 through :mod:`ismc_controller.bag.reader`.
 """
@@ -159,6 +166,8 @@ class Recording:
         (they answer no sample).
     :ivar odom: (stamp, (x, y, qx, qy, qz, qw)) of ``odom``.
     :ivar reference: (stamp, (x, y, qx, qy, qz, qw)) of ``reference``.
+    :ivar ground_truth: (stamp, (x, y, qx, qy, qz, qw)) of ``ground_truth``.
+    :ivar joint_states: (stamp, (ωL, ωR)) of ``joint_states`` (velocities, in name order).
     :ivar diagnostics_mode: the controller's ``mode`` from ``/diagnostics``, or None.
     :ivar plant_missed_steps: the plant's last ``missed_steps`` in ``/diagnostics``, or None.
     :ivar guard_trips: the controller's largest ``guard_trips`` in ``/diagnostics``, or None.
@@ -180,6 +189,8 @@ class Recording:
     early_commands: int = 0
     odom: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     reference: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
+    ground_truth: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
+    joint_states: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     diagnostics_mode: Optional[str] = None
     plant_missed_steps: Optional[int] = None
     guard_trips: Optional[int] = None
@@ -255,6 +266,10 @@ def _add_message(recording: Recording, topic: str, log_time: int, message: Any,
         recording.odom.append((stamp, _pose(message)))
     elif relative == contract.REFERENCE:
         recording.reference.append((stamp, _pose(message)))
+    elif relative == contract.GROUND_TRUTH:
+        recording.ground_truth.append((stamp, _pose(message)))
+    elif relative == contract.JOINT_STATES:
+        recording.joint_states.append((stamp, tuple(float(v) for v in message.velocity)))
 
 
 def _read_diagnostics(message: Any, recording: Recording) -> None:
@@ -544,4 +559,68 @@ def step_figures(recording: Recording, measures: SeriesMeasures,
         expected = step_count(context.duration, period) + 1
         figures['expected_samples'] = expected
         figures['missed_steps'] = expected - len({s for s, _ in recording.error})
+    return figures
+
+
+# ------------------------------------------------------------------------------- the wheels
+#: Figures of the wheel layer (None when the bag has no ``ground_truth`` / ``joint_states``).
+WHEEL_FIGURES = ('max_wheel_speed', 'max_wheel_acceleration', 'wheel_saturated_fraction',
+                 'odom_drift_end', 'odom_drift_max', 'rms_true_position_error',
+                 'max_true_position_error', 'final_true_position_error')
+#: A wheel within this relative distance of a limit is at the limit.
+AT_LIMIT = 1e-6
+
+
+def wheel_figures(recording: Recording, context: RunContext,
+                  window: Tuple[float, float]) -> Dict[str, Any]:
+    """
+    Measure the wheels, the odometry drift and the true-pose error (module docstring).
+
+    :param recording: what :func:`read` collected.
+    :param context: the run (its ``wheels.`` parameters give the limits).
+    :param window: the error window (t_a, t_b) [s], from the first tracking-error sample.
+    :return: :data:`WHEEL_FIGURES` → value (None where the topics or limits are missing).
+    """
+    figures: Dict[str, Any] = {key: None for key in WHEEL_FIGURES}
+    wheels = context.parameters.wheels if context.parameters is not None else None
+    joints = [(stamp, values) for stamp, values in recording.joint_states
+              if len(values) >= 2]
+    if joints:
+        t = np.array([seconds(stamp) for stamp, _ in joints])
+        speeds = np.array([values[:2] for _, values in joints], dtype=float)
+        figures['max_wheel_speed'] = float(np.max(np.abs(speeds)))
+        dt = np.diff(t)
+        change = np.abs(np.diff(speeds, axis=0))
+        if dt.size and np.all(dt > 0):
+            figures['max_wheel_acceleration'] = float(np.max(change / dt[:, None]))
+        if wheels is not None and (wheels.wheel_speed_max > 0.0
+                                   or wheels.wheel_acceleration_max > 0.0):
+            at_limit = np.zeros(len(joints), dtype=bool)
+            if wheels.wheel_speed_max > 0.0:
+                at_limit |= np.any(np.abs(speeds) >= wheels.wheel_speed_max * (1 - AT_LIMIT),
+                                   axis=1)
+            if wheels.wheel_acceleration_max > 0.0 and dt.size:
+                allowed = wheels.wheel_acceleration_max * dt[:, None] * (1 - AT_LIMIT)
+                at_limit[1:] |= np.any((change >= allowed) & (change > 0.0), axis=1)
+            figures['wheel_saturated_fraction'] = float(np.mean(at_limit))
+    if recording.ground_truth:
+        truth = dict(recording.ground_truth)
+        odom = [(stamp, pose) for stamp, pose in recording.odom if stamp in truth]
+        if odom:
+            drift = np.array([math.hypot(pose[0] - truth[stamp][0], pose[1] - truth[stamp][1])
+                              for stamp, pose in odom])
+            figures['odom_drift_end'] = float(drift[-1])
+            figures['odom_drift_max'] = float(np.max(drift))
+        reference = dict(recording.reference)
+        origin = min(s for s, _ in recording.error) if recording.error else None
+        rows = [(stamp, math.hypot(pose[0] - reference[stamp][0], pose[1] - reference[stamp][1]))
+                for stamp, pose in sorted(recording.ground_truth) if stamp in reference]
+        if rows and origin is not None:
+            t = np.array([seconds(stamp - origin) for stamp, _ in rows])
+            error = np.array([e for _, e in rows])
+            inside = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+            if np.any(inside):
+                figures['rms_true_position_error'] = float(np.sqrt(np.mean(error[inside] ** 2)))
+                figures['max_true_position_error'] = float(np.max(error[inside]))
+            figures['final_true_position_error'] = float(error[-1])
     return figures

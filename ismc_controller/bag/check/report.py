@@ -170,6 +170,11 @@ class CheckReport:
         if others:
             lines.append('')
             lines.append('other metrics: ' + ', '.join(f'{k} {v}' for k, v in others))
+        wheel_lines = [(k, format_value(self.figures.get(k))) for k in extract.WHEEL_FIGURES
+                       if k not in bounded and self.figures.get(k) is not None]
+        if wheel_lines:
+            lines.append('wheels and ground truth: '
+                         + ', '.join(f'{k} {v}' for k, v in wheel_lines))
         lines.append('')
         topic_rows = []
         for topic, count in self.message_counts.items():
@@ -253,10 +258,12 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
     figures = dict(measures.figures)
     figures['non_finite_values'] = statistics.non_finite_values
     figures.update(extract.step_figures(recording, measures, context))
+    figures.update(extract.wheel_figures(recording, context, chosen.window))
     series = measures.series
     evidence = rules.Evidence(
         run_mode=context.run_mode, controller_mode=context.controller_mode,
         controller=context.parameters.controller if context.parameters is not None else None,
+        wheels=context.parameters.wheels if context.parameters is not None else None,
         metrics=measures.metrics, metrics_error=measures.metrics_error, figures=figures,
         stamps=statistics.stamps, non_finite=statistics.non_finite,
         surface_at_start=statistics.surface_at_start,

@@ -41,6 +41,9 @@ Invariants that hold for any run of this package (each can be switched off in a 
 ``no_guard_trips``          the controller's sliding-loss guard never tripped (its
                             ``guard_trips`` in ``/diagnostics``); skipped for bags whose
                             controller reports no such counter
+``wheel_limits``            wheel layer with limits: max |ωi| and |Δωi|/Δt of
+                            ``joint_states`` within ``wheels.wheel_speed_max`` /
+                            ``wheel_acceleration_max``; skipped without limits
 ==========================  ===============================================================
 
 An invariant that does not apply to the run (a nominal law, no limits set, a real-time run)
@@ -128,6 +131,7 @@ class Evidence:
     :ivar run_mode: ``lockstep`` or ``real_time`` (None if unknown).
     :ivar controller_mode: ``ismc`` or ``nominal`` (None if unknown).
     :ivar controller: the controller parameters of the run (``v_max``, ``w_max``), or None.
+    :ivar wheels: the plant's wheel-layer parameters of the run, or None.
     :ivar metrics: the run metrics.
     :ivar metrics_error: why the metrics could not be computed, or None.
     :ivar figures: the bag figures (:data:`~ismc_controller.bag.check.spec.BAG_FIGURES`).
@@ -140,6 +144,7 @@ class Evidence:
     run_mode: Optional[str] = None
     controller_mode: Optional[str] = None
     controller: Any = None
+    wheels: Any = None
     metrics: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     metrics_error: Optional[str] = None
     figures: Mapping[str, Any] = dataclasses.field(default_factory=dict)
@@ -313,10 +318,36 @@ def no_guard_trips(evidence: Evidence, settings: Mapping[str, Any]) -> Check:
         'controller stopped the robot' if trips else 'the guard never tripped'), settings)
 
 
+def wheel_limits(evidence: Evidence, settings: Mapping[str, Any]) -> Check:
+    """Every wheel speed and acceleration in ``joint_states`` within the motor limits."""
+    wheels = evidence.wheels
+    measured = [evidence.figures.get('max_wheel_speed'),
+                evidence.figures.get('max_wheel_acceleration')]
+    if wheels is None or not wheels.enabled:
+        return Check('wheel_limits', 'invariant', measured, 'none set', None,
+                     'no wheel layer in the parameters' if wheels is not None
+                     else 'parameters unknown')
+    limits = (wheels.wheel_speed_max, wheels.wheel_acceleration_max)
+    if limits == (0.0, 0.0):
+        return Check('wheel_limits', 'invariant', measured, 'none set', None,
+                     'no wheel_speed_max/wheel_acceleration_max set')
+    if measured[0] is None:
+        return Check('wheel_limits', 'invariant', measured, 'set', False,
+                     'the wheel layer is on but the bag has no joint_states')
+    # The acceleration is measured between samples, so a ramp is exact to rounding only.
+    ok = all(value is None or limit == 0.0 or value <= limit * (1 + 1e-6)
+             for value, limit in zip(measured, limits))
+    text = ', '.join(f'{n} <= {lim:g}' for n, lim in (('|ω|', limits[0]), ('|dω/dt|', limits[1]))
+                     if lim > 0.0)
+    return unless_switched_off(Check('wheel_limits', 'invariant', measured, text, ok,
+                                     'the wheels.wheel_speed_max / wheel_acceleration_max '
+                                     'motor limits'), settings)
+
+
 #: The invariant rules, in the order of the verdict table.
 INVARIANT_RULES: Tuple[Callable[[Evidence, Mapping[str, Any]], Check], ...] = (
     surface_starts_at_zero, surface_bound, command_limits, finite_values, monotonic_stamps,
-    no_missed_steps, no_guard_trips)
+    no_missed_steps, no_guard_trips, wheel_limits)
 
 
 # ----------------------------------------------------------------------------- the verdict

@@ -63,12 +63,16 @@ DEFAULT_INVARIANTS: Mapping[str, Any] = {
     'monotonic_stamps': True,
     'no_missed_steps': True,
     'no_guard_trips': True,
+    'wheel_limits': True,
 }
 #: Bag-level figures a spec may bound besides the metrics of :data:`METRIC_KEYS`.
 BAG_FIGURES = ('commands_received', 'samples_missing_surface', 'samples_without_command',
                'expected_samples', 'missed_steps', 'odom_stamp_gaps', 'odom_missing_steps',
                'non_finite_values', 'max_abs_command_v', 'max_abs_command_w',
-               'plant_reported_missed_steps', 'guard_trips')
+               'plant_reported_missed_steps', 'guard_trips', 'max_wheel_speed',
+               'max_wheel_acceleration', 'wheel_saturated_fraction', 'odom_drift_end',
+               'odom_drift_max', 'rms_true_position_error', 'max_true_position_error',
+               'final_true_position_error')
 #: Every name a spec may bound.
 SPEC_METRICS = tuple(METRIC_KEYS) + BAG_FIGURES
 
