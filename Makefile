@@ -96,7 +96,7 @@ realtime: venv
 	$(BIN)/python -m ismc_controller.tools.realtime $(REALTIME_ARGS)
 
 # Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
-BAG_CASES := paper_a paper_b paper_c
+BAG_CASES := paper_a paper_b paper_c diff_drive_slip
 bags: venv
 	@set -e; for case in $(BAG_CASES); do \
 		$(BIN)/ismc_run $$case --out runs/bags/$$case; \

@@ -74,9 +74,9 @@ The exact special case
 ----------------------
 With the layer off, :func:`step` is :func:`sim_plant.model.integrate` itself.  With it on but
 no limits, no slip ratio, no profile (p = 0), exact calibration and infinite resolution, the
-true pose is (33) integrated by the same RK4 from v = r(ωR + ωL)/2, w = r(ωR − ωL)/b, equal
-to the unicycle up to the rounding of (W1) (≤ 1e-12, tested), and the odometry is the exact
-arc of each held command.
+true pose is (33) integrated by the same RK4, bit for bit (tested: wheels that turn as asked
+move the base at the command itself, not at its round trip through (W1), whose rounding the
+sliding mode would amplify), and the odometry is the exact arc of each held command.
 
 Symbols and units: r ↔ ``wheel_radius`` [m], b ↔ ``wheel_separation`` [m], ω_max ↔
 ``wheel_speed_max`` [rad/s], α_max ↔ ``wheel_acceleration_max`` [rad/s²], σi ↔
@@ -304,11 +304,15 @@ def step(params: WheelParams, drive: DriveState, command: Pair, t0: float, dt: f
     rate = params.wheel_acceleration_max
     start = drive.wheel_speeds
     targets = motor_targets(params, command)
+    wanted = wheel_speeds(command, r, b)
 
     def inputs(t: float):
         speeds = (_ramp(start[0], targets[0], rate, t - t0),
                   _ramp(start[1], targets[1], rate, t - t0))
-        return body_velocity(speeds, r, b), slip_disturbance(params, speeds, disturbance(t))
+        # Wheels turning as asked move the base at the command itself, not at its rounded
+        # round trip through (W1): the unlimited layer is then (33) bit for bit.
+        body = command if speeds == wanted else body_velocity(speeds, r, b)
+        return body, slip_disturbance(params, speeds, disturbance(t))
 
     n = substep_count(dt, max_step)
     h = dt / n

@@ -30,8 +30,9 @@ import pytest
 import yaml
 
 BAGS = pathlib.Path(__file__).resolve().parent.parent / 'bags'
-CASES = ('paper_a', 'paper_b', 'paper_c')
-EXPECTED_VERDICT = {'paper_a': 'fail', 'paper_b': 'pass', 'paper_c': 'pass'}
+CASES = ('paper_a', 'paper_b', 'paper_c', 'diff_drive_slip')
+EXPECTED_VERDICT = {'paper_a': 'fail', 'paper_b': 'pass', 'paper_c': 'pass',
+                    'diff_drive_slip': 'pass'}
 
 
 def bag_path(case):
@@ -89,6 +90,8 @@ def fields(message, prefix=''):
             for i, item in enumerate(value):
                 if isinstance(item, (int, float, np.floating, np.integer)):
                     out[f'{path}[{i}]'] = float(item)
+                elif isinstance(item, str):
+                    out[f'{path}[{i}]'] = item
                 else:
                     out.update(fields(item, f'{path}[{i}].'))
         elif value is not None and not isinstance(value, bytes):
@@ -112,7 +115,7 @@ def test_every_message_decodes_with_two_independent_readers_that_agree(decoded):
 
 
 def test_recorded_values_are_what_the_nodes_computed(case, decoded):
-    """Odometry = the plant of the simulation; commands and s = the law's, to 1e-9."""
+    """Odometry = what the simulation's plant measured; commands and s = the law's, to 1e-9."""
     by_mcap, _ = decoded
     expected = simulate(recorded_scenario(case))
     odom = [m for t, _, m in by_mcap if t == '/odom']
@@ -120,13 +123,42 @@ def test_recorded_values_are_what_the_nodes_computed(case, decoded):
     surface = [m for t, _, m in by_mcap if t == '/ismc/sliding_surface']
     disturbance = [m for t, _, m in by_mcap if t == '/sim_plant/disturbance']
     np.testing.assert_allclose([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom],
-                               expected.q[:, :2], rtol=0, atol=1e-9)
+                               expected.q_measured[:, :2], rtol=0, atol=1e-9)
     np.testing.assert_allclose([[m.linear.x, m.angular.z] for m in commands], expected.u,
                                rtol=0, atol=1e-9)
     np.testing.assert_allclose([[m.vector.x, m.vector.y] for m in surface], expected.s,
                                rtol=0, atol=1e-9)
     np.testing.assert_allclose([[m.vector.x, m.vector.y, m.vector.z] for m in disturbance],
                                expected.p, rtol=0, atol=1e-12)
+
+
+def test_wheel_topics_are_the_simulated_base():
+    """ground_truth = the true pose, joint_states = the wheels of the simulation, to 1e-9."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    expected = simulate(recorded_scenario('diff_drive_slip'))
+    with open(bag_path('diff_drive_slip'), 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        messages = [(channel.topic, message)
+                    for _, channel, _, message in reader.iter_decoded_messages(
+                        topics=['/ground_truth', '/joint_states'])]
+    truth = [m for t, m in messages if t == '/ground_truth']
+    joints = [m for t, m in messages if t == '/joint_states']
+    np.testing.assert_allclose([[m.pose.pose.position.x, m.pose.pose.position.y] for m in truth],
+                               expected.q[:, :2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose([list(m.velocity) for m in joints], expected.wheel_speeds,
+                               rtol=0, atol=1e-9)
+    assert list(joints[0].name) == ['left_wheel_joint', 'right_wheel_joint']
+    report = check_bag(bag_path('diff_drive_slip'))
+    assert report.figures['odom_drift_end'] == pytest.approx(
+        float(expected.odometry_drift[-1]), abs=1e-9)
+    assert report.figures['odom_drift_max'] == pytest.approx(
+        float(expected.odometry_drift.max()), abs=1e-9)
+    window = (expected.t >= 3.0) & (expected.t <= 10.0)
+    assert report.figures['rms_true_position_error'] == pytest.approx(
+        float(np.sqrt(np.mean(expected.true_position_error[window] ** 2))), abs=1e-9)
+    assert report.figures['max_wheel_speed'] <= 60.0 * (1 + 1e-12)
+    assert 0.0 < report.figures['wheel_saturated_fraction'] < 0.1
 
 
 def test_checker_verdict_and_metrics(case):

@@ -135,7 +135,7 @@ def test_presets_are_the_papers_section_5_cases():
     expected = {'paper_a': ('nominal', 'both'), 'paper_b': ('ismc', 'matched'),
                 'paper_c': ('ismc', 'both'), 'paper_d': ('nominal', 'none'),
                 'paper_e': ('nominal', 'matched'), 'nominal_unmatched': ('nominal', 'unmatched')}
-    assert set(PRESETS) == set(expected)
+    assert {name for name in PRESETS if not name.startswith('diff_drive_')} == set(expected)
     for name, (mode, disturbance) in expected.items():
         scenario = PRESETS[name]
         assert scenario.controller == ControllerParams(mode=mode)
@@ -145,6 +145,31 @@ def test_presets_are_the_papers_section_5_cases():
         assert scenario.plant.odom_rate == 200.0 and scenario.plant.duration == 10.0
         assert (scenario.trajectory.kind, scenario.trajectory.radius,
                 scenario.trajectory.angular_frequency) == ('circle', 2.0, 1.0)
+
+
+def test_diff_drive_presets_put_the_paper_cases_on_wheels_the_controller_knows():
+    names = {name for name in PRESETS if name.startswith('diff_drive_')}
+    assert names == {'diff_drive_b', 'diff_drive_slip', 'diff_drive_limits',
+                     'diff_drive_small_base'}
+    for name in names:
+        scenario = PRESETS[name]
+        assert scenario.wheels.enabled
+        for field in ('wheel_radius', 'wheel_separation', 'wheel_speed_max',
+                      'wheel_acceleration_max'):
+            assert getattr(scenario.controller, field) == getattr(scenario.wheels, field) > 0
+    assert PRESETS['diff_drive_b'].disturbance == paper_profile('matched')
+    assert PRESETS['diff_drive_slip'].disturbance == paper_profile('both')
+    assert PRESETS['diff_drive_slip'].wheels.odometry_source == 'encoders'
+    small = PRESETS['diff_drive_small_base']
+    assert (small.wheels.wheel_radius, small.wheels.wheel_separation) == (0.033, 0.16)
+    assert small.controller_node.use_stamped_cmd_vel and small.plant_node.use_stamped_cmd_vel
+    # feasible: the circle's wheel speeds are within the limit; diff_drive_limits' are not
+    for name, feasible in (('diff_drive_small_base', True), ('diff_drive_limits', False)):
+        trajectory, wheels = PRESETS[name].trajectory, PRESETS[name].wheels
+        v = trajectory.radius * abs(trajectory.angular_frequency)
+        fastest = (v + 0.5 * abs(trajectory.angular_frequency) * wheels.wheel_separation) \
+            / wheels.wheel_radius
+        assert (fastest < wheels.wheel_speed_max) == feasible
 
 
 def test_load_scenario_returns_a_preset_by_name():

@@ -15,11 +15,13 @@
 """
 ``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked, plotted.
 
-First it prints the ROS-free simulation of cases (a)–(e) (the reference).  Then, for the
-paper's cases (a)–(c), it starts the three nodes as separate processes (lock-step, 200 Hz),
+First it prints the ROS-free simulation of cases (a)–(e) and of the differential-drive presets
+(the reference).  Then, for the paper's cases (a)–(c) and ``diff_drive_slip`` (case (c) as
+wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step, 200 Hz),
 records each run to MCAP, checks the bag offline against the case's spec (``ismc_check``),
 and writes the plots of Figs. 4–7; it ends with the metrics and verdict table and how much
-faster than real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
+faster than real time each run went; for the wheel cases also the RMS error of the true pose
+(``ground_truth``) over the same window and the odometry drift at the end.  Output goes to ``runs/demo/`` (git-ignored).
 
 ``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
 exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
@@ -36,8 +38,10 @@ from typing import List, Optional
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
 
-SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched')
-DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c')
+SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched',
+                   'diff_drive_b', 'diff_drive_slip')
+DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c', 'diff_drive_slip')
+WHEEL_COLUMNS = ['true RMS [m]', 'drift [m]']
 COLUMNS = (('rms_position_error', 'RMS err [m]', '{:.4f}'),
            ('max_position_error', 'max err [m]', '{:.4f}'),
            ('settling_time', 'settles [s]', '{:.2f}'),
@@ -66,6 +70,23 @@ def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
     return '\n'.join(lines)
 
 
+def _figure(value: Optional[float]) -> str:
+    return '-' if value is None else f'{value:.4f}'
+
+
+def simulated_row(name: str, scenario) -> tuple:
+    """Return the table row of the ROS-free simulation of a scenario."""
+    import numpy as np
+    result = simulate(scenario)
+    metrics = result.metrics()
+    if not scenario.wheels.enabled:
+        return (name, scenario.description, metrics, '-', '-')
+    window = (result.t >= 3.0) & (result.t <= 10.0)
+    true_rms = float(np.sqrt(np.mean(result.true_position_error[window] ** 2)))
+    return (name, scenario.description, metrics, _figure(true_rms),
+            _figure(float(result.odometry_drift[-1])))
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the demo; exit 1 if a run failed or a verdict differs from the paper's."""
     parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.strip().split('\n')[0])
@@ -80,8 +101,8 @@ def main(argv: Optional[List[str]] = None) -> int:
               file=sys.stderr)
         return 2
     print('ROS-free simulation (the reference for the runs over DDS):')
-    print(format_table([(c, scenarios[c].description, simulate(scenarios[c]).metrics())
-                        for c in SIMULATED_CASES]))
+    print(format_table([simulated_row(c, scenarios[c]) for c in SIMULATED_CASES],
+                       WHEEL_COLUMNS))
     if args.no_ros:
         return 0
 
@@ -113,10 +134,12 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'  ismc_check: {verdict}; plots in {figures[0].parent}', flush=True)
         failed = failed or bool(outcome.failures) or not as_paper
         speed = outcome.wall.get('speed_vs_real_time')
-        rows.append((case, scenarios[case].description, report.metrics, verdict,
+        rows.append((case, scenarios[case].description, report.metrics,
+                     _figure(report.figures.get('rms_true_position_error')),
+                     _figure(report.figures.get('odom_drift_end')), verdict,
                      f'{speed:.1f}x' if speed else '-'))
     print('\nThree processes over DDS, lock-step, 200 Hz, recorded and checked offline:')
-    print(format_table(rows, ['verdict', 'speed']))
+    print(format_table(rows, WHEEL_COLUMNS + ['verdict', 'speed']))
     print(f'bags, checks and plots in {args.out}/<case>/')
     return 1 if failed else 0
 
