@@ -181,7 +181,7 @@ def wheel_speeds(command: Pair, radius: float, separation: float) -> Pair:
 
 def body_velocity(speeds: Pair, radius: float, separation: float) -> Pair:
     """
-    The inverse of (W1): (v, w) of wheel speeds (ωL, ωR).
+    Invert (W1): return (v, w) of wheel speeds (ωL, ωR).
 
     :param speeds: (ωL, ωR) [rad/s].
     :param radius: r [m].
@@ -249,7 +249,7 @@ def _encoder(params: WheelParams, angle: float) -> Tuple[int, float]:
 
 def odometry_update(params: WheelParams, pose: State, increments: Pair) -> Tuple[State, Pair]:
     """
-    The estimator: advance the estimated pose by the wheels' read turns (ΔφL, ΔφR).
+    Advance the estimated pose by the wheels' turns as read (ΔφL, ΔφR): the estimator.
 
     :param params: the wheel layer (true r, b and the calibration multipliers).
     :param pose: the estimate before.

@@ -96,6 +96,21 @@ def test_stamped_cmd_vel_lockstep_is_also_exact(paper_b):
     np.testing.assert_allclose(commands, reference.u, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize('name', ['diff_drive_slip', 'diff_drive_small_base'])
+def test_diff_drive_lockstep_is_bit_identical_to_the_simulation(name):
+    """The wheel layer in the plant node: odom (encoders), ground_truth and cmd_vel exact."""
+    short = presets()[name].replace(plant={'duration': 1.0})
+    outcome = run_in_process(short)
+    reference = simulate(short)
+    assert not outcome.failures, outcome.failures
+    _, poses, commands = series(outcome)
+    truth = np.array([row[1:3] for row in outcome.monitor_data['ground_truth']])
+    np.testing.assert_array_equal(poses, reference.q_measured[:, :2])
+    np.testing.assert_array_equal(truth, reference.q[:, :2])
+    np.testing.assert_array_equal(commands, reference.u)
+    assert np.abs(reference.q_measured - reference.q).max() > 0.0  # odom is not the truth
+
+
 @pytest.mark.slow
 def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs):
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})

@@ -80,7 +80,7 @@ def test_reversing_the_curvature_takes_the_closest_feasible_command():
 
 
 def fast_then_slow_circle(t, switch=5.0, fast=0.3, slow=0.1, radius=0.5):
-    """A circle of radius 0.5 m at 0.3 m/s (beyond the wheels) until ``switch``, then 0.1."""
+    """Return a circle of radius 0.5 m at 0.3 m/s (beyond the wheels), 0.1 after ``switch``."""
     travelled = fast * min(t, switch) + slow * max(t - switch, 0.0)
     speed = fast if t < switch else slow
     phase = travelled / radius

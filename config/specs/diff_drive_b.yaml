@@ -3,7 +3,7 @@
 # (ismc_controller/bag/check/spec.py documents the schema). The circle needs 17.5 / 22.5 rad/s;
 # only the start-up (the paper's first command is 38 m/s) and the chattering reach the limits,
 # the command shaping scales those commands, curvature kept, and the integral follows them.
-# Simulated: RMS 0.0040 m, max|s| 0.014 / 0.020, 2.2 % of the samples at a wheel limit.
+# Simulated: RMS 0.0037 m, max|s| 0.013 / 0.018, 2.2 % of the samples at a wheel limit.
 scenario: diff_drive_b
 description: matched wheel slip rejected on a base with wheel limits
 expected_verdict: pass

@@ -67,7 +67,7 @@ def wheel_speeds(command: Vector2, radius: float, separation: float) -> Vector2:
 
 
 def _interval(a: float, centre: float, half_width: float) -> Optional[Vector2]:
-    """The λ with |λ·a − centre| ≤ half_width, as [lo, hi]; None if empty."""
+    """Return the λ with |λ·a − centre| ≤ half_width as (lo, hi), or None if there are none."""
     if a == 0.0:
         return (-math.inf, math.inf) if abs(centre) <= half_width else None
     lo, hi = (centre - half_width) / a, (centre + half_width) / a

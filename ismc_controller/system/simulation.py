@@ -33,7 +33,8 @@ same floats).  For k = 0 … N
    off, exactly as the plant node calls it.
 
 The recorded series are the true plant state (continuous heading), the measured pose, the
-wheel speeds and the controller's outputs at every t_k, so a run of 10 s at 200 Hz has 2001 samples, the last at t = 10 s.
+wheel speeds and the controller's outputs at every t_k, so a run of 10 s at 200 Hz has 2001
+samples, the last at t = 10 s.
 
 ROS-free core: numpy and the standard library.
 """

@@ -17,11 +17,12 @@
 
 First it prints the ROS-free simulation of cases (a)–(e) and of the differential-drive presets
 (the reference).  Then, for the paper's cases (a)–(c) and ``diff_drive_slip`` (case (c) as
-wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step, 200 Hz),
-records each run to MCAP, checks the bag offline against the case's spec (``ismc_check``),
-and writes the plots of Figs. 4–7; it ends with the metrics and verdict table and how much
-faster than real time each run went; for the wheel cases also the RMS error of the true pose
-(``ground_truth``) over the same window and the odometry drift at the end.  Output goes to ``runs/demo/`` (git-ignored).
+wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step,
+200 Hz), records each run to MCAP, checks the bag offline against the case's spec
+(``ismc_check``), and writes the plots of Figs. 4–7; it ends with the metrics and verdict table
+and how much faster than real time each run went; for the wheel cases also the RMS error of the
+true pose (``ground_truth``) over the same window and the odometry drift at the end.  Output
+goes to ``runs/demo/`` (git-ignored).
 
 ``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
 exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
