@@ -131,6 +131,9 @@ REQUIREMENTS_TOP_LEVEL := \
 	mcap-ros2-support \
 	rosbags \
 	matplotlib \
+	dask \
+	distributed \
+	pyarrow \
 	pytest \
 	pytest-timeout \
 	colcon-common-extensions \

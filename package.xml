@@ -33,6 +33,8 @@
     `rosdep install` fail for the whole workspace. Install them with
     `pip install -r requirements.txt`. If a key is added upstream, declare it here, e.g.
     <exec_depend>python3-mcap-pip</exec_depend>.
+    The same holds for `ismc_sweep`'s `dask`, `distributed` and `pyarrow` (pinned in
+    requirements.txt): no rosdep key for them could be confirmed, so they are not declared.
   -->
 
   <test_depend>ament_flake8</test_depend>

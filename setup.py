@@ -33,6 +33,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/specs', glob('config/specs/*.yaml')),
+        ('share/' + package_name + '/sweeps', glob('config/sweeps/*.yaml')),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and pinned in
     # requirements.txt (pip); rclpy and the message packages have no PyPI name to put here.
@@ -57,6 +58,7 @@ setup(
             'ismc_record = ismc_controller.ros.recorder_node:main',
             'ismc_play = ismc_controller.ros.player:main',
             'ismc_check = ismc_controller.bag.check.cli:main',
+            'ismc_sweep = ismc_controller.tools.sweep:main',
         ],
     },
 )

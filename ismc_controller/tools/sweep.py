@@ -167,7 +167,7 @@ def arrow_schema():
 
 
 def to_arrow(columns: Mapping[str, np.ndarray]):
-    """Return a chunk's columns as a pyarrow table of :func:`arrow_schema`."""
+    """Return a chunk's columns as a pyarrow table of :func:`arrow_schema` (NaN as null)."""
     import pyarrow as pa
     schema = arrow_schema()
     arrays = []
@@ -175,6 +175,9 @@ def to_arrow(columns: Mapping[str, np.ndarray]):
         values = columns[field.name]
         if pa.types.is_string(field.type):
             arrays.append(pa.array([str(v) for v in values.tolist()], type=field.type))
+        elif pa.types.is_floating(field.type):
+            values = np.asarray(values, dtype=float)  # NaN (never settles, ...) -> null
+            arrays.append(pa.array(values, type=field.type, mask=np.isnan(values)))
         else:
             arrays.append(pa.array(np.asarray(values), type=field.type))
     return pa.Table.from_arrays(arrays, schema=schema)
