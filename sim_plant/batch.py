@@ -179,10 +179,11 @@ def integrate_batch(state: Tuple[np.ndarray, np.ndarray, np.ndarray],
         p0 = disturbance(t)
         pm = disturbance(t + 0.5 * h)
         p1 = disturbance(t + h)
-        k1 = _rhs(c, s, v, w, p0)
-        k2 = _rhs(*_shifted(c, s, th, half * k1[2]), v, w, pm)
-        k3 = _rhs(*_shifted(c, s, th, half * k2[2]), v, w, pm)
-        k4 = _rhs(*_shifted(c, s, th, h * k3[2]), v, w, p1)
+        k1 = _rhs(c, s, v + p0[0], p0[1], w + p0[2])
+        forward_m, turn_m = v + pm[0], w + pm[2]      # k2 and k3 share p(t + h/2)
+        k2 = _rhs(*_shifted(c, s, th, half * k1[2]), forward_m, pm[1], turn_m)
+        k3 = _rhs(*_shifted(c, s, th, half * k2[2]), forward_m, pm[1], turn_m)
+        k4 = _rhs(*_shifted(c, s, th, h * k3[2]), v + p1[0], p1[1], w + p1[2])
         x = x + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
         y = y + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
         new_th = th + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
@@ -213,7 +214,10 @@ def _shifted(c: np.ndarray, s: np.ndarray, theta: np.ndarray, delta: np.ndarray)
     return cos_out, sin_out
 
 
-def _rhs(c, s, v, w, p):
-    """Eq. (33) for N plants, from cos θ and sin θ (the scalar :func:`sim_plant.model.rhs`)."""
-    forward = v + p[0]
-    return (forward * c - p[1] * s, forward * s + p[1] * c, w + p[2])
+def _rhs(c, s, forward, lateral, turn):
+    """
+    Eq. (33) for N plants from cos θ, sin θ (the scalar :func:`sim_plant.model.rhs`).
+
+    ``forward`` = v + p1, ``lateral`` = p2, ``turn`` = w + p3.
+    """
+    return (forward * c - lateral * s, forward * s + lateral * c, turn)

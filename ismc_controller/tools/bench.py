@@ -21,7 +21,8 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * lock-step over DDS in one process, with the EventsExecutor and the SingleThreadedExecutor;
 * lock-step as three processes, without and with the MCAP recorder (the recording overhead);
 * real time at 100 Hz: the achieved odometry rate and the odometry → command latency
-  (odometry stamp to the command's arrival, on the same clock).
+  (odometry stamp to the command's arrival, on the same clock);
+* ``batch_vs_scalar``: the batched closed loop at N = 10,000 against the scalar loop, one core.
 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
@@ -51,6 +52,43 @@ from ismc_controller.system.simulation import simulate
 def _median(values):
     values = [v for v in values if v is not None]
     return statistics.median(values), min(values), max(values)
+
+
+def batch_vs_scalar(count: int = 10_000, duration: float = 10.0, scalar_runs: int = 20) -> float:
+    """
+    Figure ``batch_vs_scalar``: the batched closed loop against the scalar one, on one core.
+
+    N = ``count`` scenarios of case (c) (random initial poses and disturbance phases, as the
+    ``monte_carlo_paper`` sweep) in one :func:`~ismc_controller.system.batch.simulate_batch`
+    call, against :func:`~ismc_controller.system.simulation.simulate` looping over
+    ``scalar_runs`` of the same scenarios (evenly spread; the scalar time per scenario is
+    the same for all, and looping over all 10,000 would take most of an hour).  Both in this
+    process, one after the other.
+
+    :return: the ratio of scenarios/s, batch / scalar.
+    """
+    import numpy as np
+    from ismc_controller.system.batch import scenario_from_row, simulate_batch
+    base = presets()['paper_c'].replace(plant={'duration': duration})
+    rng = np.random.default_rng(2016)
+    columns = {'plant.initial_x': rng.uniform(1.5, 2.5, count),
+               'plant.initial_y': rng.uniform(0.0, 1.0, count),
+               'plant.initial_theta': rng.uniform(0.0, 0.7, count),
+               'disturbance.p1_sine_phase': rng.uniform(-3.14159, 3.14159, count),
+               'disturbance.p2_sine_phase': rng.uniform(-3.14159, 3.14159, count),
+               'disturbance.p3_sine_phase': rng.uniform(-3.14159, 3.14159, count)}
+    picked = np.linspace(0, count - 1, scalar_runs).astype(int)
+    start = time.perf_counter()
+    for index in picked:
+        simulate(scenario_from_row({k: v[index] for k, v in columns.items()}, base=base))
+    scalar = scalar_runs / (time.perf_counter() - start)
+    start = time.perf_counter()
+    simulate_batch(columns, base=base)
+    batch = count / (time.perf_counter() - start)
+    print(f'batch_vs_scalar: case (c), {duration:g} s at 200 Hz, N = {count}: batch '
+          f'{batch:.1f} scenarios/s, scalar loop {scalar:.2f} scenarios/s ({scalar_runs} of '
+          f'the same scenarios) -> {batch / scalar:.1f}x on one core')
+    return batch / scalar
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -121,6 +159,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if latencies:
         print(f'  odometry -> command latency: median {statistics.median(latencies):.2f} ms, '
               f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
+    batch_vs_scalar(duration=args.duration)
     return 0
 
 
