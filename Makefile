@@ -5,6 +5,7 @@
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
+#   make sweep-demo  the matched_boundary sweep (~1 min): table, summary and heat maps
 #   make lint    flake8 and pep257 with ament's settings, and the license headers
 #   make venv    create or refresh .venv (every target above depends on it)
 #   make clean   remove .venv and build artefacts (not runs/, which holds your results)
@@ -60,10 +61,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv demo test bench realtime bags lint clean requirements
+.PHONY: help venv demo test bench realtime bags sweep-demo lint clean requirements
 
 help:
-	@sed -n '3,12p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,13p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -103,6 +104,13 @@ bags: venv
 		cp runs/bags/$$case/$$case.mcap bags/$$case.mcap; \
 	done
 	$(BIN)/ismc_check bags/paper_c.mcap --plots docs/figures
+
+# The matched_boundary sweep on a LocalCluster (one worker per core); its heat maps are the
+# README's figures. SWEEP_ARGS adds ismc_sweep options (--scheduler tcp://HOST:PORT, ...).
+sweep-demo: venv
+	$(BIN)/ismc_sweep matched_boundary --out runs/sweeps/matched_boundary $(SWEEP_ARGS)
+	cp runs/sweeps/matched_boundary/plots/matched_boundary_p1.png \
+		runs/sweeps/matched_boundary/plots/matched_boundary_p3.png docs/figures/
 
 LINT_PATHS := ismc_controller sim_plant test setup.py
 

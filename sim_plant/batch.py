@@ -33,7 +33,6 @@ ROS-free core: numpy and the standard library.
 
 from __future__ import annotations
 
-import math
 from typing import Mapping, Tuple
 
 import numpy as np
@@ -152,13 +151,14 @@ def integrate_batch(state: Tuple[np.ndarray, np.ndarray, np.ndarray],
     Advance N plants over [t0, t0 + dt] with their commands held (RK4, eq. (33)).
 
     The right-hand side depends on θ only (through cos θ, sin θ), so the period takes cos and
-    sin once, at its start, and those of each substep's three later stages, θ + δ with δ = (h/2)·k1θ,
-    (h/2)·k2θ, h·k3θ, and of the next substep's θ, by the angle-addition formulas with
-    δ's Taylor series (sin δ to δ³, cos δ to δ⁴: error below 3e-16 for |δ| ≤
-    :data:`SERIES_BOUND`, i.e. |w + p3| ≤ 8 rad/s at 1 ms substeps; a row with a larger δ gets
-    numpy's cos and sin of θ + δ).  Against the scalar RK4, which takes cos and sin of the
-    rounded θ + δ, that is an ulp of θ per substep, re-anchored at every period; it saves
-    seven of the eight cos/sin of each substep.
+    sin once, at its start, and those of each substep's three later stages, θ + δ with
+    δ = (h/2)·k1θ, (h/2)·k2θ, h·k3θ, and of the next substep's θ, by the angle-addition
+    formulas with δ's Taylor series (sin δ to δ³, cos δ to δ⁴: error below 3e-16 for
+    |δ| ≤ :data:`SERIES_BOUND`, i.e. |w + p3| ≤ 8 rad/s at 1 ms substeps; a row with a larger
+    δ gets numpy's cos and sin of θ + δ).  Against the scalar RK4, which takes cos and sin of
+    the rounded θ + δ, that is an ulp of θ per substep, re-anchored at every period; it saves
+    most of the cos/sin of each substep (numpy's float64 sin and cos are the C library's
+    scalar ones here, ~30 ns each, the cost of the loop).
 
     :param state: (x, y, θ), each (N,).
     :param u: the held commands (v, w), each (N,).

@@ -63,7 +63,7 @@ def _table(out):
 
 
 def _shipped(name, **changes):
-    """A shipped spec with some top-level keys or axes replaced (to make it small)."""
+    """Return a shipped spec with some top-level keys replaced (to make it small)."""
     path = SHIPPED / f'{name}.yaml'
     data = yaml.safe_load(path.read_text(encoding='utf-8'))
     for key, value in changes.items():
@@ -182,7 +182,7 @@ plots:
 
 def test_matched_boundary_lies_between_the_static_and_the_lagged_bound(tmp_path):
     """
-    The shipped ``matched_boundary``, coarser and shorter: where does sliding break?
+    The shipped ``matched_boundary``, coarser and shorter: where sliding breaks.
 
     Theory: matched rejection holds while M exceeds the disturbance bound, with the filter's
     lag roughly A·(1 + τω) (τ = 0.02 s; ω = 20 for p1, 8 for p3).  The sweep must find, for

@@ -53,7 +53,7 @@ from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.metrics import METRIC_KEYS, window_for
 from ismc_controller.core.parameters import ParameterError, specs
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.core.trajectories import ReferenceSample, Trajectory, TrajectoryParams
+from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.system.scenarios import Scenario
 from ismc_controller.system.simulation import measured_reference
 import numpy as np
@@ -273,7 +273,7 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
 
 
 def _uniform_trajectory(trajectory: Mapping[str, np.ndarray]) -> Optional[Trajectory]:
-    """The scalar trajectory when every row has the same one, else None."""
+    """Return the scalar trajectory when every row has the same one, else None."""
     if not all(np.all(v == v[0]) for v in trajectory.values()):
         return None
     values = {field: v[0].item() for field, v in trajectory.items()}

@@ -334,8 +334,8 @@ def _results_dask(engine: Engine, spec: SweepSpec, todo: Sequence[Tuple[int, int
 
     def submit():
         start, stop = pending.pop(0)
-        future = client.submit(run_chunk, shared, start, stop, pure=False,
-                               key=f'ismc-chunk-{spec.digest[:12]}-{start}-{stop}-{time.time_ns()}')
+        key = f'ismc-chunk-{spec.digest[:12]}-{start}-{stop}-{time.time_ns()}'
+        future = client.submit(run_chunk, shared, start, stop, pure=False, key=key)
         futures[future.key] = (start, stop)
         return future
 
