@@ -241,3 +241,22 @@ def test_monte_carlo_paper_against_the_paper_case_spec(tmp_path):
     scenario = scenario_from_row(rows[3], base=spec.base)
     assert rows[3]['rms_position_error'] == pytest.approx(
         simulate(scenario).metrics()['rms_position_error'], rel=0.05)
+
+
+def test_a_chunk_stays_within_its_memory_budget():
+    """The chunk size follows the budget, and a chunk's peak allocation is what it assumes."""
+    import tracemalloc
+    assert sweep.chunk_size_for(10 ** 6, 2, None, 64.0) == 64 * 1024 * 1024 \
+        // sweep.BYTES_PER_SCENARIO
+    assert sweep.chunk_size_for(10 ** 6, 2, 50_000, 1.0) == 1024 * 1024 \
+        // sweep.BYTES_PER_SCENARIO
+    with pytest.raises(ValueError, match='does not hold one scenario'):
+        sweep.chunk_size_for(10, 1, None, 0.001)
+    spec = _shipped('monte_carlo_paper', set={'plant.duration': 0.2})
+    tracemalloc.start()
+    try:
+        sweep.run_chunk(spec, 0, 2000)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= 2000 * sweep.BYTES_PER_SCENARIO

@@ -63,7 +63,7 @@ def batch_vs_scalar(count: int = 10_000, duration: float = 10.0, scalar_runs: in
     call, against :func:`~ismc_controller.system.simulation.simulate` looping over
     ``scalar_runs`` of the same scenarios (evenly spread; the scalar time per scenario is
     the same for all, and looping over all 10,000 would take most of an hour).  Both in this
-    process, one after the other.
+    process, timed by its CPU time.
 
     :return: the ratio of scenarios/s, batch / scalar.
     """
@@ -78,16 +78,27 @@ def batch_vs_scalar(count: int = 10_000, duration: float = 10.0, scalar_runs: in
                'disturbance.p2_sine_phase': rng.uniform(-3.14159, 3.14159, count),
                'disturbance.p3_sine_phase': rng.uniform(-3.14159, 3.14159, count)}
     picked = np.linspace(0, count - 1, scalar_runs).astype(int)
-    start = time.perf_counter()
-    for index in picked:
-        simulate(scenario_from_row({k: v[index] for k, v in columns.items()}, base=base))
-    scalar = scalar_runs / (time.perf_counter() - start)
-    start = time.perf_counter()
+
+    def scalar_loop(indices):
+        for index in indices:
+            simulate(scenario_from_row({k: v[index] for k, v in columns.items()}, base=base))
+
+    # CPU time of this process (one core): on a shared machine wall time would measure the
+    # neighbours.  Half of the scalar runs before the batch, half after, so that a change of
+    # load during the run affects both sides.
+    clock = time.process_time
+    start = clock()
+    scalar_loop(picked[0::2])
+    scalar_time = clock() - start
+    start = clock()
     simulate_batch(columns, base=base)
-    batch = count / (time.perf_counter() - start)
+    batch = count / (clock() - start)
+    start = clock()
+    scalar_loop(picked[1::2])
+    scalar = scalar_runs / (scalar_time + clock() - start)
     print(f'batch_vs_scalar: case (c), {duration:g} s at 200 Hz, N = {count}: batch '
           f'{batch:.1f} scenarios/s, scalar loop {scalar:.2f} scenarios/s ({scalar_runs} of '
-          f'the same scenarios) -> {batch / scalar:.1f}x on one core')
+          f'the same scenarios) -> {batch / scalar:.1f}x on one core (CPU time)')
     return batch / scalar
 
 

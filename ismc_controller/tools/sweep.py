@@ -303,7 +303,7 @@ def start_engine(scheduler: Optional[str], workers: Optional[int]) -> Engine:
     from dask.distributed import Client, LocalCluster
     if scheduler:
         try:
-            client = Client(scheduler, timeout='20s')
+            client = Client(scheduler, timeout='10s')
         except (OSError, TimeoutError) as error:
             raise RuntimeError(f'cannot reach the Dask scheduler at {scheduler}: {error}') \
                 from None
