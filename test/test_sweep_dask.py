@@ -67,7 +67,7 @@ def test_local_cluster_gives_the_synchronous_table(tmp_path):
     assert '"kind": "local"' in summary and '"workers": 2' in summary
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(420)
 def test_a_real_cluster_on_loopback_gives_the_local_table(tmp_path):
     scheduler_file = tmp_path / 'scheduler.json'
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))   # the workers import this source tree
@@ -88,7 +88,7 @@ def test_a_real_cluster_on_loopback_gives_the_local_table(tmp_path):
                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         from dask.distributed import Client
         with Client(scheduler_file=str(scheduler_file), timeout='30s') as client:
-            client.wait_for_workers(2, timeout=90)
+            client.wait_for_workers(2, timeout=180)  # a loaded 2-core machine is slow to spawn
             address = client.scheduler.address
             workers = client.scheduler_info()['workers']
         assert address.startswith('tcp://127.0.0.1:')
