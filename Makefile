@@ -2,6 +2,7 @@
 #
 #   make demo    run the closed-loop demo (controller + simulated plant) on loopback DDS
 #   make test    run the whole test suite (what .ci/run runs)
+#   make test-deps  install node, npm, the test client's npm packages and chromium if missing
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
@@ -60,10 +61,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv demo test bench realtime bags lint clean requirements
+.PHONY: help venv test-deps demo test bench realtime bags lint clean requirements
 
 help:
-	@sed -n '3,12p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,13p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -83,7 +84,29 @@ $(STAMP_PACKAGE): $(STAMP_REQUIREMENTS) $(PACKAGE_INPUTS)
 demo: venv
 	$(BIN)/ismc_demo $(DEMO_ARGS)
 
-test: venv
+# What the browser and Foxglove-client tests need besides .venv, installed when missing:
+# node and npm (Debian's nodejs, npm), the npm packages pinned in test/foxglove_client's
+# package-lock.json (npm ci), and Debian's chromium. Each step is skipped when it is there
+# already; a step that cannot run (no root, no apt) says so and the tests that need it say
+# why they cannot run (and fail under CI).
+APT_GET := apt-get -o DPkg::Lock::Timeout=600
+CLIENT_DIR := test/foxglove_client
+test-deps:
+	@if ! command -v node >/dev/null || ! command -v npm >/dev/null; then \
+		echo "installing nodejs and npm (Debian packages)"; \
+		{ $(APT_GET) update -q && DEBIAN_FRONTEND=noninteractive $(APT_GET) install -y -qq \
+			nodejs npm; } || echo "make test-deps: could not install nodejs/npm"; fi
+	@if command -v npm >/dev/null && { [ ! -f $(CLIENT_DIR)/node_modules/.package-lock.json ] \
+		|| [ $(CLIENT_DIR)/package-lock.json -nt $(CLIENT_DIR)/node_modules/.package-lock.json ]; }; \
+		then echo "installing the npm packages of $(CLIENT_DIR) (npm ci)"; \
+		(cd $(CLIENT_DIR) && npm ci --no-audit --no-fund --loglevel=error) \
+			|| echo "make test-deps: npm ci failed in $(CLIENT_DIR)"; fi
+	@if ! command -v chromium >/dev/null; then \
+		echo "installing chromium (Debian package)"; \
+		{ $(APT_GET) update -q && DEBIAN_FRONTEND=noninteractive $(APT_GET) install -y -qq \
+			chromium; } || echo "make test-deps: could not install chromium"; fi
+
+test: venv test-deps
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
 
@@ -131,6 +154,7 @@ REQUIREMENTS_TOP_LEVEL := \
 	mcap-ros2-support \
 	rosbags \
 	matplotlib \
+	foxglove-sdk \
 	pytest \
 	pytest-timeout \
 	colcon-common-extensions \

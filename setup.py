@@ -57,6 +57,7 @@ setup(
             'ismc_record = ismc_controller.ros.recorder_node:main',
             'ismc_play = ismc_controller.ros.player:main',
             'ismc_check = ismc_controller.bag.check.cli:main',
+            'ismc_foxglove = ismc_controller.ros.foxglove_bridge:main',
         ],
     },
 )

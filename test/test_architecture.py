@@ -24,6 +24,7 @@ rank  folder                      may import (besides the ranks below it)
 1     ``sim_plant``               (the plant's model, disturbances, node options)
 2     ``ismc_controller/system``  PyYAML (scenarios, registry, simulation, contract)
 3     ``ismc_controller/bag``     mcap, matplotlib (plots only) - still no ROS
+3     ``ismc_controller/viewer``  standard library (the live viewer's ROS-free parts)
 4     ``ismc_controller/ros``     rclpy and messages: the ROS adapters
 5     ``sim_plant/ros``           the plant's node
 6     ``ismc_controller/tools``   everything (run, bench, demo, docs)
@@ -51,6 +52,7 @@ LAYERS = {
     'ismc_controller/system': 2,
     'ismc_controller/bag': 3,
     'ismc_controller/bag/check': 3,
+    'ismc_controller/viewer': 3,    # the live viewer's ROS-free parts (throttle, front)
     'ismc_controller/ros': 4,
     'sim_plant/ros': 5,
     'ismc_controller/tools': 6,

@@ -89,6 +89,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                         'controller at priority P, the reference at P-1, the monitor and '
                         'recorder at P-2 (auto: %d if permitted, else normal and said so; '
                         'off: normal)' % scheduling.DEFAULT_PRIORITY)
+    parser.add_argument('--foxglove', nargs='?', type=int, const=8765, metavar='PORT',
+                        help='serve the run live to Foxglove (ismc_foxglove) on PORT '
+                        '(default 8765; 0: any free port); the run is never slowed by it')
+    parser.add_argument('--host', default='127.0.0.1', help='--foxglove: address to listen '
+                        'on (default 127.0.0.1, this machine only; 0.0.0.0 opens it)')
     args = parser.parse_args(argv)
 
     def interrupt(signum, frame):
@@ -120,7 +125,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scenario, out / 'scenario.yaml')
     lockstep = not args.real_time
+    viewer = None
     try:
+        if args.foxglove is not None:
+            from ismc_controller.tools.viewer import start_viewer
+            viewer = start_viewer(args.foxglove, args.host, scenario, lockstep, args.namespace,
+                                  out / 'logs')
+            print(f'Foxglove: {viewer.url} (Open connection → Foxglove WebSocket; layout '
+                  'docs/foxglove_layout.json)', flush=True)
         record = None if args.no_record else out / f'{scenario.name}.mcap'
         if args.in_process:
             extra = [] if record is None else [in_process_recorder(record, scenario, lockstep)]
@@ -134,9 +146,15 @@ def main(argv: Optional[List[str]] = None) -> int:
                                     work_dir=out / 'logs', record=record,
                                     reference_rate=args.reference_rate,
                                     rt_priority=rt_priority)
+    except RuntimeError as exc:
+        print(f'ismc_run: {exc}', file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
+    finally:
+        if viewer is not None and viewer.stop() not in (0, None):
+            print(f'ismc_run: ismc_foxglove failed (log: {viewer.log})', file=sys.stderr)
     (out / 'metrics.json').write_text(json.dumps(outcome.to_json(), indent=2) + '\n',
                                       encoding='utf-8')
     print(format_metrics(outcome))
