@@ -35,10 +35,12 @@ display needed.  This is the only module of the package that imports matplotlib;
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 from typing import Any, List, Optional, Tuple, Union
 
+import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
@@ -63,6 +65,30 @@ def _new_figure(rows: int, height: float) -> Tuple[Figure, Any]:
 def _save(figure: Figure, path: Path) -> Path:
     figure.savefig(path, format='png')
     return path
+
+
+def inline_svg(figure: Figure) -> str:
+    """
+    Draw a figure as SVG to put inside an HTML page (``ismc_check --html``).
+
+    Text stays text (``svg.fonttype`` none: searchable, small), the ids are salted
+    deterministically and the metadata (with the drawing's date) is left out, so the same run
+    gives the same page.
+
+    :param figure: the figure.
+    :return: the ``<svg …>…</svg>`` element, without the XML prolog.
+    """
+    buffer = io.StringIO()
+    with matplotlib.rc_context({'svg.fonttype': 'none', 'svg.hashsalt': 'ismc_check'}):
+        figure.savefig(buffer, format='svg')
+    text = buffer.getvalue()
+    text = text[text.index('<svg'):]
+    # matplotlib's RDF metadata holds the time of drawing: the same run must give the same
+    # page.
+    start, end = text.find('<metadata>'), text.find('</metadata>')
+    if 0 <= start < end:
+        text = text[:start] + text[end + len('</metadata>'):]
+    return text
 
 
 def _title(report: Any) -> str:

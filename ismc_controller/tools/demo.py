@@ -18,8 +18,9 @@
 First it prints the ROS-free simulation of cases (a)–(e) (the reference).  Then, for the
 paper's cases (a)–(c), it starts the three nodes as separate processes (lock-step, 200 Hz),
 records each run to MCAP, checks the bag offline against the case's spec (``ismc_check``),
-and writes the plots of Figs. 4–7; it ends with the metrics and verdict table and how much
-faster than real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
+and writes the plots of Figs. 4–7 and the HTML report of each case (``report.html``, as
+``ismc_check --html`` writes it) with an index page over them (``runs/demo/index.html``);
+it ends with the metrics and verdict table and how much faster than real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
 
 ``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
 exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
@@ -87,10 +88,12 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from ismc_controller.bag import plots
     from ismc_controller.bag.check import check_bag
+    from ismc_controller.bag.check.html import write_index, write_report
     from ismc_controller.tools.launch import run_processes
     from ismc_controller.tools.run import format_metrics
     failed = False
     rows = []
+    pages = []
     args.out.mkdir(parents=True, exist_ok=True)
     for case in args.cases:
         print(f'\n=== {case}: {scenarios[case].description}', flush=True)
@@ -104,20 +107,24 @@ def main(argv: Optional[List[str]] = None) -> int:
         (directory / 'check.json').write_text(json.dumps(report.to_json(), indent=2) + '\n',
                                               encoding='utf-8')
         figures = plots.write_figures(report, directory / 'plots')
+        page = write_report(report, directory / 'report.html')
+        pages.append((case, report, f'{case}/report.html'))
         result = report.verdict.get('result', '?')
         expected = report.verdict.get('expected')
         as_paper = expected is None or expected == result
         verdict = result + (' (as the paper)' if expected == result == 'fail' else '')
         if not as_paper:
             verdict += f' (paper: {expected})'
-        print(f'  ismc_check: {verdict}; plots in {figures[0].parent}', flush=True)
+        print(f'  ismc_check: {verdict}; plots in {figures[0].parent}, report {page}',
+              flush=True)
         failed = failed or bool(outcome.failures) or not as_paper
         speed = outcome.wall.get('speed_vs_real_time')
         rows.append((case, scenarios[case].description, report.metrics, verdict,
                      f'{speed:.1f}x' if speed else '-'))
     print('\nThree processes over DDS, lock-step, 200 Hz, recorded and checked offline:')
     print(format_table(rows, ['verdict', 'speed']))
-    print(f'bags, checks and plots in {args.out}/<case>/')
+    index = write_index(pages, args.out / 'index.html')
+    print(f'bags, checks, plots and reports in {args.out}/<case>/; open {index}')
     return 1 if failed else 0
 
 

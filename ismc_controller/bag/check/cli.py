@@ -17,7 +17,8 @@ The ``ismc_check`` command: check a recorded run offline, against the paper and 
 
 Usage::
 
-    ismc_check BAG [--spec SPEC] [--json OUT] [--plots DIR] [--namespace NS]
+    ismc_check BAG [--spec SPEC] [--json OUT] [--plots DIR] [--html REPORT.html]
+               [--namespace NS]
                [--recover [--repaired OUT.mcap]]
 
 Exit status: 0 the run passes, 1 it fails (a bound or an invariant), 2 the bag (or the spec)
@@ -50,6 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--json', type=Path, metavar='OUT', help='write the report as JSON')
     parser.add_argument('--plots', type=Path, metavar='DIR',
                         help="write the paper's Figs. 4-7 as PNGs")
+    parser.add_argument('--html', type=Path, metavar='REPORT.html',
+                        help='write the report as one self-contained HTML page (verdict, '
+                        "checks, the paper's Figs. 4-7 as SVG, parameters, topics)")
     parser.add_argument('--namespace', help='the run namespace (default: found in the bag)')
     parser.add_argument('--recover', action='store_true',
                         help='recover an unfinished bag first, then check the repaired copy')
@@ -95,6 +99,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 return 2
             written = plots.write_figures(report, args.plots)
             print(f'plots written to {args.plots}: {", ".join(p.name for p in written)}')
+        if args.html is not None:
+            try:
+                from ismc_controller.bag.check.html import write_report
+            except ImportError as error:
+                print(f'ismc_check: --html needs matplotlib ({error})', file=sys.stderr)
+                return 2
+            print(f'HTML report written to {write_report(report, args.html)}')
     except BagError as error:
         hint = ''
         if not args.recover and ('unfinished' in str(error) or 'truncated' in str(error)):
