@@ -45,6 +45,7 @@ EXPECTED_CONSOLE_SCRIPTS = {
     'ismc_record': 'ismc_controller.ros.recorder_node:main',
     'ismc_play': 'ismc_controller.ros.player:main',
     'ismc_check': 'ismc_controller.bag.check.cli:main',
+    'ismc_foxglove': 'ismc_controller.ros.foxglove_bridge:main',
 }
 
 # What the package copied into the colcon workspace consists of (what setup.py packages).

@@ -112,7 +112,7 @@ def _browser_or_skip():
     node = shutil.which('node')
     missing = None
     if chromium is None:
-        missing = 'chromium is not installed (make test-deps installs Debian\'s chromium)'
+        missing = "chromium is not installed (make test-deps installs Debian's chromium)"
     elif node is None:
         missing = 'node is not installed (make test-deps installs nodejs)'
     if missing:

@@ -113,6 +113,42 @@ def _describe(error: BaseException) -> str:
     return f'{type(error).__name__}: {text}' if text else type(error).__name__
 
 
+def storage_file(path: Union[str, os.PathLike]) -> Path:
+    """
+    Return the ``.mcap`` file of a bag given as the file or as its directory.
+
+    A bag directory is what ``ros2 bag record -s mcap -o DIR`` (and ``ismc_record -o DIR``)
+    makes: ``metadata.yaml`` and the storage file.  Its file is the one that
+    ``metadata.yaml`` names in ``relative_file_paths``, or, without a readable
+    ``metadata.yaml`` (a recorder killed before it wrote it), the one ``.mcap`` file there.
+
+    :param path: a ``.mcap`` file or a bag directory.
+    :return: the ``.mcap`` file (a file path is returned as it is).
+    :raises BagError: if a directory names or holds no ``.mcap``, or more than one (split
+        bags are not supported).
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    metadata = path / 'metadata.yaml'
+    named: list[str] = []
+    if metadata.is_file():
+        try:
+            data = yaml.safe_load(metadata.read_text(encoding='utf-8'))
+            named = list(data['rosbag2_bagfile_information']['relative_file_paths'])
+        except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
+            raise BagError(metadata, f'unreadable bag metadata: {_describe(error)}') from error
+        if len(named) == 1:
+            return path / named[0]
+        raise BagError(path, f'metadata.yaml names {len(named)} storage files, expected '
+                       'exactly one (split bags are not supported)')
+    candidates = sorted(path.glob('*.mcap'))
+    if len(candidates) != 1:
+        raise BagError(path, f'bag directory holds {len(candidates)} .mcap files, '
+                       'expected exactly one (split bags are not supported)')
+    return candidates[0]
+
+
 class BagContents:
     """
     An open, checked bag file; a context manager.  Create it with :func:`open_bag`.
@@ -135,12 +171,7 @@ class BagContents:
         """
         self.path = Path(path)
         self.file_size = 0
-        if self.path.is_dir():  # a bag directory of `ros2 bag record -o DIR`
-            candidates = sorted(self.path.glob('*.mcap'))
-            if len(candidates) != 1:
-                raise BagError(path, f'bag directory holds {len(candidates)} .mcap files, '
-                               'expected exactly one (split bags are not supported)')
-            self.path = candidates[0]
+        self.path = storage_file(self.path)
         try:
             self._file = open(self.path, 'rb')
         except OSError as error:

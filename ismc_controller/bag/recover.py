@@ -385,7 +385,8 @@ def recover(path: Union[str, os.PathLike], out_path: Union[str, os.PathLike, Non
     :raises ValueError: if ``out_path`` is ``path``.
     :raises FileExistsError: if ``out_path`` exists and ``overwrite`` is false.
     """
-    source = Path(path)
+    from ismc_controller.bag.reader import storage_file
+    source = storage_file(path)
     if out_path is not None and Path(out_path).resolve() == source.resolve():
         raise ValueError(f'out_path must differ from the damaged file {source}')
     try:

@@ -198,6 +198,44 @@ def dump_rosbag2_metadata(metadata: Mapping[str, Any]) -> str:
                           width=1 << 16)
 
 
+#: The file ``ros2 bag record`` writes beside the storage files of a bag directory.
+METADATA_FILE = 'metadata.yaml'
+#: Its top-level key (``rosbag2_storage::MetadataIo``).
+METADATA_FILE_KEY = 'rosbag2_bagfile_information'
+
+
+def bag_directory_paths(directory: Union[str, os.PathLike]) -> tuple[Path, Path]:
+    """
+    Name the files of a bag directory as ``ros2 bag record -s mcap -o DIR`` does.
+
+    :param directory: the bag directory ``DIR``.
+    :return: (``DIR/DIR_0.mcap``, ``DIR/metadata.yaml``).
+    """
+    directory = Path(directory)
+    return directory / f'{directory.name}_0.mcap', directory / METADATA_FILE
+
+
+def write_metadata_file(directory: Union[str, os.PathLike],
+                        metadata: Mapping[str, Any]) -> Path:
+    """
+    Write ``metadata.yaml`` of a bag directory (rosbag2's ``MetadataIo::write_metadata``).
+
+    The same version-9 mapping as the ``rosbag2`` record inside the ``.mcap``, under the key
+    :data:`METADATA_FILE_KEY`; ``ros2 bag info DIR`` and ``ros2 bag play DIR`` read it.
+
+    :param directory: the bag directory.
+    :param metadata: the mapping of :func:`rosbag2_metadata` (e.g.
+        :meth:`BagWriter.bag_metadata`).
+    :return: the file written.
+    """
+    path = Path(directory) / METADATA_FILE
+    temporary = path.with_name(METADATA_FILE + '.tmp')
+    temporary.write_text(dump_rosbag2_metadata({METADATA_FILE_KEY: dict(metadata)}),
+                         encoding='utf-8')
+    os.replace(temporary, path)
+    return path
+
+
 class BagWriter:
     """
     Write one rosbag2-compatible ``.mcap`` file; a context manager.
@@ -429,16 +467,25 @@ class BagWriter:
         with self._lock:
             self._custom_data.update({str(k): str(v) for k, v in data.items()})
 
+    def bag_metadata(self) -> dict[str, Any]:
+        """
+        Build the bag metadata as it stands (what :meth:`close` writes into the file).
+
+        :return: the mapping of :func:`rosbag2_metadata`.
+        """
+        with self._lock:
+            topics = [
+                {'name': name, 'type': t.type_name, 'offered_qos_profiles': t.qos,
+                 'type_description_hash': t.type_hash, 'message_count': t.message_count}
+                for name, t in self._topics.items()
+            ]
+            return rosbag2_metadata(
+                file_name=self.path.name, topics=topics, start_time_ns=self._start_time_ns,
+                end_time_ns=self._end_time_ns, custom_data=self._custom_data,
+                ros_distro=self.ros_distro)
+
     def _write_rosbag2_record(self) -> None:
-        topics = [
-            {'name': name, 'type': t.type_name, 'offered_qos_profiles': t.qos,
-             'type_description_hash': t.type_hash, 'message_count': t.message_count}
-            for name, t in self._topics.items()
-        ]
-        metadata = rosbag2_metadata(
-            file_name=self.path.name, topics=topics, start_time_ns=self._start_time_ns,
-            end_time_ns=self._end_time_ns, custom_data=self._custom_data,
-            ros_distro=self.ros_distro)
+        metadata = self.bag_metadata()
         self._writer.add_metadata(
             ROSBAG2_METADATA_NAME, {'serialized_metadata': dump_rosbag2_metadata(metadata)})
 

@@ -85,7 +85,7 @@ from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros.conversions import (diagnostic_array, ERROR, ns_to_stamp, OK,
                                              pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns, vector3_stamped, WARN)
-from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.system import contract
@@ -522,9 +522,15 @@ class IsmcControllerNode(Node):
         self.get_logger().info('zero command sent; controller stopped')
 
 
+HELP = ('The ISMC trajectory-tracking controller (Bessas et al. 2016): odometry and reference'
+        ' in, cmd_vel out, with the sliding surface, tracking error and both command parts '
+        'published for monitoring.')
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run ismc_controller ismc_controller``."""
-    return run_node(IsmcControllerNode, args)
+    return run_node(IsmcControllerNode, args,
+                    help_text=lambda: node_help('ismc_controller', HELP))
 
 
 if __name__ == '__main__':

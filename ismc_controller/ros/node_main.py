@@ -22,13 +22,70 @@ that was behind (a recorder) still gets the last samples.
 from __future__ import annotations
 
 import os
-from typing import Callable, Optional
+import sys
+import textwrap
+from typing import Callable, Optional, Sequence
 
 from rclpy.node import Node
 
+#: What every node executable's exit status means (``run_node``'s return value).
+NODE_EXIT_CODES = ('exit status: 0 stopped by Ctrl-C/SIGTERM (or the run ended); 1 could not '
+                   'start (a bad parameter, says which)')
+
+
+def help_requested(args: Optional[Sequence[str]]) -> bool:
+    """
+    Tell whether ``-h``/``--help`` was given before any ``--ros-args``.
+
+    :param args: the command line as ``rclpy.init`` takes it (program name first), or None
+        for ``sys.argv``.
+    """
+    argv = list(sys.argv if args is None else args)[1:]
+    if '--ros-args' in argv:
+        argv = argv[:argv.index('--ros-args')]
+    return '-h' in argv or '--help' in argv
+
+
+def node_help(node: str, description: str, exit_codes: str = NODE_EXIT_CODES) -> str:
+    """
+    Write the ``--help`` of one of the loop's node executables from its parameter tables.
+
+    :param node: ``ismc_controller``, ``sim_plant`` or ``reference_publisher`` (the registry).
+    :param description: what the executable does.
+    :param exit_codes: the exit status line.
+    :return: usage, description, every parameter (default, unit, range, meaning), the
+        topics it publishes, the exit status.
+    """
+    from ismc_controller.core.parameters import specs
+    from ismc_controller.system import contract
+    from ismc_controller.system.registry import node_tables
+    wrap = textwrap.TextWrapper(width=96, initial_indent='      ', subsequent_indent='      ')
+    lines = [f'usage: ros2 run ismc_controller {node} [--ros-args [-p NAME:=VALUE ...] '
+             '[--params-file FILE] [-r FROM:=TO ...]]', '',
+             *textwrap.wrap(description, 96), '',
+             'parameters (ROS parameters: -p NAME:=VALUE, or a --params-file as in config/):']
+    for role in node_tables(node):
+        for field in specs(role.table):
+            unit = f' [{field.unit}]' if field.unit else ''
+            bounds = ''
+            if field.choices:
+                bounds = ', one of ' + ', '.join(map(str, field.choices))
+            elif field.minimum is not None or field.maximum is not None:
+                bounds = f', in [{field.minimum}, {field.maximum}]'
+            lines.append(f'  {role.prefix}{field.ros_name} (default {field.default!r}{unit}'
+                         f'{bounds}{"" if role.dynamic else ", read-only"})')
+            lines.extend(wrap.wrap(field.description))
+    published = [name for name, topic in contract.TOPICS.items() if topic.publisher == node]
+    if published:
+        lines += ['', 'publishes: ' + ', '.join(published) + ' (and /diagnostics); names are '
+                  'relative: -r __ns:=/robot1 moves them']
+    lines += ['', exit_codes, '']
+    return '\n'.join(lines)
+
 
 def run_node(node_factory: Callable[..., Node], args=None,
-             until: Optional[Callable[[Node], bool]] = None) -> int:
+             until: Optional[Callable[[Node], bool]] = None,
+             help_text: Optional[Callable[[], str]] = None) -> int:
     """
     Run a node with the standard ``main()`` shape: spin, Ctrl-C, clean shutdown.
 
@@ -41,6 +98,8 @@ def run_node(node_factory: Callable[..., Node], args=None,
     :param node_factory: builds the node (called after ``rclpy.init``).
     :param args: command-line arguments for ``rclpy.init``.
     :param until: stop spinning once this returns True (the plant's end of run).
+    :param help_text: builds the ``--help`` text; with ``-h``/``--help`` before any
+        ``--ros-args`` it is printed and 0 returned, and no node is started.
     :return: the process exit code: 0; 1 if the node could not start (bad parameters); or
         the node's own ``exit_code`` (the plant's, when a lock-step run could not start).
 
@@ -58,6 +117,9 @@ def run_node(node_factory: Callable[..., Node], args=None,
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    if help_text is not None and help_requested(args):
+        print(help_text())
+        return 0
     state = {'spinning': False, 'stop': False}
 
     def interrupt(signum, frame):

@@ -48,6 +48,7 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.bag.reader import BagError, open_bag
+from ismc_controller.core.progress import Progress
 from ismc_controller.system.contract import RUN_RECORD, RunRecord
 
 
@@ -169,7 +170,9 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
         while True:
             wall0 = time.monotonic()
             next_clock = 0.0
+            progress = Progress(len(messages), f'playing {path}', 'messages')  # terminal only
             for topic, _, log_time, data in messages:
+                progress.update(published)
                 due = (log_time - first) * 1e-9 / rate
                 while True:
                     now = time.monotonic() - wall0
@@ -184,6 +187,7 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
                     time.sleep(max(0.0, min(wake - now, 0.05)))
                 publishers[topic].publish(bytes(data))
                 published += 1
+            progress.close()
             if not loop:
                 break
             log('end of bag: looping')
@@ -343,19 +347,38 @@ def format_replay(report: dict) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of ``ismc_play``."""
-    parser = argparse.ArgumentParser(prog='ismc_play', description=__doc__.strip().split('\n')[0])
-    parser.add_argument('bag')
-    parser.add_argument('--rate', type=float, default=1.0)
-    parser.add_argument('--loop', action='store_true')
+    parser = argparse.ArgumentParser(
+        prog='ismc_play', description='Republish a bag (the ros2 bag play of this package), '
+        'or replay its inputs through a fresh controller and compare the commands. BAG is a '
+        '.mcap file or a bag directory (metadata.yaml and its .mcap, as ros2 bag record and '
+        'ismc_record make it).',
+        epilog='exit status: 0 played to the end (or stopped by Ctrl-C), or with '
+        '--through-controller the commands agree; 1 they differ; 2 the bag or an option '
+        'cannot be used.')
+    parser.add_argument('bag', help='the bag: a .mcap file or a bag directory')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='playback speed factor, > 0 (default 1: as recorded)')
+    parser.add_argument('--loop', action='store_true',
+                        help='start again at the end, until Ctrl-C')
     parser.add_argument('--clock', nargs='?', type=float, const=1000.0, default=0.0,
-                        metavar='HZ', help='publish /clock at HZ (default 1000)')
-    parser.add_argument('--topics', nargs='+')
-    parser.add_argument('--remap', nargs='+', default=[], metavar='OLD:=NEW')
-    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S')
-    parser.add_argument('--wait-for-subscribers', action='store_true')
-    parser.add_argument('--through-controller', action='store_true')
-    parser.add_argument('--params-file')
-    parser.add_argument('--tolerance', type=float, default=1e-9)
+                        metavar='HZ', help="publish /clock from the bag's time at HZ "
+                        "(default 1000 when given; the bag's own /clock is then not replayed)")
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='play only these topics (default: all)')
+    parser.add_argument('--remap', nargs='+', default=[], metavar='OLD:=NEW',
+                        help='publish topic OLD of the bag as NEW')
+    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help='skip the first S seconds of the bag')
+    parser.add_argument('--wait-for-subscribers', action='store_true',
+                        help='wait (at most 10 s) until every topic has a subscriber')
+    parser.add_argument('--through-controller', action='store_true',
+                        help="feed the bag's reference and odometry to a fresh controller "
+                        'and compare its commands with the recorded cmd_vel')
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='--through-controller: controller parameters instead of the '
+                        "bag's own (to check a changed law against recorded runs)")
+    parser.add_argument('--tolerance', type=float, default=1e-9,
+                        help='--through-controller: largest accepted |Δv|, |Δw| (default 1e-9)')
     args = parser.parse_args(argv)
     try:
         if args.through_controller:

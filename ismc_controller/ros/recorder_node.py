@@ -39,13 +39,16 @@ The ``ros2 bag record`` of this package (rosbag2 is not available here), built o
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
+import pathlib
+import sys
 import time
-from typing import Dict, Optional
+from typing import Dict, List, Optional, Sequence
 
 from ismc_controller.bag.qos import QosProfile
-from ismc_controller.bag.writer import BagWriter
+from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
 from ismc_controller.ros.node_main import run_node
 from ismc_controller.ros.qos import recording_qos, to_rclpy
 from ismc_controller.system import contract
@@ -58,6 +61,28 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 KNOWN_TOPICS = {name: (topic.message_type, to_rclpy(topic.qos))
                 for name, topic in contract.TOPICS.items()}
 DEFAULT_TOPICS = list(KNOWN_TOPICS)
+
+#: The recorder's options (ROS parameters of these names): default and meaning.
+OPTIONS = {
+    'output': ('', 'Where to record: a name ending in .mcap is one MCAP file; anything else '
+               'is a bag directory as `ros2 bag record -s mcap -o DIR` makes it (DIR/DIR_0.mcap '
+               'and metadata.yaml). Default: rosbag2_YYYY_MM_DD-HH_MM_SS (a directory), as '
+               'ros2 bag record.'),
+    'topics': (DEFAULT_TOPICS, 'Topics to record (relative names resolve in the namespace); '
+               'default: every topic of this package, /clock and /diagnostics.'),
+    'compression': ('none', 'Chunk compression: none (rosbag2 default), zstd or lz4.'),
+    'flush_period': (0.5, 'Wall-clock period of closing the open chunk [s]; a SIGKILL loses at '
+                     'most this much.'),
+    'source_timestamps': (False, 'publish_time = DDS source timestamp (slower executor).'),
+    'stamped_cmd_vel': (False, 'cmd_vel is TwistStamped.'),
+    'metadata_json': ('{}', 'Run context (JSON object of strings) stored as the MCAP metadata '
+                      f'record "{contract.RUN_RECORD}".'),
+}
+
+
+def default_output() -> str:
+    """Return ``ros2 bag record``'s default bag name for now: a directory."""
+    return time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
 
 
 def bag_qos(profile: QoSProfile) -> QosProfile:
@@ -87,26 +112,10 @@ class Recorder(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, open the file, subscribe."""
         super().__init__('ismc_record', **kwargs)
-        default_out = time.strftime('runs/record_%Y%m%d_%H%M%S.mcap')
-        self.declare_parameter('output', default_out, ParameterDescriptor(
-            description='The .mcap file to write.', read_only=True))
-        self.declare_parameter('topics', DEFAULT_TOPICS, ParameterDescriptor(
-            description='Topics to record (relative names resolve in the namespace).',
-            read_only=True))
-        self.declare_parameter('compression', 'none', ParameterDescriptor(
-            description='Chunk compression: none (rosbag2 default), zstd or lz4.',
-            read_only=True))
-        self.declare_parameter('flush_period', 0.5, ParameterDescriptor(
-            description='Wall-clock period of closing the open chunk [s]; a SIGKILL loses at '
-            'most this much.', read_only=True))
-        self.declare_parameter('source_timestamps', False, ParameterDescriptor(
-            description='publish_time = DDS source timestamp (slower executor).',
-            read_only=True))
-        self.declare_parameter('stamped_cmd_vel', False, ParameterDescriptor(
-            description='cmd_vel is TwistStamped.', read_only=True))
-        self.declare_parameter('metadata_json', '{}', ParameterDescriptor(
-            description='Run context (JSON object of strings) stored as the MCAP metadata '
-            f'record "{contract.RUN_RECORD}".', read_only=True))
+        for name, (default, description) in OPTIONS.items():
+            self.declare_parameter(name, default_output() if name == 'output' else default,
+                                   ParameterDescriptor(description=description,
+                                                       read_only=True))
         output = self.get_parameter('output').value
         compression = self.get_parameter('compression').value
         flush_period = self.get_parameter('flush_period').value
@@ -118,7 +127,15 @@ class Recorder(Node):
             context = json.loads(self.get_parameter('metadata_json').value)
         except json.JSONDecodeError as exc:
             raise ValueError(f'metadata_json: not JSON ({exc})') from None
-        import pathlib
+        self.directory = None if str(output).endswith('.mcap') else pathlib.Path(output)
+        if self.directory is not None:
+            # A bag directory as `ros2 bag record -s mcap -o DIR` makes it: DIR/DIR_0.mcap and,
+            # once finished, DIR/metadata.yaml.  Like ros2 bag, an existing one is not replaced.
+            if self.directory.exists():
+                raise ValueError(f'output: the bag directory {self.directory} exists already '
+                                 '(ros2 bag record refuses it too); pick another -o')
+            self.directory.mkdir(parents=True)
+            output = str(bag_directory_paths(self.directory)[0])
         pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
         self.writer = BagWriter(output, compression=compression, overwrite=True)
         self.writer.add_metadata(contract.RUN_RECORD,
@@ -147,9 +164,12 @@ class Recorder(Node):
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._flush_timer = self.create_timer(flush_period, self._flush,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'recording {len(self.counts)} topics to {output}'
+        where = f'the bag directory {self.directory} ({pathlib.Path(output).name} and, when ' \
+            'finished, metadata.yaml)' if self.directory is not None else output
+        self.get_logger().info(f'recording {len(self.counts)} topics to {where}'
                                + (f' (waiting for {sorted(self._unresolved)})'
-                                  if self._unresolved else ''))
+                                  if self._unresolved else '')
+                               + '; press Ctrl-C (or send SIGTERM) to stop and finish the bag')
 
     def _subscribe(self, topic: str, type_name: str, offered: Optional[QoSProfile]) -> None:
         profiles = [bag_qos(offered)] if offered is not None else self._offered(topic)
@@ -204,12 +224,52 @@ class Recorder(Node):
         if not self.writer.closed:
             self.writer.close()
             total = sum(self.counts.values())
-            self.get_logger().info(f'wrote {total} messages to {self.path}')
+            if self.directory is not None:
+                write_metadata_file(self.directory, self.writer.bag_metadata())
+            self.get_logger().info(f'wrote {total} messages to '
+                                   f'{self.directory or self.path}')
 
 
-def main(args=None) -> int:
+EXIT_CODES = ('exit status: 0 stopped by Ctrl-C/SIGTERM, bag finished; 1 could not start '
+              '(bad option, the output exists or cannot be written); 2 bad command line')
+
+
+def parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``ismc_record`` (one option per parameter)."""
+    result = argparse.ArgumentParser(
+        prog='ismc_record', description='Record topics to a rosbag2 MCAP bag (the ros2 bag '
+        'record of this package) until Ctrl-C; the bag is finished on Ctrl-C or SIGTERM.',
+        epilog=EXIT_CODES + '. ROS arguments follow --ros-args (e.g. -r __ns:=/robot1 -p '
+        'use_sim_time:=true); every option is also the ROS parameter of its name.')
+    result.add_argument('-o', '--output', help=OPTIONS['output'][1])
+    result.add_argument('--topics', nargs='+', metavar='TOPIC', help=OPTIONS['topics'][1])
+    result.add_argument('--compression', choices=('none', 'zstd', 'lz4'),
+                        help=OPTIONS['compression'][1])
+    result.add_argument('--flush-period', type=float, metavar='S',
+                        help=OPTIONS['flush_period'][1])
+    result.add_argument('--source-timestamps', action='store_true', default=None,
+                        help=OPTIONS['source_timestamps'][1])
+    result.add_argument('--stamped-cmd-vel', action='store_true', default=None,
+                        help=OPTIONS['stamped_cmd_vel'][1])
+    result.add_argument('--metadata-json', metavar='JSON', help=OPTIONS['metadata_json'][1])
+    return result
+
+
+def main(args: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``ros2 run ismc_controller ismc_record``."""
-    return run_node(Recorder, args)
+    argv = list(sys.argv[1:] if args is None else args)
+    ros_args: List[str] = []
+    if '--ros-args' in argv:
+        index = argv.index('--ros-args')
+        argv, ros_args = argv[:index], argv[index:]
+    options = parser().parse_args(argv)
+    from rclpy.parameter import Parameter
+    overrides = [Parameter(name, value=getattr(options, name)) for name in OPTIONS
+                 if getattr(options, name) is not None]
+
+    def factory():
+        return Recorder(parameter_overrides=overrides)
+    return run_node(factory, ['ismc_record', *ros_args])
 
 
 if __name__ == '__main__':

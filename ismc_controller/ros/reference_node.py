@@ -34,7 +34,7 @@ from ismc_controller.core.node_params import ReferenceNodeParams
 from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros.conversions import fill_odometry, ns_to_stamp, stamp_to_ns
-from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, reader_qos, topic_qos
 from ismc_controller.system import contract
@@ -155,9 +155,15 @@ class ReferencePublisher(Node):
         """Nothing to stop: the reference carries no command."""
 
 
+HELP = ('Publishes the reference trajectory qr(t), ur(t) (circle (45), figure-eight or line) '
+        'on reference, and the path on reference_path; in lock-step one reference per /clock '
+        'tick.')
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run ismc_controller reference_publisher``."""
-    return run_node(ReferencePublisher, args)
+    return run_node(ReferencePublisher, args,
+                    help_text=lambda: node_help('reference_publisher', HELP))
 
 
 if __name__ == '__main__':

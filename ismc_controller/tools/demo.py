@@ -20,7 +20,8 @@ paper's cases (a)–(c), it starts the three nodes as separate processes (lock-s
 records each run to MCAP, checks the bag offline against the case's spec (``ismc_check``),
 and writes the plots of Figs. 4–7 and the HTML report of each case (``report.html``, as
 ``ismc_check --html`` writes it) with an index page over them (``runs/demo/index.html``);
-it ends with the metrics and verdict table and how much faster than real time each run went.  Output goes to ``runs/demo/`` (git-ignored).
+it ends with the metrics and verdict table and how much faster than real time each run went.
+Output goes to ``runs/demo/`` (git-ignored).
 
 ``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
 exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
@@ -69,9 +70,14 @@ def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the demo; exit 1 if a run failed or a verdict differs from the paper's."""
-    parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.strip().split('\n')[0])
-    parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES))
-    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'))
+    parser = argparse.ArgumentParser(
+        prog='ismc_demo', description=__doc__.strip().split('\n')[0],
+        epilog='exit status: 0 every run as the paper predicts; 1 a run failed or a verdict '
+        "differs from the paper's; 2 an unknown case.")
+    parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES), metavar='CASE',
+                        help='the cases run over DDS (default: paper_a paper_b paper_c)')
+    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'),
+                        help='where bags, checks, plots and reports go (default runs/demo)')
     parser.add_argument('--no-ros', action='store_true', help='ROS-free simulation only')
     args = parser.parse_args(argv)
     scenarios = presets()
@@ -95,8 +101,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     rows = []
     pages = []
     args.out.mkdir(parents=True, exist_ok=True)
-    for case in args.cases:
-        print(f'\n=== {case}: {scenarios[case].description}', flush=True)
+    for number, case in enumerate(args.cases, 1):
+        print(f'\n=== {case} ({number}/{len(args.cases)}): {scenarios[case].description}',
+              flush=True)
         directory = args.out / case
         bag = directory / f'{case}.mcap'
         outcome = run_processes(scenarios[case], work_dir=directory / 'logs', record=bag)

@@ -44,6 +44,7 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
+from ismc_controller.core.progress import Progress
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
@@ -272,8 +273,10 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             started = time.monotonic()
             first = None
             deadline = started + timeout
+            progress = Progress(expected_samples(scenario), scenario.name)  # terminal only
             while launcher.plant_running() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
+                progress.update(len(monitor.data[contract.TRACKING_ERROR]))
                 if first is None and monitor.data[contract.TRACKING_ERROR]:
                     first = time.monotonic()
                 gone = launcher.peer_failures()
@@ -281,6 +284,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                     failures += gone
                     break
             wall_run = time.monotonic() - (first or started)
+            progress.close()
             if launcher.plant_running():
                 failures.append(f'the run did not finish within {timeout:g} s')
             else:

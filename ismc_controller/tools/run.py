@@ -72,7 +72,11 @@ def format_metrics(outcome: RunOutcome) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
-    parser = argparse.ArgumentParser(prog='ismc_run', description=__doc__.strip().split('\n')[0])
+    parser = argparse.ArgumentParser(
+        prog='ismc_run', description=__doc__.strip().split('\n')[0],
+        epilog='exit status: 0 the run passes (ismc_check on its bag, or its live metrics); '
+        '1 it fails its spec or a node failed; 2 a bad scenario or option, or the viewer '
+        'could not start; 130 interrupted (Ctrl-C, SIGTERM).')
     parser.add_argument('scenario', help='a preset (paper_a … paper_e) or a parameters file')
     parser.add_argument('--control-rate', type=float, help='control (odometry) rate [Hz]')
     parser.add_argument('--duration', type=float, help='run length [s]')

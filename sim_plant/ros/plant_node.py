@@ -57,7 +57,7 @@ from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.ros.conversions import (diagnostic_array, fill_odometry, ns_to_stamp, OK,
                                              stamp_to_ns, vector3_stamped, WARN)
-from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.system import contract
@@ -380,9 +380,14 @@ class SimPlantNode(Node):
         self._publish_diagnostics()
 
 
+HELP = ('The simulated unicycle (33) with matched and unmatched disturbances: cmd_vel in, '
+        'odom (and /clock in lock-step) out; ends after duration.')
+
+
 def main(args=None) -> int:
     """Entry point of ``ros2 run ismc_controller sim_plant``; returns when the run ends."""
-    return run_node(SimPlantNode, args, until=lambda node: node.finished)
+    return run_node(SimPlantNode, args, until=lambda node: node.finished,
+                    help_text=lambda: node_help('sim_plant', HELP))
 
 
 if __name__ == '__main__':

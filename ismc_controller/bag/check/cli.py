@@ -44,8 +44,12 @@ from ismc_controller.bag.reader import BagError
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='ismc_check', description='Check a recorded ISMC run (MCAP) against the '
-        "paper's claims and a spec of bounds. Exit 0 pass, 1 fail, 2 unusable bag or spec.")
-    parser.add_argument('bag', help='the .mcap file (or a bag directory holding one)')
+        "paper's claims and a spec of bounds. Needs no ROS.",
+        epilog='exit status: 0 the run passes; 1 it fails (a bound or an invariant); 2 the '
+        'bag or the spec cannot be used (missing, unfinished, corrupt, not ros2, a required '
+        'topic missing); 130 interrupted.')
+    parser.add_argument('bag', help='the .mcap file, or a bag directory (metadata.yaml and '
+                        'its .mcap, as ros2 bag record and ismc_record make it)')
     parser.add_argument('--spec', help='a spec YAML, or a shipped spec name (default: the '
                         "bag's scenario)")
     parser.add_argument('--json', type=Path, metavar='OUT', help='write the report as JSON')

@@ -37,7 +37,7 @@ from __future__ import annotations
 import html
 import os
 from pathlib import Path
-from typing import Any, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Iterable, List, Mapping, Sequence, Tuple, Union
 
 from ismc_controller.bag.check.rules import format_value
 from ismc_controller.core.metrics import METRIC_KEYS
