@@ -263,3 +263,36 @@ def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(
     assert topics['/reference_path']['last']['poses'] > 10
     assert topics['/ismc/scene']['count'] > 0
     assert full['time']['last'] > full['time']['first']   # the server clock follows the run
+
+
+# ---------------------------------------------------------------------------------- layout
+def test_the_committed_layout_is_the_one_the_module_makes_and_shows_figs_4_to_7():
+    pytest.importorskip('foxglove')
+    from ismc_controller.tools.foxglove_layout import layout_text, LAYOUT_FILE, topics_used
+    root = pathlib.Path(__file__).resolve().parent.parent
+    committed = (root / LAYOUT_FILE).read_text(encoding='utf-8')
+    assert committed == layout_text(), \
+        'docs/foxglove_layout.json is stale: python -m ismc_controller.tools.foxglove_layout'
+    data = json.loads(committed)
+    panels, values, shown = [], [], []
+
+    def walk(node):
+        if isinstance(node, dict):
+            if node.get('type') == 'panel':
+                panels.append((node['panelType'], node.get('title', '')))
+                config = node.get('config', {})
+                values.extend(p['value'].split('.')[0] for p in config.get('paths', []))
+                shown.extend(config.get('topics', {}))
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+    walk(data)
+    assert [title.split(' - ')[0] for _, title in panels] == \
+        ['Fig. 4', 'Fig. 5', 'Fig. 6', 'Fig. 7']
+    assert panels[0][0] == 'ThreeDee' and {p for p, _ in panels[1:]} == {'Plot'}
+    served = {name if name.startswith('/') else '/' + name for name in contract.TOPICS}
+    served |= {'/ismc/scene', '/ismc/robot_frame'}
+    assert set(values) | set(shown) <= served
+    assert set(values) | set(shown) == set(topics_used())

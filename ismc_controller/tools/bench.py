@@ -21,7 +21,9 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * lock-step over DDS in one process, with the EventsExecutor and the SingleThreadedExecutor;
 * lock-step as three processes, without and with the MCAP recorder (the recording overhead);
 * real time at 100 Hz: the achieved odometry rate and the odometry → command latency
-  (odometry stamp to the command's arrival, on the same clock).
+  (odometry stamp to the command's arrival, on the same clock);
+* three processes without a viewer, with ``ismc_foxglove`` and no client, and with a client
+  subscribed to every channel (:func:`ismc_controller.tools.viewer.bench_viewer`).
 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
@@ -39,6 +41,7 @@ transports: the same with UDPv4 only and SHM only) and was not found.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import statistics
 import tempfile
 import time
@@ -83,6 +86,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             run_processes(scenario, work_dir=f'{directory}/rec{i}',
                           record=f'{directory}/rec{i}.mcap').wall['steps_per_second']
             for i in range(args.repeat))
+        from ismc_controller.tools.viewer import bench_viewer, format_bench
+        viewer_lines = format_bench(bench_viewer(scenario, args.repeat, Path(directory)))
     real_time = scenario.replace(plant={'odom_rate': 100.0,
                                         'duration': min(args.duration, 5.0)})
     outcome = run_in_process(real_time, lockstep=False)
@@ -121,6 +126,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if latencies:
         print(f'  odometry -> command latency: median {statistics.median(latencies):.2f} ms, '
               f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
+    print('\n'.join(viewer_lines))
     return 0
 
 

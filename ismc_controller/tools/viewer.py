@@ -24,12 +24,15 @@ connected at that moment sees the run from its first step.
 
 from __future__ import annotations
 
+import json
 import pathlib
+import signal
 import socket
+import statistics
 import subprocess
 import sys
 import time
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 from ismc_controller.system.scenarios import Scenario
 
@@ -99,3 +102,80 @@ def start_viewer(port: int, host: str, scenario: Scenario, lockstep: bool,
     Viewer(process, '', log).stop()
     raise RuntimeError(f'ismc_foxglove did not listen on {host}:{port} within '
                        f'{START_TIMEOUT:g} s (log: {log})')
+
+
+CLIENT_MODULE = 'ismc_controller.viewer.client'
+
+
+def _connect_client(url: str, log_dir: pathlib.Path) -> subprocess.Popen:
+    """Start the minimal protocol client; return once it has subscribed (bounded)."""
+    log = log_dir / 'client.log'
+    handle = open(log, 'w', encoding='utf-8')
+    client = subprocess.Popen([sys.executable, '-m', CLIENT_MODULE, url, '--seconds', '3600'],
+                              stdout=subprocess.PIPE, stderr=handle, text=True)
+    handle.close()
+    deadline = time.monotonic() + START_TIMEOUT
+    while time.monotonic() < deadline and client.poll() is None:
+        if 'subscribed to' in log.read_text(encoding='utf-8', errors='replace'):
+            return client
+        time.sleep(0.05)
+    client.kill()
+    raise RuntimeError(f'the protocol client did not subscribe within {START_TIMEOUT:g} s '
+                       f'(log: {log})')
+
+
+def bench_viewer(scenario: Scenario, repeat: int, directory: pathlib.Path) -> Dict[str, list]:
+    """
+    Measure a lock-step three-process run without a viewer and with one (``make bench``).
+
+    Three layouts, interleaved ``repeat`` times (so a machine that slows down or speeds up
+    meanwhile affects all alike): no bridge; ``ismc_foxglove`` running, no client; the bridge
+    with a client subscribed to every channel (:mod:`ismc_controller.viewer.client`, a
+    process of its own).
+
+    :return: {layout: [steps/s per run]}, and under ``'received'`` the messages per second
+        the client got in each run with it.
+    """
+    from ismc_controller.tools.launch import run_processes
+    results: Dict[str, list] = {'no viewer': [], 'bridge, no client': [],
+                                'bridge + client on every channel': [], 'received': []}
+    for index in range(repeat):
+        work = directory / f'viewer{index}'
+        outcome = run_processes(scenario, work_dir=work / 'plain')
+        results['no viewer'].append(outcome.wall['steps_per_second'])
+        viewer = start_viewer(0, '127.0.0.1', scenario, True, '', work / 'idle')
+        try:
+            outcome = run_processes(scenario, work_dir=work / 'idle')
+            results['bridge, no client'].append(outcome.wall['steps_per_second'])
+        finally:
+            viewer.stop()
+        viewer = start_viewer(0, '127.0.0.1', scenario, True, '', work / 'client')
+        client = None
+        try:
+            client = _connect_client(viewer.url, work / 'client')
+            outcome = run_processes(scenario, work_dir=work / 'client')
+            results['bridge + client on every channel'].append(
+                outcome.wall['steps_per_second'])
+            client.send_signal(signal.SIGINT)
+            counts = json.loads(client.communicate(timeout=30)[0])['counts']
+            results['received'].append(sum(counts.values()) / outcome.wall['run_seconds'])
+        finally:
+            if client is not None and client.poll() is None:
+                client.kill()
+            viewer.stop()
+    return results
+
+
+def format_bench(results: Dict[str, list]) -> List[str]:
+    """:return: the lines ``make bench`` prints for :func:`bench_viewer`."""
+    base = statistics.median(results['no viewer'])
+    lines = ['live viewer (ismc_foxglove), lock-step, three processes, interleaved runs:']
+    for label in ('no viewer', 'bridge, no client', 'bridge + client on every channel'):
+        values = results[label]
+        median = statistics.median(values)
+        lines.append(f'  {label:36s} {median:7.0f} steps/s [{min(values):.0f}, '
+                     f'{max(values):.0f}]  {median / base:5.2f} of no viewer')
+    if results['received']:
+        lines.append(f'  the client received {statistics.median(results["received"]):.0f} '
+                     'messages/s (median), at most max_rate per topic')
+    return lines
