@@ -33,6 +33,8 @@
     `rosdep install` fail for the whole workspace. Install them with
     `pip install -r requirements.txt`. If a key is added upstream, declare it here, e.g.
     <exec_depend>python3-mcap-pip</exec_depend>.
+    The live view (ismc_foxglove) uses the PyPI package `foxglove-sdk` the same way (pinned in
+    requirements.txt, installed with pip; a rosdep key for it was not looked for).
   -->
 
   <test_depend>ament_flake8</test_depend>
