@@ -68,18 +68,19 @@ def layout():
         return fl.PlotSeries(value=path, label=label, color=color, timestamp_method=method,
                              line_style=style)
 
-    paths = fl.ThreeDeePanel(title="Fig. 4 - paths (odom frame, top-down)",
-                             config=fl.ThreeDeeConfig(
-        follow_tf='odom', follow_mode='follow-none',
-        camera_state=fl.ThreeDeeCameraState(perspective=False, distance=9.0, phi=0.0,
-                                            theta_offset=0.0, target=(0.0, 2.0, 0.0)),
-        topics={
-            _topic(contract.REFERENCE_PATH): fl.BaseRendererPosesTopicSettings(
-                visible=True, type='line', line_width=0.03, gradient=('#d62728', '#d62728')),
-            SCENE_TOPIC: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
-            odom: fl.BaseRendererPoseTopicSettings(visible=True, type='arrow',
-                                                   color='#1f77b4'),
-        }))
+    camera = fl.ThreeDeeCameraState(perspective=False, distance=9.0, phi=0.0,
+                                    theta_offset=0.0, target=(0.0, 2.0, 0.0))
+    scene_topics = {
+        _topic(contract.REFERENCE_PATH): fl.BaseRendererPosesTopicSettings(
+            visible=True, type='line', line_width=0.03, gradient=('#d62728', '#d62728')),
+        SCENE_TOPIC: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+        odom: fl.BaseRendererPoseTopicSettings(visible=True, type='arrow', color='#1f77b4'),
+    }
+    paths = fl.ThreeDeePanel(title='Fig. 4 - paths (odom frame, top-down)',
+                             config=fl.ThreeDeeConfig(follow_tf='odom',
+                                                      follow_mode='follow-none',
+                                                      camera_state=camera,
+                                                      topics=scene_topics))
     states = fl.PlotPanel(title='Fig. 5 - x, y of robot and reference', config=fl.PlotConfig(
         paths=[series(f'{odom}.pose.pose.position.x', 'x robot', '#1f77b4'),
                series(f'{reference}.pose.pose.position.x', 'x reference', '#d62728',
