@@ -36,6 +36,8 @@
     <exec_depend>python3-mcap-pip</exec_depend>.
     The same holds for `ismc_sweep`'s `dask`, `distributed` and `pyarrow` (pinned in
     requirements.txt): no rosdep key for them could be confirmed, so they are not declared.
+    The live view (ismc_foxglove) uses the PyPI package `foxglove-sdk` the same way (pinned in
+    requirements.txt, installed with pip; a rosdep key for it was not looked for).
   -->
 
   <test_depend>ament_flake8</test_depend>

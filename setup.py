@@ -59,6 +59,7 @@ setup(
             'ismc_play = ismc_controller.ros.player:main',
             'ismc_check = ismc_controller.bag.check.cli:main',
             'ismc_sweep = ismc_controller.tools.sweep:main',
+            'ismc_foxglove = ismc_controller.ros.foxglove_bridge:main',
         ],
     },
 )

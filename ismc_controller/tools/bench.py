@@ -23,6 +23,8 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * real time at 100 Hz: the achieved odometry rate and the odometry → command latency
   (odometry stamp to the command's arrival, on the same clock);
 * ``batch_vs_scalar``: the batched closed loop at N = 10,000 against the scalar loop, one core.
+* three processes without a viewer, with ``ismc_foxglove`` and no client, and with a client
+  subscribed to every channel (:func:`ismc_controller.tools.viewer.bench_viewer`).
 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
@@ -40,6 +42,7 @@ transports: the same with UDPv4 only and SHM only) and was not found.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import statistics
 import tempfile
 import time
@@ -132,6 +135,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             run_processes(scenario, work_dir=f'{directory}/rec{i}',
                           record=f'{directory}/rec{i}.mcap').wall['steps_per_second']
             for i in range(args.repeat))
+        from ismc_controller.tools.viewer import bench_viewer, format_bench
+        viewer_lines = format_bench(bench_viewer(scenario, args.repeat, Path(directory)))
     real_time = scenario.replace(plant={'odom_rate': 100.0,
                                         'duration': min(args.duration, 5.0)})
     outcome = run_in_process(real_time, lockstep=False)
@@ -171,6 +176,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'  odometry -> command latency: median {statistics.median(latencies):.2f} ms, '
               f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
     batch_vs_scalar(duration=args.duration)
+    print('\n'.join(viewer_lines))
     return 0
 
 

@@ -19,10 +19,12 @@ First it prints the ROS-free simulation of cases (a)–(e) and of the differenti
 (the reference).  Then, for the paper's cases (a)–(c) and ``diff_drive_slip`` (case (c) as
 wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step,
 200 Hz), records each run to MCAP, checks the bag offline against the case's spec
-(``ismc_check``), and writes the plots of Figs. 4–7; it ends with the metrics and verdict table
-and how much faster than real time each run went; for the wheel cases also the RMS error of the
-true pose (``ground_truth``) over the same window and the odometry drift at the end.  Output
-goes to ``runs/demo/`` (git-ignored).
+(``ismc_check``), and writes the plots of Figs. 4–7 and the HTML report of each case
+(``report.html``, as ``ismc_check --html`` writes it) with an index page over them
+(``runs/demo/index.html``); it ends with the metrics and verdict table and how much faster
+than real time each run went; for the wheel cases also the RMS error of the true pose
+(``ground_truth``) over the same window and the odometry drift at the end.  Output goes to
+``runs/demo/`` (git-ignored).
 
 ``--cases`` picks the cases run over DDS, ``--no-ros`` prints the ROS-free table only.  The
 exit code is 1 if a run failed or a verdict differs from the one the paper predicts.
@@ -90,9 +92,14 @@ def simulated_row(name: str, scenario) -> tuple:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the demo; exit 1 if a run failed or a verdict differs from the paper's."""
-    parser = argparse.ArgumentParser(prog='ismc_demo', description=__doc__.strip().split('\n')[0])
-    parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES))
-    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'))
+    parser = argparse.ArgumentParser(
+        prog='ismc_demo', description=__doc__.strip().split('\n')[0],
+        epilog='exit status: 0 every run as the paper predicts; 1 a run failed or a verdict '
+        "differs from the paper's; 2 an unknown case.")
+    parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES), metavar='CASE',
+                        help='the cases run over DDS (default: paper_a paper_b paper_c)')
+    parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'),
+                        help='where bags, checks, plots and reports go (default runs/demo)')
     parser.add_argument('--no-ros', action='store_true', help='ROS-free simulation only')
     args = parser.parse_args(argv)
     scenarios = presets()
@@ -109,13 +116,16 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from ismc_controller.bag import plots
     from ismc_controller.bag.check import check_bag
+    from ismc_controller.bag.check.html import write_index, write_report
     from ismc_controller.tools.launch import run_processes
     from ismc_controller.tools.run import format_metrics
     failed = False
     rows = []
+    pages = []
     args.out.mkdir(parents=True, exist_ok=True)
-    for case in args.cases:
-        print(f'\n=== {case}: {scenarios[case].description}', flush=True)
+    for number, case in enumerate(args.cases, 1):
+        print(f'\n=== {case} ({number}/{len(args.cases)}): {scenarios[case].description}',
+              flush=True)
         directory = args.out / case
         bag = directory / f'{case}.mcap'
         outcome = run_processes(scenarios[case], work_dir=directory / 'logs', record=bag)
@@ -126,13 +136,16 @@ def main(argv: Optional[List[str]] = None) -> int:
         (directory / 'check.json').write_text(json.dumps(report.to_json(), indent=2) + '\n',
                                               encoding='utf-8')
         figures = plots.write_figures(report, directory / 'plots')
+        page = write_report(report, directory / 'report.html')
+        pages.append((case, report, f'{case}/report.html'))
         result = report.verdict.get('result', '?')
         expected = report.verdict.get('expected')
         as_paper = expected is None or expected == result
         verdict = result + (' (as the paper)' if expected == result == 'fail' else '')
         if not as_paper:
             verdict += f' (paper: {expected})'
-        print(f'  ismc_check: {verdict}; plots in {figures[0].parent}', flush=True)
+        print(f'  ismc_check: {verdict}; plots in {figures[0].parent}, report {page}',
+              flush=True)
         failed = failed or bool(outcome.failures) or not as_paper
         speed = outcome.wall.get('speed_vs_real_time')
         rows.append((case, scenarios[case].description, report.metrics,
@@ -141,7 +154,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                      f'{speed:.1f}x' if speed else '-'))
     print('\nThree processes over DDS, lock-step, 200 Hz, recorded and checked offline:')
     print(format_table(rows, WHEEL_COLUMNS + ['verdict', 'speed']))
-    print(f'bags, checks and plots in {args.out}/<case>/')
+    index = write_index(pages, args.out / 'index.html')
+    print(f'bags, checks, plots and reports in {args.out}/<case>/; open {index}')
     return 1 if failed else 0
 
 
