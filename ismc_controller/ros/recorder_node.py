@@ -32,6 +32,12 @@ The ``ros2 bag record`` of this package (rosbag2 is not available here), built o
   runs the EventsExecutor and ``publish_time`` = ``log_time``, as rosbag2 did before Iron.
 * The run's context (``metadata_json``: scenario, parameters, version, commit) goes into an
   MCAP metadata record ``ismc_run``.
+* A fleet (``namespaces``: ``/robot_0,/robot_1,…``): every relative topic and ``/clock`` is
+  recorded under each namespace (``/robot_0/odom``, ``/robot_0/clock``, …), ``/diagnostics``
+  once; ``metadata_json`` is then a JSON object namespace → run context, written as one
+  record ``ismc_run<namespace>`` per robot and an ``ismc_fleet`` record listing them.  The
+  robots' clocks advance independently, so a fleet recorder logs on its own (wall) clock:
+  give it ``use_sim_time: false``.
 * Nothing is lost: the file is finished on Ctrl-C/SIGTERM/shutdown; every
   ``flush_period`` seconds (wall) the open chunk is closed and written, so a SIGKILL loses at
   most that much, and ``ismc_check --recover`` gets back every chunk written before it.
@@ -104,6 +110,9 @@ class Recorder(Node):
             read_only=True))
         self.declare_parameter('stamped_cmd_vel', False, ParameterDescriptor(
             description='cmd_vel is TwistStamped.', read_only=True))
+        self.declare_parameter('namespaces', '', ParameterDescriptor(
+            description='A fleet: comma-separated robot namespaces whose topics are all '
+            'recorded (each relative topic and /clock under each).', read_only=True))
         self.declare_parameter('metadata_json', '{}', ParameterDescriptor(
             description='Run context (JSON object of strings) stored as the MCAP metadata '
             f'record "{contract.RUN_RECORD}".', read_only=True))
@@ -120,9 +129,21 @@ class Recorder(Node):
             raise ValueError(f'metadata_json: not JSON ({exc})') from None
         import pathlib
         pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
+        namespaces = [contract.qualify_namespace(n) for n in
+                      self.get_parameter('namespaces').value.split(',') if n.strip()]
+        if namespaces and not all(isinstance(v, dict) for v in context.values()):
+            raise ValueError('metadata_json: with namespaces, a JSON object namespace → '
+                             'run context')
         self.writer = BagWriter(output, compression=compression, overwrite=True)
-        self.writer.add_metadata(contract.RUN_RECORD,
-                                 {str(k): str(v) for k, v in context.items()})
+        if namespaces:
+            self.writer.add_metadata(contract.FLEET_RECORD, {'namespaces': ','.join(namespaces)})
+            for namespace in namespaces:
+                self.writer.add_metadata(
+                    contract.run_record_name(namespace),
+                    {str(k): str(v) for k, v in context.get(namespace, {}).items()})
+        else:
+            self.writer.add_metadata(contract.RUN_RECORD,
+                                     {str(k): str(v) for k, v in context.items()})
         self.path = output
         self._source_timestamps = self.get_parameter('source_timestamps').value
         self.executor_kind = 'single' if self._source_timestamps else 'events'
@@ -133,12 +154,12 @@ class Recorder(Node):
         self._unresolved: Dict[str, str] = {}
         self.counts: Dict[str, int] = {}
         try:
-            for topic in self.get_parameter('topics').value:
-                resolved = self.resolve_topic_name(topic)
+            for topic, resolved in self._targets(self.get_parameter('topics').value,
+                                                 namespaces):
                 if topic in known:
                     self._subscribe(resolved, *known[topic])
                 else:
-                    self._unresolved[topic] = resolved
+                    self._unresolved[resolved] = resolved
         except Exception:
             self.writer.close()  # a finished (empty) file rather than a truncated one
             raise
@@ -150,6 +171,17 @@ class Recorder(Node):
         self.get_logger().info(f'recording {len(self.counts)} topics to {output}'
                                + (f' (waiting for {sorted(self._unresolved)})'
                                   if self._unresolved else ''))
+
+    def _targets(self, topics, namespaces):
+        """Yield (topic as listed, its full name): once, or per robot for a fleet."""
+        for topic in topics:
+            if not namespaces or topic == contract.DIAGNOSTICS or \
+                    (topic.startswith('/') and topic != contract.CLOCK):
+                yield topic, self.resolve_topic_name(topic)
+                continue
+            for namespace in namespaces:
+                yield topic, (contract.clock_topic(namespace) if topic == contract.CLOCK
+                              else f'{namespace}/{topic}')
 
     def _subscribe(self, topic: str, type_name: str, offered: Optional[QoSProfile]) -> None:
         profiles = [bag_qos(offered)] if offered is not None else self._offered(topic)

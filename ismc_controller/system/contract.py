@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from typing import Dict, Mapping, Optional, Tuple
 
 from ismc_controller.system.scenarios import dump_scenario, Scenario
@@ -173,6 +174,55 @@ REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
 ANCHOR_TOPIC = TRACKING_ERROR
 
 
+# ------------------------------------------------------------------------------ namespaces
+_NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def qualify_namespace(namespace: str) -> str:
+    """
+    Return a namespace fully qualified (``robot1`` → ``/robot1``; '' and ``/`` → '').
+
+    rcl accepts only fully qualified namespaces in ``-r __ns:=…`` ("Namespace not remapped to
+    a fully qualified name"); a relative one is qualified here, since a run's namespace can
+    only mean one from the root.
+
+    :raises ValueError: when it is not a ROS name (one line saying why).
+    """
+    text = str(namespace).strip()
+    if text in ('', '/'):
+        return ''
+    tokens = text.strip('/').split('/')
+    for token in tokens:
+        if not _NAME_TOKEN.fullmatch(token):
+            raise ValueError(f'namespace {namespace!r} is not a ROS namespace: each part must '
+                             'start with a letter or _ and hold only letters, digits and _ '
+                             f'(bad part {token!r})')
+    return '/' + '/'.join(tokens)
+
+
+def clock_topic(namespace: str) -> str:
+    """
+    Return the clock topic of the run in ``namespace``: ``/clock`` alone, ``<ns>/clock`` else.
+
+    Several lock-step robots on one graph each own a clock: every node of a robot remaps
+    ``/clock`` (rclpy's time source included) to it (:func:`clock_remap`).
+    """
+    namespace = qualify_namespace(namespace)
+    return f'{namespace}/clock' if namespace else CLOCK
+
+
+def clock_remap(namespace: str) -> Tuple[str, ...]:
+    """Return the ROS arguments (after ``--ros-args``) that put a node in its robot's clock."""
+    namespace = qualify_namespace(namespace)
+    return ('-r', f'{CLOCK}:={clock_topic(namespace)}') if namespace else ()
+
+
+def run_record_name(namespace: str = '') -> str:
+    """Name of the run record of the robot in ``namespace`` (``ismc_run`` alone)."""
+    namespace = qualify_namespace(namespace)
+    return f'{RUN_RECORD}{namespace}' if namespace else RUN_RECORD
+
+
 def reader_qos(name: str, lockstep: bool) -> Qos:
     """
     Return the QoS a node of the loop subscribes one of the run's topics with.
@@ -196,6 +246,9 @@ def cmd_vel_type(stamped: bool) -> str:
 #: Name of the MCAP metadata record holding the run's context.
 RUN_RECORD = 'ismc_run'
 RUN_MODES = ('lockstep', 'real_time')
+#: Name of the metadata record of a fleet bag: ``namespaces`` (comma-separated); each robot's
+#: run record is ``ismc_run<namespace>`` (:func:`run_record_name`).
+FLEET_RECORD = 'ismc_fleet'
 
 
 @dataclasses.dataclass(frozen=True)

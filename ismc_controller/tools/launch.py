@@ -185,8 +185,28 @@ def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
             text = str(value)
         command += ['-p', f'{name}:={text}']
     if namespace:
-        command += ['-r', f'__ns:={namespace}']
+        command += namespace_arguments(namespace)
     return command
+
+
+def namespace_arguments(namespace: str) -> List[str]:
+    """
+    Return the ROS arguments that put a node into a robot's namespace and onto its clock.
+
+    ``-r __ns:=/robot_0 -r /clock:=/robot_0/clock``: the namespace qualified (rcl refuses a
+    relative one), and the robot's own clock topic for every node of it, rclpy's time source
+    included (:func:`contract.clock_remap`); '' gives nothing (the root, ``/clock``).
+    """
+    namespace = contract.qualify_namespace(namespace)
+    if not namespace:
+        return []
+    return ['-r', f'__ns:={namespace}', *contract.clock_remap(namespace)]
+
+
+def _clock_cli_args(namespace: str) -> Optional[List[str]]:
+    """``cli_args`` of an in-process node of the robot in ``namespace`` (its clock remap)."""
+    remap = contract.clock_remap(namespace)
+    return ['--ros-args', *remap] if remap else None
 
 
 def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool):
@@ -195,7 +215,8 @@ def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool
         from rclpy.parameter import Parameter
 
         from ismc_controller.ros.recorder_node import Recorder
-        return Recorder(context=context, namespace=namespace, parameter_overrides=[
+        return Recorder(context=context, namespace=namespace,
+                        cli_args=_clock_cli_args(namespace), parameter_overrides=[
             Parameter(name, value=value) for name, value
             in recorder_parameters(output, scenario, lockstep).items()])
     return factory
@@ -206,9 +227,7 @@ def node_command(module: str, params_file: pathlib.Path, lockstep: bool,
     """Return the command line of one node process."""
     command = [sys.executable, '-m', module, '--ros-args', '--params-file', str(params_file),
                '-p', f'use_sim_time:={"true" if lockstep else "false"}']
-    if namespace:
-        command += ['-r', f'__ns:={namespace}']
-    return command
+    return command + namespace_arguments(namespace)
 
 
 def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
@@ -274,7 +293,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             deadline = started + timeout
             while launcher.plant_running() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
-                if first is None and monitor.data[contract.TRACKING_ERROR]:
+                if first is None and _started(monitor):
                     first = time.monotonic()
                 gone = launcher.peer_failures()
                 if gone:
@@ -309,7 +328,15 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
     return wall_run, failures
 
 
+def _started(monitor) -> bool:
+    started = getattr(monitor, 'started', None)  # a fleet's monitors
+    return started() if started is not None else bool(monitor.data[contract.TRACKING_ERROR])
+
+
 def _complete(monitor, expected: int) -> bool:
+    complete = getattr(monitor, 'complete', None)  # a fleet's monitors: each its own count
+    if complete is not None:
+        return complete()
     data = monitor.data
     return min(len(data[topic]) for topic in contract.METRIC_TOPICS) >= expected
 
@@ -399,7 +426,8 @@ def _private_context(domain_id: Optional[int] = None):
 class _InProcess(_Launcher):
     def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra):
         self._scenario, self._lockstep = scenario, lockstep
-        self._common = {'context': context, 'namespace': namespace}
+        self._common = {'context': context, 'namespace': namespace,
+                        'cli_args': _clock_cli_args(namespace)}
         self._executor, self._nodes, self._extra = executor, nodes, extra
         self.plant = None
         self.controller = None
@@ -473,6 +501,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    namespace = contract.qualify_namespace(namespace)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
         return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
@@ -586,6 +615,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    namespace = contract.qualify_namespace(namespace)
     base = 0 if lockstep else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     extra = [list(c) for c in extra_processes]

@@ -20,6 +20,10 @@ Usage::
     ismc_check BAG [--spec SPEC] [--json OUT] [--plots DIR] [--namespace NS]
                [--recover [--repaired OUT.mcap]]
 
+A bag holding several runs (a fleet of ``ismc_run --robots N``) is checked robot by robot,
+each against its own spec, and printed as one table (robot × metrics × verdict); the exit
+status is the fleet's: 0 only when every robot passes.  ``--namespace`` checks one of them.
+
 Exit status: 0 the run passes, 1 it fails (a bound or an invariant), 2 the bag (or the spec)
 cannot be used — missing, not MCAP, truncated, corrupt, not ``ros2``, undecodable, a required
 topic missing.  Errors are one line on stderr, never a traceback.
@@ -35,6 +39,7 @@ from pathlib import Path
 import sys
 from typing import Optional, Sequence
 
+from ismc_controller.bag.check.fleet import check_fleet, run_namespaces
 from ismc_controller.bag.check.report import check_bag, recover_and_check
 from ismc_controller.bag.check.spec import SpecError
 from ismc_controller.bag.reader import BagError
@@ -79,6 +84,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                        namespace=args.namespace)
             print(report.recovery.summary())
             print()
+        elif args.namespace is None and len(run_namespaces(args.bag)) > 1:
+            report = check_fleet(args.bag, args.spec)
+            if args.plots is not None:
+                print('ismc_check: --plots takes one run: give --namespace', file=sys.stderr)
+                return 2
         else:
             report = check_bag(args.bag, args.spec, namespace=args.namespace)
         print(report.to_text())

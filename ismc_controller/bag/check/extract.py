@@ -20,6 +20,9 @@ names of :mod:`ismc_controller.system.contract`; relative names resolve in the r
 namespace, found from the topic ``…/ismc/tracking_error`` or given with ``--namespace``),
 their message counts and log times, stamps, series and NaN/Inf counts, the controller's mode
 and the plant's missed steps from ``/diagnostics``, and the ``ismc_run`` metadata record.
+A fleet bag (:mod:`ismc_controller.system.fleet`) holds one run per namespace: reading one
+robot decodes only its topics and the shared ``/diagnostics`` (its statuses told apart by the
+nodes' full names), takes its clock ``<ns>/clock`` and its record ``ismc_run<ns>``.
 
 What is then computed from the recorded topics:
 
@@ -210,6 +213,8 @@ def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
         topics = list(bag.topics())
         namespace = _resolve_namespace(path, topics, namespace)
         names = {topic: _resolve(namespace, topic) for topic in RUN_TOPICS}
+        if namespace and contract.clock_topic(namespace) in topics:
+            names[contract.CLOCK] = contract.clock_topic(namespace)  # a fleet's robot
         missing = [names[t] for t in REQUIRED_TOPICS if names[t] not in topics]
         if missing:
             raise BagError(path, f'required topic{"s" if len(missing) > 1 else ""} '
@@ -221,16 +226,22 @@ def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
             if found not in types:
                 raise BagError(path, f'has type {found or "(no schema)"}, expected '
                                f'{" or ".join(types)}', topic=names[relative])
+        # Only this run's topics and the diagnostics: a fleet bag holds many runs.
+        wanted = [t for t in topics if t in names.values() or t.endswith(contract.DIAGNOSTICS)]
         recording = Recording(namespace=namespace,
-                              counts={topic: 0 for topic in topics})  # channel order
-        if RUN_METADATA in bag.metadata_names():
+                              counts={topic: 0 for topic in wanted})  # channel order
+        record_names = bag.metadata_names()
+        own_record = contract.run_record_name(namespace)
+        if own_record in record_names:  # a robot of a fleet bag
+            recording.metadata = bag.metadata(own_record)
+        elif RUN_METADATA in record_names:
             recording.metadata = bag.metadata(RUN_METADATA)
         else:
             recording.notes.append(f'no {RUN_METADATA!r} metadata record: scenario, '
                                    'parameters and timing unknown, the checks that need '
                                    'them are skipped')
         run_topics = {name: relative for relative, name in names.items() if name in topics}
-        for item in bag.messages():
+        for item in bag.messages(wanted):
             _add_message(recording, item.topic, item.log_time_ns, item.message,
                          run_topics.get(item.topic))
     return recording
@@ -244,7 +255,7 @@ def _add_message(recording: Recording, topic: str, log_time: int, message: Any,
     recording.last_log[topic] = log_time
     if relative is None:
         if topic.endswith(contract.DIAGNOSTICS):
-            _read_diagnostics(message, recording)
+            _read_diagnostics(message, recording, recording.namespace)
         return
     recording.non_finite[topic] = recording.non_finite.get(topic, 0) \
         + _count_non_finite(message)
@@ -272,8 +283,17 @@ def _add_message(recording: Recording, topic: str, log_time: int, message: Any,
         recording.joint_states.append((stamp, tuple(float(v) for v in message.velocity)))
 
 
-def _read_diagnostics(message: Any, recording: Recording) -> None:
+def _read_diagnostics(message: Any, recording: Recording, namespace: str = '') -> None:
+    """
+    Read this run's statuses from one ``/diagnostics`` message.
+
+    ``hardware_id`` is the node's full name, so in a fleet bag the shared ``/diagnostics`` is
+    split by namespace (a status without one is taken).
+    """
     for status in getattr(message, 'status', []):
+        node = getattr(status, 'hardware_id', '') or ''
+        if node.startswith('/') and node.rsplit('/', 1)[0] != namespace:
+            continue
         for pair in getattr(status, 'values', []):
             if pair.key == 'mode' and pair.value in ('ismc', 'nominal'):
                 recording.diagnostics_mode = pair.value

@@ -1,0 +1,265 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Fleets on one DDS graph: N robots, each the three nodes in its own namespace, run together.
+
+:func:`run_fleet` is :func:`ismc_controller.tools.launch.run_processes` (or
+``run_in_process``) for several robots at once, on the one run sequence
+(:func:`launch._run_sequence`): one monitor per robot in this process, every robot's reference
+publisher and controller, a bounded wait until every monitor sees its robot, then every
+plant; the run ends when the last plant has finished.
+
+* **Namespaces**: each robot's nodes run with ``-r __ns:=/robot_k`` (qualified: rcl refuses
+  ``robot1``), so its topics are ``/robot_k/odom`` … .
+* **Time**: each robot's plant owns the clock topic ``/robot_k/clock`` and every node of the
+  robot is remapped onto it (``-r /clock:=/robot_k/clock``, which also moves rclpy's time
+  source).  The robots share nothing, so each one's lock-step run is its solo run exactly;
+  see :mod:`ismc_controller.system.fleet` for why not one fleet clock.
+* **Recording**: one bag for the fleet (one ``ismc_record`` that records every robot's
+  topics under their namespaces, one run record per robot, logged on the wall clock), or one
+  bag per robot (``bag_per_robot``: each recorder in its robot's namespace and clock, the bag
+  as a solo run's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import subprocess
+import sys
+import tempfile
+from typing import Dict, List, Optional, Sequence
+
+from ismc_controller.system import contract
+from ismc_controller.system.fleet import Robot
+from ismc_controller.tools import launch
+from ismc_controller.tools.launch import RunOutcome
+
+
+@dataclasses.dataclass
+class FleetOutcome:
+    """
+    What a fleet run produced.
+
+    :ivar robots: (robot, its outcome) in fleet order.
+    :ivar wall: the fleet's wall-clock figures (run seconds, steps/s of all robots together).
+    :ivar failures: what went wrong for the fleet as a whole (each robot's own are in its
+        outcome).
+    :ivar bag: the fleet's bag (one bag for all), if any.
+    """
+
+    robots: List[tuple]
+    wall: dict
+    failures: List[str]
+    bag: Optional[str] = None
+
+    def to_json(self) -> dict:
+        """Return the JSON report: the fleet's figures and each robot's report."""
+        report = {'robots': {robot.namespace: outcome.to_json()
+                             for robot, outcome in self.robots},
+                  'failures': self.failures, 'wall': self.wall}
+        if self.bag is not None:
+            report['bag'] = self.bag
+        return report
+
+
+class _FleetMonitors:
+    """The robots' monitors, seen by the run sequence as one."""
+
+    def __init__(self, monitors, expected: Sequence[int]) -> None:
+        self.monitors, self._expected = list(monitors), list(expected)
+
+    def matched(self) -> bool:
+        return all(m.matched() for m in self.monitors)
+
+    def started(self) -> bool:
+        return any(m.data[contract.TRACKING_ERROR] for m in self.monitors)
+
+    def complete(self) -> bool:
+        return all(min(len(m.data[t]) for t in contract.METRIC_TOPICS) >= n
+                   for m, n in zip(self.monitors, self._expected))
+
+
+class _Fleet(launch._Launcher):
+    """Every robot's launcher, and the fleet's own processes (the fleet recorder)."""
+
+    def __init__(self, robots: Sequence[Robot], launchers, fleet_commands, work_dir, env):
+        self._names = [r.namespace for r in robots]
+        self.launchers = list(launchers)
+        self._commands, self._work_dir, self._env = fleet_commands, work_dir, env
+        self._processes: Dict[str, subprocess.Popen] = {}
+        self._logs = []
+
+    def start_peers(self):
+        for index, command in enumerate(self._commands):
+            log = open(self._work_dir / f'fleet_{index}.log', 'w', encoding='utf-8')
+            self._logs.append(log)
+            self._processes[f'fleet_{index}'] = subprocess.Popen(
+                command, env=self._env, stdout=log, stderr=subprocess.STDOUT,
+                start_new_session=True)
+        for launcher in self.launchers:
+            launcher.start_peers()
+
+    def peer_failures(self):
+        failures = [f'{name} exited early with {p.returncode}'
+                    for name, p in self._processes.items() if p.poll() is not None]
+        for name, launcher in zip(self._names, self.launchers):
+            failures += [f'{name}: {f}' for f in launcher.peer_failures()]
+        return failures
+
+    def start_plant(self):
+        for launcher in self.launchers:
+            launcher.start_plant()
+
+    def plant_running(self):
+        return any(launcher.plant_running() for launcher in self.launchers)
+
+    def plant_failures(self):
+        return [f'{name}: {f}' for name, launcher in zip(self._names, self.launchers)
+                for f in launcher.plant_failures()]
+
+    def stop(self, interrupted):
+        failures = []
+        for name, launcher in zip(self._names, self.launchers):
+            failures += [f'{name}: {f}' for f in launcher.stop(interrupted)]
+        codes = launch.stop_processes(self._processes)
+        for log in self._logs:
+            log.close()
+        if not interrupted:
+            failures += [f'{name} exited with {code} (log: {self._work_dir}/{name}.log)'
+                         for name, code in codes.items() if code not in (0, None)]
+        return failures
+
+
+def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
+                           lockstep: bool) -> List[str]:
+    """
+    Return the command of the one recorder of a fleet bag.
+
+    It records every robot's topics under its namespace, logs on the wall clock (the robots'
+    clocks are independent) and stores one run record per robot.
+    """
+    import yaml
+    records = {r.namespace: launch.run_context(r.scenario, lockstep) for r in robots}
+    stamped = {r.scenario.controller_node.use_stamped_cmd_vel for r in robots}
+    if len(stamped) > 1:
+        raise ValueError('one fleet bag needs one cmd_vel type: all robots Twist or all '
+                         'TwistStamped (or use --bag-per-robot)')
+    parameters = {'output': str(output), 'compression': 'zstd', 'use_sim_time': 'false',
+                  'stamped_cmd_vel': 'true' if stamped.pop() else 'false',
+                  'namespaces': ','.join(r.namespace for r in robots),
+                  'metadata_json': yaml.safe_dump(json.dumps(records),
+                                                  default_style="'").strip()}
+    command = [sys.executable, '-m', launch.RECORDER_MODULE, '--ros-args']
+    for name, text in parameters.items():
+        command += ['-p', f'{name}:={text}']
+    return command
+
+
+def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float = 1800.0,
+              work_dir: Optional[pathlib.Path] = None, record: Optional[pathlib.Path] = None,
+              bag_per_robot: bool = False, in_process: bool = False,
+              reference_rate: Optional[float] = None,
+              domain_id: Optional[int] = None) -> FleetOutcome:
+    """
+    Run a fleet: every robot's three nodes, in its namespace, together.
+
+    :param robots: the fleet (:func:`ismc_controller.system.fleet.fleet_of`, ``load_fleet``).
+    :param lockstep: lock-step (each robot on its own clock) or real time.
+    :param timeout: wall-clock limit of the whole run [s].
+    :param work_dir: where each robot's parameters file and logs go (``<dir>/<robot>/``).
+    :param record: one bag: the fleet's ``.mcap`` file; with ``bag_per_robot`` a directory
+        that gets ``<robot>/<robot>.mcap`` per robot.
+    :param bag_per_robot: one bag per robot instead of one for the fleet.
+    :param in_process: every node in this process, in one executor (else 3 processes per
+        robot).
+    :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
+    :param domain_id: in-process only: the ROS domain (None: ROS_DOMAIN_ID).
+    :return: the outcome; each robot's :class:`RunOutcome` is what a solo run returns.
+    :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
+    :raises ValueError: on an empty fleet or one bag for mixed cmd_vel types.
+    """
+    launch._require_discovery_range()
+    robots = list(robots)
+    if not robots:
+        raise ValueError('a fleet needs at least one robot')
+    work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_fleet_'))
+    work_dir.mkdir(parents=True, exist_ok=True)
+    bags: Dict[str, pathlib.Path] = {}
+    fleet_commands: List[List[str]] = []
+    if record is not None and bag_per_robot:
+        bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap' for r in robots}
+    elif record is not None:
+        if in_process:
+            raise ValueError('one fleet bag is recorded by a recorder process; in one process '
+                             'use bag_per_robot')
+        fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep))
+    recorders = 1 if record is not None else 0
+    context = launch._private_context(domain_id if in_process else None)
+    env = launch.ros_environment()
+    try:
+        executor = launch._executor('events', context)
+        monitors, launchers, scenarios = [], [], []
+        for robot in robots:
+            monitor = launch._monitor(robot.scenario, context, robot.namespace,
+                                      metrics_only=record is not None, lockstep=lockstep)
+            executor.add_node(monitor)
+            monitors.append(monitor)
+            scenario = launch.prepare(robot.scenario, lockstep,
+                                      launch._odom_subscribers(monitor, recorders),
+                                      reference_rate)
+            scenarios.append(scenario)
+            robot_dir = work_dir / robot.name
+            robot_dir.mkdir(parents=True, exist_ok=True)
+            bag = bags.get(robot.namespace)
+            if in_process:
+                extra = [] if bag is None else [launch.in_process_recorder(bag, scenario,
+                                                                           lockstep)]
+                launchers.append(launch._InProcess(scenario, lockstep, context, robot.namespace,
+                                                   executor, [], extra))
+            else:
+                extra = [] if bag is None else [launch.recorder_command(
+                    bag, scenario, lockstep, robot.namespace)]
+                launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
+                                                   robot_dir, extra, env))
+        combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
+        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env)
+        wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
+                                                  lockstep, timeout)
+        outcomes = []
+        prefixes = tuple(f'{r.namespace}: ' for r in robots)
+        shared = [f for f in failures if not f.startswith(prefixes)]
+        for robot, scenario, monitor, launcher in zip(robots, scenarios, monitors, launchers):
+            own = [f[len(robot.namespace) + 2:] for f in failures
+                   if f.startswith(f'{robot.namespace}: ')]
+            outcome = launch._summarise(scenario, monitor, lockstep, wall_run, shared + own)
+            if in_process and launcher.plant is not None:
+                outcome.plant_counters = dict(launcher.plant.counters)
+                outcome.controller_counters = dict(launcher.controller.counters)
+            outcome.work_dir = str(work_dir / robot.name)
+            if robot.namespace in bags:
+                outcome.bag = str(bags[robot.namespace])
+            outcomes.append((robot, outcome))
+        for monitor in monitors:
+            monitor.destroy_node()
+    finally:
+        context.try_shutdown()
+    samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})
+                  for _, o in outcomes)
+    wall = {'run_seconds': wall_run, 'robots': len(robots), 'samples': samples,
+            'steps_per_second': samples / wall_run if wall_run > 0 else None}
+    return FleetOutcome(outcomes, wall, shared,
+                        str(record) if record is not None and not bag_per_robot else None)
