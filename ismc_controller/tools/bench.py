@@ -21,7 +21,9 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * lock-step over DDS in one process, with the EventsExecutor and the SingleThreadedExecutor;
 * lock-step as three processes, without and with the MCAP recorder (the recording overhead);
 * real time at 100 Hz: the achieved odometry rate and the odometry → command latency
-  (odometry stamp to the command's arrival, on the same clock).
+  (odometry stamp to the command's arrival, on the same clock);
+* the fleet scale figure: lock-step steps/s of 1, 2, 4, 8, 16 robots against N times one
+  (:func:`ismc_controller.tools.fleet.bench_fleet_scale`).
 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
@@ -46,6 +48,7 @@ from typing import List, Optional
 
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
+from ismc_controller.tools.fleet import bench_fleet_scale
 
 
 def _median(values):
@@ -121,6 +124,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if latencies:
         print(f'  odometry -> command latency: median {statistics.median(latencies):.2f} ms, '
               f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
+    print('\n'.join(bench_fleet_scale(min(args.duration, 5.0))))  # fleets: steps/s against N
     return 0
 
 

@@ -169,6 +169,65 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
     return command
 
 
+def concurrent_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
+    """
+    Return the fleet's steps/s while every robot was running, from its commands' arrivals.
+
+    The plants start one after the other (a process each), so the whole run's rate counts
+    the ramp; the window from the last robot's first command to the first robot's last one
+    has all of them running.  None when there is no such window.
+
+    :param arrivals: per robot, the arrival times [ns] of its commands at the monitor.
+    """
+    if not arrivals or not all(len(a) > 1 for a in arrivals):
+        return None
+    start, end = max(a[0] for a in arrivals), min(a[-1] for a in arrivals)
+    if end <= start:
+        return None
+    inside = sum(sum(1 for t in a if start <= t <= end) for a in arrivals)
+    return inside / ((end - start) * 1e-9)
+
+
+def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8, 16),
+                      scenario_name: str = 'paper_b') -> List[str]:
+    """
+    ``make bench``'s scale figure: lock-step steps/s of a fleet against its size N.
+
+    Each fleet runs as processes (three per robot, one monitor per robot in this process, no
+    recorder), every robot ``scenario_name`` for ``duration`` s.  The figure is the fleet's
+    rate while all its robots run (:func:`concurrent_rate`), and its ratio to N times the
+    single robot's rate measured in the same call: 1 would be perfect scaling; on a machine
+    with C cores it cannot stay near 1 beyond the N whose 3N processes keep C cores busy.
+
+    :return: the printed lines (a table).
+    """
+    from ismc_controller.system.fleet import fleet_of
+    from ismc_controller.system.scenarios import presets
+    scenario = presets()[scenario_name].replace(plant={'duration': duration})
+    rows, single = [], None
+    with tempfile.TemporaryDirectory() as directory:
+        for count in sizes:
+            outcome = run_fleet(fleet_of(scenario, count), work_dir=f'{directory}/n{count}')
+            failed = outcome.failures + [f for _, o in outcome.robots for f in o.failures]
+            missed = sum(o.metrics.get('missed_steps', 0) for _, o in outcome.robots)
+            rate = outcome.wall.get('concurrent_steps_per_second')
+            if count == 1:
+                single = outcome.wall.get('steps_per_second')
+                rate = single
+            ratio = rate / (count * single) if rate and single else None
+            rows.append((count, rate, ratio, outcome.wall['run_seconds'], missed,
+                         '; '.join(failed)[:60]))
+    lines = [f'fleet scale: {scenario_name}, {duration:g} s per robot, lock-step, 3 processes '
+             'per robot, each robot on its own clock',
+             '  robots  fleet steps/s  per robot  of N x single  wall [s]  missed  failures']
+    for count, rate, ratio, wall, missed, failed in rows:
+        lines.append(f'  {count:6d}  {rate or float("nan"):13.0f}  '
+                     f'{(rate or float("nan")) / count:9.0f}  '
+                     f'{ratio if ratio is not None else float("nan"):13.2f}  {wall:8.1f}  '
+                     f'{missed:6d}  {failed or "-"}')
+    return lines
+
+
 def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float = 1800.0,
               work_dir: Optional[pathlib.Path] = None, record: Optional[pathlib.Path] = None,
               bag_per_robot: bool = False, in_process: bool = False,
@@ -214,8 +273,10 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         executor = launch._executor('events', context)
         monitors, launchers, scenarios = [], [], []
         for robot in robots:
+            # What the metrics need only: N monitors share this process (the bag, if any,
+            # has the rest); with all topics they fell behind a 4-robot run and lost samples.
             monitor = launch._monitor(robot.scenario, context, robot.namespace,
-                                      metrics_only=record is not None, lockstep=lockstep)
+                                      metrics_only=True, lockstep=lockstep)
             executor.add_node(monitor)
             monitors.append(monitor)
             scenario = launch.prepare(robot.scenario, lockstep,
@@ -260,6 +321,8 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
     samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})
                   for _, o in outcomes)
     wall = {'run_seconds': wall_run, 'robots': len(robots), 'samples': samples,
-            'steps_per_second': samples / wall_run if wall_run > 0 else None}
+            'steps_per_second': samples / wall_run if wall_run > 0 else None,
+            'concurrent_steps_per_second': concurrent_rate(
+                [o.monitor_data['arrivals'].get(contract.CMD_VEL) or [] for _, o in outcomes])}
     return FleetOutcome(outcomes, wall, shared,
                         str(record) if record is not None and not bag_per_robot else None)

@@ -306,7 +306,9 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 failures += launcher.plant_failures()
             # The last messages (bounded; no fixed sleep).  Real time: until the monitor's
             # queues are drained (no new sample for DRAIN_IDLE) — a monitor that lagged
-            # behind the loop still holds up to its queue depth of unread samples.
+            # behind the loop still holds up to its queue depth of unread samples.  Lock-step:
+            # SETTLE_TIMEOUT since the last message that arrived (a loaded monitor of a
+            # fleet works through a backlog).
             expected = expected_samples(scenario) if lockstep else 0
             settle = time.monotonic() + SETTLE_TIMEOUT
             count, idle_since = -1, time.monotonic()
@@ -314,12 +316,14 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 if lockstep and _complete(monitor, expected):
                     break
                 executor.spin_once(timeout_sec=0.05)
-                if not lockstep:
-                    now_count = len(monitor.data[contract.TRACKING_ERROR])
-                    if now_count != count:
-                        count, idle_since = now_count, time.monotonic()
-                    elif time.monotonic() - idle_since > DRAIN_IDLE:
-                        break
+                now_count = _received(monitor)
+                if now_count != count:
+                    count, idle_since = now_count, time.monotonic()
+                    if lockstep:
+                        settle = min(time.monotonic() + SETTLE_TIMEOUT,
+                                     deadline + SETTLE_TIMEOUT)
+                elif not lockstep and time.monotonic() - idle_since > DRAIN_IDLE:
+                    break
     except KeyboardInterrupt:
         interrupted = True
         failures.append('interrupted')
@@ -331,6 +335,11 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
 def _started(monitor) -> bool:
     started = getattr(monitor, 'started', None)  # a fleet's monitors
     return started() if started is not None else bool(monitor.data[contract.TRACKING_ERROR])
+
+
+def _received(monitor) -> int:
+    monitors = getattr(monitor, 'monitors', [monitor])
+    return sum(len(m.data[topic]) for m in monitors for topic in contract.METRIC_TOPICS)
 
 
 def _complete(monitor, expected: int) -> bool:

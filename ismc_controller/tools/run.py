@@ -18,13 +18,17 @@
 The command line of :mod:`ismc_controller.tools.launch` (the ``ros2 launch`` of this package,
 which is not available here): it loads the scenario, runs it as three processes (or
 ``--in-process``), records it to MCAP unless ``--no-record``, prints the metrics and writes
-them as JSON.  Every child process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the
+them as JSON.  ``--robots N`` (or ``--fleet FILE``) runs a fleet instead: N robots, each in
+its own namespace and on its own clock, together (:mod:`ismc_controller.tools.fleet`),
+recorded into one bag or ``--bag-per-robot``, with one verdict table; the exit code is the
+fleet's.  Every child process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the
 caller set it.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import pathlib
@@ -32,6 +36,7 @@ import signal
 import sys
 from typing import List, Optional
 
+from ismc_controller.system.contract import qualify_namespace
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
 from ismc_controller.tools import scheduling
 from ismc_controller.tools.launch import (DISCOVERY_VARIABLE, in_process_recorder,
@@ -73,13 +78,23 @@ def format_metrics(outcome: RunOutcome) -> str:
 def main(argv: Optional[List[str]] = None) -> int:
     """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
     parser = argparse.ArgumentParser(prog='ismc_run', description=__doc__.strip().split('\n')[0])
-    parser.add_argument('scenario', help='a preset (paper_a … paper_e) or a parameters file')
+    parser.add_argument('scenario', nargs='?',
+                        help='a preset (paper_a … paper_e) or a parameters file (with --fleet: '
+                        'the scenario of robots whose entry names none)')
     parser.add_argument('--control-rate', type=float, help='control (odometry) rate [Hz]')
     parser.add_argument('--duration', type=float, help='run length [s]')
     parser.add_argument('--out', type=pathlib.Path, help='output dir (default runs/<name>)')
     parser.add_argument('--in-process', action='store_true', help='one process, one executor')
     parser.add_argument('--real-time', action='store_true', help='wall-clock plant')
-    parser.add_argument('--namespace', default='', help='namespace of all nodes')
+    parser.add_argument('--namespace', default='',
+                        help='namespace of all nodes (robot1 is taken as /robot1); with '
+                        '--robots N: N comma-separated namespaces')
+    parser.add_argument('--robots', type=int, metavar='N',
+                        help='run N robots together, in /robot_0 … /robot_N-1 (or --namespace)')
+    parser.add_argument('--fleet', metavar='FILE',
+                        help='a fleet file: per robot its namespace, scenario and overrides')
+    parser.add_argument('--bag-per-robot', action='store_true',
+                        help='a fleet: one bag per robot (default: one bag for the fleet)')
     parser.add_argument('--no-record', action='store_true', help='do not record an MCAP bag')
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
@@ -97,7 +112,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     # SIGTERM (a supervisor, `timeout`) stops the run like Ctrl-C: children are stopped too.
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
+    if args.robots is not None or args.fleet:
+        return fleet_main(args)
+    if not args.scenario:
+        parser.error('a scenario is needed (or --fleet FILE)')
+    if args.bag_per_robot:
+        parser.error('--bag-per-robot needs --robots N or --fleet FILE')
     try:
+        args.namespace = qualify_namespace(args.namespace)
         scenario = load_scenario(args.scenario)
         rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, args.real_time)
         specified = scenario.plant
@@ -155,7 +177,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     return 1 if outcome.failures or not passed else 0
 
 
-def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = ''):
+def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = '',
+            namespace: Optional[str] = None):
     """
     Return (passed, lines): ``ismc_check``'s verdict on the recorded bag, or on the live metrics.
 
@@ -175,7 +198,8 @@ def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = ''):
         try:
             from ismc_controller.core.metrics import window_for
             invariants_only = Spec(window=window_for(outcome.scenario.plant.duration))
-            report = check_bag(outcome.bag, None if use_spec else invariants_only)
+            report = check_bag(outcome.bag, None if use_spec else invariants_only,
+                               namespace=namespace)
         except (BagError, SpecError) as exc:
             return False, [f'  verdict: FAIL (the bag cannot be checked: {exc})']
         result = report.verdict.get('result', 'fail')
@@ -197,6 +221,119 @@ def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = ''):
     return result == (spec.expected_verdict or 'pass'), [
         f'  verdict: {result.upper()}{note} (live metrics against {path.name}; record the run '
         'for the invariants)'] + failed
+
+
+def _scenario_changes(args) -> dict:
+    plant = {}
+    if args.control_rate:
+        plant['odom_rate'] = args.control_rate
+    if args.duration:
+        plant['duration'] = args.duration
+    return plant
+
+
+def fleet_main(args) -> int:
+    """``ismc_run SCENARIO --robots N`` / ``ismc_run --fleet FILE``: run a fleet, one table."""
+    from ismc_controller.system.fleet import fleet_of, load_fleet
+    from ismc_controller.tools.fleet import run_fleet
+    try:
+        if args.fleet:
+            robots = load_fleet(args.fleet, args.scenario)
+            if args.robots is not None and args.robots != len(robots):
+                raise ValueError(f'--robots {args.robots}, but the fleet file lists '
+                                 f'{len(robots)} robots')
+            name = pathlib.Path(args.fleet).stem
+        else:
+            if not args.scenario:
+                raise ValueError('a scenario is needed with --robots N')
+            names = [n for n in args.namespace.split(',') if n.strip()] or None
+            base = load_scenario(args.scenario)
+            robots = fleet_of(base, args.robots, names)
+            name = f'{base.name}_fleet'
+        plant = _scenario_changes(args)
+        if plant:
+            robots = [dataclasses.replace(r, scenario=r.scenario.replace(plant=plant))
+                      for r in robots]
+    except ValueError as exc:
+        print(f'ismc_run: {exc}', file=sys.stderr)
+        return 2
+    os.environ.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
+    out = args.out or pathlib.Path('runs') / name
+    out.mkdir(parents=True, exist_ok=True)
+    for robot in robots:
+        (out / robot.name).mkdir(parents=True, exist_ok=True)
+        dump_scenario(robot.scenario, out / robot.name / 'scenario.yaml')
+    lockstep = not args.real_time
+    record = None
+    if not args.no_record:
+        record = out if args.bag_per_robot else out / 'fleet.mcap'
+    try:
+        outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
+                            bag_per_robot=args.bag_per_robot, in_process=args.in_process,
+                            reference_rate=args.reference_rate)
+    except KeyboardInterrupt:
+        print('ismc_run: interrupted', file=sys.stderr)
+        return 130
+    except ValueError as exc:
+        print(f'ismc_run: {exc}', file=sys.stderr)
+        return 2
+    (out / 'metrics.json').write_text(json.dumps(outcome.to_json(), indent=2) + '\n',
+                                      encoding='utf-8')
+    changed = ', '.join(f'{flag} {value:g}' for flag, value in
+                        (('--control-rate', args.control_rate), ('--duration', args.duration))
+                        if value)
+    rows, failed, details = [], [], []
+    for robot, run in outcome.robots:
+        if outcome.bag is not None:
+            run.bag = outcome.bag
+        passed, lines = verdict(run, use_spec=not changed,
+                                why_not=f'changed by {changed}: invariants only',
+                                namespace=robot.namespace if outcome.bag else None)
+        if run.failures or not passed:
+            failed.append(robot.namespace)
+            details += [f'  {robot.namespace}: {line.strip()}' for line in lines[1:]]
+            details += [f'  {robot.namespace}: FAILURE: {f}' for f in run.failures]
+        m = run.metrics
+        rows.append((robot.namespace, run.scenario.name,
+                     *(_figure(m.get(k)) for k in ('rms_position_error', 'max_abs_s1',
+                                                   'max_abs_s2')),
+                     str(m.get('missed_steps', '-')),
+                     lines[0].split('(')[0].replace('verdict:', '').strip()
+                     + ('' if passed and not run.failures else ' ✗')))
+    timing = 'lock-step, each robot on its own clock' if lockstep else 'real time'
+    print(f'fleet of {len(robots)} robots ({timing})')
+    print(_text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|', 'missed',
+                       'verdict'), rows))
+    for line in details:
+        print(line)
+    for failure in outcome.failures:
+        print(f'  FAILURE: {failure}')
+    rate = outcome.wall.get('steps_per_second')
+    if rate:
+        print(f'  {outcome.wall["samples"]} steps in {outcome.wall["run_seconds"]:.1f} s wall: '
+              f'{rate:.0f} steps/s for the fleet')
+    print(f'  metrics written to {out / "metrics.json"}')
+    if record is not None:
+        where = outcome.bag or f'{out}/<robot>/<robot>.mcap'
+        print(f'  recorded to {where} (check it: ismc_check {outcome.bag or where})')
+    ok = not failed and not outcome.failures
+    print(f'  fleet verdict: {"PASS" if ok else "FAIL"} ({len(robots) - len(failed)} of '
+          f'{len(robots)} robots pass)')
+    if any('interrupted' in f for f in outcome.failures):
+        return 130
+    return 0 if ok else 1
+
+
+def _figure(value) -> str:
+    return f'{value:.4f}' if isinstance(value, float) else str(value)
+
+
+def _text_table(header, rows) -> str:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = ['  '.join(str(h).ljust(w) for h, w in zip(header, widths)).rstrip(),
+             '  '.join('-' * w for w in widths)]
+    lines += ['  '.join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
+    return '\n'.join(lines)
 
 
 if __name__ == '__main__':
