@@ -546,10 +546,12 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
 
 # --------------------------------------------------------------------------- processes
 class _Processes(_Launcher):
-    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None):
+    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
+                 prefixes=None):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
         self._work_dir, self._extra, self._env = work_dir, extra, env
         self._priorities = priorities or {}   # process name → SCHED_FIFO priority (0: normal)
+        self._prefixes = dict(prefixes or {})  # process name → command prefix (another host)
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}
@@ -563,8 +565,8 @@ class _Processes(_Launcher):
             preexec_fn=scheduling.preexec(self._priorities.get(name, 0)))
 
     def _node(self, name):
-        self._start(name, node_command(NODES[name], self._params_file, self._lockstep,
-                                       self._namespace))
+        self._start(name, list(self._prefixes.get(name, ())) + node_command(
+            NODES[name], self._params_file, self._lockstep, self._namespace))
 
     def start_peers(self):
         for index, command in enumerate(self._extra):
@@ -603,7 +605,8 @@ class _Processes(_Launcher):
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
-                  reference_rate: Optional[float] = None, rt_priority: int = 0) -> RunOutcome:
+                  reference_rate: Optional[float] = None, rt_priority: int = 0,
+                  node_prefixes: Optional[Dict[str, List[str]]] = None) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -620,6 +623,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :param rt_priority: real time: the base SCHED_FIFO priority of the nodes, the recorder
         and this process's monitor (0: normal; :mod:`ismc_controller.tools.scheduling`);
         the extra processes keep the normal scheduler.
+    :param node_prefixes: node name → a command prefix it is started with (e.g.
+        ``['ip', 'netns', 'exec', 'plant_host']``: another host, :mod:`.hosts`).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -635,7 +640,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     work_dir.mkdir(parents=True, exist_ok=True)
     with scheduling.this_thread(scheduling.priority_for('monitor', base)):
         outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
-                                 record, reference_rate, priorities)
+                                 record, reference_rate, priorities, node_prefixes)
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)
@@ -643,7 +648,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
 
 
 def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
-                   reference_rate, priorities) -> RunOutcome:
+                   reference_rate, priorities, node_prefixes=None) -> RunOutcome:
     context = _private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
@@ -655,7 +660,7 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate)
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment(), priorities)
+                              ros_environment(), priorities, node_prefixes)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
