@@ -42,6 +42,10 @@ class PlantNodeParams:
     min_odom_subscribers: int = spec(1, 'Lock-step waits for this many `odom` subscribers '
                                      '(controller, monitors, recorders) before step 0.',
                                      minimum=0, maximum=100)
+    min_clock_subscribers: int = spec(1, 'Lock-step waits for this many `/clock` subscribers '
+                                      '(the reference publisher, and the time source of '
+                                      'each node on sim time) before step 0.',
+                                      minimum=0, maximum=100)
     cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
                               '(0 = off).', 's', minimum=0.0, maximum=1e3)
     use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')

@@ -32,6 +32,7 @@ import struct
 from ismc_controller.bag.check import (Bound, check_bag, find_spec, load_spec, main, parse_spec,
                                        recover_and_check, Spec, SpecError)
 from ismc_controller.bag.qos import QosProfile
+from ismc_controller.bag.reader import BagError
 from ismc_controller.bag.writer import BagWriter
 from ismc_controller.core.metrics import METRIC_KEYS
 from ismc_controller.system.scenarios import presets
@@ -349,7 +350,8 @@ def test_shipped_specs_are_found_under_ament_prefix_path(tmp_path, monkeypatch):
     assert find_spec('paper_b') == REPO_ROOT / 'config' / 'specs' / 'paper_b.yaml'  # source first
 
 
-def test_the_namespace_of_the_run_is_found_or_must_be_chosen(tmp_path, capsys):
+def test_the_namespace_of_the_run_is_found_or_several_are_checked_as_a_fleet(tmp_path,
+                                                                             capsys):
     single = tmp_path / 'robot1.mcap'
     write_run_bag(single, 'paper_b', steps=20, namespaces=('/robot1',))
     report = check_bag(single)
@@ -359,8 +361,10 @@ def test_the_namespace_of_the_run_is_found_or_must_be_chosen(tmp_path, capsys):
     assert report.message_counts['/clock'] == 20
     double = tmp_path / 'two_robots.mcap'
     write_run_bag(double, 'paper_b', steps=20, namespaces=('/robot1', '/robot2'))
-    assert main([str(double)]) == 2
-    assert_one_line_error(capsys, 'several runs', '--namespace')
+    with pytest.raises(BagError, match='several runs'):
+        check_bag(double)  # one report needs one run
+    assert main([str(double)]) == 1  # the fleet table; 0.1 s runs fail the spec's metrics
+    assert 'a fleet of 2 robots' in capsys.readouterr().out
     assert check_bag(double, namespace='robot2').namespace == '/robot2'
 
 

@@ -133,8 +133,15 @@ class _Fleet(launch._Launcher):
 
     def stop(self, interrupted):
         failures = []
-        for name, launcher in zip(self._names, self.launchers):
-            failures += [f'{name}: {f}' for f in launcher.stop(interrupted)]
+        if all(isinstance(launcher, launch._Processes) for launcher in self.launchers):
+            # All robots at once: one after the other, N grace periods would add up.
+            from concurrent.futures import ThreadPoolExecutor
+            with ThreadPoolExecutor(max_workers=len(self.launchers)) as pool:
+                results = list(pool.map(lambda lr: lr.stop(interrupted), self.launchers))
+        else:
+            results = [launcher.stop(interrupted) for launcher in self.launchers]
+        for name, result in zip(self._names, results):
+            failures += [f'{name}: {f}' for f in result]
         codes = launch.stop_processes(self._processes)
         for log in self._logs:
             log.close()

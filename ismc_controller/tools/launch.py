@@ -144,7 +144,11 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
         controller = {name: value for name, value in REAL_TIME_LIMITS.items()
                       if getattr(scenario.controller, name) == 0.0}
     return scenario.replace(
-        plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers},
+        # In lock-step /clock is read by the reference publisher's tick subscription (made
+        # once it has seen the plant's clock) and by the time sources of the reference
+        # publisher and the controller (use_sim_time): the plant waits for all three.
+        plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers,
+                    'min_clock_subscribers': 3 if lockstep else 1},
         controller_node={'lockstep': lockstep}, controller=controller,
         reference_node=reference)
 

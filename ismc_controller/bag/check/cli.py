@@ -85,10 +85,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(report.recovery.summary())
             print()
         elif args.namespace is None and len(run_namespaces(args.bag)) > 1:
-            report = check_fleet(args.bag, args.spec)
             if args.plots is not None:
                 print('ismc_check: --plots takes one run: give --namespace', file=sys.stderr)
                 return 2
+            report = check_fleet(args.bag, args.spec)
         else:
             report = check_bag(args.bag, args.spec, namespace=args.namespace)
         print(report.to_text())
