@@ -97,7 +97,7 @@ def test_a_fleet_file_gives_each_robot_its_scenario_and_overrides(tmp_path):
     ({}, 'non-empty list "robots"'),
     ({'robots': []}, 'non-empty list "robots"'),
     ({'robots': [{}]}, 'no scenario'),
-    ({'scenario': 'paper_b', 'robots': [{'gains': 1}]}, "unknown key(s) gains"),
+    ({'scenario': 'paper_b', 'robots': [{'gains': 1}]}, 'unknown key(s) gains'),
     ({'scenario': 'paper_b', 'robot': []}, 'non-empty list'),
     ({'scenario': 'paper_b', 'robots': [{}], 'extra': 1}, 'unknown key(s) extra'),
     ({'scenario': 'paper_b', 'robots': [{'overrides': {'wheels': {}}}]}, 'unknown table'),
@@ -134,7 +134,7 @@ def test_every_problem_of_a_fleet_file_is_listed(tmp_path):
     (['--fleet', 'no_such_fleet.yaml'], 'does not exist'),
 ])
 def test_ismc_run_refuses_a_bad_fleet_in_one_line_before_starting(argv, message, capsys,
-                                                                    tmp_path):
+                                                                  tmp_path):
     assert run.main(argv + ['--out', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith('ismc_run: ') and message in err and '\n' not in err
@@ -236,8 +236,8 @@ def fleet_bags(tmp_path_factory):
             'short_spec': spec}
 
 
-def test_ismc_check_of_a_fleet_bag_prints_one_table_and_passes_when_all_pass(fleet_bags,
-                                                                            capsys, tmp_path):
+def test_ismc_check_of_a_fleet_bag_prints_one_table_and_passes_when_all_pass(
+        fleet_bags, capsys, tmp_path):
     assert run_namespaces(fleet_bags['good']) == ['/robot_0', '/robot_1']
     out = tmp_path / 'fleet.json'
     assert check_main([str(fleet_bags['good']), '--json', str(out)]) == 0

@@ -74,8 +74,8 @@ UNAVAILABLE = netns_unavailable()
 @pytest.mark.slow
 @pytest.mark.skipif(UNAVAILABLE is not None, reason=f'needs network namespaces: {UNAVAILABLE}')
 @pytest.mark.parametrize('discovery', ['subnet', 'static'])
-def test_plant_and_controller_on_two_hosts_run_the_solo_run_and_nothing_leaves(discovery,
-                                                                              tmp_path):
+def test_plant_and_controller_on_two_hosts_run_the_solo_run_and_nothing_leaves(
+        discovery, tmp_path):
     scenario = presets()['paper_b'].replace(plant={'duration': 1.0})
     link = Link(prefix=f'it{os.getpid() % 100000}{discovery[0]}')
     with link:

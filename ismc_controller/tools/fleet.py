@@ -46,7 +46,6 @@ from typing import Dict, List, Optional, Sequence
 from ismc_controller.system import contract
 from ismc_controller.system.fleet import Robot
 from ismc_controller.tools import launch
-from ismc_controller.tools.launch import RunOutcome
 
 
 @dataclasses.dataclass

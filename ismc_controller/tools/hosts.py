@@ -108,22 +108,22 @@ class Link:
 
     @property
     def plant_interface(self) -> str:
-        """The veth end in the robot side (at most 15 characters)."""
+        """Name the veth end in the robot side (at most 15 characters)."""
         return f'{self.prefix[:10]}_vr'
 
     @property
     def controller_interface(self) -> str:
-        """The veth end in the operator side."""
+        """Name the veth end in the operator side."""
         return f'{self.prefix[:10]}_vo'
 
     @property
     def plant_address(self) -> str:
-        """The robot side's address."""
+        """Give the robot side's address."""
         return f'{self.subnet}.1'
 
     @property
     def controller_address(self) -> str:
-        """The operator side's address."""
+        """Give the operator side's address."""
         return f'{self.subnet}.2'
 
     def create(self) -> 'Link':
@@ -289,7 +289,7 @@ def _capture_main(interfaces: List[str], out: str) -> int:
 
 # ---------------------------------------------------------------------------------- a run
 def _inside_main(args) -> int:
-    """The operator side: run the scenario with the plant started on the robot side."""
+    """Run the operator side: the scenario, with the plant started on the robot side."""
     from ismc_controller.system.scenarios import load_scenario
     from ismc_controller.tools.launch import run_processes
     scenario = load_scenario(args.scenario_file)

@@ -219,10 +219,10 @@ def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool
         from rclpy.parameter import Parameter
 
         from ismc_controller.ros.recorder_node import Recorder
+        overrides = [Parameter(name, value=value) for name, value
+                     in recorder_parameters(output, scenario, lockstep).items()]
         return Recorder(context=context, namespace=namespace,
-                        cli_args=_clock_cli_args(namespace), parameter_overrides=[
-            Parameter(name, value=value) for name, value
-            in recorder_parameters(output, scenario, lockstep).items()])
+                        cli_args=_clock_cli_args(namespace), parameter_overrides=overrides)
     return factory
 
 

@@ -265,12 +265,14 @@ class SimPlantNode(Node):
             # them arriving proves the path.
             missing.append('a first command on cmd_vel (the controller holds with zeros before '
                            'odometry)')
-        clock_subscribers = self._clock_pub.get_subscription_count()
-        if self._options.lockstep and clock_subscribers < max(1, self._options.min_clock_subscribers):
+        clock_wanted = max(1, self._options.min_clock_subscribers)
+        clock_subscribers = self._clock_pub.get_subscription_count() \
+            if self._options.lockstep else clock_wanted
+        if clock_subscribers < clock_wanted:
             # The controller's time source alone counts as one: measured with 16 robots on
             # two cores, a plant started while its reference publisher had not yet seen its
             # clock, and the run was 600 missed steps.
-            missing.append(f'{max(1, self._options.min_clock_subscribers) - clock_subscribers} '
+            missing.append(f'{clock_wanted - clock_subscribers} '
                            '/clock subscriber(s) (the reference publisher, the nodes on sim '
                            'time)')
         if not missing:

@@ -69,8 +69,8 @@ class FleetReport:
     def to_json(self) -> Dict[str, Any]:
         """Return the fleet verdict and each robot's report (keyed by namespace)."""
         failed = [r.namespace for r in self.reports if not r.passed]
-        return _json_safe({'bag': self.path, 'robots': {r.namespace: r.to_json()
-                                                          for r in self.reports},
+        robots = {r.namespace: r.to_json() for r in self.reports}
+        return _json_safe({'bag': self.path, 'robots': robots,
                            'verdict': {'result': 'fail' if failed else 'pass',
                                        'failed': failed}})
 
