@@ -33,6 +33,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/specs', glob('config/specs/*.yaml')),
+        ('share/' + package_name + '/config/fleets', glob('config/fleets/*.yaml')),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and pinned in
     # requirements.txt (pip); rclpy and the message packages have no PyPI name to put here.

@@ -93,6 +93,14 @@ def test_a_fleet_file_gives_each_robot_its_scenario_and_overrides(tmp_path):
     assert unchanged[0].scenario == presets()['paper_b']
 
 
+def test_the_shipped_fleet_file_is_a_small_monte_carlo():
+    robots = load_fleet(str(Path(__file__).resolve().parents[1] / 'config' / 'fleets' /
+                            'monte_carlo.yaml'))
+    assert len(robots) == 4
+    assert len({r.scenario.disturbance.seed for r in robots}) == 4
+    assert all(r.scenario.disturbance.p1_noise_amplitude == 0.5 for r in robots)
+
+
 @pytest.mark.parametrize('data, message', [
     ({}, 'non-empty list "robots"'),
     ({'robots': []}, 'non-empty list "robots"'),
@@ -319,6 +327,27 @@ def test_four_robots_in_one_process_each_equal_their_solo_run():
     # the robots' runs differ, so no robot's answers reached another
     assert not np.array_equal(_series(outcome.robots[0][1])[0],
                               _series(outcome.robots[3][1])[0])
+
+
+@pytest.mark.ros
+def test_the_shipped_parameter_files_apply_in_a_namespace():
+    """``--params-file config/paper_e.yaml -r __ns:=/robot1`` sets the case, not the defaults."""
+    from rclpy.node import Node
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        config = Path(__file__).resolve().parents[1] / 'config' / 'paper_e.yaml'
+        for namespace in ('', '/robot1', '/site/robot2'):
+            args = ['--ros-args', '--params-file', str(config)]
+            args += ['-r', f'__ns:={namespace}'] if namespace else []
+            node = Node('ismc_controller', context=context, cli_args=args,
+                        automatically_declare_parameters_from_overrides=True)
+            try:
+                assert node.get_parameter('mode').value == 'nominal', namespace  # not ismc
+            finally:
+                node.destroy_node()
+    finally:
+        context.try_shutdown()
 
 
 @pytest.mark.ros

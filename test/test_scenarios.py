@@ -66,6 +66,7 @@ def walk_float_fields(ros_parameters):
                 else:
                     flat[prefix + key] = value
         flatten(entry['ros__parameters'])
+        node = node.split('/')[-1]  # the file's keys are /**/<node>
         for role in NODES[node]:
             for field_spec in specs(role.table):
                 if field_spec.value_type is not float:
