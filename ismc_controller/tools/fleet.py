@@ -48,6 +48,10 @@ from ismc_controller.system.fleet import Robot
 from ismc_controller.tools import launch
 
 
+#: [s] wall per robot the plants of a fleet wait for their peers at most (30 s solo).
+FLEET_START_TIMEOUT_PER_ROBOT = 6.0
+
+
 @dataclasses.dataclass
 class FleetOutcome:
     """
@@ -175,6 +179,18 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
     return command
 
 
+def active_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
+    """
+    Return the fleet's steps/s from its first command to its last (all robots' commands).
+
+    :param arrivals: per robot, the arrival times [ns] of its commands at the monitor.
+    """
+    times = [t for a in arrivals for t in a]
+    if len(times) < 2 or max(times) <= min(times):
+        return None
+    return len(times) / ((max(times) - min(times)) * 1e-9)
+
+
 def concurrent_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
     """
     Return the fleet's steps/s while every robot was running, from its commands' arrivals.
@@ -201,9 +217,12 @@ def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8,
 
     Each fleet runs as processes (three per robot, one monitor per robot in this process, no
     recorder), every robot ``scenario_name`` for ``duration`` s.  The figure is the fleet's
-    rate while all its robots run (:func:`concurrent_rate`), and its ratio to N times the
-    single robot's rate measured in the same call: 1 would be perfect scaling; on a machine
-    with C cores it cannot stay near 1 beyond the N whose 3N processes keep C cores busy.
+    rate from its first command to its last (:func:`active_rate`; the plants start one
+    process after the other, so at large N the robots overlap only partly — "all running" is
+    the rate while every robot ran, :func:`concurrent_rate`, when there was such a time), and
+    its ratio to N times the single robot's rate measured in the same call: 1 would be
+    perfect scaling; on a machine with C cores it cannot stay near 1 beyond the N whose 3N
+    processes keep C cores busy.
 
     :return: the printed lines (a table).
     """
@@ -216,21 +235,21 @@ def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8,
             outcome = run_fleet(fleet_of(scenario, count), work_dir=f'{directory}/n{count}')
             failed = outcome.failures + [f for _, o in outcome.robots for f in o.failures]
             missed = sum(o.metrics.get('missed_steps', 0) for _, o in outcome.robots)
-            rate = outcome.wall.get('concurrent_steps_per_second')
+            rate = outcome.wall.get('active_steps_per_second')
             if count == 1:
-                single = outcome.wall.get('steps_per_second')
-                rate = single
+                single = rate
             ratio = rate / (count * single) if rate and single else None
-            rows.append((count, rate, ratio, outcome.wall['run_seconds'], missed,
-                         '; '.join(failed)[:60]))
+            rows.append((count, rate, outcome.wall.get('concurrent_steps_per_second'), ratio,
+                         outcome.wall['run_seconds'], missed, '; '.join(failed)[:70]))
     lines = [f'fleet scale: {scenario_name}, {duration:g} s per robot, lock-step, 3 processes '
              'per robot, each robot on its own clock',
-             '  robots  fleet steps/s  per robot  of N x single  wall [s]  missed  failures']
-    for count, rate, ratio, wall, missed, failed in rows:
-        lines.append(f'  {count:6d}  {rate or float("nan"):13.0f}  '
-                     f'{(rate or float("nan")) / count:9.0f}  '
-                     f'{ratio if ratio is not None else float("nan"):13.2f}  {wall:8.1f}  '
-                     f'{missed:6d}  {failed or "-"}')
+             '  robots  fleet steps/s  per robot  all running  of N x single  wall [s]  '
+             'missed  failures']
+    nan = float('nan')
+    for count, rate, together, ratio, wall, missed, failed in rows:
+        lines.append(f'  {count:6d}  {rate or nan:13.0f}  {(rate or nan) / count:9.0f}  '
+                     f'{together or nan:11.0f}  {ratio if ratio is not None else nan:13.2f}  '
+                     f'{wall:8.1f}  {missed:6d}  {failed or "-"}')
     return lines
 
 
@@ -288,6 +307,11 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             scenario = launch.prepare(robot.scenario, lockstep,
                                       launch._odom_subscribers(monitor, recorders),
                                       reference_rate)
+            # Discovery among 3N + 2 participants on two cores takes longer than a solo
+            # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
+            wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT
+                       * len(robots))
+            scenario = scenario.replace(plant_node={'start_timeout': min(wait, 600.0)})
             scenarios.append(scenario)
             robot_dir = work_dir / robot.name
             robot_dir.mkdir(parents=True, exist_ok=True)
@@ -326,9 +350,10 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         context.try_shutdown()
     samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})
                   for _, o in outcomes)
+    arrivals = [o.monitor_data['arrivals'].get(contract.CMD_VEL) or [] for _, o in outcomes]
     wall = {'run_seconds': wall_run, 'robots': len(robots), 'samples': samples,
             'steps_per_second': samples / wall_run if wall_run > 0 else None,
-            'concurrent_steps_per_second': concurrent_rate(
-                [o.monitor_data['arrivals'].get(contract.CMD_VEL) or [] for _, o in outcomes])}
+            'active_steps_per_second': active_rate(arrivals),
+            'concurrent_steps_per_second': concurrent_rate(arrivals)}
     return FleetOutcome(outcomes, wall, shared,
                         str(record) if record is not None and not bag_per_robot else None)
