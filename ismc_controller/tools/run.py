@@ -187,7 +187,7 @@ def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = '',
     A run that is not the scenario its spec was written for (another rate or duration:
     ``use_spec`` false) is checked against the invariants only, and says so.  A spec that
     expects the run to fail (case (a): the paper's nominal law does not settle) passes when
-    it fails as expected.
+    it fails as expected.  ``namespace``: the robot's run in a fleet bag.
     """
     from ismc_controller.bag.check import check_bag
     from ismc_controller.bag.check.spec import find_spec, load_spec, SpecError
