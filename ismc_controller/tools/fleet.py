@@ -107,12 +107,19 @@ class _Fleet(launch._Launcher):
         self._logs = []
 
     def start_peers(self):
+        # The one fleet recorder reads N loops: on the normal scheduler under load it fell
+        # behind the publishers' history (measured: 2 of 2001 commands of one of 4 robots
+        # lost), so it runs at SCHED_FIFO (the observer priority) where that is permitted.
+        from ismc_controller.tools import scheduling
+        priority = scheduling.priority_for('recorder', scheduling.DEFAULT_PRIORITY)
+        if scheduling.permitted(priority) is not None:
+            priority = 0
         for index, command in enumerate(self._commands):
             log = open(self._work_dir / f'fleet_{index}.log', 'w', encoding='utf-8')
             self._logs.append(log)
             self._processes[f'fleet_{index}'] = subprocess.Popen(
                 command, env=self._env, stdout=log, stderr=subprocess.STDOUT,
-                start_new_session=True)
+                start_new_session=True, preexec_fn=scheduling.preexec(priority))
         for launcher in self.launchers:
             launcher.start_peers()
 
