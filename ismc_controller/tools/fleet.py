@@ -99,8 +99,10 @@ class _FleetMonitors:
 class _Fleet(launch._Launcher):
     """Every robot's launcher, and the fleet's own processes (the fleet recorder)."""
 
-    def __init__(self, robots: Sequence[Robot], launchers, fleet_commands, work_dir, env):
+    def __init__(self, robots: Sequence[Robot], launchers, fleet_commands, work_dir, env,
+                 lockstep=True):
         self._names = [r.namespace for r in robots]
+        self._lockstep = lockstep
         self.launchers = list(launchers)
         self._commands, self._work_dir, self._env = fleet_commands, work_dir, env
         self._processes: Dict[str, subprocess.Popen] = {}
@@ -109,10 +111,13 @@ class _Fleet(launch._Launcher):
     def start_peers(self):
         # The one fleet recorder reads N loops: on the normal scheduler under load it fell
         # behind the publishers' history (measured: 2 of 2001 commands of one of 4 robots
-        # lost), so it runs at SCHED_FIFO (the observer priority) where that is permitted.
+        # lost), so in lock-step it runs at SCHED_FIFO (the observer priority) where that is
+        # permitted.  Not in real time: there an observer's backlog under SCHED_FIFO
+        # triggered RT throttling and stalled the plant (52-80 ms, measured on main).
         from ismc_controller.tools import scheduling
-        priority = scheduling.priority_for('recorder', scheduling.DEFAULT_PRIORITY)
-        if scheduling.permitted(priority) is not None:
+        priority = scheduling.priority_for('recorder', scheduling.DEFAULT_PRIORITY) \
+            if self._lockstep else 0
+        if priority and scheduling.permitted(priority) is not None:
             priority = 0
         for index, command in enumerate(self._commands):
             log = open(self._work_dir / f'fleet_{index}.log', 'w', encoding='utf-8')
@@ -334,7 +339,7 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                 launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
                                                    robot_dir, extra, env))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
-        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env)
+        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep)
         wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
                                                   lockstep, timeout)
         outcomes = []
