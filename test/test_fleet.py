@@ -108,7 +108,7 @@ def test_the_shipped_fleet_file_is_a_small_monte_carlo():
     ({'scenario': 'paper_b', 'robots': [{'gains': 1}]}, 'unknown key(s) gains'),
     ({'scenario': 'paper_b', 'robot': []}, 'non-empty list'),
     ({'scenario': 'paper_b', 'robots': [{}], 'extra': 1}, 'unknown key(s) extra'),
-    ({'scenario': 'paper_b', 'robots': [{'overrides': {'wheels': {}}}]}, 'unknown table'),
+    ({'scenario': 'paper_b', 'robots': [{'overrides': {'gearbox': {}}}]}, 'unknown table'),
     ({'scenario': 'paper_b', 'robots': [{'overrides': {'controller': {'kx': -1.0}}}]},
      'kx'),
     ({'scenario': 'paper_b', 'robots': [{'overrides': {'plant': 3}}]}, 'must be a mapping'),
