@@ -25,6 +25,8 @@ Prints (nothing here asserts a speed; a slow machine gives smaller figures, not 
 * ``batch_vs_scalar``: the batched closed loop at N = 10,000 against the scalar loop, one core.
 * three processes without a viewer, with ``ismc_foxglove`` and no client, and with a client
   subscribed to every channel (:func:`ismc_controller.tools.viewer.bench_viewer`).
+* the fleet scale figure: lock-step steps/s of 1, 2, 4, 8, 16 robots against N times one
+  (:func:`ismc_controller.tools.fleet.bench_fleet_scale`).
 
 Options: ``--duration S`` (default 10), ``--repeat N`` (default 3).  Each figure is the
 median of the repeats, with the range.
@@ -50,6 +52,7 @@ from typing import List, Optional
 
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
+from ismc_controller.tools.fleet import bench_fleet_scale
 
 
 def _median(values):
@@ -177,6 +180,7 @@ def main(argv: Optional[List[str]] = None) -> int:
               f'max {max(latencies):.2f} ms ({len(latencies)} samples)')
     batch_vs_scalar(duration=args.duration)
     print('\n'.join(viewer_lines))
+    print('\n'.join(bench_fleet_scale(min(args.duration, 5.0))))  # fleets: steps/s against N
     return 0
 
 

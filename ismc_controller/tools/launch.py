@@ -145,7 +145,11 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
         controller = {name: value for name, value in REAL_TIME_LIMITS.items()
                       if getattr(scenario.controller, name) == 0.0}
     return scenario.replace(
-        plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers},
+        # In lock-step /clock is read by the reference publisher's tick subscription (made
+        # once it has seen the plant's clock) and by the time sources of the reference
+        # publisher and the controller (use_sim_time): the plant waits for all three.
+        plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers,
+                    'min_clock_subscribers': 3 if lockstep else 1},
         controller_node={'lockstep': lockstep}, controller=controller,
         reference_node=reference)
 
@@ -186,8 +190,28 @@ def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
             text = str(value)
         command += ['-p', f'{name}:={text}']
     if namespace:
-        command += ['-r', f'__ns:={namespace}']
+        command += namespace_arguments(namespace)
     return command
+
+
+def namespace_arguments(namespace: str) -> List[str]:
+    """
+    Return the ROS arguments that put a node into a robot's namespace and onto its clock.
+
+    ``-r __ns:=/robot_0 -r /clock:=/robot_0/clock``: the namespace qualified (rcl refuses a
+    relative one), and the robot's own clock topic for every node of it, rclpy's time source
+    included (:func:`contract.clock_remap`); '' gives nothing (the root, ``/clock``).
+    """
+    namespace = contract.qualify_namespace(namespace)
+    if not namespace:
+        return []
+    return ['-r', f'__ns:={namespace}', *contract.clock_remap(namespace)]
+
+
+def _clock_cli_args(namespace: str) -> Optional[List[str]]:
+    """``cli_args`` of an in-process node of the robot in ``namespace`` (its clock remap)."""
+    remap = contract.clock_remap(namespace)
+    return ['--ros-args', *remap] if remap else None
 
 
 def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool):
@@ -196,9 +220,10 @@ def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool
         from rclpy.parameter import Parameter
 
         from ismc_controller.ros.recorder_node import Recorder
-        return Recorder(context=context, namespace=namespace, parameter_overrides=[
-            Parameter(name, value=value) for name, value
-            in recorder_parameters(output, scenario, lockstep).items()])
+        overrides = [Parameter(name, value=value) for name, value
+                     in recorder_parameters(output, scenario, lockstep).items()]
+        return Recorder(context=context, namespace=namespace,
+                        cli_args=_clock_cli_args(namespace), parameter_overrides=overrides)
     return factory
 
 
@@ -207,9 +232,7 @@ def node_command(module: str, params_file: pathlib.Path, lockstep: bool,
     """Return the command line of one node process."""
     command = [sys.executable, '-m', module, '--ros-args', '--params-file', str(params_file),
                '-p', f'use_sim_time:={"true" if lockstep else "false"}']
-    if namespace:
-        command += ['-r', f'__ns:={namespace}']
-    return command
+    return command + namespace_arguments(namespace)
 
 
 def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
@@ -277,7 +300,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             while launcher.plant_running() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
                 progress.update(len(monitor.data[contract.TRACKING_ERROR]))
-                if first is None and monitor.data[contract.TRACKING_ERROR]:
+                if first is None and _started(monitor):
                     first = time.monotonic()
                 gone = launcher.peer_failures()
                 if gone:
@@ -291,7 +314,9 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 failures += launcher.plant_failures()
             # The last messages (bounded; no fixed sleep).  Real time: until the monitor's
             # queues are drained (no new sample for DRAIN_IDLE) — a monitor that lagged
-            # behind the loop still holds up to its queue depth of unread samples.
+            # behind the loop still holds up to its queue depth of unread samples.  Lock-step:
+            # SETTLE_TIMEOUT since the last message that arrived (a loaded monitor of a
+            # fleet works through a backlog).
             expected = expected_samples(scenario) if lockstep else 0
             settle = time.monotonic() + SETTLE_TIMEOUT
             count, idle_since = -1, time.monotonic()
@@ -299,12 +324,14 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 if lockstep and _complete(monitor, expected):
                     break
                 executor.spin_once(timeout_sec=0.05)
-                if not lockstep:
-                    now_count = len(monitor.data[contract.TRACKING_ERROR])
-                    if now_count != count:
-                        count, idle_since = now_count, time.monotonic()
-                    elif time.monotonic() - idle_since > DRAIN_IDLE:
-                        break
+                now_count = _received(monitor)
+                if now_count != count:
+                    count, idle_since = now_count, time.monotonic()
+                    if lockstep:
+                        settle = min(time.monotonic() + SETTLE_TIMEOUT,
+                                     deadline + SETTLE_TIMEOUT)
+                elif not lockstep and time.monotonic() - idle_since > DRAIN_IDLE:
+                    break
     except KeyboardInterrupt:
         interrupted = True
         failures.append('interrupted')
@@ -313,7 +340,20 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
     return wall_run, failures
 
 
+def _started(monitor) -> bool:
+    started = getattr(monitor, 'started', None)  # a fleet's monitors
+    return started() if started is not None else bool(monitor.data[contract.TRACKING_ERROR])
+
+
+def _received(monitor) -> int:
+    monitors = getattr(monitor, 'monitors', [monitor])
+    return sum(len(m.data[topic]) for m in monitors for topic in contract.METRIC_TOPICS)
+
+
 def _complete(monitor, expected: int) -> bool:
+    complete = getattr(monitor, 'complete', None)  # a fleet's monitors: each its own count
+    if complete is not None:
+        return complete()
     data = monitor.data
     return min(len(data[topic]) for topic in contract.METRIC_TOPICS) >= expected
 
@@ -403,7 +443,8 @@ def _private_context(domain_id: Optional[int] = None):
 class _InProcess(_Launcher):
     def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra):
         self._scenario, self._lockstep = scenario, lockstep
-        self._common = {'context': context, 'namespace': namespace}
+        self._common = {'context': context, 'namespace': namespace,
+                        'cli_args': _clock_cli_args(namespace)}
         self._executor, self._nodes, self._extra = executor, nodes, extra
         self.plant = None
         self.controller = None
@@ -477,6 +518,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    namespace = contract.qualify_namespace(namespace)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
         return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
@@ -512,10 +554,12 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
 
 # --------------------------------------------------------------------------- processes
 class _Processes(_Launcher):
-    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None):
+    def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
+                 prefixes=None):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
         self._work_dir, self._extra, self._env = work_dir, extra, env
         self._priorities = priorities or {}   # process name → SCHED_FIFO priority (0: normal)
+        self._prefixes = dict(prefixes or {})  # process name → command prefix (another host)
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}
@@ -529,8 +573,8 @@ class _Processes(_Launcher):
             preexec_fn=scheduling.preexec(self._priorities.get(name, 0)))
 
     def _node(self, name):
-        self._start(name, node_command(NODES[name], self._params_file, self._lockstep,
-                                       self._namespace))
+        self._start(name, list(self._prefixes.get(name, ())) + node_command(
+            NODES[name], self._params_file, self._lockstep, self._namespace))
 
     def start_peers(self):
         for index, command in enumerate(self._extra):
@@ -569,7 +613,8 @@ class _Processes(_Launcher):
 def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
-                  reference_rate: Optional[float] = None, rt_priority: int = 0) -> RunOutcome:
+                  reference_rate: Optional[float] = None, rt_priority: int = 0,
+                  node_prefixes: Optional[Dict[str, List[str]]] = None) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -586,10 +631,13 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :param rt_priority: real time: the base SCHED_FIFO priority of the nodes, the recorder
         and this process's monitor (0: normal; :mod:`ismc_controller.tools.scheduling`);
         the extra processes keep the normal scheduler.
+    :param node_prefixes: node name → a command prefix it is started with (e.g.
+        ``['ip', 'netns', 'exec', 'plant_host']``: another host, :mod:`.hosts`).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    namespace = contract.qualify_namespace(namespace)
     base = 0 if lockstep else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     extra = [list(c) for c in extra_processes]
@@ -600,7 +648,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     work_dir.mkdir(parents=True, exist_ok=True)
     with scheduling.this_thread(scheduling.priority_for('monitor', base)):
         outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
-                                 record, reference_rate, priorities)
+                                 record, reference_rate, priorities, node_prefixes)
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)
@@ -608,7 +656,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
 
 
 def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
-                   reference_rate, priorities) -> RunOutcome:
+                   reference_rate, priorities, node_prefixes=None) -> RunOutcome:
     context = _private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
@@ -620,7 +668,7 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate)
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment(), priorities)
+                              ros_environment(), priorities, node_prefixes)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
