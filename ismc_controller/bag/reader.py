@@ -347,6 +347,105 @@ class BagContents:
             yield BagMessage(channel.topic, type_name, message.log_time, message.publish_time,
                              payload)
 
+    def raw_by_topic(self) -> dict[str, tuple[list[bytes], list[int]]]:
+        """
+        Read every message once, undecoded, grouped by topic, each topic in log-time order.
+
+        The fast path of the checker: the chunks are read straight from the summary's chunk
+        index (decompressed, CRC-checked), their Message records cut out with ``struct`` and
+        nothing else built per message; the columns are then read with numpy
+        (:mod:`ismc_controller.bag.columns`).  The order within a topic is the order
+        :meth:`messages` gives (log time, ties in file order).  A bag without a chunk index
+        is read through the ``mcap`` reader instead.
+
+        :return: ``{topic: ([cdr bytes, ...], [log_time_ns, ...])}`` for the topics with
+            messages, in channel order.
+        :raises BagError: on a damaged chunk (with its offset).
+        """
+        by_channel: dict[int, tuple[list[bytes], list[int]]] = {
+            channel_id: ([], []) for channel_id in sorted(self._channels)}
+        if self._chunk_offsets and self._scanned_metadata is None:
+            self._raw_from_chunks(by_channel)
+        else:
+            self._raw_from_reader(by_channel)
+        result = {}
+        for channel_id, (payloads, times) in by_channel.items():
+            if not payloads:
+                continue
+            if any(b < a for a, b in zip(times, times[1:])):
+                order = sorted(range(len(times)), key=times.__getitem__)  # stable
+                payloads = [payloads[i] for i in order]
+                times = [times[i] for i in order]
+            result[self._channels[channel_id].topic] = (payloads, times)
+        return result
+
+    def _raw_from_reader(self, by_channel) -> None:
+        try:
+            for _, _, message in self._reader.iter_messages(log_time_order=True):
+                entry = by_channel.setdefault(message.channel_id, ([], []))
+                entry[0].append(message.data)
+                entry[1].append(message.log_time)
+        except Exception as error:
+            raise BagError(self.path, f'damaged data: {_describe(error)}',
+                           offset=self._locate_bad_chunk()) from error
+
+    def _raw_from_chunks(self, by_channel) -> None:
+        unpack = struct.Struct('<BQ').unpack_from
+        message_header = struct.Struct('<HIQQ').unpack_from
+        message_opcode = int(Opcode.MESSAGE)
+        for offset in sorted(self._chunk_offsets):
+            try:
+                self._file.seek(offset)
+                if self._file.read(1) != bytes([Opcode.CHUNK]):
+                    raise ValueError('no chunk record at the indexed offset')
+                self._file.seek(offset + 9)
+                chunk = Chunk.read(ReadDataStream(self._file))
+                stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+                data = stream.read(size)
+            except Exception as error:
+                raise BagError(self.path, f'damaged data: {_describe(error)}',
+                               offset=offset) from error
+            position = 0
+            try:
+                while position < size:
+                    opcode, length = unpack(data, position)
+                    start = position + 9
+                    position = start + length
+                    if opcode != message_opcode:
+                        continue
+                    channel_id, _, log_time, _ = message_header(data, start)
+                    entry = by_channel.get(channel_id)
+                    if entry is None:
+                        entry = by_channel[channel_id] = ([], [])
+                    entry[0].append(data[start + 22:position])
+                    entry[1].append(log_time)
+            except struct.error as error:
+                raise BagError(self.path, f'damaged data: a record overruns its chunk '
+                               f'({error})', offset=offset) from error
+            if position != size:
+                raise BagError(self.path, 'damaged data: a record overruns its chunk',
+                               offset=offset)
+
+    def decoder(self, topic: str) -> Any:
+        """
+        Return a function that decodes one message of ``topic`` (mcap-ros2-support).
+
+        :raises BagError: for an unknown topic or a schema that cannot be decoded; the
+            function raises BagError for bytes that do not decode.
+        """
+        channel = next((c for c in self._channels.values() if c.topic == topic), None)
+        if channel is None:
+            raise BagError(self.path, f'no topic {topic} in the bag')
+        decode = self._decoder(channel)
+
+        def checked(data: bytes) -> Any:
+            try:
+                return decode(data)
+            except Exception as error:
+                raise BagError(self.path, f'a message does not decode: {_describe(error)}',
+                               topic=topic) from error
+        return checked
+
     def _locate_bad_chunk(self) -> Optional[int]:
         # The mcap reader does not say which chunk failed; find the first one that does not
         # read, decompress and pass its CRC.

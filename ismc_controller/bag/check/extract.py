@@ -42,7 +42,10 @@ What is then computed from the recorded topics:
 * stamp monotonicity of every stamped topic of the run (header stamp; ``/clock``'s clock);
 * NaN/Inf count over every decoded floating-point field of the run's topics.
 
-ROS-free: the bag is decoded by mcap_ros2 through :mod:`ismc_controller.bag.reader`.
+ROS-free.  The bag is read once, undecoded (:meth:`BagContents.raw_by_topic`); the run's
+fixed layouts are read column-wise from the CDR bytes with numpy
+(:mod:`ismc_controller.bag.columns`), anything else (``/diagnostics``, a topic whose frames
+change) is decoded by mcap_ros2 through :mod:`ismc_controller.bag.reader`.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from types import SimpleNamespace
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ismc_controller.bag.check.spec import PathLike
+from ismc_controller.bag.columns import count_non_finite, read_columns
 from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.core.geometry import planar_yaw
 from ismc_controller.core.metrics import METRIC_KEYS
@@ -219,22 +223,75 @@ def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
                                    'parameters and timing unknown, the checks that need '
                                    'them are skipped')
         run_topics = {name: relative for relative, name in names.items() if name in topics}
-        for item in bag.messages():
-            _add_message(recording, item.topic, item.log_time_ns, item.message,
-                         run_topics.get(item.topic))
+        raw = bag.raw_by_topic()
+        for topic, (payloads, log_times) in raw.items():
+            recording.counts[topic] = len(payloads)
+            recording.first_log[topic] = log_times[0]
+            recording.last_log[topic] = log_times[-1]
+            relative = run_topics.get(topic)
+            if relative is None:
+                if topic.endswith(contract.DIAGNOSTICS):
+                    decode = bag.decoder(topic)
+                    for data in payloads:
+                        _read_diagnostics(decode(data), recording)
+                continue
+            type_name = info[topic].type_name
+            columns = read_columns(type_name, payloads)
+            if columns is not None:
+                _add_columns(recording, topic, relative, type_name, columns)
+            else:  # not one of the fixed layouts: decode message by message
+                decode = bag.decoder(topic)
+                for data in payloads:
+                    _add_message(recording, topic, decode(data), relative)
+        recording.early_commands = _early_commands(bag, raw, names)
     return recording
 
 
-def _add_message(recording: Recording, topic: str, log_time: int, message: Any,
-                 relative: Optional[str]) -> None:
-    """Add one message of the bag to the recording (``relative``: its run-topic name)."""
-    recording.counts[topic] += 1
-    recording.first_log.setdefault(topic, log_time)
-    recording.last_log[topic] = log_time
-    if relative is None:
-        if topic.endswith(contract.DIAGNOSTICS):
-            _read_diagnostics(message, recording)
-        return
+def _early_commands(bag, raw, names) -> int:
+    """Count the ``cmd_vel`` messages logged before the first tracking-error sample."""
+    commands, errors = raw.get(names[contract.CMD_VEL]), raw.get(names[contract.TRACKING_ERROR])
+    if not commands:
+        return 0
+    if not errors:
+        return len(commands[0])
+    first = errors[1][0]
+    times = np.asarray(commands[1], dtype=np.int64)
+    early = int(np.count_nonzero(times < first))
+    if np.any(times == first):  # a tie in log time: the order in the bag decides
+        for item in bag.messages([names[contract.CMD_VEL], names[contract.TRACKING_ERROR]],
+                                 start_ns=first, end_ns=first + 1, decode=False):
+            if item.topic == names[contract.TRACKING_ERROR]:
+                break
+            early += 1
+    return early
+
+
+def _add_columns(recording: Recording, topic: str, relative: str, type_name: str,
+                 columns: Dict[str, np.ndarray]) -> None:
+    """Add a run topic read column-wise (the same values :func:`_add_message` keeps)."""
+    recording.non_finite[topic] = recording.non_finite.get(topic, 0) \
+        + count_non_finite(columns)
+    stamps = columns['stamp'].tolist() if 'stamp' in columns else None
+    if stamps is not None:
+        recording.stamps.setdefault(topic, []).extend(stamps)
+
+    def rows(*names):
+        return list(zip(*(columns[name].tolist() for name in names)))
+    if relative in (contract.TRACKING_ERROR, contract.SLIDING_SURFACE):
+        target = recording.error if relative == contract.TRACKING_ERROR else recording.surface
+        target.extend(zip(stamps, rows('vector.x', 'vector.y', 'vector.z')))
+    elif relative == contract.CMD_VEL:
+        prefix = 'twist.' if type_name == contract.TWIST_STAMPED else ''
+        recording.commands.extend(rows(f'{prefix}linear.x', f'{prefix}angular.z'))
+    elif relative in (contract.ODOM, contract.REFERENCE):
+        target = recording.odom if relative == contract.ODOM else recording.reference
+        target.extend(zip(stamps, rows(
+            'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.x',
+            'pose.pose.orientation.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w')))
+
+
+def _add_message(recording: Recording, topic: str, message: Any, relative: str) -> None:
+    """Add one decoded message of a run topic to the recording."""
     recording.non_finite[topic] = recording.non_finite.get(topic, 0) \
         + _count_non_finite(message)
     stamp = _stamp_ns(message)
@@ -249,8 +306,6 @@ def _add_message(recording: Recording, topic: str, log_time: int, message: Any,
     elif relative == contract.CMD_VEL:
         twist = getattr(message, 'twist', message)  # Twist or TwistStamped
         recording.commands.append((twist.linear.x, twist.angular.z))
-        if not recording.error:
-            recording.early_commands += 1
     elif relative == contract.ODOM:
         recording.odom.append((stamp, _pose(message)))
     elif relative == contract.REFERENCE:
