@@ -1,0 +1,475 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The benchmark's baselines over DDS: a bare ping-pong and a bare replica of the run's graph.
+
+Both are what :mod:`ismc_controller.tools.bench` divides the package's figures by, measured in
+the same run on the same machine.
+
+* **Ping-pong** (the transport's floor): node ``ping`` publishes ``odom`` (nav_msgs/Odometry),
+  node ``pong`` answers each with one ``cmd_vel`` (geometry_msgs/Twist); ``ping`` sends the next
+  one on the answer.  Two messages and two callbacks per round trip.  One process (one
+  executor) or two (``pong`` in its own process).
+* **Replica** (the limit of the graph as designed): the run's nodes with the same names,
+  process layout, topics, types, QoS (:mod:`ismc_controller.system.contract`),
+  ``use_sim_time`` (so rclpy's time source subscribes ``/clock`` as in the run) and
+  messages per step, with callbacks that only forward: the plant publishes ``/clock``,
+  ``odom``, ``sim_plant/disturbance`` and waits for ``cmd_vel``; the reference publisher
+  answers ``/clock`` with ``reference``; the controller answers the pair (``odom``,
+  ``reference``) of a stamp with the four internals and ``cmd_vel``; a monitor or recorder
+  replica subscribes what the run's monitor or recorder subscribes and keeps nothing.  No
+  law, no plant model, no metrics.  Messages are built once and only re-stamped.
+
+Every node here uses the EventsExecutor (the package's default).  A process of the replica
+is ``python -m ismc_controller.tools.bench_graph ROLE``; the driving side (``ping``, the
+replica's plant) prints one JSON line ``{"steps": N, "seconds": S}`` when it is done.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Iterable, List, Optional, Sequence
+
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.ros.qos import recording_qos, topic_qos
+from ismc_controller.system import contract
+from nav_msgs.msg import Odometry
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+PING_TOPIC = 'bench/ping'
+PONG_TOPIC = 'bench/pong'
+#: How long a driver waits for its peers to match [s] (discovery takes seconds here).
+MATCH_TIMEOUT = 30.0
+#: A step not answered within this [s] ends the run as failed (a lost message).
+STEP_TIMEOUT = 5.0
+
+_INTERNALS = ((contract.SLIDING_SURFACE, Vector3Stamped),
+              (contract.TRACKING_ERROR, Vector3Stamped),
+              (contract.NOMINAL_CMD, TwistStamped),
+              (contract.SWITCHING_CMD, TwistStamped))
+_TYPES = {contract.ODOM: Odometry, contract.REFERENCE: Odometry, contract.CMD_VEL: Twist,
+          contract.SLIDING_SURFACE: Vector3Stamped, contract.TRACKING_ERROR: Vector3Stamped,
+          contract.NOMINAL_CMD: TwistStamped, contract.SWITCHING_CMD: TwistStamped,
+          contract.DISTURBANCE: Vector3Stamped, contract.CLOCK: Clock}
+#: What the run's monitor subscribes: everything (unrecorded) or the metrics' topics.
+MONITOR_ALL = ('odom', 'reference', 'cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error',
+               'ismc/nominal_cmd', 'ismc/switching_cmd', 'sim_plant/disturbance')
+MONITOR_METRICS = tuple(contract.METRIC_TOPICS)
+#: What the recorder subscribes (the run's topics but the path; /diagnostics is silent here).
+RECORDER_TOPICS = tuple(t for t in contract.RUN_TOPICS if t != contract.REFERENCE_PATH)
+
+
+def _sim_time(value: bool) -> list:
+    return [Parameter('use_sim_time', value=value)]
+
+
+def _set_stamp(stamp, nanoseconds: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
+
+
+# ----------------------------------------------------------------------------- ping-pong
+class Ping(Node):
+    """Publishes Odometry, sends the next one when the Twist answer arrives."""
+
+    def __init__(self, steps: int, **kwargs) -> None:
+        """Create the two endpoints; :meth:`start` sends the first message."""
+        super().__init__('bench_ping', **kwargs)
+        qos = topic_qos(contract.ODOM)
+        self._pub = self.create_publisher(Odometry, PING_TOPIC, qos)
+        self._sub = self.create_subscription(Twist, PONG_TOPIC, self._on_pong, qos)
+        self._message = Odometry()
+        self.steps, self.done, self.count = steps, False, 0
+        self.started = self.finished = None
+
+    def matched(self) -> bool:
+        """Tell whether the pong side is matched both ways."""
+        return self._pub.get_subscription_count() >= 1 and self._sub.get_publisher_count() >= 1
+
+    def start(self) -> None:
+        """Send the first message."""
+        self.started = time.perf_counter()
+        self._send()
+
+    def _send(self) -> None:
+        _set_stamp(self._message.header.stamp, self.count)
+        self._pub.publish(self._message)
+
+    def _on_pong(self, _msg) -> None:
+        self.count += 1
+        if self.count >= self.steps:
+            self.finished = time.perf_counter()
+            self.done = True
+            return
+        self._send()
+
+
+class Pong(Node):
+    """Answers each Odometry with one Twist."""
+
+    def __init__(self, **kwargs) -> None:
+        """Create the two endpoints."""
+        super().__init__('bench_pong', **kwargs)
+        qos = topic_qos(contract.ODOM)
+        self._pub = self.create_publisher(Twist, PONG_TOPIC, qos)
+        self._message = Twist()
+        self.create_subscription(Odometry, PING_TOPIC, lambda _m: self._pub.publish(
+            self._message), qos)
+
+
+# ------------------------------------------------------------------------------- replica
+class ReplicaPlant(Node):
+    """The plant's traffic: /clock, odom, disturbance per step; the next step on cmd_vel."""
+
+    def __init__(self, steps: int, odom_subscribers: int, period_ns: int = 1_000_000,
+                 **kwargs) -> None:
+        """Publish as the plant does; :meth:`ready` says when the run may start."""
+        super().__init__('sim_plant', parameter_overrides=_sim_time(True), **kwargs)
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, topic_qos(contract.CLOCK))
+        self._odom_pub = self.create_publisher(Odometry, contract.ODOM, topic_qos(contract.ODOM))
+        self._disturbance_pub = self.create_publisher(
+            Vector3Stamped, contract.DISTURBANCE, topic_qos(contract.DISTURBANCE))
+        self._cmd_sub = self.create_subscription(Twist, contract.CMD_VEL, self._on_cmd,
+                                                 topic_qos(contract.CMD_VEL))
+        self._clock, self._odom, self._disturbance = Clock(), Odometry(), Vector3Stamped()
+        self._odom.header.frame_id, self._odom.child_frame_id = 'odom', 'base_link'
+        self._disturbance.header.frame_id = 'base_link'
+        self._odom.pose.pose.orientation.w = 1.0
+        self.steps, self.odom_subscribers, self.period_ns = steps, odom_subscribers, period_ns
+        self.step, self.done = 0, False
+        self.started = self.finished = None
+        self.last_progress = time.monotonic()
+
+    def ready(self) -> bool:
+        """Tell whether the run's peers are there (as the plant's start condition)."""
+        return (self._odom_pub.get_subscription_count() >= self.odom_subscribers
+                and self._cmd_sub.get_publisher_count() >= 1
+                and self._clock_pub.get_subscription_count() >= 1)
+
+    def start(self) -> None:
+        """Publish step 0."""
+        self.started = time.perf_counter()
+        self._publish()
+
+    def _publish(self) -> None:
+        stamp = self.step * self.period_ns
+        _set_stamp(self._clock.clock, stamp)
+        _set_stamp(self._odom.header.stamp, stamp)
+        _set_stamp(self._disturbance.header.stamp, stamp)
+        self._clock_pub.publish(self._clock)
+        self._odom_pub.publish(self._odom)
+        self._disturbance_pub.publish(self._disturbance)
+        self.last_progress = time.monotonic()
+
+    def _on_cmd(self, _msg) -> None:
+        if self.started is None or self.done:
+            return
+        self.step += 1
+        if self.step >= self.steps:
+            self.finished = time.perf_counter()
+            self.done = True
+            return
+        self._publish()
+
+
+class ReplicaReference(Node):
+    """The reference publisher's traffic: one reference per /clock tick."""
+
+    def __init__(self, **kwargs) -> None:
+        """Subscribe /clock as the reference publisher does (the plant offers it latched)."""
+        super().__init__('reference_publisher', parameter_overrides=_sim_time(True), **kwargs)
+        self._pub = self.create_publisher(Odometry, contract.REFERENCE,
+                                          topic_qos(contract.REFERENCE))
+        self._message = Odometry()
+        self._message.header.frame_id, self._message.child_frame_id = 'odom', 'reference'
+        self._message.pose.pose.orientation.w = 1.0
+        self.create_subscription(Clock, contract.CLOCK, self._on_clock,
+                                 topic_qos(contract.CLOCK))
+
+    def _on_clock(self, msg: Clock) -> None:
+        self._message.header.stamp = msg.clock
+        self._pub.publish(self._message)
+
+
+class ReplicaController(Node):
+    """The controller's traffic: on odom and reference of one stamp, internals and cmd_vel."""
+
+    def __init__(self, **kwargs) -> None:
+        """Create the controller's endpoints with the contract's QoS."""
+        super().__init__('ismc_controller', parameter_overrides=_sim_time(True), **kwargs)
+        self._cmd_pub = self.create_publisher(Twist, contract.CMD_VEL,
+                                              topic_qos(contract.CMD_VEL))
+        self._internals = [(self.create_publisher(kind, name, topic_qos(name)), kind())
+                           for name, kind in _INTERNALS]
+        self._command = Twist()
+        self._odom_stamps: set = set()
+        self._reference_stamps: set = set()
+        self.create_subscription(Odometry, contract.ODOM, self._on_odom,
+                                 topic_qos(contract.ODOM))
+        self.create_subscription(Odometry, contract.REFERENCE, self._on_reference,
+                                 topic_qos(contract.REFERENCE))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self._pair(msg.header.stamp, self._odom_stamps, self._reference_stamps)
+
+    def _on_reference(self, msg: Odometry) -> None:
+        self._pair(msg.header.stamp, self._reference_stamps, self._odom_stamps)
+
+    def _pair(self, stamp, mine: set, other: set) -> None:
+        key = (stamp.sec, stamp.nanosec)
+        if key not in other:
+            mine.add(key)
+            return
+        other.discard(key)
+        for publisher, message in self._internals:
+            message.header.stamp = stamp
+            publisher.publish(message)
+        self._cmd_pub.publish(self._command)
+
+
+class ReplicaListener(Node):
+    """A monitor's or recorder's subscriptions; the callbacks keep nothing."""
+
+    def __init__(self, name: str, topics: Sequence[str], raw: bool = False,
+                 sim_time: bool = False, **kwargs) -> None:
+        """
+        Subscribe the topics with the recording QoS (transient-local where latched).
+
+        :param name: the node name.
+        :param topics: the run's topics to subscribe.
+        :param raw: take the CDR bytes (as the recorder does) instead of messages.
+        :param sim_time: ``use_sim_time`` (the recorder of a lock-step run has it).
+        """
+        super().__init__(name, parameter_overrides=_sim_time(sim_time), **kwargs)
+        self.received = 0
+
+        def callback(_msg) -> None:
+            self.received += 1
+        for topic in topics:
+            latched = contract.TOPICS[topic].qos.durability == 'transient_local'
+            qos = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                else DurabilityPolicy.VOLATILE)
+            self.create_subscription(_TYPES[topic], topic, callback, qos, raw=raw)
+
+
+# -------------------------------------------------------------------------------- running
+def _context():
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+def _executor(context, nodes: Iterable[Node]):
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def drive(executor, driver, ready, timeout: float = MATCH_TIMEOUT,
+          should_stop=lambda: False) -> dict:
+    """
+    Wait (bounded) for the peers, start the driver, spin until it is done.
+
+    :param executor: the executor holding the driver (and any in-process peers).
+    :param driver: a :class:`Ping` or :class:`ReplicaPlant`.
+    :param ready: a callable that tells whether the peers are matched.
+    :param timeout: the matching limit [s].
+    :param should_stop: a callable that ends the wait early (a peer process died).
+    :return: ``{"steps", "seconds"}`` (``seconds`` None when the run did not finish) and
+        ``error`` when it failed.
+    """
+    deadline = time.monotonic() + timeout
+    while not ready():
+        if time.monotonic() > deadline or should_stop():
+            return {'steps': 0, 'seconds': None, 'error': 'peers did not match'}
+        executor.spin_once(timeout_sec=0.05)
+    # Matching is per side: give the other side's discovery a moment to agree.
+    settle = time.monotonic() + 0.5
+    while time.monotonic() < settle:
+        executor.spin_once(timeout_sec=0.05)
+    driver.start()
+    last, last_count = time.monotonic(), -1
+    while not driver.done:
+        executor.spin_once(timeout_sec=0.1)
+        count = getattr(driver, 'step', getattr(driver, 'count', 0))
+        if count != last_count:
+            last, last_count = time.monotonic(), count
+        elif time.monotonic() - last > STEP_TIMEOUT:
+            return {'steps': count, 'seconds': None, 'error': f'stalled at step {count}'}
+    return {'steps': driver.steps, 'seconds': driver.finished - driver.started}
+
+
+def pingpong_in_process(steps: int) -> dict:
+    """Run the ping-pong in one process, one executor; return its figures."""
+    context = _context()
+    try:
+        ping = Ping(steps, context=context)
+        pong = Pong(context=context)
+        executor = _executor(context, (ping, pong))
+        return drive(executor, ping, ping.matched)
+    finally:
+        context.try_shutdown()
+
+
+def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
+                       raw_listener: bool = False) -> dict:
+    """
+    Run the replica in one process (plant, reference, controller and a listener).
+
+    :param steps: steps to run.
+    :param listener_topics: what the monitor (or recorder) replica subscribes; () for none.
+    :param raw_listener: the listener takes raw bytes and sim time (a recorder).
+    """
+    context = _context()
+    try:
+        nodes: List[Node] = [ReplicaReference(context=context),
+                             ReplicaController(context=context)]
+        if listener_topics:
+            nodes.append(ReplicaListener('ismc_run_monitor', listener_topics, raw=raw_listener,
+                                         sim_time=raw_listener, context=context))
+        subscribers = 1 + int(contract.ODOM in listener_topics)
+        plant = ReplicaPlant(steps, subscribers, context=context)
+        executor = _executor(context, nodes + [plant])
+        return drive(executor, plant, plant.ready)
+    finally:
+        context.try_shutdown()
+
+
+def _role_command(role: str, *args: str) -> List[str]:
+    return [sys.executable, '-m', 'ismc_controller.tools.bench_graph', role, *args]
+
+
+def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[str]],
+                        listener: Optional[Node], context, timeout: float) -> dict:
+    """Start the peers, then the driver; spin the in-process listener until the driver ends."""
+    import subprocess
+    from ismc_controller.tools.launch import ros_environment, stop_processes
+    env = ros_environment()
+    peers = {f'peer_{i}': subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL, start_new_session=True)
+             for i, command in enumerate(peer_commands)}
+    driver = subprocess.Popen(driver_command, env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, start_new_session=True, text=True)
+    try:
+        executor = _executor(context, [listener] if listener is not None else [])
+        deadline = time.monotonic() + timeout
+        while driver.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        if driver.poll() is None:
+            stop_processes({'driver': driver})
+            return {'steps': 0, 'seconds': None, 'error': f'no result within {timeout:g} s'}
+        lines = [line for line in driver.stdout.read().splitlines() if line.startswith('{')]
+        return json.loads(lines[-1]) if lines else {'steps': 0, 'seconds': None,
+                                                    'error': 'the driver printed nothing'}
+    finally:
+        stop_processes(peers)
+        if driver.poll() is None:
+            stop_processes({'driver': driver})
+
+
+def pingpong_processes(steps: int, timeout: float = 300.0) -> dict:
+    """Run the ping-pong in two processes (``ping`` drives, ``pong`` answers)."""
+    context = _context()
+    try:
+        return _run_with_processes(_role_command('ping', '--steps', str(steps)),
+                                   [_role_command('pong')], None, context, timeout)
+    finally:
+        context.try_shutdown()
+
+
+def replica_processes(steps: int, monitor_topics: Sequence[str], recorder: bool = False,
+                      timeout: float = 300.0) -> dict:
+    """
+    Run the replica with the run's process layout.
+
+    Plant, reference, controller (and a recorder) as processes, the monitor's subscriptions
+    in this process.
+
+    :param steps: steps to run.
+    :param monitor_topics: what the run's monitor subscribes here.
+    :param recorder: add a recorder replica process (raw subscriptions to the run's topics).
+    """
+    subscribers = 1 + int(contract.ODOM in monitor_topics) + int(recorder)
+    peers = [_role_command('reference'), _role_command('controller')]
+    if recorder:
+        peers.insert(0, _role_command('recorder'))
+    context = _context()
+    try:
+        listener = ReplicaListener('ismc_run_monitor', monitor_topics, context=context) \
+            if monitor_topics else None
+        return _run_with_processes(
+            _role_command('plant', '--steps', str(steps), '--odom-subscribers',
+                          str(subscribers)), peers, listener, context, timeout)
+    finally:
+        context.try_shutdown()
+
+
+def _spin_forever(nodes_factory) -> int:
+    import signal
+    context = _context()
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    try:
+        executor = _executor(context, nodes_factory(context))
+        while not stop:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        context.try_shutdown()
+    return 0
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run one process of a baseline (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog='bench_graph')
+    parser.add_argument('role', choices=('ping', 'pong', 'plant', 'reference', 'controller',
+                                         'recorder', 'monitor'))
+    parser.add_argument('--steps', type=int, default=5000)
+    parser.add_argument('--odom-subscribers', type=int, default=1)
+    parser.add_argument('--topics', nargs='*', default=list(RECORDER_TOPICS))
+    args = parser.parse_args(argv)
+    if args.role in ('ping', 'plant'):
+        context = _context()
+        try:
+            driver = Ping(args.steps, context=context) if args.role == 'ping' else \
+                ReplicaPlant(args.steps, args.odom_subscribers, context=context)
+            ready = driver.matched if args.role == 'ping' else driver.ready
+            result = drive(_executor(context, (driver,)), driver, ready)
+        finally:
+            context.try_shutdown()
+        print(json.dumps(result), flush=True)
+        return 0 if result.get('seconds') else 1
+    factories = {
+        'pong': lambda c: [Pong(context=c)],
+        'reference': lambda c: [ReplicaReference(context=c)],
+        'controller': lambda c: [ReplicaController(context=c)],
+        'recorder': lambda c: [ReplicaListener('ismc_record', args.topics, raw=True,
+                                               sim_time=True, context=c)],
+        'monitor': lambda c: [ReplicaListener('ismc_run_monitor', args.topics, context=c)],
+    }
+    return _spin_forever(factories[args.role])
+
+
+if __name__ == '__main__':
+    sys.exit(main())
