@@ -454,7 +454,8 @@ class _InProcess(_Launcher):
 def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str = '',
                    timeout: float = 600.0, domain_id: Optional[int] = None,
                    executor_kind: str = 'events', extra_nodes=(),
-                   reference_rate: Optional[float] = None, rt_priority: int = 0) -> RunOutcome:
+                   reference_rate: Optional[float] = None, rt_priority: int = 0,
+                   metrics_only: bool = False) -> RunOutcome:
     """
     Run the three nodes and a monitor in one executor with a private context.
 
@@ -469,6 +470,8 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :param rt_priority: real time: run under SCHED_FIFO at this priority (0: normal;
         :mod:`ismc_controller.tools.scheduling`).
+    :param metrics_only: the monitor keeps only what the metrics need (``ismc_run``: every
+        subscriber costs the loop, and the publishers skip what nobody reads); default: all.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -484,7 +487,8 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
     context = _private_context(domain_id)
     nodes: list = []
     try:
-        monitor = _monitor(scenario, context, namespace, metrics_only=False, lockstep=lockstep)
+        monitor = _monitor(scenario, context, namespace, metrics_only=metrics_only,
+                           lockstep=lockstep)
         executor = _executor(executor_kind, context)
         executor.add_node(monitor)
         nodes.append(monitor)

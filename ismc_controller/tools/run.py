@@ -124,9 +124,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         record = None if args.no_record else out / f'{scenario.name}.mcap'
         if args.in_process:
             extra = [] if record is None else [in_process_recorder(record, scenario, lockstep)]
+            # Lock-step: the monitor keeps only what the metrics need (each subscriber costs
+            # the loop; a recorder, if any, keeps the rest).
             outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace,
                                      extra_nodes=extra, reference_rate=args.reference_rate,
-                                     rt_priority=rt_priority)
+                                     rt_priority=rt_priority, metrics_only=lockstep)
             if record is not None:
                 outcome.bag = str(record)
         else:

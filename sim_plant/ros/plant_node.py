@@ -351,8 +351,11 @@ class SimPlantNode(Node):
                       self._options.base_frame_id, x, y, theta,
                       command[0] + p[0], command[1] + p[2], v_lateral=p[1])
         self._odom_pub.publish(self._odom)
-        self._disturbance_pub.publish(
-            vector3_stamped(stamp, self._options.base_frame_id, *p))
+        # Only when someone reads it (a recorder, a viewer; volatile: nothing is owed to a
+        # later subscriber): every publish costs the loop.
+        if self._disturbance_pub.get_subscription_count() > 0:
+            self._disturbance_pub.publish(
+                vector3_stamped(stamp, self._options.base_frame_id, *p))
 
     def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
         """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
