@@ -248,8 +248,14 @@ def switching_term(z: Vector2, m1: float, m2: float, phi: float) -> Vector2:
     return (-m1 * (z[0] / denominator), -m2 * (z[1] / denominator))
 
 
+def _all_finite(values) -> bool:
+    # A NaN or ±Inf makes the sum NaN or ±Inf, so a finite sum proves every value finite (the
+    # cheap test of every step); only a sum that overflowed needs the value-by-value test.
+    return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
+
+
 def _check_finite(name: str, values) -> None:
-    if not all(math.isfinite(v) for v in values):
+    if not _all_finite(values):
         raise ValueError(f'{name} must be finite, got {tuple(values)!r}')
 
 
@@ -350,7 +356,8 @@ class IsmcController:
         """
         _check_finite('pose', pose)
         _check_finite('reference', reference)
-        _check_finite('dt', (dt,))
+        if not math.isfinite(dt):
+            raise ValueError(f'dt must be finite, got {(dt,)!r}')
         if dt < 0.0:
             raise ValueError(f'dt must not be negative, got {dt!r}')
         if self._started and dt == 0.0 and self._last is not None:
@@ -365,14 +372,16 @@ class IsmcController:
             integral = (0.0, 0.0)
         error = tracking_error(pose, reference)
         uc = nominal_control(error, reference, params)
-        s0 = surface_function(error)
+        # cos θe, sin θe once per step: s0 (surface_function), H (surface_jacobian) and Hg
+        # below are those functions' arithmetic, term for term.
+        cos_e, sin_e = math.cos(error.theta), math.sin(error.theta)
+        s0 = (error.theta, error.x * cos_e + error.y * sin_e)
         origin = self._origin if self._started else s0
         surface = (s0[0] - origin[0] - integral[0], s0[1] - origin[1] - integral[1])
         if not self._started:
             surface = (0.0, 0.0)  # s(t0) = 0 exactly, whatever rounding says
 
         # (Hg)ᵀ s with Hg = [[0, 1], [1, b]], b = ye cos θe − xe sin θe.
-        cos_e, sin_e = math.cos(error.theta), math.sin(error.theta)
         b = error.y * cos_e - error.x * sin_e
         if params.mode == 'ismc':
             z = (surface[1], surface[0] + b * surface[1])
@@ -411,13 +420,13 @@ class IsmcController:
         uc_eff = (v - udisc[0], w - udisc[1]) if saturated else uc
 
         drift = error_drift(error, reference)
-        row1 = surface_jacobian(error)[1]  # H's second row, eq. (44)
+        row1 = (cos_e, sin_e, -error.x * sin_e + error.y * cos_e)  # H's second row, eq. (44)
         # H (f + g uc): row 1 of H is (0, 0, 1); g uc = (cos θe·vc, sin θe·vc, wc).
         pending = (drift[2] + uc_eff[1],
                    row1[0] * (drift[0] + cos_e * uc_eff[0])
                    + row1[1] * (drift[1] + sin_e * uc_eff[0])
                    + row1[2] * (drift[2] + uc_eff[1]))
-        if not all(math.isfinite(value) for value in (v, w, *surface, *pending, *integral)):
+        if not _all_finite((v, w, *surface, *pending, *integral)):
             raise ValueError(f'the step would not be finite (command {(v, w)!r}, surface '
                              f'{surface!r}): input out of any physical range')
         self._integral = integral
