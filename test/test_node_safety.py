@@ -690,3 +690,17 @@ def test_plant_refuses_a_command_that_would_overflow_the_state():
         assert session.spin_until(lambda: len(driver.odometry) >= count + 3, WAIT)
         assert all(math.isfinite(v) for v in plant.state)
         assert all(math.isfinite(v) for v in ros_harness.pose_of(driver.odometry[-1]))
+
+
+def test_lockstep_plant_without_its_peers_refuses_to_start():
+    # Nothing publishes cmd_vel or subscribes /clock: a lock-step run would only count
+    # missed steps, so it must fail clearly after start_timeout instead of "starting anyway".
+    with ros_harness.ros_session() as session:
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
+            start_timeout=0.5, min_odom_subscribers=1))
+        start = time.monotonic()
+        assert session.spin_until(lambda: plant.finished, 10.0), 'the plant kept waiting'
+        assert time.monotonic() - start < 5.0
+        assert plant.exit_code == 1
+        assert not plant.started and plant.counters['steps'] == 0

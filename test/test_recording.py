@@ -55,6 +55,23 @@ def recorded_run(tmp_path_factory):
     return scenario, bag, outcome
 
 
+def test_recorded_run_starts_as_soon_as_its_nodes_are_up(recorded_run):
+    # The plant used to wait its whole start_timeout (30 s) for an odom subscriber that did
+    # not exist (the monitor reads no odom when a recorder runs), then start anyway.
+    import re
+    _, _, outcome = recorded_run
+    logs = pathlib.Path(outcome.work_dir)
+    plant_log = (logs / 'sim_plant.log').read_text()
+    waited = re.search(r'lock-step run starts: its peers were there after ([0-9.]+) s',
+                       plant_log)
+    assert waited, plant_log
+    assert float(waited.group(1)) < 10.0, 'the plant waited for a peer that was late or absent'
+    for log in logs.glob('*.log'):
+        text = log.read_text()
+        for warning in ('still missing', 'starting anyway', 'no command for step 0'):
+            assert warning not in text, f'{log.name}: {warning}'
+
+
 def test_recorder_loses_nothing_of_a_lockstep_run(recorded_run):
     scenario, bag, _ = recorded_run
     expected = simulate(scenario)

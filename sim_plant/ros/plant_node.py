@@ -191,6 +191,8 @@ class SimPlantNode(Node):
                 return
             self.started = True
             self._wall_start = time.monotonic()
+            self.get_logger().info(f'lock-step run starts: its peers were there after '
+                                   f'{self._wall_start - self._created:.1f} s')
             self._publish_step()
             return
         if self._awaiting:
