@@ -427,3 +427,38 @@ def test_offered_qos_round_trip_and_old_integer_enums() -> None:
         QosProfile(history='keep_some')
     with pytest.raises(ValueError, match='not valid YAML'):
         from_offered_qos_yaml('- history: [unclosed')
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_fast_message_path_writes_the_bytes_of_the_mcap_library(tmp_path: Path,
+                                                                compression: str) -> None:
+    # BagWriter appends message records itself (one struct pack per message); the file must
+    # be byte for byte what mcap's own Writer.add_message gives, chunks and indexes included.
+    files = []
+    for name in ('fast', 'library'):
+        (tmp_path / name).mkdir()
+        path = tmp_path / name / 'run.mcap'
+        with BagWriter(path, compression=compression, chunk_size=4096) as writer:
+            if name == 'library':
+                library = writer._writer
+
+                def append(channel_id, log_time, data, publish_time, sequence):
+                    library.add_message(channel_id, log_time, data, publish_time, sequence)
+                    return True
+                writer._append = append
+            writer.add_topic('/a', 'geometry_msgs/msg/Twist', [])
+            writer.add_topic('/b', 'geometry_msgs/msg/Vector3Stamped', [])
+            for k in range(3000):
+                # times out of order now and then, payloads of several sizes
+                log_time = 10 * k - (15 if k % 97 == 5 else 0) + 20
+                writer.write('/a' if k % 3 else '/b', bytes([k % 251]) * (8 + k % 40),
+                             log_time, log_time + 1, sequence=k % 7)
+                if k == 1500:
+                    writer.flush()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    with open_bag(tmp_path / 'fast' / 'run.mcap') as bag:
+        assert bag.message_count == 3000
+        raw = bag.raw_by_topic()
+        assert len(raw['/a'][0]) == 2000 and len(raw['/b'][0]) == 1000
+        assert raw['/a'][1] == sorted(raw['/a'][1])

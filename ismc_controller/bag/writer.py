@@ -64,9 +64,12 @@ what :meth:`BagWriter.flush` with ``fsync=True`` pushed is safe.
 
 import os
 from pathlib import Path
+import struct
 import threading
 from typing import Any, Mapping, Optional, Sequence, Union
 
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, LIBRARY_IDENTIFIER, Writer
 import yaml
 
@@ -91,6 +94,57 @@ _COMPRESSIONS = {
     'lz4': CompressionType.LZ4,
 }
 _UINT64_LIMIT = 2**64
+
+
+_MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # opcode, length, channel, sequence, log, publish
+
+
+class _MessageAppender:
+    """
+    ``mcap.writer.Writer.add_message`` for a chunked writer, without a record object per call.
+
+    The same bytes and the same bookkeeping (statistics, the chunk's message index and time
+    range, finishing a chunk past its size) as the library's method, which builds a
+    ``Message`` and writes it field by field: that was most of a recorder's time per message.
+    It reaches into the writer's private state, so it is tied to the pinned mcap version;
+    ``test_bag_writer`` compares its files byte for byte with the library's own.
+    """
+
+    def __init__(self, writer: Writer, chunk_size: int) -> None:
+        self._writer = writer
+        self._statistics = writer._Writer__statistics
+        self._finalize = writer._Writer__finalize_chunk
+        self._chunk_size = chunk_size
+
+    def add(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+            sequence: int) -> bool:
+        """Append one message; return True when that completed (wrote) a chunk."""
+        statistics = self._statistics
+        if statistics.message_count == 0 or log_time < statistics.message_start_time:
+            statistics.message_start_time = log_time
+        if log_time > statistics.message_end_time:
+            statistics.message_end_time = log_time
+        statistics.channel_message_counts[channel_id] += 1
+        statistics.message_count += 1
+        builder = self._writer._Writer__chunk_builder
+        if builder.num_messages == 0 or log_time < builder.message_start_time:
+            builder.message_start_time = log_time
+        if log_time > builder.message_end_time:
+            builder.message_end_time = log_time
+        index = builder.message_indices.get(channel_id)
+        if index is None:
+            index = builder.message_indices[channel_id] = MessageIndex(
+                channel_id=channel_id, records=[])
+        buffer = builder.record_writer._buffer
+        index.records.append((log_time, buffer.tell()))
+        builder.num_messages += 1
+        buffer.write(_MESSAGE_HEADER.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence,
+                                          log_time, publish_time))
+        buffer.write(data)
+        if buffer.tell() > self._chunk_size:
+            self._finalize()
+            return True
+        return False
 
 
 class _WriteThroughFile:
@@ -262,6 +316,7 @@ class BagWriter:
                 use_chunking=True, use_statistics=True, use_summary_offsets=True,
                 enable_crcs=chunk_crc)
             self._writer.start(profile='ros2', library=f'ismc_controller ({LIBRARY_IDENTIFIER})')
+            self._append = _MessageAppender(self._writer, chunk_size).add
             self._write_rosbag2_record()
             self._position = self._file.tell()
         except BaseException:
@@ -372,25 +427,29 @@ class BagWriter:
         :raises KeyError: if the topic was not added.
         :raises ValueError: if a time is not an integer in [0, 2**64), or the writer is closed.
         """
-        for label, value in (('log_time_ns', log_time_ns), ('publish_time_ns', publish_time_ns),
-                             ('sequence', sequence)):
-            if isinstance(value, bool) or not isinstance(value, int) \
-                    or not 0 <= value < _UINT64_LIMIT:
-                raise ValueError(f'{label}={value!r} must be an integer in [0, 2**64)')
+        if not (type(log_time_ns) is int and type(publish_time_ns) is int  # noqa: E721
+                and type(sequence) is int and 0 <= log_time_ns < _UINT64_LIMIT  # noqa: E721
+                and 0 <= publish_time_ns < _UINT64_LIMIT and 0 <= sequence < _UINT64_LIMIT):
+            for label, value in (('log_time_ns', log_time_ns),
+                                 ('publish_time_ns', publish_time_ns), ('sequence', sequence)):
+                if isinstance(value, bool) or not isinstance(value, int) \
+                        or not 0 <= value < _UINT64_LIMIT:
+                    raise ValueError(f'{label}={value!r} must be an integer in [0, 2**64)')
         with self._lock:
             self._check_open()
             entry = self._topics.get(topic)
             if entry is None:
                 raise KeyError(f'topic {topic!r} was not added to {self.path}')
-            self._writer.add_message(
-                channel_id=entry.channel_id, log_time=log_time_ns, data=bytes(cdr_bytes),
-                publish_time=publish_time_ns, sequence=sequence)
+            data = cdr_bytes if type(cdr_bytes) is bytes else bytes(cdr_bytes)  # noqa: E721
+            wrote_chunk = self._append(entry.channel_id, log_time_ns, data, publish_time_ns,
+                                       sequence)
             entry.message_count += 1
             if self._start_time_ns is None or log_time_ns < self._start_time_ns:
                 self._start_time_ns = log_time_ns
             if self._end_time_ns is None or log_time_ns > self._end_time_ns:
                 self._end_time_ns = log_time_ns
-            self._note_chunks_written()
+            if wrote_chunk:
+                self._note_chunks_written()
 
     def _note_chunks_written(self) -> None:
         # add_message/register_* write to the stream only when they complete a chunk, and a
