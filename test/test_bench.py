@@ -14,8 +14,9 @@
 
 
 """
-The benchmark's own logic (no speed is asserted here: the figures are ratios that the bench
-prints, never timed asserts).
+The benchmark's own logic.
+
+No speed is asserted here: the figures are ratios that the bench prints, never timed asserts.
 """
 
 import json
