@@ -641,8 +641,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--memory-duration', type=float, default=0.0,
                         help='simulated seconds of the memory run (default 60, 10 quick)')
     parser.add_argument('--checker-minutes', type=float, default=0.0,
-                        help='length of the checker\'s 1 kHz bag [min] (default 2, 1 quick; '
-                        'the issue\'s figure: 10)')
+                        help='length of the 1 kHz bag of the checker figures [min] (default 2, '
+                        '1 with --quick; the issue asks for 10)')
     args = parser.parse_args(argv)
     if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
