@@ -59,8 +59,8 @@ def test_the_inlined_baseline_computes_the_ismc_step():
         assert bare == pytest.approx((out.v, out.w, *out.surface), abs=1e-12)
 
 
-def test_bench_writes_the_rows_and_exits_zero_when_a_target_is_missed(tmp_path, monkeypatch,
-                                                                        capsys):
+def test_bench_writes_the_rows_and_exits_zero_when_a_target_is_missed(
+        tmp_path, monkeypatch, capsys):
     # A figure that misses its target and one that fails outright: both are reported.
     def missed(_bench):
         return [bench.row('missed', 1.0, 'x', 'baseline', 10.0, ('ratio', '>=', 0.9))]
