@@ -320,16 +320,31 @@ def drive(executor, driver, ready, timeout: float = MATCH_TIMEOUT,
     return {'steps': driver.steps, 'seconds': driver.finished - driver.started}
 
 
+def _close(executor, nodes, context) -> None:
+    """
+    Destroy the nodes, the executor and the context.
+
+    A node left alive keeps its DDS endpoints: a replica controller would answer the next
+    run's odometry with zeros (seen: a package run losing sliding after a replica run).
+    """
+    for node in nodes:
+        node.destroy_node()
+    if executor is not None:
+        executor.shutdown()
+    context.try_shutdown()
+
+
 def pingpong_in_process(steps: int) -> dict:
     """Run the ping-pong in one process, one executor; return its figures."""
     context = _context()
+    nodes: List[Node] = []
+    executor = None
     try:
-        ping = Ping(steps, context=context)
-        pong = Pong(context=context)
-        executor = _executor(context, (ping, pong))
-        return drive(executor, ping, ping.matched)
+        nodes = [Ping(steps, context=context), Pong(context=context)]
+        executor = _executor(context, nodes)
+        return drive(executor, nodes[0], nodes[0].matched)
     finally:
-        context.try_shutdown()
+        _close(executor, nodes, context)
 
 
 def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
@@ -342,18 +357,20 @@ def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
     :param raw_listener: the listener takes raw bytes and sim time (a recorder).
     """
     context = _context()
+    nodes: List[Node] = []
+    executor = None
     try:
-        nodes: List[Node] = [ReplicaReference(context=context),
-                             ReplicaController(context=context)]
+        nodes = [ReplicaReference(context=context), ReplicaController(context=context)]
         if listener_topics:
             nodes.append(ReplicaListener('ismc_run_monitor', listener_topics, raw=raw_listener,
                                          sim_time=raw_listener, context=context))
         subscribers = 1 + int(contract.ODOM in listener_topics)
         plant = ReplicaPlant(steps, subscribers, context=context)
-        executor = _executor(context, nodes + [plant])
+        nodes.append(plant)
+        executor = _executor(context, nodes)
         return drive(executor, plant, plant.ready)
     finally:
-        context.try_shutdown()
+        _close(executor, nodes, context)
 
 
 def _role_command(role: str, *args: str) -> List[str]:
@@ -371,6 +388,7 @@ def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[
              for i, command in enumerate(peer_commands)}
     driver = subprocess.Popen(driver_command, env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, start_new_session=True, text=True)
+    executor = None
     try:
         executor = _executor(context, [listener] if listener is not None else [])
         deadline = time.monotonic() + timeout
@@ -386,6 +404,8 @@ def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[
         stop_processes(peers)
         if driver.poll() is None:
             stop_processes({'driver': driver})
+        if executor is not None:
+            executor.shutdown()
 
 
 def pingpong_processes(steps: int, timeout: float = 300.0) -> dict:
@@ -418,9 +438,13 @@ def replica_processes(steps: int, monitor_topics: Sequence[str], recorder: bool 
     try:
         listener = ReplicaListener('ismc_run_monitor', monitor_topics, context=context) \
             if monitor_topics else None
-        return _run_with_processes(
-            _role_command('plant', '--steps', str(steps), '--odom-subscribers',
-                          str(subscribers)), peers, listener, context, timeout)
+        try:
+            return _run_with_processes(
+                _role_command('plant', '--steps', str(steps), '--odom-subscribers',
+                              str(subscribers)), peers, listener, context, timeout)
+        finally:
+            if listener is not None:
+                listener.destroy_node()
     finally:
         context.try_shutdown()
 
