@@ -84,7 +84,7 @@ from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros.conversions import (diagnostic_array, ERROR, ns_to_stamp, OK,
                                              pose_from_odometry, reference_from_odometry,
-                                             stamp_to_ns, WARN)
+                                             stamp_to_ns, vector3_stamped, WARN)
 from ismc_controller.ros.node_main import run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
@@ -125,8 +125,6 @@ class IsmcControllerNode(Node):
                                                     topic_qos(contract.SWITCHING_CMD))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                       topic_qos(contract.DIAGNOSTICS))
-        self._surface_msg, self._error_msg = Vector3Stamped(), Vector3Stamped()
-        self._nominal_msg, self._switching_msg = TwistStamped(), TwistStamped()
         lockstep = self._options.lockstep
         self.create_subscription(Odometry, contract.ODOM, self._on_odom,
                                  reader_qos(contract.ODOM, lockstep))
@@ -494,29 +492,16 @@ class IsmcControllerNode(Node):
             self._sent.append((float(v), float(w)))
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
-        # Only what someone reads (a monitor, recorder or viewer that subscribes gets every
-        # step from then on; the topics are volatile): each publish costs the loop.  The
-        # messages are reused: publish() has serialized them when it returns.
-        header_stamp = None
-        for publisher, message, values in (
-                (self._surface_pub, self._surface_msg, (*out.surface, 0.0)),
-                (self._error_pub, self._error_msg, out.error),
-                (self._nominal_pub, self._nominal_msg, out.nominal),
-                (self._switching_pub, self._switching_msg, out.switching)):
-            if publisher.get_subscription_count() < 1:
-                continue
-            if header_stamp is None:
-                header_stamp = ns_to_stamp(stamp)
-            message.header.stamp = header_stamp
-            message.header.frame_id = self._options.base_frame_id
-            if len(values) == 3:
-                vector = message.vector
-                vector.x, vector.y, vector.z = float(values[0]), float(values[1]), \
-                    float(values[2])
-            else:
-                twist = message.twist
-                twist.linear.x, twist.angular.z = float(values[0]), float(values[1])
-            publisher.publish(message)
+        frame = self._options.base_frame_id
+        self._surface_pub.publish(vector3_stamped(stamp, frame, *out.surface))
+        self._error_pub.publish(vector3_stamped(stamp, frame, *out.error))
+        for publisher, (v, w) in ((self._nominal_pub, out.nominal),
+                                  (self._switching_pub, out.switching)):
+            msg = TwistStamped()
+            msg.header.stamp = ns_to_stamp(stamp)
+            msg.header.frame_id = frame
+            msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
+            publisher.publish(msg)
 
     def _publish_diagnostics(self) -> None:
         if self._fault is not None:
