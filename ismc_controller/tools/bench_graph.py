@@ -66,16 +66,19 @@ _INTERNALS = ((contract.SLIDING_SURFACE, Vector3Stamped),
               (contract.TRACKING_ERROR, Vector3Stamped),
               (contract.NOMINAL_CMD, TwistStamped),
               (contract.SWITCHING_CMD, TwistStamped))
-_TYPES = {contract.ODOM: Odometry, contract.REFERENCE: Odometry, contract.CMD_VEL: Twist,
-          contract.SLIDING_SURFACE: Vector3Stamped, contract.TRACKING_ERROR: Vector3Stamped,
-          contract.NOMINAL_CMD: TwistStamped, contract.SWITCHING_CMD: TwistStamped,
-          contract.DISTURBANCE: Vector3Stamped, contract.CLOCK: Clock}
+_CLASSES = {'nav_msgs/msg/Odometry': Odometry, 'geometry_msgs/msg/Twist': Twist,
+            'geometry_msgs/msg/TwistStamped': TwistStamped,
+            'geometry_msgs/msg/Vector3Stamped': Vector3Stamped,
+            'rosgraph_msgs/msg/Clock': Clock}
+#: The run's topics of the types above, by name (from the contract).
+_TYPES = {name: _CLASSES[topic.message_type] for name, topic in contract.TOPICS.items()
+          if topic.message_type in _CLASSES}
 #: What the run's monitor subscribes: everything (unrecorded) or the metrics' topics.
 MONITOR_ALL = ('odom', 'reference', 'cmd_vel', 'ismc/sliding_surface', 'ismc/tracking_error',
                'ismc/nominal_cmd', 'ismc/switching_cmd', 'sim_plant/disturbance')
 MONITOR_METRICS = tuple(contract.METRIC_TOPICS)
 #: What the recorder subscribes (the run's topics but the path; /diagnostics is silent here).
-RECORDER_TOPICS = tuple(t for t in contract.RUN_TOPICS if t != contract.REFERENCE_PATH)
+RECORDER_TOPICS = tuple(t for t in contract.RUN_TOPICS if t in _TYPES)
 
 
 def _sim_time(value: bool) -> list:
