@@ -479,11 +479,11 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
         return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
-                               executor_kind, list(extra_nodes), reference_rate)
+                               executor_kind, list(extra_nodes), reference_rate, metrics_only)
 
 
 def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
-                    reference_rate) -> RunOutcome:
+                    reference_rate, metrics_only=False) -> RunOutcome:
     context = _private_context(domain_id)
     nodes: list = []
     try:
