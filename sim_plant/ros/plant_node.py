@@ -213,6 +213,8 @@ class SimPlantNode(Node):
                 return
             self.started = True
             self._wall_start = time.monotonic()
+            self.get_logger().info(f'lock-step run starts: its peers were there after '
+                                   f'{self._wall_start - self._created:.1f} s')
             self._publish_step()
             return
         if self._awaiting:
@@ -399,8 +401,11 @@ class SimPlantNode(Node):
             self._joint_states.position = [float(a) for a in self._drive.encoder_angles]
             self._joint_states.velocity = [float(w) for w in self._drive.wheel_speeds]
             self._joint_states_pub.publish(self._joint_states)
-        self._disturbance_pub.publish(
-            vector3_stamped(stamp, self._options.base_frame_id, *p))
+        # Only when someone reads it (a recorder, a viewer; volatile: nothing is owed to a
+        # later subscriber): every publish costs the loop.
+        if self._disturbance_pub.get_subscription_count() > 0:
+            self._disturbance_pub.publish(
+                vector3_stamped(stamp, self._options.base_frame_id, *p))
 
     def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
         """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
