@@ -636,10 +636,9 @@ def batch_vs_scalar(count: int = 10_000, duration: float = 10.0, scalar_runs: in
     return {'batch': batch, 'scalar': scalar}
 
 
-
 @figure('batch_vs_scalar')
 def batch_vs_scalar_figure(bench: Bench) -> List[Row]:
-    """The batched closed loop at N = 10,000 (1,000 quick) against the scalar loop, one core."""
+    """Time the batched closed loop at N = 10,000 (1,000 quick) against the scalar loop."""
     result = batch_vs_scalar(count=1000 if bench.quick else 10_000,
                              scalar_runs=6 if bench.quick else 20)
     return [row('batch_vs_scalar', result['batch'], 'scenarios/s', 'scalar loop, same core',
@@ -648,7 +647,7 @@ def batch_vs_scalar_figure(bench: Bench) -> List[Row]:
 
 @figure('viewer')
 def viewer_figure(bench: Bench) -> List[Row]:
-    """A lock-step run without a viewer, with ismc_foxglove, and with a client on it."""
+    """Time a lock-step run without a viewer, with ismc_foxglove, and with a client on it."""
     from ismc_controller.system.scenarios import presets
     from ismc_controller.tools.viewer import bench_viewer, format_bench
     scenario = presets()['paper_b'].replace(plant={'duration': 3.0 if bench.quick else 6.0})
@@ -662,7 +661,7 @@ def viewer_figure(bench: Bench) -> List[Row]:
 
 @figure('fleet_scale')
 def fleet_scale_figure(bench: Bench) -> List[Row]:
-    """Lock-step steps/s of fleets of 1, 2, 4, 8, 16 robots against N times one robot."""
+    """Time fleets of 1, 2, 4, 8, 16 robots in lock-step against N times one robot."""
     from ismc_controller.tools.fleet import bench_fleet_scale
     sizes = (1, 2, 4) if bench.quick else (1, 2, 4, 8, 16)
     print('\n'.join(bench_fleet_scale(3.0 if bench.quick else 5.0, sizes=sizes)))
