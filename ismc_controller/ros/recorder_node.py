@@ -282,6 +282,7 @@ def parser() -> argparse.ArgumentParser:
                         help=OPTIONS['source_timestamps'][1])
     result.add_argument('--stamped-cmd-vel', action='store_true', default=None,
                         help=OPTIONS['stamped_cmd_vel'][1])
+    result.add_argument('--namespaces', metavar='NS,NS', help=OPTIONS['namespaces'][1])
     result.add_argument('--metadata-json', metavar='JSON', help=OPTIONS['metadata_json'][1])
     return result
 

@@ -299,7 +299,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             progress = Progress(expected_samples(scenario), scenario.name)  # terminal only
             while launcher.plant_running() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
-                progress.update(len(monitor.data[contract.TRACKING_ERROR]))
+                progress.update(_received(monitor) // len(contract.METRIC_TOPICS))
                 if first is None and _started(monitor):
                     first = time.monotonic()
                 gone = launcher.peer_failures()

@@ -689,7 +689,11 @@ def _apply_overrides(spec: SweepSpec, sets: Sequence[str], grid_points: Optional
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ismc_sweep SPEC --out DIR [--scheduler ADDR] [--workers N] ...``."""
-    parser = argparse.ArgumentParser(prog='ismc_sweep', description=__doc__.strip().split('\n')[0])
+    parser = argparse.ArgumentParser(
+        prog='ismc_sweep', description=__doc__.strip().split('\n')[0],
+        epilog='exit status: 0 the sweep finished (its table and summary written; rows that '
+        'fail their spec are results, not errors); 2 a bad spec, option or replay row; '
+        '130 interrupted (the same command resumes).')
     parser.add_argument('spec', nargs='?', help='a sweep spec file, or a shipped one by name '
                         '(matched_boundary, rate_and_filter, monte_carlo_paper)')
     parser.add_argument('--out', type=Path, help='output directory (default runs/sweeps/<name>)')
@@ -703,8 +707,9 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help='fix a parameter for every scenario (repeatable)')
     parser.add_argument('--grid-points', type=int, help='resample every linspace axis')
     parser.add_argument('--samples', type=int, help='Monte Carlo samples per grid point')
-    parser.add_argument('--no-plots', action='store_true')
-    parser.add_argument('--no-progress', action='store_true')
+    parser.add_argument('--no-plots', action='store_true', help='write no plots')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress bar (it is shown on a terminal only)')
     parser.add_argument('--replay', nargs=2, metavar=('DIR', 'INDEX'),
                         help='run row INDEX of the sweep in DIR over DDS (ismc_run) and '
                         'compare its metrics with the row')
