@@ -5,6 +5,7 @@
 #   make test-deps  install node, npm, the test client's npm packages and chromium if missing
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
+#   make robustness  the fault-injection suite: runs/robustness/robustness.json, table, plot
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
 #   make lint    flake8 and pep257 with ament's settings, and the license headers
@@ -62,7 +63,7 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test bench realtime bags sweep-demo lint clean requirements
+.PHONY: help venv test-deps demo test bench realtime robustness bags sweep-demo lint clean requirements
 
 help:
 	@sed -n '3,13p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
@@ -119,6 +120,12 @@ bench: venv
 realtime: venv
 	$(BIN)/python -m ismc_controller.tools.realtime $(REALTIME_ARGS)
 
+# The fault-injection suite (a few minutes): lock-step, seeded figures of every fault, the
+# bag corruption fuzz, one run through the fault relay over DDS, the 60-minute soak.
+# ROBUSTNESS_ARGS=--quick skips the soak and the DDS run.
+robustness: venv
+	$(BIN)/python -m ismc_controller.tools.robustness $(ROBUSTNESS_ARGS)
+
 # Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
 BAG_CASES := paper_a paper_b paper_c diff_drive_slip
 bags: venv
@@ -168,6 +175,7 @@ REQUIREMENTS_TOP_LEVEL := \
 	foxglove-sdk \
 	pytest \
 	pytest-timeout \
+	hypothesis \
 	colcon-common-extensions \
 	setuptools==68.1.2 \
 	wheel==0.42.0 \

@@ -245,8 +245,27 @@ class BagContents:
             self.end_time_ns = statistics.message_end_time
             self._chunk_offsets = [c.chunk_start_offset for c in summary.chunk_indexes]
             self._metadata_offsets = [(m.name, m.offset) for m in summary.metadata_indexes]
+            self._check_chunk_framing(summary.chunk_indexes)
             return
         self._scan_without_summary()
+
+    def _check_chunk_framing(self, chunk_indexes) -> None:
+        # Readers seek to a chunk by its index and never read the chunk record's own length,
+        # so a damaged length (up to 2^63) would pass unseen while --recover, which walks the
+        # framing, stops there: check that each record says what its index says (9 bytes a
+        # chunk, no allocation).
+        for index in chunk_indexes:
+            offset = index.chunk_start_offset
+            if not len(MCAP_MAGIC) <= offset <= self.file_size - 9:
+                raise BagError(self.path, 'chunk index points outside the file',
+                               offset=offset)
+            self._file.seek(offset)
+            opcode, length = struct.unpack('<BQ', self._file.read(9))
+            if opcode != Opcode.CHUNK or length + 9 != index.chunk_length:
+                raise BagError(self.path, f'chunk record at byte {offset} (opcode 0x{opcode:02x}, '
+                               f'{length} bytes) differs from its index ({index.chunk_length} '
+                               'bytes)', offset=offset)
+        self._file.seek(0)
 
     def _scan_without_summary(self) -> None:
         # A finished file without summary or statistics: count by reading it through, as

@@ -63,10 +63,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
-# This package's topics: type and the QoS their publishers offer (the run contract).
+# This package's topics: type and the QoS their publishers offer (the run contract); the
+# fault relay's are known too (recorded when asked for: a run without the relay has none).
 KNOWN_TOPICS = {name: (topic.message_type, to_rclpy(topic.qos))
-                for name, topic in contract.TOPICS.items()}
-DEFAULT_TOPICS = list(KNOWN_TOPICS)
+                for name, topic in {**contract.TOPICS, **contract.FAULT_TOPICS}.items()}
+DEFAULT_TOPICS = list(contract.TOPICS)
 
 #: The recorder's options (ROS parameters of these names): default and meaning.
 OPTIONS = {

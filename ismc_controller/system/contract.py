@@ -162,6 +162,21 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
           'ismc_controller, sim_plant'),
 )}
 
+#: The fault relay's topics (:mod:`ismc_controller.ros.fault_relay`), apart from
+#: :data:`TOPICS`: a run without the relay has none of them.  The controller is remapped to
+#: ``faults/odom`` and ``faults/cmd_vel``; the relay sits between those and the plant's
+#: ``odom`` and ``cmd_vel``, and publishes what it injected on ``faults/injected`` (one
+#: DiagnosticArray per step with faults, stamped with the step; one status per fault).
+FAULTY_ODOM = 'faults/odom'
+CONTROLLER_CMD_VEL = 'faults/cmd_vel'
+INJECTED_FAULTS = 'faults/injected'
+FAULT_TOPICS: Dict[str, Topic] = {t.name: t for t in (
+    Topic(FAULTY_ODOM, (_ODOMETRY,), STATE_QOS, 'fault_relay'),
+    Topic(CONTROLLER_CMD_VEL, (TWIST_STAMPED,), COMMAND_QOS, 'ismc_controller'),
+    Topic(INJECTED_FAULTS, ('diagnostic_msgs/msg/DiagnosticArray',), MONITOR_QOS,
+          'fault_relay'),
+)}
+
 #: The run's own topics (everything but the shared ``/diagnostics``).
 RUN_TOPICS = tuple(name for name in TOPICS if name != DIAGNOSTICS)
 #: What the metrics of a run are computed from.

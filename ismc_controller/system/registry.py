@@ -40,6 +40,7 @@ import dataclasses
 from typing import Any, Collection, Dict, Optional, Tuple, Union
 
 from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.core.faults import FaultParams, RelayNodeParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
 from ismc_controller.core.trajectories import TrajectoryParams
@@ -92,14 +93,23 @@ NODES: Dict[str, Tuple[TableRole, ...]] = {
 }
 
 
+#: Nodes outside the three of a run (not part of a Scenario or its parameters files): the
+#: fault relay of the robustness suite (:mod:`ismc_controller.ros.fault_relay`).
+AUXILIARY_NODES: Dict[str, Tuple[TableRole, ...]] = {
+    'fault_relay': (TableRole(FaultParams, 'faults'),
+                    TableRole(RelayNodeParams, 'relay_node')),
+}
+
+
 def node_tables(node: str) -> Tuple[TableRole, ...]:
     """
     Return the tables one node declares.
 
-    :param node: ``ismc_controller``, ``sim_plant`` or ``reference_publisher``.
+    :param node: ``ismc_controller``, ``sim_plant``, ``reference_publisher`` or an auxiliary
+        node (``fault_relay``).
     :raises KeyError: for another name.
     """
-    return NODES[node]
+    return NODES[node] if node in NODES else AUXILIARY_NODES[node]
 
 
 def all_roles() -> Tuple[TableRole, ...]:

@@ -441,8 +441,10 @@ def _private_context(domain_id: Optional[int] = None):
 
 # ------------------------------------------------------------------------- one process
 class _InProcess(_Launcher):
-    def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra):
-        self._scenario, self._lockstep = scenario, lockstep
+    def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra,
+                 faults=None):
+        self._scenario, self._lockstep, self._faults = scenario, lockstep, faults
+        self.relay = None
         self._common = {'context': context, 'namespace': namespace,
                         'cli_args': _clock_cli_args(namespace)}
         self._executor, self._nodes, self._extra = executor, nodes, extra
@@ -467,8 +469,15 @@ class _InProcess(_Launcher):
             self._add(factory(self._common['context'], self._common['namespace']))
         self._add(ReferencePublisher(parameter_overrides=self._overrides('reference_publisher'),
                                      **self._common))
+        common = dict(self._common)
+        if self._faults is not None:
+            from ismc_controller.tools.robustness import relay_node
+            self.relay = self._add(relay_node(self._scenario, self._faults, **self._common))
+            common['cli_args'] = (common['cli_args'] or ['--ros-args']) + [
+                '-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
+                '-r', f'{contract.CMD_VEL}:={contract.CONTROLLER_CMD_VEL}']
         self.controller = self._add(IsmcControllerNode(
-            parameter_overrides=self._overrides('ismc_controller'), **self._common))
+            parameter_overrides=self._overrides('ismc_controller'), **common))
 
     def start_plant(self):
         from sim_plant.ros.plant_node import SimPlantNode
@@ -500,7 +509,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
                    timeout: float = 600.0, domain_id: Optional[int] = None,
                    executor_kind: str = 'events', extra_nodes=(),
                    reference_rate: Optional[float] = None, rt_priority: int = 0,
-                   metrics_only: bool = False) -> RunOutcome:
+                   metrics_only: bool = False, faults=None) -> RunOutcome:
     """
     Run the three nodes and a monitor in one executor with a private context.
 
@@ -517,19 +526,25 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         :mod:`ismc_controller.tools.scheduling`).
     :param metrics_only: the monitor keeps only what the metrics need (``ismc_run``: every
         subscriber costs the loop, and the publishers skip what nobody reads); default: all.
+    :param faults: a :class:`~ismc_controller.core.faults.FaultParams`: insert the fault relay
+        between plant and controller (lock-step; :mod:`ismc_controller.tools.robustness`).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
     namespace = contract.qualify_namespace(namespace)
+    if faults is not None:
+        from ismc_controller.tools.robustness import with_relay
+        scenario = with_relay(scenario)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
         return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
-                               executor_kind, list(extra_nodes), reference_rate, metrics_only)
+                               executor_kind, list(extra_nodes), reference_rate, metrics_only,
+                               faults)
 
 
 def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
-                    reference_rate, metrics_only=False) -> RunOutcome:
+                    reference_rate, metrics_only=False, faults=None) -> RunOutcome:
     context = _private_context(domain_id)
     nodes: list = []
     try:
@@ -540,7 +555,8 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
         nodes.append(monitor)
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate)
-        launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra)
+        launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra,
+                              faults)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         plant = launcher.plant
@@ -551,6 +567,9 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
         if plant is not None:
             outcome.plant_counters = dict(plant.counters)
             outcome.monitor_data['plant_final_state'] = plant.state
+        if launcher.relay is not None:
+            outcome.monitor_data['relay'] = {'counters': dict(launcher.relay.counters),
+                                             'injected': launcher.relay.injected}
         return outcome
     finally:
         context.try_shutdown()
