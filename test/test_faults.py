@@ -18,7 +18,7 @@ import math
 
 from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath
 from ismc_controller.core.geometry import yaw_to_quaternion
-from ismc_controller.core.parameters import ParameterError, from_mapping, validate
+from ismc_controller.core.parameters import from_mapping, ParameterError, validate
 from ismc_controller.system.fault_simulation import simulate_faults
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
@@ -212,7 +212,6 @@ def test_a_wheel_radius_error_is_matched_and_ismc_rejects_it(case_b, baseline):
 
 @pytest.mark.parametrize('faults', [
     FaultParams(nonfinite_probability=0.05), FaultParams(bad_quaternion_probability=0.05),
-    FaultParams(stamp_back_probability=0.05), FaultParams(stamp_duplicate_probability=0.05),
 ])
 def test_corrupt_odometry_is_refused_and_commands_stay_within_limits(faults):
     # Limits on (as a robot has): every bad message refused and counted, every command
@@ -226,6 +225,24 @@ def test_corrupt_odometry_is_refused_and_commands_stay_within_limits(faults):
     assert figures.finite
     assert figures.max_command[0] <= 4.0 and figures.max_command[1] <= 6.0
     assert figures.rms_error <= 2.0 * clean.rms_error
+
+
+@pytest.mark.parametrize('kind', ['stamp_duplicate', 'stamp_back'])
+def test_a_stamp_repeated_with_another_pose_holds_the_robot_as_an_intruder_would(kind):
+    # Two poses for one recent stamp cannot be told from a second odometry source on the same
+    # clock (ros/intruders.py): the lock-step controller holds the robot (zero, law reset)
+    # until no conflict for guard_clear_time, then restarts with s(t0) = 0.  Every message
+    # so: the robot never moves.  A few (seed 3): held 0.5 s each, then tracking resumes and
+    # has settled by the end.
+    scenario = presets()['paper_b']
+    always = simulate_faults(scenario, FaultParams(**{f'{kind}_probability': 1.0}),
+                             keep_series=True)
+    assert always.counters['conflicting_odom'] > 1000
+    assert all(command == (0.0, 0.0) for command in always.applied[1:])  # held throughout
+    figures = simulate_faults(scenario, FaultParams(**{f'{kind}_probability': 0.001},
+                                                    seed=3), keep_series=True)
+    assert figures.counters['conflicting_odom'] == figures.injected[kind] >= 1
+    assert figures.final_error < 0.005 and figures.finite
 
 
 @pytest.mark.parametrize('faults', [FaultParams(freeze_time=5.0, freeze_duration=0.2),

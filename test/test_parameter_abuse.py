@@ -84,7 +84,7 @@ class _Rig:
         assert session.spin_until(self.driver.matched, ros_harness.MATCH_TIMEOUT)
         self.step = 0
 
-    def set(self, parameters):
+    def set_parameters(self, parameters):
         request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in parameters])
         future = self.client.call_async(request)
         assert self.session.spin_until(future.done, ros_harness.MATCH_TIMEOUT)
@@ -117,7 +117,7 @@ def test_every_invalid_set_is_refused_and_every_valid_one_applied(rig, parameter
                   for name, value in parameter_set]
     for parameter in parameters:
         before = rig.controller.law.params
-        [result] = rig.set([parameter])
+        [result] = rig.set_parameters([parameter])
         valid = expected_valid(before, parameter.name, parameter.value)
         assert result.successful == valid, (parameter.name, parameter.value, result.reason)
         if valid:
@@ -132,7 +132,7 @@ def test_every_invalid_set_is_refused_and_every_valid_one_applied(rig, parameter
 
 
 def test_the_node_still_controls_after_the_abuse(rig):
-    rig.set([Parameter('mode', value='ismc'), Parameter('kx', value=10.0)])
+    rig.set_parameters([Parameter('mode', value='ismc'), Parameter('kx', value=10.0)])
     v, w = rig.control_once()
     assert math.isfinite(v) and math.isfinite(w)
     assert rig.controller.counters['law_errors'] == 0

@@ -50,8 +50,8 @@ def intact(tmp_path_factory):
        where=strategies.floats(min_value=0.0, max_value=0.999),
        mask=strategies.integers(min_value=1, max_value=255),
        count=strategies.integers(min_value=1, max_value=8))
-def test_a_damaged_bag_gives_exit_2_and_one_line_never_a_traceback(intact, kind, where, mask,
-                                                                    count):
+def test_a_damaged_bag_gives_exit_2_and_one_line_never_a_traceback(
+        intact, kind, where, mask, count):
     data, path, verdict = intact
     damaged, what = bag_fuzz.corrupt(data, kind, where, mask, count)
     try:

@@ -370,3 +370,29 @@ class CommandPath:
         if p.saturation_w > 0.0:
             w = min(max(w, -p.saturation_w), p.saturation_w)
         return (v, w)
+
+
+#: The controller's conflict rule (:mod:`ismc_controller.ros.intruders`): how many recent
+#: (stamp, pose) pairs it remembers — 5 s at 200 Hz, as a second source's messages can lag
+#: the plant's by many steps (measured in one process: over 16).
+REMEMBERED_STAMPS = 1000
+
+
+def stamp_conflict(recent: Dict[int, Tuple[float, float, float]], stamp: int,
+                   pose: Tuple[float, float, float]) -> bool:
+    """
+    Tell whether ``stamp`` came recently with another pose (a second source); remember it.
+
+    The one rule of the controller node and of its ROS-free model.
+
+    :param recent: stamp → pose of the last :data:`REMEMBERED_STAMPS` messages (updated).
+    :param stamp: the new message's stamp [ns].
+    :param pose: its pose.
+    """
+    seen = recent.get(stamp)
+    if seen is not None:
+        return seen != pose
+    recent[stamp] = pose
+    if len(recent) > REMEMBERED_STAMPS:
+        del recent[next(iter(recent))]
+    return False

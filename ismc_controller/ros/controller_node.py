@@ -85,12 +85,14 @@ from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros.conversions import (diagnostic_array, ERROR, ns_to_stamp, OK,
                                              pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 # References (and odometry waiting for its reference) kept for lock-step matching; older
@@ -163,6 +165,8 @@ class IsmcControllerNode(Node):
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
                          'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
                          'reference_misaligned': 0, 'integral_corrections': 0}
+        self._intruders = IntruderWatch(self, contract.ODOM, contract.CMD_VEL, self.counters)
+        self.create_timer(1.0, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
         mode = 'lock-step' if self._options.lockstep else 'real time'
         self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
                                f'cmd_vel as {self._cmd_type.__name__}')
@@ -189,6 +193,13 @@ class IsmcControllerNode(Node):
             self._publish_command(*self._safe_command, stamp_to_ns(msg.header.stamp))
             return
         stamp = stamp_to_ns(msg.header.stamp)
+        if self._intruders.refuses(stamp, pose, self._options.lockstep,
+                                   self._options.guard_clear_time):
+            # A second odometry source (ros/intruders.py): in lock-step nothing of it is mixed
+            # in; the robot is held and tracking restarts (s(t0) = 0) once it has gone.
+            self._stop_tracking()
+            self._publish_command(0.0, 0.0, stamp)
+            return
         self._last_odom_receipt = self._now_ns()
         if self._options.lockstep:
             reference = self._references.get(stamp)
@@ -503,6 +514,14 @@ class IsmcControllerNode(Node):
             msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
             publisher.publish(msg)
 
+    def _watch_graph(self) -> None:
+        """Report a second odom publisher or another cmd_vel publisher (ros/intruders.py)."""
+        before = self._intruders.intruders
+        found = self._intruders.graph_intruders()
+        if found and found != before:
+            self.counters['graph_intruders'] += 1
+            self.get_logger().error('intruder on the domain: ' + '; '.join(found))
+
     def _publish_diagnostics(self) -> None:
         if self._fault is not None:
             level, message = ERROR, self._fault
@@ -510,9 +529,13 @@ class IsmcControllerNode(Node):
             level, message = WARN, 'no fresh odometry: holding the robot'
         else:
             level, message = OK, 'tracking'
+        if self._intruders.holding or (self._intruders.intruders and level == OK):
+            level, message = ERROR, 'intruder: ' + ('; '.join(self._intruders.intruders)
+                                                    or 'odometry from two sources')
         age = 'none' if self._last_odom_receipt is None \
             else f'{seconds(self._now_ns() - self._last_odom_receipt):.3f}'
-        values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode)
+        values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode,
+                      intruders='; '.join(self._intruders.intruders) or 'none')
         self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))
 
     def on_shutdown(self) -> None:

@@ -56,6 +56,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+
 def _fault_qos(name: str):
     return to_rclpy(contract.FAULT_TOPICS[name].qos)
 

@@ -26,7 +26,10 @@ so that a lock-step run through the fault relay equals this loop; a test compare
   command (``rejected_odom``);
 * a message stamped before the last one the law stepped on has no reference left (lock-step
   prunes them) and is **not answered** (``unanswered``);
-* a repeated stamp is a step with dt = 0: the law repeats its output;
+* a recent stamp repeated with the same pose (frozen odometry) is a step with dt = 0: the
+  law repeats its output; with another pose it is a second source (an intruder,
+  :mod:`ismc_controller.ros.intruders`): the robot is held (zero, law reset) until no
+  conflict for ``guard_clear_time`` of stamps (``conflicting_odom``);
 * the sliding-loss guard (``surface_guard``): max|s| above it → zero command, the law reset,
   zero until ``guard_clear_time`` of stamps has passed;
 * no accepted odometry for more than ``odom_timeout`` of simulated time → the law is reset
@@ -47,7 +50,7 @@ import math
 from typing import Callable, Dict, List, Optional, Tuple
 
 from ismc_controller.core.control_law import IsmcController
-from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath
+from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath, stamp_conflict
 from ismc_controller.core.geometry import quaternion_to_yaw, yaw_to_quaternion
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import Trajectory
@@ -106,9 +109,11 @@ class LockstepController:
         self._last_stamp: Optional[int] = None
         self._last_receipt: Optional[int] = None
         self._fault_since: Optional[int] = None
+        self._recent: Dict[int, Tuple[float, float, float]] = {}
+        self._conflict_since: Optional[int] = None
         self.surfaces: List[Tuple[float, float]] = []
-        self.counters = {'steps': 0, 'rejected_odom': 0, 'unanswered': 0, 'law_errors': 0,
-                         'guard_trips': 0, 'stale_events': 0}
+        self.counters = {'steps': 0, 'rejected_odom': 0, 'conflicting_odom': 0,
+                         'unanswered': 0, 'law_errors': 0, 'guard_trips': 0, 'stale_events': 0}
 
     def _stop(self) -> None:
         self.law.reset()
@@ -138,6 +143,15 @@ class LockstepController:
             self.counters['rejected_odom'] += 1
             return self._safe
         stamp = sample.stamp
+        if stamp_conflict(self._recent, stamp, pose):
+            self.counters['conflicting_odom'] += 1  # a second source: hold the robot
+            self._conflict_since = stamp
+        if self._conflict_since is not None:
+            if stamp == self._conflict_since or \
+                    seconds(stamp - self._conflict_since) < self._options.guard_clear_time:
+                self._stop()
+                return (0.0, 0.0)
+            self._conflict_since = None
         self._last_receipt = now
         if self._pruned_before is not None and stamp < self._pruned_before:
             self.counters['unanswered'] += 1

@@ -260,6 +260,7 @@ def fuzz_rows(bag: pathlib.Path, cases: int = 200, seed: int = 0) -> list:
     rows = [Row(f'bag_{kind}', f'{counts[kind]} copies', 'copies_breaking_the_rule',
                 len(failures[kind]), '0 (exit 2 and one line, or the intact verdict)',
                 not failures[kind]) for kind in KINDS]
-    rows.append(Row('bag_truncate', f'{counts["truncate"]} copies', 'recover_lost_a_complete_chunk',
+    rows.append(Row('bag_truncate', f'{counts["truncate"]} copies',
+                    'recover_lost_a_complete_chunk',
                     lost_chunks, '0', lost_chunks == 0))
     return rows
