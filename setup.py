@@ -61,6 +61,7 @@ setup(
             'ismc_check = ismc_controller.bag.check.cli:main',
             'ismc_sweep = ismc_controller.tools.sweep:main',
             'ismc_foxglove = ismc_controller.ros.foxglove_bridge:main',
+            'fault_relay = ismc_controller.ros.fault_relay:main',
         ],
     },
 )

@@ -257,3 +257,15 @@ def test_after_frozen_odometry_or_a_stuck_actuator_tracking_resumes(faults):
     assert figures.finite
     assert figures.max_command[0] <= 4.0 and figures.max_command[1] <= 6.0
     assert figures.final_error < 0.005
+
+
+def test_the_robustness_rows_have_the_report_keys_and_hold():
+    # `make robustness` writes these rows to robustness.json; the corruption and actuator
+    # rows are the representative subset run here (the sweeps are the tests above).
+    from ismc_controller.tools.robustness import corruption_rows, table
+    rows = corruption_rows()
+    assert [list(row.to_json()) for row in rows[:1]] == [
+        ['fault', 'level', 'metric', 'value', 'bound', 'held']]
+    failed = [row for row in rows if not row.held]
+    assert failed == [], table(failed)
+    assert table(rows).count('\n') == len(rows) + 1

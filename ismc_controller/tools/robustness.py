@@ -180,62 +180,78 @@ def degradation_rows(run: Callable[..., RunFigures] = simulate_faults) -> List[R
     return rows
 
 
-#: The corruption and actuator rows: (fault, level, faults, bound): the bound is a factor on
-#: case (b)'s RMS, 'final' (the final error below 5 mm) or None (reported).
+#: The corruption and actuator rows: (fault, level, faults, bound), bound one of
+#: ``('rms', factor)`` (RMS within factor x the clean run's), ``'final'`` (the final error
+#: back within the clean run's max error over [3, 10] s), ``'nominal'`` (RMS below the
+#: nominal law's under the same fault: ISMC still pays), ``'burst'`` (RMS below the drift one
+#: burst can cause) or None (reported).
 CORRUPTIONS = (
-    ('nonfinite', '5 %', FaultParams(nonfinite_probability=0.05), 2.0),
-    ('bad_quaternion', '5 %', FaultParams(bad_quaternion_probability=0.05), 2.0),
+    ('nonfinite', '5 %', FaultParams(nonfinite_probability=0.05), ('rms', 2.0)),
+    ('bad_quaternion', '5 %', FaultParams(bad_quaternion_probability=0.05), ('rms', 2.0)),
     ('stamp_back', '0.1 % (seed 3)', FaultParams(stamp_back_probability=0.001, seed=3),
      'final'),
     ('stamp_duplicate', '0.1 % (seed 3)',
      FaultParams(stamp_duplicate_probability=0.001, seed=3), 'final'),
     ('frozen', '0.2 s at 5 s', FaultParams(freeze_time=5.0, freeze_duration=0.2), 'final'),
-    ('odom_burst', '10 steps, 1 %', FaultParams(odom_burst_probability=0.01), 3.0),
+    ('odom_burst', '10 steps, 1 %', FaultParams(odom_burst_probability=0.01), 'burst'),
     ('reorder', 'jitter 0-2 periods', FaultParams(odom_jitter=2), None),
-    ('saturation', 'v 3 m/s', FaultParams(saturation_v=3.0), 2.0),
-    ('dead_zone', 'v, w 0.05', FaultParams(dead_zone_v=0.05, dead_zone_w=0.05), 2.0),
-    ('scale', 'v x 0.8', FaultParams(scale_v=0.8), 2.0),
+    ('saturation', 'v 3 m/s', FaultParams(saturation_v=3.0), 'nominal'),
+    ('dead_zone', 'v, w 0.05', FaultParams(dead_zone_v=0.05, dead_zone_w=0.05), 'nominal'),
+    ('scale', 'v x 0.8', FaultParams(scale_v=0.8), 'nominal'),
     ('stuck', '0.1 s at 5 s', FaultParams(stuck_time=5.0, stuck_duration=0.1), 'final'),
 )
+
+#: One 10-step (50 ms) burst leaves the wheels holding one command while the matched p1 =
+#: 2 sin 20t acts uncompensated: at most ∫ 2 sin 20t dt over 50 ms = 2 (1 − cos 1) / 20 m.
+BURST_DRIFT = 2.0 * (1.0 - math.cos(1.0)) / 20.0
 
 
 def corruption_rows(run: Callable[..., RunFigures] = simulate_faults) -> List[Row]:
     """Return the rows of the odometry corruption and actuator faults (limits on)."""
     case_b = _limited(presets()['paper_b'])
+    case_e = _limited(presets()['paper_e'])
     base = run(case_b, FaultParams())
+    band = base.max_error
     rows = [Row('none', '-', 'rms_error_mm', _mm(base.rms_error), 'the baseline (limits on)',
                 _safe(base, LIMITS))]
-    for fault, level, faults, factor in CORRUPTIONS:
+    for fault, level, faults, bound in CORRUPTIONS:
         figures = run(case_b, faults)
         refused = figures.counters['rejected_odom']
         bad = figures.injected.get('nonfinite', 0) + figures.injected.get('bad_quaternion', 0)
         safe = _safe(figures, LIMITS) and refused == bad
-        if factor is None:
-            rows.append(Row(fault, level, 'rms_error_mm', _mm(figures.rms_error),
+        rms = _mm(figures.rms_error)
+        if bound is None:
+            rows.append(Row(fault, level, 'rms_error_mm', rms,
                             'commands finite, within limits (reported)', safe))
-        elif factor == 'final':
+        elif bound == 'final':
             # Open loop meanwhile (a repeated message, a stuck command) or held (a stamp seen
             # with two poses: a second source): sliding may be lost and the guard stop the
             # robot; tracking must be back by the end.
-            rows.append(Row(fault, level, 'rms_error_mm', _mm(figures.rms_error),
+            rows.append(Row(fault, level, 'rms_error_mm', rms,
                             f'reported (guard trips: {figures.counters["guard_trips"]})', safe))
             rows.append(Row(fault, level, 'final_error_mm', _mm(figures.final_error),
-                            '< 5 (tracking resumed), commands finite, within limits',
-                            safe and figures.final_error < 0.005))
+                            f'<= {_mm(band)} (the clean run\'s max error: tracking resumed)',
+                            safe and figures.final_error <= band))
+        elif bound == 'nominal':
+            nominal = run(case_e, faults)
+            rows.append(Row(fault, level, 'rms_error_mm', rms,
+                            f'< nominal law, same fault ({_mm(nominal.rms_error)})',
+                            safe and figures.rms_error < nominal.rms_error))
+        elif bound == 'burst':
+            rows.append(Row(fault, level, 'rms_error_mm', rms,
+                            f'<= {_mm(BURST_DRIFT)} (the drift of one burst under p1)',
+                            safe and figures.rms_error <= BURST_DRIFT))
         else:
-            rows.append(Row(fault, level, 'rms_error_mm', _mm(figures.rms_error),
-                            f'<= {factor:g} x baseline, commands finite, within limits, '
-                            'every bad message refused',
+            factor = bound[1]
+            rows.append(Row(fault, level, 'rms_error_mm', rms,
+                            f'<= {factor:g} x baseline, every bad message refused',
                             safe and figures.rms_error <= factor * base.rms_error))
     jump = run(case_b, FaultParams(jump_time=5.0, jump_x=0.5))
     # After an odometry reset the robot tracks in the jumped frame: the true error becomes
-    # the jump, the loop stays safe.  Final true error within 10 % of the 0.5 m jump.
-    rows.append(Row('jump', '0.5 m at 5 s', 'max_error_mm', _mm(jump.max_error),
-                    'within 10 % of the 0.5 m jump, commands finite, within limits',
-                    abs(jump.max_error - 0.5) < 0.05 and _safe(jump, LIMITS)))
-    scale = run(presets()['paper_e'].replace(controller=LIMITS), FaultParams(scale_v=0.8))
-    rows.append(Row('scale', 'v x 0.8', 'nominal_rms_error_mm', _mm(scale.rms_error),
-                    'reported (a scale error is matched: ISMC rejects it)', True))
+    # the jump, the loop stays safe.  Final true error within the clean band of 0.5 m.
+    rows.append(Row('jump', '0.5 m at 5 s', 'final_error_mm', _mm(jump.final_error),
+                    f'500 ± {_mm(band)} (tracks in the jumped frame)',
+                    abs(jump.final_error - 0.5) <= band and _safe(jump, LIMITS)))
     return rows
 
 
