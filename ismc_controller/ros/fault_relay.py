@@ -34,6 +34,8 @@ the relay waits ``answer_timeout`` (wall) at most.  A step in which nothing reac
 controller is answered at once with the held command (the robot's zero-order hold), so loss
 never costs the plant's ``lockstep_timeout``.  Exactly the loop of
 :func:`ismc_controller.system.fault_simulation.simulate_faults` (a test compares them).
+A delayed message carries its own stamp and pose but the twist of the step it is delivered
+in (the lock-step law does not read the twist).
 """
 
 from __future__ import annotations
