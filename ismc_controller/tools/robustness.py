@@ -230,7 +230,7 @@ def corruption_rows(run: Callable[..., RunFigures] = simulate_faults) -> List[Ro
             rows.append(Row(fault, level, 'rms_error_mm', rms,
                             f'reported (guard trips: {figures.counters["guard_trips"]})', safe))
             rows.append(Row(fault, level, 'final_error_mm', _mm(figures.final_error),
-                            f'<= {_mm(band)} (the clean run\'s max error: tracking resumed)',
+                            f'<= {_mm(band)} (the max error of the clean run: tracking resumed)',
                             safe and figures.final_error <= band))
         elif bound == 'nominal':
             nominal = run(case_e, faults)
