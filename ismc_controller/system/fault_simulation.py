@@ -238,10 +238,10 @@ def simulate_faults(scenario: Scenario, faults: FaultParams, *,
             max_surface = max(max_surface, abs(s1), abs(s2))
             segment_surface = max(segment_surface, abs(s1), abs(s2))
         controller.surfaces.clear()
-        if segment_steps is not None:
+        if segment_steps is not None and t >= window[0]:  # the transient is not the soak's
             segment_squares += error * error
             segment_count += 1
-            if k and k % segment_steps == 0:
+            if k % segment_steps == 0 and segment_count:
                 figures.segments.append((t, math.sqrt(segment_squares / segment_count),
                                          segment_surface))
                 segment_squares, segment_count, segment_surface = 0.0, 0, 0.0

@@ -265,26 +265,28 @@ def soak_rows(minutes: float = 60.0) -> List[Row]:
     """Return the soak's rows: 60 simulated minutes of case (b), lock-step, full speed."""
     scenario = presets()['paper_b'].replace(plant={'duration': 60.0 * minutes})
     memory: Dict[int, float] = {}
-    marks = {int(round(m * 60 * 200)) for m in (10.0, minutes)}
+    segment = 60.0 * minutes / 6.0          # 10 minutes of the hour
+    first_mark = int(round(segment * 200))  # 200 Hz: the end of the first segment
 
     def progress(step, _controller):
-        if step in marks or step - 1000 < max(marks) <= step:
+        if step >= first_mark:
             memory[step] = _rss_mb()
 
     started = time.monotonic()
     figures = simulate_faults(scenario, FaultParams(), window=(3.0, 60.0 * minutes),
-                              progress=progress, segment=600.0)
+                              progress=progress, segment=segment)
     wall = time.monotonic() - started
     first, last = figures.segments[0], figures.segments[-1]
-    growth = max(memory.values()) - memory[min(memory)] if len(memory) > 1 else 0.0
+    growth = max(memory.values()) - memory[min(memory)] if memory else math.nan
     level = f'{minutes:g} min'
     return [
         Row('soak', level, 'rms_error_mm', _mm(figures.rms_error), 'reported', figures.finite),
-        Row('soak', level, 'last_over_first_10min_rms', round(last[1] / first[1], 4),
+        Row('soak', level, 'last_over_first_sixth_rms', round(last[1] / first[1], 4),
             '<= 1.1', last[1] <= 1.1 * first[1]),
-        Row('soak', level, 'last_over_first_10min_max_s', round(last[2] / first[2], 4),
+        Row('soak', level, 'last_over_first_sixth_max_s', round(last[2] / first[2], 4),
             '<= 1.1 (no drift of the integral)', last[2] <= 1.1 * first[2]),
-        Row('soak', level, 'rss_growth_mb', round(growth, 2), '< 5', growth < 5.0),
+        Row('soak', level, 'rss_growth_mb', round(growth, 2), '< 5 (after the first sixth)',
+            growth < 5.0),
         Row('soak', level, 'wall_seconds', round(wall, 1), 'reported', True),
     ]
 
