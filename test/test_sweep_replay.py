@@ -62,9 +62,11 @@ def test_replayed_rows_have_the_rows_metrics(tmp_path):
         for key in COMPARED:
             assert metrics[key] == pytest.approx(row[key], rel=1e-8, abs=1e-12), key
         replayed = yaml.safe_load((run_dir / 'scenario.yaml').read_text(encoding='utf-8'))
-        parameters = replayed['sim_plant']['ros__parameters']
-        assert parameters['initial_theta'] == row['plant.initial_theta']
-        assert replayed['ismc_controller']['ros__parameters']['surface_guard'] == 0.0
+        # Parameters files key each node as /**/<node> (they apply in any namespace).
+        sections = {key.split('/')[-1]: value['ros__parameters']
+                    for key, value in replayed.items()}
+        assert sections['sim_plant']['initial_theta'] == row['plant.initial_theta']
+        assert sections['ismc_controller']['surface_guard'] == 0.0
 
 
 def test_replay_of_a_missing_row_is_a_clear_error(tmp_path, capsys):

@@ -49,7 +49,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath, RelayNodeParams
 from ismc_controller.core.timing import period_nanoseconds
 from ismc_controller.ros.conversions import ns_to_stamp, pose_from_odometry, stamp_to_ns
-from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import to_rclpy, topic_qos
 from ismc_controller.system import contract
@@ -200,7 +200,10 @@ class FaultRelay(Node):
 
 def main(args=None) -> int:
     """Entry point of ``ros2 run ismc_controller fault_relay``."""
-    return run_node(FaultRelay, args)
+    return run_node(FaultRelay, args, help_text=lambda: node_help(
+        'fault_relay', 'Relay odom and cmd_vel between the plant and the controller (lock-step), '
+        'injecting the faults of the fault table and publishing what it injected on '
+        'faults/injected.'))
 
 
 if __name__ == '__main__':

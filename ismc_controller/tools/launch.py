@@ -365,12 +365,22 @@ def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
     metrics = {}
     commands = data[contract.CMD_VEL] if lockstep \
         else data[contract.CMD_VEL][monitor.early_commands:]
+    missing_commands = 0
+    if not lockstep and commands:
+        # A monitor that fell behind a fast real-time loop loses some commands (it runs on the
+        # normal scheduler): the error and surface figures stay whole; TV(u) and the largest
+        # command are over the commands it received (the last repeated adds nothing to either).
+        samples_seen = len({stamp for stamp, _ in data[contract.TRACKING_ERROR]})
+        missing_commands = max(0, samples_seen - len(commands))
+        commands = list(commands) + [commands[-1]] * missing_commands
     try:
         metrics = series_metrics(data[contract.TRACKING_ERROR],
                                  data[contract.SLIDING_SURFACE], commands)
     except ValueError as exc:
         failures.append(f'no metrics: {exc}')
     samples = len({stamp for stamp, _ in data[contract.TRACKING_ERROR]})
+    if missing_commands:
+        metrics['commands_missing_at_monitor'] = missing_commands
     if lockstep:
         expected = expected_samples(scenario)
         metrics['expected_samples'] = expected
