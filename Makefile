@@ -5,6 +5,7 @@
 #   make test-deps  install node, npm, the test client's npm packages and chromium if missing
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
+#   make test-realtime  the suite's real-time tests with three runs per rate (~5 min)
 #   make robustness  the fault-injection suite: runs/robustness/robustness.json, table, plot
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
@@ -63,10 +64,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test bench realtime robustness bags sweep-demo lint clean requirements
+.PHONY: help venv test-deps demo test test-realtime bench realtime robustness bags sweep-demo lint clean requirements
 
 help:
-	@sed -n '3,13p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,14p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -111,6 +112,10 @@ test-deps:
 test: venv test-deps
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
+
+# The real-time tests of the suite (one run per rate there) with three runs per rate.
+test-realtime: venv
+	ISMC_REALTIME_REPEAT=3 $(BIN)/python -m pytest -q test/test_realtime.py $(PYTEST_ARGS)
 
 bench: venv
 	$(BIN)/python -m ismc_controller.tools.bench $(BENCH_ARGS)

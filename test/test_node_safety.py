@@ -590,7 +590,10 @@ def test_controller_process_stops_the_robot_on_sigint(tmp_path):
     ('sim_plant.ros.plant_node', 'odom', STATE_QOS),
     ('ismc_controller.ros.reference_node', 'reference', REFERENCE_QOS)])
 def test_node_process_exits_cleanly_on_sigint(tmp_path, module, topic, qos):
-    child = ChildProcess(tmp_path, module, '-p', 'lockstep:=false')
+    # The real-time plant waits up to start_timeout for a controller and a reference that
+    # this test does not start: one second, not the default 30.
+    extra = ('-p', 'start_timeout:=1.0') if module.startswith('sim_plant') else ()
+    child = ChildProcess(tmp_path, module, '-p', 'lockstep:=false', *extra)
     try:
         with ros_harness.ros_session() as session:
             listener = session.add(Node, node_name='listener')

@@ -15,26 +15,36 @@
 """
 Process tier: the real-time loop as a robot runs it — three processes, case (b), 10 s.
 
-Bounds on errors, never on time.  Each rate (100, 200, 500, 1000 Hz) runs three times, with
-the scheduling ``ismc_run`` uses by default (``--rt-priority auto``: SCHED_FIFO when the
-machine permits it, :mod:`ismc_controller.tools.scheduling`).  What is asserted, and why:
+Bounds on errors, never on time.  Each rate (100, 200, 500, 1000 Hz) runs once here and
+three times under ``make test-realtime`` (``ISMC_REALTIME_REPEAT=3``; ``make realtime``
+prints the same matrix as a table), with the scheduling ``ismc_run`` uses by default
+(``--rt-priority auto``: SCHED_FIFO when the machine permits it,
+:mod:`ismc_controller.tools.scheduling`).  The baseline is the lock-step RMS of the ROS-free
+simulation of the scenario the real-time run commands — at the same rate, with the same
+command limits (:func:`~ismc_controller.tools.launch.with_real_time_limits`): the loop's
+ideal.  What is asserted, and why:
 
 * never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s), and
   no run diverges: RMS[3, 10] < 0.1 m at 100–500 Hz, < 0.5 m at 1 kHz (before the fixes:
   661 mm to 125 m);
-* at 100 and 200 Hz: RMS[3, 10] ≤ 2× the lock-step RMS of the ROS-free simulation at the
-  rate (4× without real-time scheduling).  The robot latches its command at its ticks and
-  the controller predicts (:mod:`ismc_controller.core.latency`): the ideal of that loop is
-  1.0–1.05× lock-step; measured here 1.27–1.38× with the machine loaded by other jobs;
-* at 500 Hz and 1 kHz only the divergence bound: the loop alone takes 1.5 of the 2 cores at
-  500 Hz, and a run that loses sliding in a stall (max|s| up to 0.2 at 500 Hz, 1.55 once at
-  100 Hz in a full-suite run) still tracks; the spec's |s| ≤ 0.03 is reported by
-  ``make realtime`` for every run, not asserted here (it held in most runs, not in all);
+* at 100, 200 and 500 Hz: RMS[3, 10] ≤ 2× that baseline (4× without real-time scheduling)
+  and max|s| ≤ the spec's 0.03 — or 1.5× the lock-step max|s| where the discretisation alone
+  comes near 0.03 (100 Hz: 0.026).  The robot latches its command at its ticks and the
+  controller predicts (:mod:`ismc_controller.core.latency`); measured on the idle 2-core
+  machine: 0.83–1.10× lock-step, max|s| ≤ 0.027 (the README's table);
+* at 1 kHz only the divergence bound: the loop does not fit on two cores in Python (the plant
+  reaches 400–550 steps/s and reports it);
 * with one more process burning a core for the whole run (200 Hz): the same bounds as
   without it — under SCHED_FIFO the burner cannot take the loop's CPU; without, 4×.
+
+A run that misses a bound fails with its figures: the RMS per second, the largest gap
+between the odometry stamps the monitor saw (a stall of the loop shows there), the load,
+and the warnings of the nodes' logs.
 """
 
 import multiprocessing
+import os
+import pathlib
 import time
 
 import pytest
@@ -46,9 +56,13 @@ from ismc_controller.system.scenarios import presets  # noqa: E402,I100
 from ismc_controller.system.simulation import simulate  # noqa: E402
 from ismc_controller.tools import scheduling  # noqa: E402
 from ismc_controller.tools.launch import REAL_TIME_LIMITS, run_processes  # noqa: E402
+from ismc_controller.tools.launch import with_real_time_limits  # noqa: E402
 
 DIVERGED = 0.1           # [m] RMS
+SURFACE_BOUND = 0.03     # the spec's max|s| (config/specs/paper_b.yaml)
+REPEAT = int(os.environ.get('ISMC_REALTIME_REPEAT', '1'))
 RT_PRIORITY, SCHEDULING = scheduling.resolve('auto', True)
+RUNS = list(range(1, REPEAT + 1))
 
 
 def _burn(stop_at: float) -> None:
@@ -57,9 +71,14 @@ def _burn(stop_at: float) -> None:
         x = (x * 1103515245 + 12345) & 0x7FFFFFFF
 
 
+def _baseline(scenario):
+    """Return the lock-step metrics of the scenario as the real-time run commands it."""
+    return simulate(with_real_time_limits(scenario)).metrics()
+
+
 def _run(rate, tmp_path):
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate})
-    lockstep_rms = simulate(scenario).metrics()['rms_position_error']
+    lockstep = _baseline(scenario)
     outcome = run_processes(scenario, lockstep=False, work_dir=tmp_path, timeout=120,
                             rt_priority=RT_PRIORITY)
     assert not outcome.failures, outcome.failures
@@ -71,35 +90,85 @@ def _run(rate, tmp_path):
     assert outcome.metrics['rms_position_error'] < bound, outcome.metrics
     assert 0.0 < outcome.wall['rate_reached'] <= rate * 1.01
     assert 0.0 <= outcome.wall['periods_within_10_percent'] <= 1.0
-    return outcome, lockstep_rms
+    return outcome, lockstep
 
 
-def _assert_tracks(outcome, lockstep_rms):
+def _windows(outcome):
+    """Return the RMS position error per second of the run [mm], for a failure's message."""
+    sums = {}
+    errors = outcome.monitor_data.get('ismc/tracking_error') or []
+    for stamp, error in errors:
+        second = int((stamp - errors[0][0]) // 1_000_000_000)
+        total, count = sums.get(second, (0.0, 0))
+        sums[second] = (total + error[0] ** 2 + error[1] ** 2, count + 1)
+    return ' '.join(f'{k}:{1e3 * (total / count) ** 0.5:.1f}'
+                    for k, (total, count) in sorted(sums.items()))
+
+
+def _largest_gap(outcome):
+    """Return the largest interval between the odometry stamps the monitor saw [s], and when."""
+    stamps = sorted({stamp for stamp, _ in outcome.monitor_data.get('ismc/tracking_error')
+                     or []})
+    if len(stamps) < 2:
+        return None, None
+    gap, at = max((b - a, a) for a, b in zip(stamps, stamps[1:]))
+    return gap * 1e-9, (at - stamps[0]) * 1e-9
+
+
+def _log_lines(outcome, name, words=('WARN', 'ERROR', 'late', 'rate', 'finished')):
+    path = pathlib.Path(outcome.work_dir or '.') / f'{name}.log'
+    if not path.exists():
+        return []
+    return [line for line in path.read_text(encoding='utf-8', errors='replace').splitlines()
+            if any(word in line for word in words)][-12:]
+
+
+def _surface_bound(lockstep):
+    return max(SURFACE_BOUND, 1.5 * max(lockstep['max_abs_s1'], lockstep['max_abs_s2']))
+
+
+def _assert_tracks(outcome, lockstep):
     metrics = outcome.metrics
-    figures = (metrics['rms_position_error'], lockstep_rms, metrics['max_abs_s1'],
-               metrics['max_abs_s2'], outcome.wall, SCHEDULING)
     factor = 2.0 if RT_PRIORITY else 4.0
-    assert metrics['rms_position_error'] <= factor * lockstep_rms, figures
+    rms, baseline = metrics['rms_position_error'], lockstep['rms_position_error']
+    surface = max(metrics['max_abs_s1'], metrics['max_abs_s2'])
+    if rms > factor * baseline or (RT_PRIORITY and surface > _surface_bound(lockstep)):
+        gap, at = _largest_gap(outcome)
+        report = [f'RMS {rms * 1e3:.2f} mm (bound {factor:g} x lock-step {baseline * 1e3:.2f} '
+                  f'mm: {rms / baseline:.2f}x); max|s| {metrics["max_abs_s1"]:.3f}, '
+                  f'{metrics["max_abs_s2"]:.3f} (bound {_surface_bound(lockstep):.3f}, '
+                  f'lock-step {lockstep["max_abs_s1"]:.3f}, {lockstep["max_abs_s2"]:.3f}); '
+                  f'{SCHEDULING}',
+                  f'wall: {outcome.wall}',
+                  f'RMS per second [mm]: {_windows(outcome)}',
+                  f'largest odometry gap at the monitor: {gap} s at t = {at} s',
+                  f'load average: {os.getloadavg()}']
+        for name in ('sim_plant', 'ismc_controller', 'reference_publisher'):
+            report += [f'{name}: {line}' for line in _log_lines(outcome, name)]
+        pytest.fail('\n'.join(report))
 
 
-@pytest.mark.parametrize('run', [1, 2, 3])
-@pytest.mark.parametrize('rate', [100.0, 200.0])
+@pytest.mark.parametrize('run', RUNS)
+@pytest.mark.parametrize('rate', [100.0, 200.0, 500.0])
 def test_real_time_tracks_within_twice_the_lockstep_error(rate, run, tmp_path):
     _assert_tracks(*_run(rate, tmp_path))
 
 
-@pytest.mark.parametrize('run', [1, 2, 3])
-@pytest.mark.parametrize('rate', [500.0, 1000.0])
-def test_real_time_at_500_hz_and_1_khz_stays_bounded_and_reports_its_rate(rate, run, tmp_path):
-    _run(rate, tmp_path)
+@pytest.mark.parametrize('run', RUNS)
+def test_real_time_at_1_khz_stays_bounded_and_reports_its_rate(run, tmp_path):
+    outcome, _ = _run(1000.0, tmp_path)
+    finished = _log_lines(outcome, 'sim_plant', ('run finished',))
+    assert finished and 'odometry periods within 10 %' in finished[-1], finished
+    if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %
+        assert 'the rate was NOT held' in finished[-1], (outcome.wall, finished)
 
 
 def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
     burner = multiprocessing.Process(target=_burn, args=(time.monotonic() + 60.0,))
     burner.start()
     try:
-        outcome, lockstep_rms = _run(200.0, tmp_path)
+        outcome, lockstep = _run(200.0, tmp_path)
     finally:
         burner.terminate()
         burner.join()
-    _assert_tracks(outcome, lockstep_rms)
+    _assert_tracks(outcome, lockstep)

@@ -174,6 +174,13 @@ def test_killed_recorder_file_is_recoverable(tmp_path):
                 for pid in recorder_pids(str(bag)):
                     os.kill(pid, signal.SIGKILL)
                     killed.append(pid)
+                # The run has nothing more to show: end it (the plant's Ctrl-C) instead of
+                # waiting for its timeout.
+                plants = processes_with('plant_node', str(tmp_path / 'logs'))
+                if killed and plants:
+                    time.sleep(0.5)
+                    for pid in plants:
+                        os.kill(pid, signal.SIGINT)
                 return
             time.sleep(0.05)
     killer = threading.Thread(target=kill_when_enough, daemon=True)
@@ -202,6 +209,11 @@ def test_killed_recorder_file_is_recoverable(tmp_path):
 
 def recorder_pids(output: str) -> list:
     """Return the PIDs of live recorder processes writing ``output``."""
+    return processes_with('recorder_node', output)
+
+
+def processes_with(*words: str) -> list:
+    """Return the PIDs of live processes whose command line holds every one of ``words``."""
     pids = []
     for entry in pathlib.Path('/proc').iterdir():
         if entry.name.isdigit():
@@ -209,7 +221,7 @@ def recorder_pids(output: str) -> list:
                 cmdline = (entry / 'cmdline').read_bytes().decode(errors='replace')
             except OSError:
                 continue
-            if 'recorder_node' in cmdline and output in cmdline:
+            if all(word in cmdline for word in words):
                 pids.append(int(entry.name))
     return pids
 

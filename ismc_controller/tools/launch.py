@@ -123,6 +123,20 @@ def expected_samples(scenario: Scenario) -> int:
 REAL_TIME_LIMITS = {'v_max': 4.0, 'w_max': 6.0}
 
 
+def with_real_time_limits(scenario: Scenario) -> Scenario:
+    """
+    Return ``scenario`` with :data:`REAL_TIME_LIMITS` where it sets no limit of its own.
+
+    What a real-time run commands (:func:`prepare`), and so the lock-step baseline a
+    real-time run is compared with: the ROS-free simulation of this scenario is the loop's
+    ideal.  Against the unlimited preset the comparison would charge the saturated start-up
+    (case (b) at 200 Hz: 4.44 mm limited, 3.43 mm unlimited, 1.29×) to the real-time loop.
+    """
+    limits = {name: value for name, value in REAL_TIME_LIMITS.items()
+              if getattr(scenario.controller, name) == 0.0}
+    return scenario.replace(controller=limits) if limits else scenario
+
+
 def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
             reference_rate: Optional[float] = None) -> Scenario:
     """
@@ -139,19 +153,16 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
     :param reference_rate: real time: the reference's rate [Hz] instead of the control rate.
     """
     reference = {'lockstep': lockstep}
-    controller = {}
     if not lockstep:
         reference['publish_rate'] = reference_rate or scenario.plant.odom_rate
-        controller = {name: value for name, value in REAL_TIME_LIMITS.items()
-                      if getattr(scenario.controller, name) == 0.0}
+        scenario = with_real_time_limits(scenario)
     return scenario.replace(
         # In lock-step /clock is read by the reference publisher's tick subscription (made
         # once it has seen the plant's clock) and by the time sources of the reference
         # publisher and the controller (use_sim_time): the plant waits for all three.
         plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers,
                     'min_clock_subscribers': 3 if lockstep else 1},
-        controller_node={'lockstep': lockstep}, controller=controller,
-        reference_node=reference)
+        controller_node={'lockstep': lockstep}, reference_node=reference)
 
 
 def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:

@@ -16,9 +16,9 @@
 ``make realtime``: the real-time loop at several control rates, as a table of figures.
 
 Case (b), three processes over DDS, ``--repeat`` runs per rate: RMS[3, 10] against the
-lock-step RMS of the ROS-free simulation at the same rate (the baseline, computed in the same
-run), max|s1|, max|s2|, the largest command, the control rate reached, the share of periods
-within 10 % of nominal, the odometry → command latency (p50, p99), the guard trips, and
+lock-step RMS of the ROS-free simulation at the same rate with the same command limits (the
+baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
+command, the control rate reached, the share of periods within 10 % of nominal, the odometry → command latency (p50, p99), the guard trips, and
 whether the run diverged (RMS above 0.5 m).  ``--stress`` runs one extra process that burns a
 core for the whole run.  Nothing here asserts: a slower machine gives other figures, not a
 failure; the table and ``realtime.json`` are the report.
@@ -50,9 +50,10 @@ def _burn(stop_at: float) -> None:
 def run_rate(rate: float, repeat: int, duration: float, stress: bool,
              reference_rate: Optional[float] = None, rt_priority: int = 0) -> List[dict]:
     """Run case (b) in real time at one rate ``repeat`` times; return one row per run."""
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.tools.launch import run_processes, with_real_time_limits
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate, 'duration': duration})
-    lockstep_rms = simulate(scenario).metrics()['rms_position_error']
+    # The baseline: the scenario as the real-time run commands it (the real-time limits).
+    lockstep_rms = simulate(with_real_time_limits(scenario)).metrics()['rms_position_error']
     rows = []
     for index in range(repeat):
         burner = None

@@ -316,10 +316,18 @@ class SimPlantNode(Node):
         self.wall_time = time.monotonic() - (self._wall_start or time.monotonic())
         simulated = seconds(self._step * self._period_ns)
         speed = simulated / self.wall_time if self.wall_time > 0 else float('inf')
+        held = ''
+        steps = self.counters['steps']
+        if not self._options.lockstep and steps:
+            # Real time: whether the rate was held, in the log as in /diagnostics.
+            within = 1.0 - self.counters['off_rate_periods'] / steps
+            held = (f'; {100 * within:.1f} % of the odometry periods within 10 % of '
+                    f'{seconds(self._period_ns) * 1e3:g} ms'
+                    + ('' if within >= 0.99 else ' — the rate was NOT held'))
         self.get_logger().info(
             f'run finished: {self._step} steps, {simulated:g} s simulated in '
             f'{self.wall_time:.2f} s wall ({speed:.1f}× real time), '
-            f'{self.counters["missed_steps"]} missed')
+            f'{self.counters["missed_steps"]} missed{held}')
 
     # ----------------------------------------------------------------------------- real time
     def _on_realtime_timer(self) -> None:
