@@ -19,8 +19,8 @@ Case (b), three processes over DDS, ``--repeat`` runs per rate: RMS[3, 10] again
 lock-step RMS of the ROS-free simulation at the same rate with the same command limits (the
 baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
 command, the control rate reached, the share of periods within 10 % of nominal, the
-odometry → command latency (p50, p99), the guard trips, and whether the run diverged (RMS above 0.5 m).  ``--stress`` runs one extra process that burns a
-core for the whole run.  Nothing here asserts: a slower machine gives other figures, not a
+odometry → command latency (p50, p99), the guard trips, and whether the run diverged (RMS
+above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.  Nothing here asserts: a slower machine gives other figures, not a
 failure; the table and ``realtime.json`` are the report.
 """
 
