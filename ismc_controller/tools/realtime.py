@@ -20,8 +20,9 @@ lock-step RMS of the ROS-free simulation at the same rate with the same command 
 baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
 command, the control rate reached, the share of periods within 10 % of nominal, the
 odometry → command latency (p50, p99), the guard trips, and whether the run diverged (RMS
-above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.  Nothing here asserts: a slower machine gives other figures, not a
-failure; the table and ``realtime.json`` are the report.
+above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.
+Nothing here asserts: a slower machine gives other figures, not a failure; the table and
+``realtime.json`` are the report.
 """
 
 from __future__ import annotations
