@@ -190,9 +190,19 @@ def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:
     import time
 
     from rclpy.duration import Duration
-    deadline = time.monotonic() + timeout
+    start = time.monotonic()
+    deadline = start + timeout
     done = True
+    slow = []
     for publisher in list(node.publishers):
         remaining = max(0.0, deadline - time.monotonic())
-        done = publisher.wait_for_all_acked(Duration(seconds=remaining)) and done
+        before = time.monotonic()
+        acked = publisher.wait_for_all_acked(Duration(seconds=remaining))
+        if not acked or time.monotonic() - before > 0.5:
+            slow.append(f'{publisher.topic_name} ({time.monotonic() - before:.1f} s'
+                        + ('' if acked else ', not acknowledged') + ')')
+        done = acked and done
+    if slow:
+        node.get_logger().warning(f'on shutdown, waited {time.monotonic() - start:.1f} s for '
+                                  f'acknowledgements: {", ".join(slow)}')
     return done

@@ -335,7 +335,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 if lockstep and _complete(monitor, expected):
                     break
                 executor.spin_once(timeout_sec=0.05)
-                now_count = _received(monitor)
+                now_count = _received(monitor) if lockstep else _received(monitor, LOOP_TOPICS)
                 if now_count != count:
                     count, idle_since = now_count, time.monotonic()
                     if lockstep:
@@ -356,9 +356,15 @@ def _started(monitor) -> bool:
     return started() if started is not None else bool(monitor.data[contract.TRACKING_ERROR])
 
 
-def _received(monitor) -> int:
+def _received(monitor, topics=contract.METRIC_TOPICS) -> int:
     monitors = getattr(monitor, 'monitors', [monitor])
-    return sum(len(m.data[topic]) for m in monitors for topic in contract.METRIC_TOPICS)
+    return sum(len(m.data[topic]) for m in monitors for topic in topics)
+
+
+#: Real time: the samples whose arrival says the loop still runs.  Not ``cmd_vel``: once the
+#: plant is gone the controller's watchdog keeps sending its zero command, which would hold
+#: the drain open for its whole SETTLE_TIMEOUT.
+LOOP_TOPICS = tuple(topic for topic in contract.METRIC_TOPICS if topic != contract.CMD_VEL)
 
 
 def _complete(monitor, expected: int) -> bool:
