@@ -315,9 +315,12 @@ class SimPlantNode(Node):
         self.finished = True
         self.wall_time = time.monotonic() - (self._wall_start or time.monotonic())
         simulated = seconds(self._step * self._period_ns)
-        speed = simulated / self.wall_time if self.wall_time > 0 else float('inf')
         held = ''
         steps = self.counters['steps']
+        if not self._options.lockstep and self._last_tick_ns is not None:
+            # Real time integrates the time that elapsed, ticks skipped in a stall included.
+            simulated = seconds(self._last_tick_ns - self._origin_ns)
+        speed = simulated / self.wall_time if self.wall_time > 0 else float('inf')
         if not self._options.lockstep and steps:
             # Real time: whether the rate was held, in the log as in /diagnostics.
             within = 1.0 - self.counters['off_rate_periods'] / steps
