@@ -60,7 +60,7 @@ export ROS_DOMAIN_ID
 # changes when a file is added or removed.
 PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controller \
 	$(shell find ismc_controller sim_plant config -name __pycache__ -prune -o \
-		\( -type d -o -name '*.py' -o -name '*.yaml' \) -print 2>/dev/null)
+		\( -type d -o -name '*.py' -o -name '*.yaml' -o -name '*.xml' \) -print 2>/dev/null)
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 

@@ -27,6 +27,8 @@ setup(
     # Two import packages in one distribution: ismc_controller (with ismc_controller.bag)
     # and sim_plant.
     packages=find_packages(exclude=['test']),
+    # The Fast DDS profile the run launcher gives its processes (tools/launch.py).
+    package_data={'ismc_controller.ros': ['fastdds_profiles.xml']},
     data_files=[
         # The ament index marker: lets ament_index_python find share/ismc_controller.
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -96,12 +96,26 @@ class RunOutcome:
         return report
 
 
+#: The Fast DDS profile of the processes started here (a 100-ms heartbeat: the file says why).
+FASTDDS_PROFILES = pathlib.Path(__file__).resolve().parents[1] / 'ros' / 'fastdds_profiles.xml'
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
 def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
-    """Return a copy of os.environ with LOCALHOST discovery (unless set) and the domain."""
+    """
+    Return a copy of os.environ for the processes of a run.
+
+    LOCALHOST discovery unless set, the domain if given, and :data:`FASTDDS_PROFILES` when
+    the RMW is Fast DDS and the caller chose no profiles file of their own.
+    """
     env = dict(os.environ)
     env.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
+    fast_dds = env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith('rmw_fastrtps')
+    if fast_dds and not any(env.get(name) for name in PROFILE_VARIABLES) \
+            and FASTDDS_PROFILES.is_file():
+        env[PROFILE_VARIABLES[0]] = str(FASTDDS_PROFILES)
     return env
 
 
