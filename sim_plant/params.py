@@ -46,8 +46,10 @@ class PlantNodeParams:
                                       '(the reference publisher, and the time source of '
                                       'each node on sim time) before step 0.',
                                       minimum=0, maximum=100)
-    cmd_timeout: float = spec(0.0, 'A command older than this brings the robot to rest '
-                              '(0 = off).', 's', minimum=0.0, maximum=1e3)
+    cmd_timeout: float = spec(0.5, 'Real time: a command older than this brings the robot '
+                              'to rest, as the cmd_vel timeout of a base does '
+                              '(diff_drive_controller: 0.5 s); 0 = off: the last command is '
+                              'held for ever.', 's', minimum=0.0, maximum=1e3)
     use_stamped_cmd_vel: bool = spec(False, 'Subscribe cmd_vel as TwistStamped.')
     command_latch: str = spec(
         'tick', 'Real time: when a command takes effect.  tick: at the next odometry tick '

@@ -416,6 +416,15 @@ def test_plant_comes_to_rest_when_commands_stop():
         assert session.spin_until(lambda: len(driver.odometry) >= count + 5, WAIT)
         assert all(ros_harness.pose_of(m) == resting for m in driver.odometry[count:])
         assert plant.counters['rejected_commands'] == 0
+        # A command after the rest takes over from zero, never from the stale one: the tick
+        # that latches it starts from the resting pose.
+        driver.send(0.2, 0.0)
+
+        def resumed():
+            return next((m for m in driver.odometry[count:] if m.twist.twist.linear.x == 0.2),
+                        None)
+        assert session.spin_until(lambda: resumed() is not None, WAIT)
+        assert ros_harness.pose_of(resumed()) == resting
 
 
 def test_plant_refuses_a_nan_command_and_holds_the_last_one():

@@ -49,7 +49,9 @@ effect at the next tick and is held until the one after, as a ros2_control base 
 controller predicts, :mod:`ismc_controller.core.latency`); the odometry's twist is the one in
 force from its stamp on.  ``arrival``: a command takes effect when it arrives (the state is
 integrated up to that moment with the previous one).  A command older than
-``cmd_timeout`` (if > 0) brings the robot to rest.
+``cmd_timeout`` (default 0.5 s, as diff_drive_controller's ``cmd_vel_timeout``; 0 = off)
+brings the robot to rest: a controller that died without a last zero command (SIGKILL, a
+crash) does not leave the robot driving on its last command.
 
 A command with NaN/Inf is refused and counted; the held command stays in force.
 """
@@ -368,7 +370,9 @@ class SimPlantNode(Node):
             if not self._resting and self._last_cmd_receipt is not None:
                 self.get_logger().warning(f'no command for {timeout:g} s: coming to rest')
             self._resting = self._last_cmd_receipt is not None
-            command = (0.0, 0.0)
+            # At rest the zero command is the one in force: a command that arrives later
+            # takes over from zero, never from the stale one.
+            command = self._held = (0.0, 0.0)
         t0 = seconds(self._last_tick_ns - self._origin_ns)
         self._integrate(command, t0, seconds(now - self._last_tick_ns))
         self._last_tick_ns = now
