@@ -672,6 +672,7 @@ def test_stale_reference_in_real_time_resets_the_law():
         assert ros_harness.is_zero_command(driver.commands_stamped(stamp)[0])
         assert not controller.law.started, 'the integral would cover the gap'
         assert controller.counters['tracking_stops'] == 1
+        assert controller.counters['reference_stale_events'] == 1  # once per outage
         # tracking restarts at a new t0 when the reference returns
         steps = controller.counters['steps']
         deadline = time.monotonic() + WAIT
@@ -682,6 +683,7 @@ def test_stale_reference_in_real_time_resets_the_law():
         assert session.spin_until(lambda: driver.surfaces_stamped(stamp), WAIT)
         surface = driver.surfaces_stamped(stamp)[0].vector
         assert (surface.x, surface.y) == (0.0, 0.0)
+        assert controller.counters['reference_stale_events'] == 1
 
 
 def test_plant_refuses_a_command_that_would_overflow_the_state():

@@ -61,9 +61,12 @@ matched disturbance bound, T the control period, τ the filter): 0.13 for the pa
 
 Safety: odometry older than ``odom_timeout`` (or none yet, in real time) → zero command,
 integral reset, throttled warning, diagnostics WARN; tracking restarts (s(t0) = 0) when it
-returns.  A message with NaN/Inf or a bad quaternion is refused and counted; the last safe
-command is sent instead.  Odometry stamped before the last one (sim restart, bag loop) resets
-the law (logged).  On shutdown a zero command is published.
+returns.  The same for a reference older than ``reference_timeout`` in real time (the
+reference publisher stopped): counted once per outage (``reference_stale_events``),
+diagnostics WARN "no fresh reference" until it is back.  A message with NaN/Inf or a bad
+quaternion is refused and counted; the last safe command is sent instead.  Odometry stamped
+before the last one (sim restart, bag loop) resets the law (logged).  On shutdown a zero
+command is published.
 """
 
 from __future__ import annotations
@@ -160,11 +163,13 @@ class IsmcControllerNode(Node):
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
         self._stale = False
+        self._reference_missing = False            # real time: held for want of a reference
         self._safe_command = (0.0, 0.0)
         self.counters = {'steps': 0, 'rejected_odom': 0, 'rejected_reference': 0,
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
                          'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
-                         'reference_misaligned': 0, 'integral_corrections': 0}
+                         'reference_misaligned': 0, 'integral_corrections': 0,
+                         'reference_stale_events': 0}
         self._intruders = IntruderWatch(self, contract.ODOM, contract.CMD_VEL, self.counters)
         self.create_timer(1.0, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
         mode = 'lock-step' if self._options.lockstep else 'real time'
@@ -252,6 +257,12 @@ class IsmcControllerNode(Node):
         if reference is None or misaligned or self._reference_stale(self._last_odom_receipt):
             if misaligned:
                 self.counters['reference_misaligned'] += 1
+            if not self._reference_missing and reference is not None:
+                # A reference had come and gone (not the start-up wait): counted once per
+                # outage, and diagnostics WARN until tracking restarts.
+                self._reference_missing = True
+                self.counters['reference_stale_events'] += 1
+                self._publish_diagnostics()
             self.get_logger().warning(
                 'no fresh reference' + ('' if offset is None else
                                         f' (its stamp is {offset:+.3f} s from the odometry)')
@@ -378,6 +389,9 @@ class IsmcControllerNode(Node):
         if self._stale:
             self._stale = False
             self.get_logger().info('odometry is back: tracking restarts (s(t0) = 0)')
+        if self._reference_missing:
+            self._reference_missing = False
+            self.get_logger().info('the reference is back: tracking restarts (s(t0) = 0)')
         if self._last_stamp is not None and stamp < self._last_stamp:
             self.counters['time_jumps'] += 1
             self.get_logger().warning(
@@ -527,6 +541,8 @@ class IsmcControllerNode(Node):
             level, message = ERROR, self._fault
         elif self._stale or self._last_odom_receipt is None:
             level, message = WARN, 'no fresh odometry: holding the robot'
+        elif self._reference_missing:
+            level, message = WARN, 'no fresh reference: holding the robot'
         else:
             level, message = OK, 'tracking'
         if self._intruders.holding or (self._intruders.intruders and level == OK):
