@@ -121,8 +121,9 @@ realtime: venv
 	$(BIN)/python -m ismc_controller.tools.realtime $(REALTIME_ARGS)
 
 # The fault-injection suite (a few minutes): lock-step, seeded figures of every fault, the
-# bag corruption fuzz, one run through the fault relay over DDS, the 60-minute soak.
-# ROBUSTNESS_ARGS=--quick skips the soak and the DDS run.
+# bag corruption fuzz, one run through the fault relay over DDS, the process faults (nodes
+# killed and restarted, over DDS), the 60-minute soak.
+# ROBUSTNESS_ARGS=--quick skips the soak and the DDS runs.
 robustness: venv
 	$(BIN)/python -m ismc_controller.tools.robustness $(ROBUSTNESS_ARGS)
 

@@ -42,12 +42,17 @@ RMS over [3, 10] s in mm.  The bounds, and why:
   recent stamp with another pose is what a second odometry source looks like: the lock-step
   controller holds the robot for ``guard_clear_time`` (:mod:`ismc_controller.ros.intruders`),
   so those rows are rare events, bound: tracking back by the end.
+* **process faults** (full run only; over DDS, the nodes as processes,
+  :mod:`ismc_controller.tools.process_faults`): the controller killed and restarted in real
+  time, the plant restarted in lock-step (time back to 0), the reference publisher and the
+  recorder killed; the bounds are there (the robot stopped within the timeouts, s(t0) = 0,
+  the restarted run equal to a clean one, at most the chunk in flight lost).
 * **soak**: 60 simulated minutes; the RMS of the last 10 minutes within 1.1× that of the first
   (after the 3 s transient), max|s| of the last 10 minutes within 1.1× of the first (no drift of
   the integral), memory (RSS) growth between minute 10 and 60 below 5 MB.
 
 Usage: ``python -m ismc_controller.tools.robustness [--out runs/robustness] [--quick]``
-(``--quick`` skips the soak and the DDS run: the subset the tests use).
+(``--quick`` skips the soak and the DDS runs: the subset the tests use).
 """
 
 from __future__ import annotations
@@ -349,14 +354,16 @@ def plot(rows: Sequence[Row], path: pathlib.Path) -> pathlib.Path:
     return path
 
 
-def build(quick: bool = False, bag: Optional[pathlib.Path] = None) -> List[Row]:
-    """Return every row of the suite (``quick``: no soak, no DDS run, a short bag fuzz)."""
+def build(quick: bool = False, bag: Optional[pathlib.Path] = None,
+          work_dir: Optional[pathlib.Path] = None) -> List[Row]:
+    """Return every row (``quick``: no soak, no DDS runs, a short fuzz; logs to ``work_dir``)."""
     rows = degradation_rows() + corruption_rows()
     if bag is not None:
         from ismc_controller.tools.bag_fuzz import fuzz_rows
         rows += fuzz_rows(bag, cases=30 if quick else 200)
     if not quick:
-        rows += relay_rows() + soak_rows()
+        from ismc_controller.tools.process_faults import process_fault_rows
+        rows += relay_rows() + process_fault_rows(work_dir) + soak_rows()
     return rows
 
 
@@ -364,12 +371,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the suite; write robustness.json, the table and the plot; 1 if a bound failed."""
     parser = argparse.ArgumentParser(prog='ismc_robustness', description=__doc__.split('\n')[1])
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/robustness'))
-    parser.add_argument('--quick', action='store_true', help='no soak, no DDS run')
+    parser.add_argument('--quick', action='store_true', help='no soak, no DDS runs')
     parser.add_argument('--bag', type=pathlib.Path, default=pathlib.Path('bags/paper_b.mcap'),
                         help='the bag the corruption fuzz damages')
     args = parser.parse_args(argv)
-    rows = build(args.quick, args.bag if args.bag.exists() else None)
     args.out.mkdir(parents=True, exist_ok=True)
+    rows = build(args.quick, args.bag if args.bag.exists() else None,
+                 args.out / 'process_faults')
     (args.out / 'robustness.json').write_text(
         json.dumps([row.to_json() for row in rows], indent=1) + '\n', encoding='utf-8')
     text = table(rows)
