@@ -49,9 +49,9 @@ controller commands, ``max_abs_command`` (every command finite and within the li
 * ``recorder_kill`` (real time): the recorder (``ismc_record``, closing its chunk every
   ``flush_period`` = 0.5 s) is SIGKILLed at a seeded random moment; the bag is then
   unreadable as it is and :func:`~ismc_controller.bag.recover.recover` returns its complete
-  chunks.  Bounds: the recovered odometry is a gap-free prefix of what the plant published
-  before the kill (as the observer got it: stamped before the kill on the system clock), and
-  lacks at most the chunk in flight: ``odom_rate`` · ``flush_period`` + 10 messages (the
+  chunks.  Bounds: the recovered odometry has no gap in what the plant published before the
+  kill (as the observer got it: stamped before the kill on the system clock), and lacks at
+  most the chunk in flight at its end: ``odom_rate`` · ``flush_period`` + 10 messages (the
   recorder's queue at the kill).
 
 Timing figures vary with the load on the machine; the bounds are on states and commands with
@@ -402,16 +402,18 @@ def _peers_up(loop: _Loop, failures: List[str]) -> bool:
 
 
 def _tracking_for(loop: _Loop, duration: float, failures: List[str],
-                  since: float = -math.inf) -> bool:
-    """Wait until tracking errors (arrived after ``since``) have come for ``duration`` s."""
-    errors = loop.observer.data[contract.TRACKING_ERROR]
+                  topic: str = contract.TRACKING_ERROR) -> bool:
+    """
+    Wait until ``topic`` has been arriving at the observer for ``duration`` s.
 
-    def first() -> Optional[float]:
-        return next((e[0] for e in errors if e[0] >= since), None)
-    if not loop.spin_until(lambda: first() is not None, MATCH_TIMEOUT):
-        failures.append('no tracking error arrived')
+    The topic the scenario's bounds read: the observer learns of a node started after it
+    (the plant) up to seconds after the loop does, and the fault must come once it sees.
+    """
+    samples = loop.observer.data[topic]
+    if not loop.spin_until(lambda: bool(samples), MATCH_TIMEOUT):
+        failures.append(f'nothing arrived on {topic}')
         return False
-    begun = first()
+    begun = samples[0][0]
     return loop.spin_until(lambda: time.monotonic() - begun >= duration, duration + 1.0)
 
 
@@ -436,7 +438,7 @@ def run_controller_restart(work_dir: pathlib.Path, duration: float = 12.0,
         loop.start('ismc_controller')
         if _peers_up(loop, failures):
             loop.start('sim_plant')
-            if _tracking_for(loop, kill_after, failures):
+            if _tracking_for(loop, kill_after, failures, contract.APPLIED_CMD):
                 marks['killed_ns'] = loop.kill('ismc_controller')
                 loop.spin_for(hold)
                 marks['restarted'] = time.monotonic()
@@ -614,7 +616,7 @@ def run_recorder_kill(work_dir: pathlib.Path, seed: int = 0, duration: float = 4
         loop.start('ismc_controller')
         if _peers_up(loop, failures):
             loop.start('sim_plant')
-            if _tracking_for(loop, after, failures):
+            if _tracking_for(loop, after, failures, contract.ODOM):
                 marks['killed_ns'] = loop.kill('recorder')
                 _finish(loop, failures)
     finally:
@@ -649,8 +651,12 @@ def recorder_kill_rows(observed: Observed) -> List[Row]:
     # What the plant published before the kill (its stamps are its system time), as far as
     # the observer got it: the recorder cannot have had anything later.
     seen = [stamp for _, stamp, _ in observed.data[contract.ODOM] if stamp < marks['killed_ns']]
-    last = max(recovered, default=-1)
-    holes = len({s for s in seen if s <= last} - set(recovered))
+    first, last = min(recovered, default=0), max(recovered, default=-1)
+    # A gap inside what was recovered is a loss; messages before its first one are not the
+    # kill's (a recorder whose reader matched the plant's writer after the plant started:
+    # DDS matching is per side) and are reported.
+    holes = len({s for s in seen if first <= s <= last} - set(recovered))
+    before = sum(1 for s in seen if s < first)
     lost = sum(1 for s in seen if s > last)
     rate = observed.scenario.plant.odom_rate
     bound = int(rate * marks['flush_period']) + CHUNK_SLACK
@@ -658,7 +664,7 @@ def recorder_kill_rows(observed: Observed) -> List[Row]:
                     f'<= the chunk in flight ({bound}: {rate:g} Hz x flush_period '
                     f'{marks["flush_period"]:g} s + {CHUNK_SLACK}), no gap before it ({holes}); '
                     f'{len(recovered)} recovered; the observer got {len(seen)} published '
-                    'before the kill',
+                    f'before the kill ({before} before the first recorded)',
                     bool(recovered) and lost <= bound and holes == 0))
     rows.append(Row(fault, level, 'bag_unreadable_until_recovered', int(not marks['readable']),
                     f'== 1 (killed: no summary; --recover kept {marks["messages_recovered"]} '
