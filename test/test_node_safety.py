@@ -416,6 +416,15 @@ def test_plant_comes_to_rest_when_commands_stop():
         assert session.spin_until(lambda: len(driver.odometry) >= count + 5, WAIT)
         assert all(ros_harness.pose_of(m) == resting for m in driver.odometry[count:])
         assert plant.counters['rejected_commands'] == 0
+        # A command after the rest takes over from zero, never from the stale one: the tick
+        # that latches it starts from the resting pose.
+        driver.send(0.2, 0.0)
+
+        def resumed():
+            return next((m for m in driver.odometry[count:] if m.twist.twist.linear.x == 0.2),
+                        None)
+        assert session.spin_until(lambda: resumed() is not None, WAIT)
+        assert ros_harness.pose_of(resumed()) == resting
 
 
 def test_plant_refuses_a_nan_command_and_holds_the_last_one():
@@ -666,6 +675,7 @@ def test_stale_reference_in_real_time_resets_the_law():
         assert ros_harness.is_zero_command(driver.commands_stamped(stamp)[0])
         assert not controller.law.started, 'the integral would cover the gap'
         assert controller.counters['tracking_stops'] == 1
+        assert controller.counters['reference_stale_events'] == 1  # once per outage
         # tracking restarts at a new t0 when the reference returns
         steps = controller.counters['steps']
         deadline = time.monotonic() + WAIT
@@ -676,6 +686,7 @@ def test_stale_reference_in_real_time_resets_the_law():
         assert session.spin_until(lambda: driver.surfaces_stamped(stamp), WAIT)
         surface = driver.surfaces_stamped(stamp)[0].vector
         assert (surface.x, surface.y) == (0.0, 0.0)
+        assert controller.counters['reference_stale_events'] == 1
 
 
 def test_plant_refuses_a_command_that_would_overflow_the_state():
