@@ -41,6 +41,7 @@ from typing import Any, Collection, Dict, Optional, Tuple, Union
 
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.faults import FaultParams, RelayNodeParams
+from ismc_controller.core.link import LinkParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
 from ismc_controller.core.trajectories import TrajectoryParams
@@ -94,10 +95,12 @@ NODES: Dict[str, Tuple[TableRole, ...]] = {
 
 
 #: Nodes outside the three of a run (not part of a Scenario or its parameters files): the
-#: fault relay of the robustness suite (:mod:`ismc_controller.ros.fault_relay`).
+#: fault relay of the robustness suite (:mod:`ismc_controller.ros.fault_relay`) and the
+#: real-time link relay (:mod:`ismc_controller.ros.link_relay`).
 AUXILIARY_NODES: Dict[str, Tuple[TableRole, ...]] = {
     'fault_relay': (TableRole(FaultParams, 'faults'),
                     TableRole(RelayNodeParams, 'relay_node')),
+    'link_relay': (TableRole(LinkParams, 'link'),),
 }
 
 
@@ -106,7 +109,7 @@ def node_tables(node: str) -> Tuple[TableRole, ...]:
     Return the tables one node declares.
 
     :param node: ``ismc_controller``, ``sim_plant``, ``reference_publisher`` or an auxiliary
-        node (``fault_relay``).
+        node (``fault_relay``, ``link_relay``).
     :raises KeyError: for another name.
     """
     return NODES[node] if node in NODES else AUXILIARY_NODES[node]
