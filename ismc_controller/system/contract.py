@@ -177,6 +177,15 @@ FAULT_TOPICS: Dict[str, Topic] = {t.name: t for t in (
           'fault_relay'),
 )}
 
+#: The real-time link relay (:mod:`ismc_controller.ros.link_relay`) carries, besides
+#: ``faults/odom`` and ``faults/cmd_vel``, the plant's applied command to the controller
+#: (remapped to this name).  Kept apart from :data:`FAULT_TOPICS` (what a recorder knows and
+#: the README's topic table lists): nothing records it.
+FAULTY_APPLIED_CMD = 'faults/applied_cmd'
+LINK_TOPICS: Dict[str, Topic] = {t.name: t for t in (
+    Topic(FAULTY_APPLIED_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'link_relay'),
+)}
+
 #: The run's own topics (everything but the shared ``/diagnostics``).
 RUN_TOPICS = tuple(name for name in TOPICS if name != DIAGNOSTICS)
 #: What the metrics of a run are computed from.

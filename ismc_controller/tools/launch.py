@@ -54,6 +54,7 @@ NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
          'ismc_controller': 'ismc_controller.ros.controller_node',
          'sim_plant': 'sim_plant.ros.plant_node'}
 RECORDER_MODULE = 'ismc_controller.ros.recorder_node'
+LINK_RELAY_MODULE = 'ismc_controller.ros.link_relay'
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
 DRAIN_IDLE = 0.3         # [s] wall: real time, the monitor is drained after this long idle
@@ -603,10 +604,27 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
 
 
 # --------------------------------------------------------------------------- processes
+def link_relay_command(link, namespace: str = '') -> List[str]:
+    """Return the command line of a link relay process (:mod:`ismc_controller.ros.link_relay`)."""
+    from ismc_controller.core.parameters import to_ros_mapping
+    command = [sys.executable, '-m', LINK_RELAY_MODULE, '--ros-args']
+    for name, value in to_ros_mapping(link).items():
+        text = f'{value:.9f}' if isinstance(value, float) else str(value)  # 1e-05: a string
+        command += ['-p', f'{name}:={text}']
+    return command + namespace_arguments(namespace)
+
+
+#: The controller's remaps behind a relay: it talks to the relay, the relay to the plant.
+RELAY_REMAPS = ('-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
+                '-r', f'{contract.CMD_VEL}:={contract.CONTROLLER_CMD_VEL}',
+                '-r', f'{contract.APPLIED_CMD}:={contract.FAULTY_APPLIED_CMD}')
+
+
 class _Processes(_Launcher):
     def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
-                 prefixes=None):
+                 prefixes=None, link=None):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
+        self._link = link
         self._work_dir, self._extra, self._env = work_dir, extra, env
         self._priorities = priorities or {}   # process name → SCHED_FIFO priority (0: normal)
         self._prefixes = dict(prefixes or {})  # process name → command prefix (another host)
@@ -623,12 +641,17 @@ class _Processes(_Launcher):
             preexec_fn=scheduling.preexec(self._priorities.get(name, 0)))
 
     def _node(self, name):
-        self._start(name, list(self._prefixes.get(name, ())) + node_command(
-            NODES[name], self._params_file, self._lockstep, self._namespace))
+        command = list(self._prefixes.get(name, ())) + node_command(
+            NODES[name], self._params_file, self._lockstep, self._namespace)
+        if name == 'ismc_controller' and self._link is not None:
+            command += RELAY_REMAPS
+        self._start(name, command)
 
     def start_peers(self):
         for index, command in enumerate(self._extra):
             self._start(f'extra_{index}', command)
+        if self._link is not None:
+            self._start('link_relay', link_relay_command(self._link, self._namespace))
         for name in ('reference_publisher', 'ismc_controller'):
             self._node(name)
 
@@ -664,7 +687,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                   timeout: float = 900.0, work_dir: Optional[pathlib.Path] = None,
                   extra_processes=(), record: Optional[pathlib.Path] = None,
                   reference_rate: Optional[float] = None, rt_priority: int = 0,
-                  node_prefixes: Optional[Dict[str, List[str]]] = None) -> RunOutcome:
+                  node_prefixes: Optional[Dict[str, List[str]]] = None,
+                  link=None) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -683,6 +707,9 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         the extra processes keep the normal scheduler.
     :param node_prefixes: node name → a command prefix it is started with (e.g.
         ``['ip', 'netns', 'exec', 'plant_host']``: another host, :mod:`.hosts`).
+    :param link: a :class:`~ismc_controller.core.link.LinkParams`: put the link relay (a
+        degraded network, real time) between plant and controller, at the loop's priority;
+        commands become TwistStamped (the relay's type).  Its log is ``link_relay.log``.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -690,6 +717,10 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     namespace = contract.qualify_namespace(namespace)
     base = 0 if lockstep else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
+    if link is not None:
+        from ismc_controller.tools.robustness import with_relay
+        scenario = with_relay(scenario)
+        priorities['link_relay'] = scheduling.priority_for('link_relay', base)
     extra = [list(c) for c in extra_processes]
     if record is not None:
         priorities[f'extra_{len(extra)}'] = scheduling.priority_for('recorder', base)
@@ -698,7 +729,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     work_dir.mkdir(parents=True, exist_ok=True)
     with scheduling.this_thread(scheduling.priority_for('monitor', base)):
         outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
-                                 record, reference_rate, priorities, node_prefixes)
+                                 record, reference_rate, priorities, node_prefixes, link)
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)
@@ -706,7 +737,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
 
 
 def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
-                   reference_rate, priorities, node_prefixes=None) -> RunOutcome:
+                   reference_rate, priorities, node_prefixes=None, link=None) -> RunOutcome:
     context = _private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
@@ -718,7 +749,7 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate)
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment(), priorities, node_prefixes)
+                              ros_environment(), priorities, node_prefixes, link)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
                                            timeout)
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)

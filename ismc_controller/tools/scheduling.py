@@ -50,7 +50,9 @@ import threading
 from typing import Callable, Dict, Optional
 
 #: Priority offsets from the base, per role (the loop's periodic processes).
-OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'reference_publisher': -1}
+#: The link relay (a degraded network between plant and controller) is part of the loop.
+OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'link_relay': 0,
+                           'reference_publisher': -1}
 #: Roles with deep queues (the monitor, the recorder): the normal scheduler at this nice.
 BACKGROUND_NICE = -10
 #: The base used when ``--rt-priority auto`` finds it permitted.
