@@ -24,10 +24,14 @@ the scheduling ``ismc_run`` uses): the direct run and the run through the link r
 5 ms one way and 1 % loss, in the same test (so both see the same machine load).  Bounds:
 
 * every command the plant received within the real-time limits (4 m/s, 6 rad/s), finite;
-* 5 ms + 1 %: RMS ≤ 4× the direct run's.  Why 4: 1 % loss alone is within 2× in lock-step
-  (``make robustness``), and 5 ms one way is a round trip of one period at 100 Hz of which the
-  controller sees only the odometry half (``command_transport`` assumes 0.3 ms), like the
-  lock-step delay of one period that ISMC survives (the robustness rows);
+* 5 ms + 1 %: the guard never trips, and RMS ≤ 2× the ROS-free loop's with one period of
+  uncompensated delay and 1 % loss each way, scaled by what real time costs in this session
+  (the direct run over its lock-step figure, at least 1).  Why that model: 5 ms each way makes
+  the round trip odometry → command ≈ 11 ms, so the plant latches the command one tick later
+  than without the link; the controller predicts over the odometry's age (5 ms) but not over
+  the command path's (``command_transport`` assumes 0.3 ms), so one period of the delay is
+  uncompensated.  Measured (README): 36 mm against the model's 24 mm (1.5×), the direct run
+  9.9 mm;
 * a delay above ``max_odom_age`` (100 ms > 50 ms): the controller answers no odometry (every
   message arrives too old and is skipped) and the plant receives only zero commands — it holds
   the robot instead of tracking on stale data.
@@ -129,3 +133,110 @@ def test_link_parameters_have_units_and_ranges():
     for bad in ({'delay': -0.001}, {'loss_probability': 1.01}, {'delay': 11.0}):
         with pytest.raises(ParameterError):
             from_mapping(LinkParams, bad)
+
+
+# ------------------------------------------------------------------ the relay, in process
+@pytest.mark.ros
+def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
+    rclpy = pytest.importorskip('rclpy')
+    import time
+
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from ismc_controller.ros.conversions import ns_to_stamp, stamp_to_ns
+    from ismc_controller.ros.link_relay import LinkRelay
+    from ismc_controller.ros.qos import topic_qos
+    from ismc_controller.system import contract
+    delay = 0.02
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        relay = LinkRelay(context=context, parameter_overrides=[
+            Parameter('delay', value=delay), Parameter('loss_probability', value=0.0)])
+        node = rclpy.create_node('link_probe', context=context)
+        publisher = node.create_publisher(Odometry, contract.ODOM, topic_qos(contract.ODOM))
+        received = []
+        node.create_subscription(Odometry, contract.FAULTY_ODOM,
+                                 lambda msg: received.append((time.monotonic_ns(),
+                                                              stamp_to_ns(msg.header.stamp))),
+                                 topic_qos(contract.ODOM))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(relay)
+        executor.add_node(node)
+        deadline = time.monotonic() + 20.0
+        while (publisher.get_subscription_count() < 1 or
+               relay.count_subscribers(contract.FAULTY_ODOM) < 1) and \
+                time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        sent = {}
+        for k in range(20):
+            msg = Odometry()
+            msg.header.stamp = ns_to_stamp(1_000_000_000 + k * 10 * MS)
+            sent[stamp_to_ns(msg.header.stamp)] = time.monotonic_ns()
+            publisher.publish(msg)
+            end = time.monotonic() + 0.01
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.002)
+        end = time.monotonic() + 1.0
+        while len(received) < 20 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        relay.on_shutdown()
+        assert [stamp for _, stamp in received] == sorted(sent)   # in order, stamps unchanged
+        late = [(arrival - sent[stamp]) * 1e-9 for arrival, stamp in received]
+        assert min(late) >= delay, late
+        # The wake-up of the sender and the executors of this process (normal scheduler).
+        assert np.median(late) < delay + 0.005, late
+        assert relay.counters()['odom'] == {'sent': 20, 'lost': 0, 'delivered': 20,
+                                            'in_flight': 0}
+    finally:
+        context.try_shutdown()
+
+
+# ------------------------------------------------------------- the loop, in real time
+@pytest.mark.ros
+@pytest.mark.slow
+def test_over_a_5_ms_lossy_link_the_loop_stays_within_the_one_period_delay_model(tmp_path):
+    pytest.importorskip('rclpy')
+    from ismc_controller.core.faults import FaultParams
+    from ismc_controller.system.fault_simulation import simulate_faults
+    from ismc_controller.system.simulation import simulate
+    from ismc_controller.tools import scheduling
+    from ismc_controller.tools.launch import REAL_TIME_LIMITS, with_real_time_limits
+    from ismc_controller.tools.link_faults import run_link, scenario
+    ideal = with_real_time_limits(scenario(6.0))
+    model = simulate_faults(ideal, FaultParams(odom_delay=1, odom_drop_probability=0.01,
+                                               cmd_drop_probability=0.01)).rms_error
+    lockstep = simulate(ideal).metrics()['rms_position_error']
+    priority, _ = scheduling.resolve('auto', True)
+    direct = run_link(None, duration=6.0, rt_priority=priority, work_dir=tmp_path / 'direct')
+    link = run_link(0.005, 0.01, duration=6.0, rt_priority=priority,
+                    work_dir=tmp_path / 'link')
+    for run in (direct, link):
+        assert run.failures == [], run.failures
+        assert run.max_command[0] <= REAL_TIME_LIMITS['v_max']
+        assert run.max_command[1] <= REAL_TIME_LIMITS['w_max']
+    counters = link.relay
+    assert counters['odom']['lost'] > 0 or counters['cmd_vel']['lost'] > 0, counters
+    rms, base = (run.metrics['rms_position_error'] for run in (link, direct))
+    bound = 2.0 * model * max(1.0, base / lockstep)
+    report = (f'RMS {rms * 1e3:.2f} mm over the link (bound {bound * 1e3:.2f}: model '
+              f'{model * 1e3:.2f}), {base * 1e3:.2f} mm direct (lock-step {lockstep * 1e3:.2f}); '
+              f'guard trips {link.guard_trips}, load {link.load}; {link.wall}')
+    assert link.guard_trips == 0, report
+    assert rms <= bound, report
+
+
+@pytest.mark.ros
+def test_beyond_max_odom_age_the_controller_holds_the_robot(tmp_path):
+    pytest.importorskip('rclpy')
+    from ismc_controller.tools import scheduling
+    from ismc_controller.tools.link_faults import run_link
+    priority, _ = scheduling.resolve('auto', True)
+    run = run_link(0.1, duration=3.0, rt_priority=priority, work_dir=tmp_path)
+    assert run.failures == [], run.failures
+    assert run.relay['odom']['delivered'] > 0, run.relay   # odometry did arrive, late
+    assert run.answered == 0.0                             # and none of it was answered
+    assert run.max_command == (0.0, 0.0)                   # the robot is held at rest
+    assert 'skipped' in (tmp_path / 'ismc_controller.log').read_text(encoding='utf-8')
