@@ -339,20 +339,28 @@ def build(quick: bool = False, rt_priority: int = 0,
     return runs
 
 
+def _figure(value: Optional[float], scale: float = 1.0, digits: int = 1) -> str:
+    return '-' if value is None or not math.isfinite(value) else f'{value * scale:.{digits}f}'
+
+
 def summary_table(runs: Sequence[LinkRun]) -> str:
-    """Return the runs as one Markdown table (one line per run)."""
+    """
+    Return the runs as one Markdown table (one line per run; '-': no sample answered).
+
+    No latency column: the monitor's (odometry stamp → the next command it sees) is not the
+    round trip over the link (the error sample comes from the controller's side).
+    """
     lines = ['| one-way delay, loss | RMS [mm] | max\\|s1\\| | max\\|s2\\| | guard trips | '
-             'odometry answered | max\\|v\\| | rate reached [Hz] | latency p50 [ms] | load |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             'odometry answered | max\\|v\\| | answered [Hz] | load |',
+             '|---|---|---|---|---|---|---|---|---|']
     for run in runs:
         m, w = run.metrics, run.wall
         answered = '-' if run.answered is None else f'{100 * run.answered:.1f} %'
-        lines.append(f'| {run.level} | {m.get("rms_position_error", float("nan")) * 1e3:.1f} | '
-                     f'{m.get("max_abs_s1", float("nan")):.3f} | '
-                     f'{m.get("max_abs_s2", float("nan")):.3f} | {run.guard_trips} | '
+        lines.append(f'| {run.level} | {_figure(m.get("rms_position_error"), 1e3)} | '
+                     f'{_figure(m.get("max_abs_s1"), digits=3)} | '
+                     f'{_figure(m.get("max_abs_s2"), digits=3)} | {run.guard_trips} | '
                      f'{answered} | {run.max_command[0]:.2f} | '
-                     f'{w.get("rate_reached") or float("nan"):.1f} | '
-                     f'{(w.get("latency_p50") or float("nan")) * 1e3:.1f} | {run.load:g} |')
+                     f'{_figure(w.get("rate_reached"))} | {run.load:g} |')
     return '\n'.join(lines)
 
 
