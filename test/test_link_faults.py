@@ -30,8 +30,8 @@ the scheduling ``ismc_run`` uses): the direct run and the run through the link r
   the round trip odometry → command ≈ 11 ms, so the plant latches the command one tick later
   than without the link; the controller predicts over the odometry's age (5 ms) but not over
   the command path's (``command_transport`` assumes 0.3 ms), so one period of the delay is
-  uncompensated.  Measured (README): 36 mm against the model's 24 mm (1.5×), the direct run
-  9.9 mm;
+  uncompensated.  Measured (README, 10-s runs): 37.5 mm against the model's 24.3 mm (1.5×),
+  the direct run 9.1 mm;
 * a delay above ``max_odom_age`` (100 ms > 50 ms): the controller answers no odometry (every
   message arrives too old and is skipped) and the plant receives only zero commands — it holds
   the robot instead of tracking on stale data.
