@@ -64,6 +64,7 @@ setup(
             'ismc_sweep = ismc_controller.tools.sweep:main',
             'ismc_foxglove = ismc_controller.ros.foxglove_bridge:main',
             'fault_relay = ismc_controller.ros.fault_relay:main',
+            'link_relay = ismc_controller.ros.link_relay:main',
         ],
     },
 )

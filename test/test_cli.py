@@ -32,7 +32,8 @@ import pytest
 from test_packaging import console_scripts  # noqa: I100 - the tests' own helper
 
 rclpy = pytest.importorskip('rclpy')
-NODE_EXECUTABLES = ('ismc_controller', 'sim_plant', 'reference_publisher', 'fault_relay')
+NODE_EXECUTABLES = ('ismc_controller', 'sim_plant', 'reference_publisher', 'fault_relay',
+                    'link_relay')
 
 
 @pytest.mark.parametrize('script', sorted(console_scripts()))

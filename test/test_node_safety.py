@@ -253,6 +253,35 @@ def test_stale_odometry_stops_the_robot_and_tracking_restarts():
         assert controller.counters['stale_events'] == 1
 
 
+def test_odometry_that_keeps_arriving_too_old_stops_the_robot_after_odom_timeout():
+    """A link slower than max_odom_age: every message is skipped, so none is fresh."""
+    with ros_harness.ros_session() as session:
+        controller = session.add(IsmcControllerNode, parameter_overrides=controller_overrides(
+            odom_timeout=0.5, reference_timeout=30.0, max_odom_age=0.05))
+        driver = session.add(ControllerDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        pose = (0.3, -0.2, 0.2)
+
+        def feed(age: float, seconds_: float) -> None:
+            start = time.monotonic()
+            while time.monotonic() - start < seconds_:     # ~50 Hz
+                stamp = driver.now_ns()
+                driver.publish_reference(odometry(stamp, **REFERENCE))
+                driver.publish_odom(odometry(stamp - int(age * 1e9), *pose))
+                session.spin_for(0.02)
+        feed(0.0, 1.0)
+        assert session.spin_until(lambda: controller.counters['steps'] >= 10, WAIT)
+        assert not is_zero_command(driver.commands[-1]), 'the robot was not being driven'
+        late_from = len(driver.commands)
+        skipped = controller.counters['late_odom']
+        feed(0.2, 1.2)                # 200 ms old on arrival, for longer than odom_timeout
+        assert controller.counters['late_odom'] > skipped + 20
+        assert controller.counters['stale_events'] == 1, controller.counters
+        assert not controller.law.started
+        assert any(is_zero_command(m) for m in driver.commands[late_from:])
+        assert is_zero_command(driver.commands[-1]), 'the robot kept its last command'
+
+
 BAD_ODOMETRY = {
     'nan_position': {'x': math.nan},
     'inf_position': {'y': math.inf},

@@ -48,6 +48,7 @@ EXPECTED_CONSOLE_SCRIPTS = {
     'ismc_sweep': 'ismc_controller.tools.sweep:main',
     'ismc_foxglove': 'ismc_controller.ros.foxglove_bridge:main',
     'fault_relay': 'ismc_controller.ros.fault_relay:main',
+    'link_relay': 'ismc_controller.ros.link_relay:main',
 }
 
 # What the package copied into the colcon workspace consists of (what setup.py packages).

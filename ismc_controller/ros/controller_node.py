@@ -35,7 +35,9 @@ exact for the circle and the line, within ½·max‖u̇r‖·(tk − tr)² for t
 2 m/s and 10 ms).  A reference whose stamp is more than ``reference_timeout`` from the
 odometry stamp, either way, is not used (zero command, as for no reference).  Real-time
 readers keep depth 1 (the newest sample; a queue of old states is only delay), and odometry
-older than ``max_odom_age`` on arrival is skipped.
+older than ``max_odom_age`` on arrival is skipped: the robot holds the last command, and when
+no usable odometry has come for ``odom_timeout`` (a link slower than ``max_odom_age``) the
+watchdog stops it, as for no odometry at all.
 
 Latency (real time, ``latency_compensation: predict``): a robot base latches its command at
 its own ticks (ros2_control's update cycle, Gazebo's DiffDrive, this package's plant), so the
@@ -162,6 +164,10 @@ class IsmcControllerNode(Node):
         self._cmd_matched = False                  # cmd_vel has had a matched subscriber
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
+        # The receipt of the last odometry that could be used (not refused, not too old): the
+        # watchdog's measure of freshness, so that a link whose every message arrives later
+        # than max_odom_age stops the robot after odom_timeout instead of going silent.
+        self._last_usable_odom: Optional[int] = None
         self._stale = False
         self._reference_missing = False            # real time: held for want of a reference
         self._safe_command = (0.0, 0.0)
@@ -207,6 +213,7 @@ class IsmcControllerNode(Node):
             return
         self._last_odom_receipt = self._now_ns()
         if self._options.lockstep:
+            self._last_usable_odom = self._last_odom_receipt
             reference = self._references.get(stamp)
             if stamp in self._refused_references:
                 # Its reference was refused: answer the step with the last safe command.
@@ -234,6 +241,7 @@ class IsmcControllerNode(Node):
             self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
                                       f'max_odom_age): skipped', throttle_duration_sec=1.0)
             return
+        self._last_usable_odom = self._last_odom_receipt
         if not self._cmd_matched and self._cmd_pub.get_subscription_count() < 1:
             # DDS matching is per side: the plant may see this writer before this writer sees
             # it, and a command sent meanwhile is lost while the integral counts it as applied
@@ -477,7 +485,7 @@ class IsmcControllerNode(Node):
         self._intervals.clear()
 
     def _on_watchdog(self) -> None:
-        if self._last_odom_receipt is None:
+        if self._last_usable_odom is None:
             if not self._options.lockstep:
                 # Real time, nothing yet: hold the robot — once a reference publisher is
                 # matched, since a simulated plant starts on our first command, and tracking
@@ -489,7 +497,7 @@ class IsmcControllerNode(Node):
                     self.get_logger().info('waiting for a reference publisher before the first '
                                            'command', throttle_duration_sec=2.0)
             return
-        age = seconds(self._now_ns() - self._last_odom_receipt)
+        age = seconds(self._now_ns() - self._last_usable_odom)
         if age <= self._options.odom_timeout:
             return
         if not self._stale:

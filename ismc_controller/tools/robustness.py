@@ -47,6 +47,10 @@ RMS over [3, 10] s in mm.  The bounds, and why:
   time, the plant restarted in lock-step (time back to 0), the reference publisher and the
   recorder killed; the bounds are there (the robot stopped within the timeouts, s(t0) = 0,
   the restarted run equal to a clean one, at most the chunk in flight lost).
+* **degraded link** (full run only; real time over DDS through the link relay,
+  :mod:`ismc_controller.tools.link_faults`): one-way delay 0–100 ms × loss 0–5 %, RMS, max|s|,
+  guard trips, the odometry answered; measured figures with bounds where the loop is meant to
+  hold (the rest reported), about 6 minutes.
 * **soak**: 60 simulated minutes; the RMS of the last 10 minutes within 1.1× that of the first
   (after the 3 s transient), max|s| of the last 10 minutes within 1.1× of the first (no drift of
   the integral), memory (RSS) growth between minute 10 and 60 below 5 MB.
@@ -362,8 +366,12 @@ def build(quick: bool = False, bag: Optional[pathlib.Path] = None,
         from ismc_controller.tools.bag_fuzz import fuzz_rows
         rows += fuzz_rows(bag, cases=30 if quick else 200)
     if not quick:
+        from ismc_controller.tools import link_faults, scheduling
         from ismc_controller.tools.process_faults import process_fault_rows
-        rows += relay_rows() + process_fault_rows(work_dir) + soak_rows()
+        rows += relay_rows() + process_fault_rows(work_dir)
+        priority, _ = scheduling.resolve('auto', True)
+        link_dir = None if work_dir is None else work_dir.parent / 'link_faults'
+        rows += link_faults.rows(link_faults.build(False, priority, link_dir)) + soak_rows()
     return rows
 
 
