@@ -19,7 +19,8 @@ Case (b), three processes over DDS, ``--repeat`` runs per rate: RMS[3, 10] again
 lock-step RMS of the ROS-free simulation at the same rate with the same command limits (the
 baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
 command, the control rate reached, the share of periods within 10 % of nominal, the
-odometry → command latency (p50, p99), the guard trips, and whether the run diverged (RMS
+odometry → command latency (p50, p99), the share of the loop's samples the monitor kept (the
+figures are of that share), and whether the run diverged (RMS
 above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.
 Nothing here asserts: a slower machine gives other figures, not a failure; the table and
 ``realtime.json`` are the report.
@@ -73,6 +74,9 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
                 burner.join()
         m, w = outcome.metrics, outcome.wall
         commands = outcome.monitor_data.get('cmd_vel', [])
+        # The monitor runs on the normal scheduler: under load it keeps only part of the
+        # loop's samples, and its figures are then those of the part it kept.
+        kept = len({stamp for stamp, _ in outcome.monitor_data.get('ismc/tracking_error', [])})
         rms = m.get('rms_position_error')
         rows.append({
             'rate': rate, 'run': index + 1, 'stress': stress,
@@ -86,6 +90,7 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
             'rate_reached': w.get('rate_reached'),
             'periods_within_10_percent': w.get('periods_within_10_percent'),
             'latency_p50': w.get('latency_p50'), 'latency_p99': w.get('latency_p99'),
+            'monitor_kept': kept / (duration * rate + 1),
             'diverged': rms is None or rms > 0.5, 'failures': outcome.failures})
     return rows
 
@@ -96,8 +101,8 @@ def format_table(rows: List[dict]) -> str:
         return '-' if value is None else f'{value * scale:.{digits}f}'
     lines = ['| rate | run | RMS [mm] | lock-step [mm] | ratio | max\\|s1\\| | max\\|s2\\| | '
              'max\\|v\\| | rate reached [Hz] | periods ±10 % | latency p50 / p99 [ms] | '
-             'load |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'monitor kept | load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         lines.append(
             f'| {r["rate"]:g} Hz | {r["run"]} | {f(r["rms_position_error"], 1e3)} | '
@@ -106,7 +111,7 @@ def format_table(rows: List[dict]) -> str:
             f'{f(r["max_abs_v"], 1, 2)} | {f(r["rate_reached"])} | '
             f'{f(r["periods_within_10_percent"], 100)} % | '
             f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)} | '
-            f'{f(r.get("load_average"), 1, 1)} |')
+            f'{f(r.get("monitor_kept"), 100, 0)} % | {f(r.get("load_average"), 1, 1)} |')
     return '\n'.join(lines)
 
 
