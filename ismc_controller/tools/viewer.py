@@ -25,6 +25,7 @@ connected at that moment sees the run from its first step.
 from __future__ import annotations
 
 import json
+import os
 import pathlib
 import signal
 import socket
@@ -68,6 +69,18 @@ class Viewer:
 
 #: What the bridge logs once its port is bound (see FoxgloveBridge.__init__).
 READY_LINE = 'Foxglove: serving'
+#: The bridge's nice value: on a machine the loop keeps busy the viewer should take what is
+#: left, not its share.  Measured (README, Live view): it did not remove the cost of a client
+#: on every channel (0.75x niced or not, the client niced too: 0.79x); that cost is the
+#: loop's writers serving one more reader per topic, which no priority of the reader removes.
+BRIDGE_NICE = 10
+
+
+def _lower_priority() -> None:
+    try:
+        os.nice(BRIDGE_NICE)
+    except OSError:
+        pass
 
 
 def start_viewer(port: int, host: str, scenario: Scenario, lockstep: bool,
@@ -88,7 +101,8 @@ def start_viewer(port: int, host: str, scenario: Scenario, lockstep: bool,
     handle = open(log, 'w', encoding='utf-8')
     process = subprocess.Popen(bridge_command(port, host, scenario, lockstep, namespace),
                                env=env or ros_environment(), stdout=handle,
-                               stderr=subprocess.STDOUT, start_new_session=True)
+                               stderr=subprocess.STDOUT, start_new_session=True,
+                               preexec_fn=_lower_priority)
     handle.close()
     deadline = time.monotonic() + START_TIMEOUT
     while time.monotonic() < deadline:
