@@ -269,3 +269,16 @@ def test_the_robustness_rows_have_the_report_keys_and_hold():
     failed = [row for row in rows if not row.held]
     assert failed == [], table(failed)
     assert table(rows).count('\n') == len(rows) + 1
+
+
+def test_a_row_with_numpy_values_is_written_as_plain_json():
+    """A full `make robustness` run was once lost at its last step: numpy.bool_ in a row."""
+    import json
+
+    from ismc_controller.tools.robustness import Row
+    row = Row('link', np.float64(5.0), 'rms_error_mm', np.float64(31.3), '<= 2x',
+              np.bool_(True))
+    loaded = json.loads(json.dumps([row.to_json()]))[0]
+    assert loaded == {'fault': 'link', 'level': 5.0, 'metric': 'rms_error_mm', 'value': 31.3,
+                      'bound': '<= 2x', 'held': True}
+    assert type(row.to_json()['held']) is bool and type(row.to_json()['value']) is float

@@ -93,8 +93,20 @@ class Row:
     held: bool
 
     def to_json(self) -> Dict[str, Any]:
-        """Return the row as the report's JSON object."""
-        return dataclasses.asdict(self)
+        """
+        Return the row as the report's JSON object: plain Python values only.
+
+        A row computed with numpy carries numpy scalars (``numpy.bool_`` from a comparison),
+        which :mod:`json` refuses; they are turned into their Python values here, so that a
+        long run is never lost at its last step.
+        """
+        return {key: _plain(value) for key, value in dataclasses.asdict(self).items()}
+
+
+def _plain(value: Any) -> Any:
+    """Return a numpy scalar as its Python value (anything else as it is)."""
+    item = getattr(value, 'item', None)
+    return item() if callable(item) and getattr(value, 'shape', None) == () else value
 
 
 # ------------------------------------------------------------------------------ run helpers
