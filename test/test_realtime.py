@@ -30,9 +30,10 @@ ideal.  What is asserted, and why:
 * at 100, 200 and 500 Hz: RMS[3, 10] ≤ 2× that baseline (4× without real-time scheduling)
   and sliding kept: max|s| ≤ 2× the spec's 0.03 (the spec's bound itself is not met in every
   run at 100 Hz, where the discretisation alone reaches 0.026: 0.050 once in ~17 runs, in a
-  run with no stall; ``make realtime`` reports max|s| per run).  The robot latches its command at its ticks and the
-  controller predicts (:mod:`ismc_controller.core.latency`); measured on the idle 2-core
-  machine: 0.83–1.10× lock-step, max|s| ≤ 0.027 (the README's table);
+  run with no stall; ``make realtime`` reports max|s| per run).  The robot latches its
+  command at its ticks and the controller predicts (:mod:`ismc_controller.core.latency`);
+  measured on the idle 2-core machine: 0.94–1.12× lock-step, max|s| ≤ 0.027 (the README's
+  table);
 * at 1 kHz only the divergence bound: the loop does not fit on two cores in Python (the plant
   reaches 400–550 steps/s and reports it);
 * with one more process burning a core for the whole run (200 Hz): the same bounds as
