@@ -208,6 +208,19 @@ def test_no_odometry_gives_zero_commands_and_a_warning():
         assert status.level == bytes([1]), f'diagnostics level {status.level!r}, not WARN'
 
 
+def feed_at_50_hz(session, driver, pose, seconds, age=0.0):
+    """For ``seconds``, publish the reference and odometry ~50 times a second (node clock).
+
+    The odometry is stamped ``age`` s before now: what a slow link delivers.
+    """
+    start = time.monotonic()
+    while time.monotonic() - start < seconds:
+        stamp = driver.now_ns()
+        driver.publish_reference(odometry(stamp, **REFERENCE))
+        driver.publish_odom(odometry(stamp - int(age * 1e9), *pose))
+        session.spin_for(0.02)
+
+
 def test_stale_odometry_stops_the_robot_and_tracking_restarts():
     with ros_harness.ros_session() as session:
         # A long reference_timeout: only the odometry goes stale here.
@@ -216,12 +229,7 @@ def test_stale_odometry_stops_the_robot_and_tracking_restarts():
         driver = session.add(ControllerDriver)
         assert session.spin_until(driver.matched, MATCH_TIMEOUT)
         pose = (0.3, -0.2, 0.2)
-        start = time.monotonic()
-        while time.monotonic() - start < 1.0:     # ~50 Hz, stamps from the node clock
-            stamp = driver.now_ns()
-            driver.publish_reference(odometry(stamp, **REFERENCE))
-            driver.publish_odom(odometry(stamp, *pose))
-            session.spin_for(0.02)
+        feed_at_50_hz(session, driver, pose, 1.0)
         assert session.spin_until(lambda: controller.counters['steps'] >= 10, WAIT)
         assert controller.law.started
         assert controller.counters['stale_events'] == 0
@@ -261,20 +269,12 @@ def test_odometry_that_keeps_arriving_too_old_stops_the_robot_after_odom_timeout
         driver = session.add(ControllerDriver)
         assert session.spin_until(driver.matched, MATCH_TIMEOUT)
         pose = (0.3, -0.2, 0.2)
-
-        def feed(age: float, seconds_: float) -> None:
-            start = time.monotonic()
-            while time.monotonic() - start < seconds_:     # ~50 Hz
-                stamp = driver.now_ns()
-                driver.publish_reference(odometry(stamp, **REFERENCE))
-                driver.publish_odom(odometry(stamp - int(age * 1e9), *pose))
-                session.spin_for(0.02)
-        feed(0.0, 1.0)
+        feed_at_50_hz(session, driver, pose, 1.0)
         assert session.spin_until(lambda: controller.counters['steps'] >= 10, WAIT)
         assert not is_zero_command(driver.commands[-1]), 'the robot was not being driven'
         late_from = len(driver.commands)
         skipped = controller.counters['late_odom']
-        feed(0.2, 1.2)                # 200 ms old on arrival, for longer than odom_timeout
+        feed_at_50_hz(session, driver, pose, 1.2, age=0.2)  # 200 ms old, > odom_timeout long
         assert controller.counters['late_odom'] > skipped + 20
         assert controller.counters['stale_events'] == 1, controller.counters
         assert not controller.law.started
