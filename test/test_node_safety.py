@@ -209,7 +209,8 @@ def test_no_odometry_gives_zero_commands_and_a_warning():
 
 
 def feed_at_50_hz(session, driver, pose, seconds, age=0.0):
-    """For ``seconds``, publish the reference and odometry ~50 times a second (node clock).
+    """
+    Publish the reference and odometry ~50 times a second for ``seconds`` (node clock).
 
     The odometry is stamped ``age`` s before now: what a slow link delivers.
     """
