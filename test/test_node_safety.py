@@ -44,6 +44,7 @@ import time
 from ismc_controller.core.control_law import ControllerParams, IsmcController, tracking_error
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
+from ismc_controller.ros import wire
 from ismc_controller.ros.controller_node import IsmcControllerNode
 from ismc_controller.ros.conversions import (pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns)
@@ -53,6 +54,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 import ros_harness
 from ros_harness import command_of, ControllerDriver, is_zero_command, odometry, PlantDriver
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
@@ -315,6 +317,28 @@ def test_bad_odometry_is_refused_and_leaves_the_law_intact(kind):
         assert controller.counters['time_jumps'] == 0
 
 
+def test_odometry_bytes_that_are_not_odometry_are_refused_and_leave_the_law_intact():
+    """The controller reads odometry from its CDR bytes (ros/wire.py): a truncated message."""
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        expected = ExpectedLaw()
+        expected.step(t0)
+        last_safe = track(session, driver, expected, warm_poses(4, start=1))
+
+        steps, answered = controller.counters['steps'], len(driver.commands)
+        whole = serialize_message(odometry(driver.now_ns(), *warm_poses(1, start=5)[0]))
+        driver.publish_odom(whole[:len(whole) // 2])
+        assert session.spin_until(lambda: controller.counters['rejected_odom'] == 1, WAIT)
+        assert session.spin_until(lambda: len(driver.commands) > answered, WAIT)
+        assert command_of(driver.commands[answered]) == last_safe
+        assert controller.counters['steps'] == steps, 'a refused message made a control step'
+
+        track(session, driver, expected, warm_poses(3, start=6))
+        assert controller.counters['rejected_odom'] == 1
+        assert controller.counters['law_errors'] == 0
+
+
 @pytest.mark.parametrize('field', ['x', 'v'])
 def test_bad_reference_is_refused_and_leaves_the_law_intact(field):
     with ros_harness.ros_session() as session:
@@ -478,6 +502,24 @@ def test_plant_refuses_a_nan_command_and_holds_the_last_one():
         elapsed = seconds(stamp_to_ns(last.header.stamp) - stamp_to_ns(first.header.stamp))
         assert elapsed > 0.0
         np.testing.assert_allclose(math.hypot(x1 - x0, y1 - y0), 0.5 * elapsed, rtol=1e-9)
+
+
+def test_plant_refuses_command_bytes_that_are_not_a_twist_and_holds_the_last_one():
+    """The plant reads cmd_vel from its CDR bytes (ros/wire.py): a truncated message."""
+    with ros_harness.ros_session() as session:
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            cmd_timeout=0.0, duration=0.0, odom_rate=50.0))
+        driver = session.add(PlantDriver)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        driver.send(0.5, 0.0)
+        assert session.spin_until(lambda: driver.odometry
+                                  and driver.odometry[-1].twist.twist.linear.x == 0.5, WAIT)
+        driver._cmd_pub.publish(wire.twist(-3.0, 1.0)[:20])
+        assert session.spin_until(lambda: plant.counters['rejected_commands'] == 1, WAIT)
+        count = len(driver.odometry)
+        assert session.spin_until(lambda: len(driver.odometry) >= count + 10, WAIT)
+        assert all((m.twist.twist.linear.x, m.twist.twist.angular.z) == (0.5, 0.0)
+                   for m in driver.odometry[count:])
 
 
 PERIOD_NS = 10_000_000     # odom_rate 100 Hz

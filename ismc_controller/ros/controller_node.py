@@ -87,9 +87,9 @@ from ismc_controller.core.latency import (input_gain, integral_correction, latch
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
-from ismc_controller.ros.conversions import (diagnostic_array, ERROR, ns_to_stamp, OK,
-                                             pose_from_odometry, reference_from_odometry,
-                                             stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import (diagnostic_array, ERROR, OK, pose_of,
+                                             reference_of, WARN)
 from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
@@ -122,6 +122,11 @@ class IsmcControllerNode(Node):
         self._cmd_type = TwistStamped if stamped else Twist
         self._cmd_pub = self.create_publisher(self._cmd_type, contract.CMD_VEL,
                                               topic_qos(contract.CMD_VEL))
+        # The loop's messages go out and come in as CDR bytes (ros/wire.py: a fifth of the
+        # CPU of rclpy's message objects); the types on the wire are the same.
+        frame = self._options.base_frame_id
+        self._stamped_writer = wire.TwistStampedWriter(frame)
+        self._vector_writer = wire.Vector3StampedWriter(frame)
         self._surface_pub = self.create_publisher(
             Vector3Stamped, contract.SLIDING_SURFACE, topic_qos(contract.SLIDING_SURFACE))
         self._error_pub = self.create_publisher(
@@ -134,13 +139,13 @@ class IsmcControllerNode(Node):
                                                       topic_qos(contract.DIAGNOSTICS))
         lockstep = self._options.lockstep
         self.create_subscription(Odometry, contract.ODOM, self._on_odom,
-                                 reader_qos(contract.ODOM, lockstep))
+                                 reader_qos(contract.ODOM, lockstep), raw=True)
         self._reference_sub = self.create_subscription(
             Odometry, contract.REFERENCE, self._on_reference,
-            reader_qos(contract.REFERENCE, lockstep))
+            reader_qos(contract.REFERENCE, lockstep), raw=True)
         if not lockstep:
             self.create_subscription(TwistStamped, contract.APPLIED_CMD, self._on_applied,
-                                     topic_qos(contract.APPLIED_CMD))
+                                     topic_qos(contract.APPLIED_CMD), raw=True)
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -195,15 +200,19 @@ class IsmcControllerNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         try:
-            pose = pose_from_odometry(msg)
+            odom = wire.read_odometry(data)
         except ValueError as exc:
-            self.counters['rejected_odom'] += 1
-            self.get_logger().warning(f'odometry refused: {exc}', throttle_duration_sec=1.0)
-            self._publish_command(*self._safe_command, stamp_to_ns(msg.header.stamp))
+            # Not even a stamp: answered like a NaN, stamped with this node's clock.
+            self._refuse_odometry(exc, self._now_ns())
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        try:
+            pose = pose_of(odom)
+        except ValueError as exc:
+            self._refuse_odometry(exc, odom.stamp)
+            return
+        stamp = odom.stamp
         if self._intruders.refuses(stamp, pose, self._options.lockstep,
                                    self._options.guard_clear_time):
             # A second odometry source (ros/intruders.py): in lock-step nothing of it is mixed
@@ -289,7 +298,7 @@ class IsmcControllerNode(Node):
         sent = list(self._sent)
         in_force = sent[-periods] if len(sent) >= periods else (0.0, 0.0)
         pending = sent[len(sent) - periods + 1:] if periods > 1 else []
-        twist = (msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.angular.z)
+        twist = (odom.vx, odom.vy, odom.wz)
         if self._options.prediction_twist == 'command' or not all(map(math.isfinite, twist)) \
                 or (twist == (0.0, 0.0, 0.0) and in_force != (0.0, 0.0)):
             # No usable twist (an odometry that leaves it empty reads exactly zero while the
@@ -302,11 +311,20 @@ class IsmcControllerNode(Node):
         self._compute(stamp, moved, propagate(reference, offset + lead), law_time=law_time,
                       measured=tracking_error(pose, aligned))
 
-    def _on_applied(self, msg: TwistStamped) -> None:
-        command = (msg.twist.linear.x, msg.twist.angular.z)
+    def _refuse_odometry(self, exc: ValueError, stamp: int) -> None:
+        self.counters['rejected_odom'] += 1
+        self.get_logger().warning(f'odometry refused: {exc}', throttle_duration_sec=1.0)
+        self._publish_command(*self._safe_command, stamp)
+
+    def _on_applied(self, data: bytes) -> None:
+        try:
+            applied = wire.read_twist_stamped(data)
+        except ValueError:
+            return  # what it says was applied is unknown: the integral stays uncorrected
+        command = (applied.vx, applied.wz)
         if not all(map(math.isfinite, command)):
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = applied.stamp
         if self._applied and stamp < self._applied[-1][0]:
             self._applied.clear()  # the plant restarted
         self._applied.append((stamp, command))
@@ -346,14 +364,22 @@ class IsmcControllerNode(Node):
                 self._period_estimate += 0.05 * (interval - self._period_estimate)
         return self._period_estimate
 
-    def _on_reference(self, msg: Odometry) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            reference = reference_from_odometry(msg)
+            message = wire.read_odometry(data)
+        except ValueError as exc:
+            # Unreadable, so its stamp is unknown: counted and logged; in lock-step the step
+            # it belonged to is answered when the plant's timeout passes.
+            self.counters['rejected_reference'] += 1
+            self.get_logger().warning(f'reference refused: {exc}', throttle_duration_sec=1.0)
+            return
+        try:
+            reference = reference_of(message)
         except ValueError as exc:
             self.counters['rejected_reference'] += 1
             self.get_logger().warning(f'reference refused: {exc}', throttle_duration_sec=1.0)
             if self._options.lockstep:
-                stamp = stamp_to_ns(msg.header.stamp)
+                stamp = message.stamp
                 if self._pending.pop(stamp, None) is not None:
                     self._publish_command(*self._safe_command, stamp)
                 else:
@@ -361,7 +387,7 @@ class IsmcControllerNode(Node):
                     if len(self._refused_references) > _MAX_BUFFERED:
                         self._refused_references.discard(min(self._refused_references))
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = message.stamp
         self._latest_reference = reference
         self._latest_reference_receipt = self._now_ns()
         self._latest_reference_stamp = stamp
@@ -512,29 +538,18 @@ class IsmcControllerNode(Node):
     # ---------------------------------------------------------------------------- publishing
     def _publish_command(self, v: float, w: float, stamp: int) -> None:
         if self._cmd_type is TwistStamped:
-            msg = TwistStamped()
-            msg.header.stamp = ns_to_stamp(stamp)
-            msg.header.frame_id = self._options.base_frame_id
-            twist = msg.twist
+            self._cmd_pub.publish(self._stamped_writer.pack(stamp, v, w))
         else:
-            msg = twist = Twist()
-        twist.linear.x = float(v)
-        twist.angular.z = float(w)
-        self._cmd_pub.publish(msg)
+            self._cmd_pub.publish(wire.twist(v, w))
         if not self._options.lockstep:
             self._sent.append((float(v), float(w)))
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
-        frame = self._options.base_frame_id
-        self._surface_pub.publish(vector3_stamped(stamp, frame, *out.surface))
-        self._error_pub.publish(vector3_stamped(stamp, frame, *out.error))
-        for publisher, (v, w) in ((self._nominal_pub, out.nominal),
-                                  (self._switching_pub, out.switching)):
-            msg = TwistStamped()
-            msg.header.stamp = ns_to_stamp(stamp)
-            msg.header.frame_id = frame
-            msg.twist.linear.x, msg.twist.angular.z = float(v), float(w)
-            publisher.publish(msg)
+        vector, stamped = self._vector_writer.pack, self._stamped_writer.pack
+        self._surface_pub.publish(vector(stamp, *out.surface))
+        self._error_pub.publish(vector(stamp, *out.error))
+        self._nominal_pub.publish(stamped(stamp, *out.nominal))
+        self._switching_pub.publish(stamped(stamp, *out.switching))
 
     def _watch_graph(self) -> None:
         """Report a second odom publisher or another cmd_vel publisher (ros/intruders.py)."""

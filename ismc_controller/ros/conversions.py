@@ -30,6 +30,7 @@ from geometry_msgs.msg import Vector3Stamped
 from ismc_controller.core.geometry import quaternion_to_yaw, yaw_to_quaternion
 from ismc_controller.core.timing import stamp_nanoseconds
 from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.ros.wire import OdometryFields
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
@@ -53,9 +54,7 @@ def pose_from_odometry(msg: Odometry) -> Tuple[float, float, float]:
     :raises ValueError: on a non-finite position or a bad quaternion.
     """
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    if not (math.isfinite(p.x) and math.isfinite(p.y)):
-        raise ValueError(f'position is not finite: ({p.x!r}, {p.y!r})')
-    return (p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w))
+    return _pose(p.x, p.y, q.x, q.y, q.z, q.w)
 
 
 def reference_from_odometry(msg: Odometry) -> ReferenceSample:
@@ -66,11 +65,32 @@ def reference_from_odometry(msg: Odometry) -> ReferenceSample:
     :return: the sample (θr wrapped, as the quaternion carries it).
     :raises ValueError: on non-finite values or a bad quaternion.
     """
-    x, y, theta = pose_from_odometry(msg)
-    v, w = msg.twist.twist.linear.x, msg.twist.twist.angular.z
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return _reference(_pose(p.x, p.y, q.x, q.y, q.z, q.w), msg.twist.twist.linear.x,
+                      msg.twist.twist.angular.z)
+
+
+def pose_of(odom: OdometryFields) -> Tuple[float, float, float]:
+    """:func:`pose_from_odometry` of odometry read from its bytes (:mod:`ros.wire`)."""
+    return _pose(odom.x, odom.y, odom.qx, odom.qy, odom.qz, odom.qw)
+
+
+def reference_of(odom: OdometryFields) -> ReferenceSample:
+    """:func:`reference_from_odometry` of a reference read from its bytes."""
+    return _reference(pose_of(odom), odom.vx, odom.wz)
+
+
+def _pose(x: float, y: float, qx: float, qy: float, qz: float,
+          qw: float) -> Tuple[float, float, float]:
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f'position is not finite: ({x!r}, {y!r})')
+    return (x, y, quaternion_to_yaw(qx, qy, qz, qw))
+
+
+def _reference(pose: Tuple[float, float, float], v: float, w: float) -> ReferenceSample:
     if not (math.isfinite(v) and math.isfinite(w)):
         raise ValueError(f'feed-forward is not finite: ({v!r}, {w!r})')
-    return ReferenceSample(x, y, theta, v, w)
+    return ReferenceSample(*pose, v, w)
 
 
 def fill_odometry(msg: Odometry, stamp_ns: int, frame_id: str, child_frame_id: str,

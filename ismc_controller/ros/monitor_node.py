@@ -24,7 +24,7 @@ from __future__ import annotations
 from typing import Dict, List
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.ros.conversions import stamp_to_ns
+from ismc_controller.ros import wire
 from ismc_controller.ros.qos import recording_qos
 from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
@@ -68,33 +68,45 @@ class RunMonitor(Node):
         # zeros while the controller waited for odometry; they answer no sample).
         self.early_commands = 0
 
+        # Messages that could not be read, per topic (bytes that are not the type).
+        self.refused: Dict[str, int] = {}
+
         def keep(topic, convert):
             store = self.data[topic]
             arrivals = self.arrivals.get(topic)
 
-            def callback(msg):
+            def callback(data):
+                try:
+                    value = convert(data)
+                except ValueError:
+                    self.refused[topic] = self.refused.get(topic, 0) + 1
+                    return
                 if topic == contract.CMD_VEL and not errors:
                     self.early_commands += 1
-                store.append(convert(msg))
+                store.append(value)
                 if arrivals is not None:
                     arrivals.append(clock.now().nanoseconds)
             return callback
 
-        def odometry(msg):
-            return (stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
-                    msg.pose.pose.position.y, msg.pose.pose.orientation.z,
-                    msg.pose.pose.orientation.w, msg.twist.twist.linear.x,
-                    msg.twist.twist.angular.z)
+        # Read from the CDR bytes (ros/wire.py): the monitor sees every message of the loop,
+        # and an rclpy message object costs it several times the CPU.
+        def odometry(data):
+            m = wire.read_odometry(data)
+            return (m.stamp, m.x, m.y, m.qz, m.qw, m.vx, m.wz)
 
-        def vector(msg):
-            return (stamp_to_ns(msg.header.stamp), (msg.vector.x, msg.vector.y, msg.vector.z))
+        def vector(data):
+            m = wire.read_vector3_stamped(data)
+            return (m.stamp, (m.x, m.y, m.z))
 
-        def twist_stamped(msg):
-            return (stamp_to_ns(msg.header.stamp), (msg.twist.linear.x, msg.twist.angular.z))
+        def twist_stamped(data):
+            m = wire.read_twist_stamped(data)
+            return (m.stamp, (m.vx, m.wz))
 
-        def command(msg):
-            twist = msg.twist if stamped_cmd_vel else msg
-            return (twist.linear.x, twist.angular.z)
+        read_command = wire.read_twist_stamped if stamped_cmd_vel else wire.read_twist
+
+        def command(data):
+            m = read_command(data)
+            return (m.vx, m.wz)
 
         latched = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL)
         volatile = recording_qos(DurabilityPolicy.VOLATILE)
@@ -111,7 +123,7 @@ class RunMonitor(Node):
             if topic not in topics:
                 continue
             self._subscriptions_by_topic[topic] = self.create_subscription(
-                msg_type, topic, keep(topic, convert), qos)
+                msg_type, topic, keep(topic, convert), qos, raw=True)
 
     def matched(self, topics=(contract.CMD_VEL, contract.REFERENCE, contract.SLIDING_SURFACE,
                               contract.TRACKING_ERROR)) -> bool:

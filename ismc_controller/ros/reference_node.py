@@ -33,7 +33,8 @@ from ismc_controller.core.geometry import yaw_to_quaternion
 from ismc_controller.core.node_params import ReferenceNodeParams
 from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
-from ismc_controller.ros.conversions import fill_odometry, ns_to_stamp, stamp_to_ns
+from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import ns_to_stamp
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, reader_qos, topic_qos
@@ -58,7 +59,8 @@ class ReferencePublisher(Node):
                                                     topic_qos(contract.REFERENCE))
         self._path_pub = self.create_publisher(Path, contract.REFERENCE_PATH,
                                                topic_qos(contract.REFERENCE_PATH))
-        self._message = Odometry()
+        # Published as CDR bytes (ros/wire.py: a fifth of the CPU of an rclpy message).
+        self._writer = wire.OdometryWriter(self._options.frame_id, self._options.child_frame_id)
         self._origin_ns = None
         self._last_tick_ns = None
         self.published = 0
@@ -78,7 +80,7 @@ class ReferencePublisher(Node):
             # the robot, so each run began from another, often large, initial error.)
             self._odom_subscription = self.create_subscription(
                 Odometry, contract.ODOM, self._on_first_odom,
-                reader_qos(contract.ODOM, lockstep=False))
+                reader_qos(contract.ODOM, lockstep=False), raw=True)
             self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
         timing = ('lock-step on /clock' if self._options.lockstep
                   else f'{self._options.publish_rate:g} Hz')
@@ -86,14 +88,17 @@ class ReferencePublisher(Node):
 
     def _publish_at(self, stamp_ns: int, t: float) -> None:
         sample = self._trajectory.sample(t)
-        fill_odometry(self._message, stamp_ns, self._options.frame_id,
-                      self._options.child_frame_id, sample.x, sample.y, sample.theta,
-                      sample.v, sample.w)
-        self._reference_pub.publish(self._message)
+        self._reference_pub.publish(self._writer.pack(stamp_ns, sample.x, sample.y,
+                                                      sample.theta, sample.v, sample.w))
         self.published += 1
 
-    def _on_clock(self, msg: Clock) -> None:
-        stamp_ns = stamp_to_ns(msg.clock)
+    def _on_clock(self, data: bytes) -> None:
+        try:
+            stamp_ns = wire.read_clock(data)
+        except ValueError as exc:
+            self.get_logger().warning(f'/clock message refused: {exc}',
+                                      throttle_duration_sec=1.0)
+            return
         if self._last_tick_ns is not None and stamp_ns < self._last_tick_ns:
             self.get_logger().warning('clock jumped back: reference restarts at that time')
         if stamp_ns == self._last_tick_ns:
@@ -110,13 +115,17 @@ class ReferencePublisher(Node):
         self.destroy_timer(self._clock_probe)
         qos = clock_subscription_qos(offered)
         self._clock_subscription = self.create_subscription(Clock, contract.CLOCK,
-                                                            self._on_clock, qos)
+                                                            self._on_clock, qos, raw=True)
         self.get_logger().info(f'/clock subscribed {qos.reliability.name.lower()}, '
                                f'{qos.durability.name.lower()} (as its publisher offers)')
 
-    def _on_first_odom(self, msg: Odometry) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_first_odom(self, data: bytes) -> None:
         if self._origin_ns is not None:
+            return
+        try:
+            stamp_ns = wire.read_odometry(data).stamp
+        except ValueError as exc:
+            self.get_logger().warning(f'odometry refused: {exc}', throttle_duration_sec=1.0)
             return
         self._origin_ns = stamp_ns
         self.get_logger().info('odometry started: reference t = 0 at its first stamp')

@@ -65,8 +65,8 @@ from typing import Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.ros.conversions import (diagnostic_array, fill_odometry, ns_to_stamp, OK,
-                                             stamp_to_ns, vector3_stamped, WARN)
+from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, WARN
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
@@ -128,14 +128,19 @@ class SimPlantNode(Node):
                                                       topic_qos(contract.DIAGNOSTICS))
         self._cmd_subscription = self.create_subscription(
             self._cmd_type, contract.CMD_VEL, self._on_cmd,
-            reader_qos(contract.CMD_VEL, self._options.lockstep))
-        self._odom = Odometry()
+            reader_qos(contract.CMD_VEL, self._options.lockstep), raw=True)
+        # The loop's messages as CDR bytes (ros/wire.py: a fifth of the CPU of rclpy's
+        # message objects); the types on the wire are the same.
+        self._read_cmd = wire.read_twist_stamped if stamped else wire.read_twist
+        self._odom_writer = wire.OdometryWriter(self._options.odom_frame_id,
+                                                self._options.base_frame_id)
+        self._vector_writer = wire.Vector3StampedWriter(self._options.base_frame_id)
+        self._stamped_writer = wire.TwistStampedWriter(self._options.base_frame_id)
         if self._wheels.enabled:
             self._ground_truth_pub = self.create_publisher(
                 Odometry, contract.GROUND_TRUTH, topic_qos(contract.GROUND_TRUTH))
             self._joint_states_pub = self.create_publisher(
                 JointState, contract.JOINT_STATES, topic_qos(contract.JOINT_STATES))
-            self._ground_truth = Odometry()
             self._joint_states = JointState()
             self._joint_states.name = [self._wheels.left_joint_name,
                                        self._wheels.right_joint_name]
@@ -149,8 +154,6 @@ class SimPlantNode(Node):
         else:
             self._applied_pub = self.create_publisher(TwistStamped, contract.APPLIED_CMD,
                                                       topic_qos(contract.APPLIED_CMD))
-            self._applied = TwistStamped()
-            self._applied.header.frame_id = self._options.base_frame_id
             self._last_tick_ns: Optional[int] = None
             self._origin_ns: Optional[int] = None
             self.create_timer(1.0 / self.params.odom_rate, self._on_realtime_timer)
@@ -167,9 +170,18 @@ class SimPlantNode(Node):
             self._disturbance = DisturbanceModel(changed[DisturbanceParams])
 
     # ------------------------------------------------------------------------------ commands
-    def _on_cmd(self, msg) -> None:
-        twist = msg.twist if self._cmd_type is TwistStamped else msg
-        command = (twist.linear.x, twist.angular.z)
+    def _on_cmd(self, data: bytes) -> None:
+        try:
+            msg = self._read_cmd(data)
+        except ValueError as exc:
+            self.counters['rejected_commands'] += 1
+            self.get_logger().warning(f'command refused: {exc}', throttle_duration_sec=1.0)
+            if self._options.lockstep and self._awaiting and self._cmd_type is Twist:
+                self._advance(self._held)  # as for a NaN: the step was answered, unusably
+            # (A TwistStamped without a readable stamp answers no known step: the step's
+            # timeout decides.)
+            return
+        command = (msg.vx, msg.wz)
         if not all(math.isfinite(c) for c in command):
             self.counters['rejected_commands'] += 1
             self.get_logger().warning(f'command refused (not finite): {command!r}',
@@ -201,9 +213,9 @@ class SimPlantNode(Node):
         self._held = command
         self._advance(command)
 
-    def _answers_step(self, msg) -> bool:
+    def _answers_step(self, msg: wire.TwistFields) -> bool:
         if self._cmd_type is TwistStamped:
-            return stamp_to_ns(msg.header.stamp) == self._step * self._period_ns
+            return msg.stamp == self._step * self._period_ns
         return True
 
     # ----------------------------------------------------------------------------- lock-step
@@ -308,7 +320,7 @@ class SimPlantNode(Node):
 
     def _publish_step(self) -> None:
         stamp = self._step * self._period_ns
-        self._clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
+        self._clock_pub.publish(wire.clock(stamp))
         self._publish_odometry(stamp, seconds(stamp))
         self._awaiting = True
         self._waiting_since = time.monotonic()
@@ -398,20 +410,17 @@ class SimPlantNode(Node):
         x, y, theta = self.state
         forward, lateral, yaw_rate = wheels.true_twist(self._wheels, self._drive, command,
                                                        profile)
+        pack = self._odom_writer.pack
+        ground_truth = None
         if self._wheels.enabled:
-            fill_odometry(self._ground_truth, stamp, self._options.odom_frame_id,
-                          self._options.base_frame_id, x, y, theta, forward, yaw_rate,
-                          v_lateral=lateral)
+            ground_truth = pack(stamp, x, y, theta, forward, yaw_rate, lateral)
             if self._wheels.odometry_source == 'encoders':
                 x, y, theta = self._drive.odometry
                 forward, yaw_rate = self._drive.odometry_twist
                 lateral = 0.0
-        fill_odometry(self._odom, stamp, self._options.odom_frame_id,
-                      self._options.base_frame_id, x, y, theta,
-                      forward, yaw_rate, v_lateral=lateral)
-        self._odom_pub.publish(self._odom)
-        if self._wheels.enabled:
-            self._ground_truth_pub.publish(self._ground_truth)
+        self._odom_pub.publish(pack(stamp, x, y, theta, forward, yaw_rate, lateral))
+        if ground_truth is not None:
+            self._ground_truth_pub.publish(ground_truth)
             self._joint_states.header.stamp = ns_to_stamp(stamp)
             self._joint_states.position = [float(a) for a in self._drive.encoder_angles]
             self._joint_states.velocity = [float(w) for w in self._drive.wheel_speeds]
@@ -419,14 +428,11 @@ class SimPlantNode(Node):
         # Only when someone reads it (a recorder, a viewer; volatile: nothing is owed to a
         # later subscriber): every publish costs the loop.
         if self._disturbance_pub.get_subscription_count() > 0:
-            self._disturbance_pub.publish(
-                vector3_stamped(stamp, self._options.base_frame_id, *p))
+            self._disturbance_pub.publish(self._vector_writer.pack(stamp, *p))
 
     def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
         """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
-        self._applied.header.stamp = ns_to_stamp(stamp)
-        self._applied.twist.linear.x, self._applied.twist.angular.z = command
-        self._applied_pub.publish(self._applied)
+        self._applied_pub.publish(self._stamped_writer.pack(stamp, *command))
 
     def _publish_diagnostics(self) -> None:
         missed = self.counters['missed_steps']
