@@ -83,6 +83,25 @@ def node_help(node: str, description: str, exit_codes: str = NODE_EXIT_CODES) ->
     return '\n'.join(lines)
 
 
+#: How long one :func:`spin_for` of a node's main loop lasts [s]: how late the loop notices
+#: Ctrl-C or the end of the run (a plant's ``until``).
+SPIN_CHUNK = 0.05
+
+
+def spin_for(executor, seconds: float) -> None:
+    """
+    Dispatch callbacks for ``seconds`` without coming back to Python between them.
+
+    ``spin_once`` returns after each callback; measured here (rclpy 7.1.6, EventsExecutor, a
+    1 kHz timer with an empty callback) a loop of ``spin_once`` calls took 12 % of a core and
+    ``spin_until_future_complete`` with a timeout 4 %: about 80 µs per callback, paid by
+    every message and tick of the loop.  The future never completes (a new one per call:
+    each call adds a done-callback to it).
+    """
+    from rclpy.task import Future
+    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
+
+
 def run_node(node_factory: Callable[..., Node], args=None,
              until: Optional[Callable[[Node], bool]] = None,
              help_text: Optional[Callable[[], str]] = None) -> int:
@@ -106,8 +125,9 @@ def run_node(node_factory: Callable[..., Node], args=None,
     The executor is rclpy's EventsExecutor (about 4× faster than the SingleThreadedExecutor
     here; always spun with a finite timeout, as it never dispatches with None), or the
     SingleThreadedExecutor when ``ISMC_EXECUTOR=single`` or the node's ``executor_kind`` is
-    ``'single'`` (the recorder: the EventsExecutor of rclpy 7.1.6 fails on raw subscriptions
-    with "SystemError: null argument to internal routine").
+    ``'single'`` (the recorder with source timestamps: the EventsExecutor of rclpy 7.1.6 fails
+    on callbacks that take the message info with "SystemError: null argument to internal
+    routine").  It is spun in chunks (:func:`spin_for`), not one callback per call.
     """
     import signal
 
@@ -141,7 +161,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
         executor.add_node(node)
         state['spinning'] = True
         while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
-            executor.spin_once(timeout_sec=0.1)
+            spin_for(executor, SPIN_CHUNK)
         if state['stop']:
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)

@@ -58,6 +58,9 @@ LINK_RELAY_MODULE = 'ismc_controller.ros.link_relay'
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
 DRAIN_IDLE = 0.3         # [s] wall: real time, the monitor is drained after this long idle
+# [s] wall: the run loop spins this long between its checks (ros/node_main.py: spin_for —
+# one spin_once per callback cost ~80 µs each); also the resolution of the run's start time.
+RUN_CHUNK = 0.02
 STOP_GRACE = 10.0        # [s] wall: SIGINT → SIGKILL
 DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
@@ -306,6 +309,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
 
     :return: (wall seconds of the run from the first sample, failures).
     """
+    from ismc_controller.ros.node_main import spin_for
     failures: List[str] = []
     interrupted = False
     wall_run = 0.0
@@ -324,7 +328,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             deadline = started + timeout
             progress = Progress(expected_samples(scenario), scenario.name)  # terminal only
             while launcher.plant_running() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.05)
+                spin_for(executor, RUN_CHUNK)
                 progress.update(_received(monitor) // len(contract.METRIC_TOPICS))
                 if first is None and _started(monitor):
                     first = time.monotonic()
@@ -349,7 +353,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             while time.monotonic() < settle:
                 if lockstep and _complete(monitor, expected):
                     break
-                executor.spin_once(timeout_sec=0.05)
+                spin_for(executor, RUN_CHUNK)
                 now_count = _received(monitor) if lockstep else _received(monitor, LOOP_TOPICS)
                 if now_count != count:
                     count, idle_since = now_count, time.monotonic()

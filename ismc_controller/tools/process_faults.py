@@ -222,11 +222,12 @@ class _Loop:
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Spin the observer until ``predicate`` holds; False after ``timeout`` s."""
+        from ismc_controller.ros.node_main import spin_for
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate():
                 return True
-            self.executor.spin_once(timeout_sec=0.02)
+            spin_for(self.executor, 0.02)  # not one spin_once per message: it kept up badly
         return predicate()
 
     def spin_for(self, duration: float) -> None:
@@ -441,10 +442,14 @@ def run_controller_restart(work_dir: pathlib.Path, duration: float = 12.0,
             if _tracking_for(loop, kill_after, failures, contract.APPLIED_CMD):
                 marks['killed_ns'] = loop.kill('ismc_controller')
                 loop.spin_for(hold)
+                # A new observer first, then the new controller: the observer is in the graph
+                # when the controller announces itself, and matches its writers as the plant
+                # does.  (Renewed after the start, it lost the race to the first step when
+                # the controller became quicker to its first step: 4 of 6 runs.)
+                loop.renew_observer()
                 marks['restarted'] = time.monotonic()
                 marks['restarted_ns'] = time.time_ns()
                 loop.start('ismc_controller', 'ismc_controller_restarted')
-                loop.renew_observer()
                 _finish(loop, failures)
     finally:
         loop.close()
