@@ -145,7 +145,7 @@ class IsmcControllerNode(Node):
             reader_qos(contract.REFERENCE, lockstep), raw=True)
         if not lockstep:
             self.create_subscription(TwistStamped, contract.APPLIED_CMD, self._on_applied,
-                                     topic_qos(contract.APPLIED_CMD), raw=True)
+                                     reader_qos(contract.APPLIED_CMD, lockstep), raw=True)
         self.create_timer(1.0 / self._options.watchdog_rate, self._on_watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
 

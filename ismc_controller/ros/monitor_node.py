@@ -29,7 +29,7 @@ from ismc_controller.ros.qos import recording_qos
 from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 
 class RunMonitor(Node):
@@ -43,7 +43,7 @@ class RunMonitor(Node):
     METRIC_TOPICS = contract.METRIC_TOPICS
 
     def __init__(self, stamped_cmd_vel: bool = False, name: str = 'ismc_run_monitor',
-                 topics=TOPICS,
+                 topics=TOPICS, best_effort: bool = False,
                  **kwargs) -> None:
         """
         Subscribe everything.
@@ -51,6 +51,11 @@ class RunMonitor(Node):
         :param stamped_cmd_vel: subscribe ``cmd_vel`` as TwistStamped.
         :param name: the node name.
         :param topics: the topics to keep (default all of :data:`TOPICS`).
+        :param best_effort: subscribe best effort (real time): a monitor that falls behind
+            then loses samples (counted by the run as "monitor kept") instead of making the
+            loop's reliable writers hold and repair them — measured at 1 kHz on two cores, a
+            lagging reliable monitor took the controller from 64 % to 100–130 % of a core and
+            the loop from 1000 to ~500 steps/s.
         """
         super().__init__(name, **kwargs)
         self.topics = tuple(t for t in self.TOPICS if t in topics)
@@ -110,6 +115,8 @@ class RunMonitor(Node):
 
         latched = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL)
         volatile = recording_qos(DurabilityPolicy.VOLATILE)
+        if best_effort:
+            latched.reliability = volatile.reliability = ReliabilityPolicy.BEST_EFFORT
         spec = {contract.ODOM: (Odometry, odometry, volatile),
                 contract.REFERENCE: (Odometry, odometry, latched),
                 contract.CMD_VEL: (cmd_type, command, volatile),

@@ -96,6 +96,11 @@ DIAGNOSTICS_QOS = Qos(depth=10)
 #: backlog of ever older states (measured at 1 kHz on 2 cores: odometry → command 0.7 s at the
 #: median) and the loop, whose gain kx·|vr| is 20 1/s, diverges.
 REAL_TIME_READER_QOS = Qos(depth=1)
+#: Real time: what the controller keeps of ``sim_plant/applied_cmd`` (the plant's report of
+#: the command each tick applied; the integral correction needs the last few ticks only).  A
+#: deep reliable reader that falls behind makes the plant's writer repair what it missed —
+#: CPU taken from the loop when it has none to spare.
+REAL_TIME_APPLIED_DEPTH = 32
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,9 +258,12 @@ def reader_qos(name: str, lockstep: bool) -> Qos:
 
     Lock-step: the publisher's own profile (deep, nothing lost).  Real time: ``odom``,
     ``reference`` and ``cmd_vel`` are read depth 1 (the durability stays the publisher's, so
-    a latched reference still reaches a late controller).
+    a latched reference still reaches a late controller), ``sim_plant/applied_cmd``
+    :data:`REAL_TIME_APPLIED_DEPTH`.
     """
     qos = TOPICS[name].qos
+    if not lockstep and name == APPLIED_CMD:
+        return dataclasses.replace(qos, depth=REAL_TIME_APPLIED_DEPTH)
     if lockstep or name not in (ODOM, REFERENCE, CMD_VEL):
         return qos
     return dataclasses.replace(qos, depth=REAL_TIME_READER_QOS.depth)

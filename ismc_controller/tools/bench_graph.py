@@ -30,9 +30,13 @@ the same run on the same machine.
   answers ``/clock`` with ``reference``; the controller answers the pair (``odom``,
   ``reference``) of a stamp with the four internals and ``cmd_vel``; a monitor or recorder
   replica subscribes what the run's monitor or recorder subscribes and keeps nothing.  No
-  law, no plant model, no metrics.  Messages are built once and only re-stamped.
+  law, no plant model, no metrics.  Messages are serialized once and only re-stamped.
 
-Every node here uses the EventsExecutor (the package's default).  A process of the replica
+As the package's nodes do (:mod:`ismc_controller.ros.wire`), every node here publishes CDR bytes
+and subscribes raw, and is spun in chunks (:func:`ismc_controller.ros.node_main.spin_for`), not
+one ``spin_once`` per callback: a replica that paid rclpy's message conversions and the
+per-callback spin would no longer be the limit of the graph as the package runs it.  Every node
+here uses the EventsExecutor (the package's default).  A process of the replica
 is ``python -m ismc_controller.tools.bench_graph ROLE``; the driving side (``ping``, the
 replica's plant) prints one JSON line ``{"steps": N, "seconds": S}`` when it is done.
 """
@@ -41,11 +45,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import sys
 import time
 from typing import Iterable, List, Optional, Sequence
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.ros.node_main import spin_for
 from ismc_controller.ros.qos import recording_qos, topic_qos
 from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
@@ -53,6 +59,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
 PING_TOPIC = 'bench/ping'
@@ -89,6 +96,26 @@ def _set_stamp(stamp, nanoseconds: int) -> None:
     stamp.sec, stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
 
 
+_STAMP = struct.Struct('<iI')  # a header's (or a Clock's) stamp: the first field after the
+#                                4-byte encapsulation header
+
+
+class _Stamped:
+    """A serialized message whose stamp is rewritten in place before each publish."""
+
+    def __init__(self, message) -> None:
+        self._buffer = bytearray(serialize_message(message))
+
+    def at(self, nanoseconds: int) -> bytes:
+        _STAMP.pack_into(self._buffer, 4, *divmod(nanoseconds, 1_000_000_000))
+        return bytes(self._buffer)
+
+    def like(self, data: bytes) -> bytes:
+        """Return the message with the stamp of another stamped message's bytes."""
+        self._buffer[4:12] = data[4:12]
+        return bytes(self._buffer)
+
+
 # ----------------------------------------------------------------------------- ping-pong
 class Ping(Node):
     """Publishes Odometry, sends the next one when the Twist answer arrives."""
@@ -98,8 +125,8 @@ class Ping(Node):
         super().__init__('bench_ping', **kwargs)
         qos = topic_qos(contract.ODOM)
         self._pub = self.create_publisher(Odometry, PING_TOPIC, qos)
-        self._sub = self.create_subscription(Twist, PONG_TOPIC, self._on_pong, qos)
-        self._message = Odometry()
+        self._sub = self.create_subscription(Twist, PONG_TOPIC, self._on_pong, qos, raw=True)
+        self._message = _Stamped(Odometry())
         self.steps, self.done, self.count = steps, False, 0
         self.started = self.finished = None
 
@@ -113,8 +140,7 @@ class Ping(Node):
         self._send()
 
     def _send(self) -> None:
-        _set_stamp(self._message.header.stamp, self.count)
-        self._pub.publish(self._message)
+        self._pub.publish(self._message.at(self.count))
 
     def _on_pong(self, _msg) -> None:
         self.count += 1
@@ -133,9 +159,9 @@ class Pong(Node):
         super().__init__('bench_pong', **kwargs)
         qos = topic_qos(contract.ODOM)
         self._pub = self.create_publisher(Twist, PONG_TOPIC, qos)
-        self._message = Twist()
+        self._message = serialize_message(Twist())
         self.create_subscription(Odometry, PING_TOPIC, lambda _m: self._pub.publish(
-            self._message), qos)
+            self._message), qos, raw=True)
 
 
 # ------------------------------------------------------------------------------- replica
@@ -151,11 +177,13 @@ class ReplicaPlant(Node):
         self._disturbance_pub = self.create_publisher(
             Vector3Stamped, contract.DISTURBANCE, topic_qos(contract.DISTURBANCE))
         self._cmd_sub = self.create_subscription(Twist, contract.CMD_VEL, self._on_cmd,
-                                                 topic_qos(contract.CMD_VEL))
-        self._clock, self._odom, self._disturbance = Clock(), Odometry(), Vector3Stamped()
-        self._odom.header.frame_id, self._odom.child_frame_id = 'odom', 'base_link'
-        self._disturbance.header.frame_id = 'base_link'
-        self._odom.pose.pose.orientation.w = 1.0
+                                                 topic_qos(contract.CMD_VEL), raw=True)
+        odom, disturbance = Odometry(), Vector3Stamped()
+        odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+        disturbance.header.frame_id = 'base_link'
+        odom.pose.pose.orientation.w = 1.0
+        self._clock, self._odom = _Stamped(Clock()), _Stamped(odom)
+        self._disturbance = _Stamped(disturbance)
         self.steps, self.odom_subscribers, self.period_ns = steps, odom_subscribers, period_ns
         self.step, self.done = 0, False
         self.started = self.finished = None
@@ -174,12 +202,9 @@ class ReplicaPlant(Node):
 
     def _publish(self) -> None:
         stamp = self.step * self.period_ns
-        _set_stamp(self._clock.clock, stamp)
-        _set_stamp(self._odom.header.stamp, stamp)
-        _set_stamp(self._disturbance.header.stamp, stamp)
-        self._clock_pub.publish(self._clock)
-        self._odom_pub.publish(self._odom)
-        self._disturbance_pub.publish(self._disturbance)
+        self._clock_pub.publish(self._clock.at(stamp))
+        self._odom_pub.publish(self._odom.at(stamp))
+        self._disturbance_pub.publish(self._disturbance.at(stamp))
         self.last_progress = time.monotonic()
 
     def _on_cmd(self, _msg) -> None:
@@ -201,15 +226,15 @@ class ReplicaReference(Node):
         super().__init__('reference_publisher', parameter_overrides=_sim_time(True), **kwargs)
         self._pub = self.create_publisher(Odometry, contract.REFERENCE,
                                           topic_qos(contract.REFERENCE))
-        self._message = Odometry()
-        self._message.header.frame_id, self._message.child_frame_id = 'odom', 'reference'
-        self._message.pose.pose.orientation.w = 1.0
+        message = Odometry()
+        message.header.frame_id, message.child_frame_id = 'odom', 'reference'
+        message.pose.pose.orientation.w = 1.0
+        self._message = _Stamped(message)
         self.create_subscription(Clock, contract.CLOCK, self._on_clock,
-                                 topic_qos(contract.CLOCK))
+                                 topic_qos(contract.CLOCK), raw=True)
 
-    def _on_clock(self, msg: Clock) -> None:
-        self._message.header.stamp = msg.clock
-        self._pub.publish(self._message)
+    def _on_clock(self, data: bytes) -> None:
+        self._pub.publish(self._message.like(data))
 
 
 class ReplicaController(Node):
@@ -220,45 +245,45 @@ class ReplicaController(Node):
         super().__init__('ismc_controller', parameter_overrides=_sim_time(True), **kwargs)
         self._cmd_pub = self.create_publisher(Twist, contract.CMD_VEL,
                                               topic_qos(contract.CMD_VEL))
-        self._internals = [(self.create_publisher(kind, name, topic_qos(name)), kind())
-                           for name, kind in _INTERNALS]
-        self._command = Twist()
+        self._internals = [(self.create_publisher(kind, name, topic_qos(name)),
+                            _Stamped(kind())) for name, kind in _INTERNALS]
+        self._command = serialize_message(Twist())
         self._odom_stamps: set = set()
         self._reference_stamps: set = set()
         self.create_subscription(Odometry, contract.ODOM, self._on_odom,
-                                 topic_qos(contract.ODOM))
+                                 topic_qos(contract.ODOM), raw=True)
         self.create_subscription(Odometry, contract.REFERENCE, self._on_reference,
-                                 topic_qos(contract.REFERENCE))
+                                 topic_qos(contract.REFERENCE), raw=True)
 
-    def _on_odom(self, msg: Odometry) -> None:
-        self._pair(msg.header.stamp, self._odom_stamps, self._reference_stamps)
+    def _on_odom(self, data: bytes) -> None:
+        self._pair(data, self._odom_stamps, self._reference_stamps)
 
-    def _on_reference(self, msg: Odometry) -> None:
-        self._pair(msg.header.stamp, self._reference_stamps, self._odom_stamps)
+    def _on_reference(self, data: bytes) -> None:
+        self._pair(data, self._reference_stamps, self._odom_stamps)
 
-    def _pair(self, stamp, mine: set, other: set) -> None:
-        key = (stamp.sec, stamp.nanosec)
+    def _pair(self, data: bytes, mine: set, other: set) -> None:
+        key = data[4:12]
         if key not in other:
             mine.add(key)
             return
         other.discard(key)
         for publisher, message in self._internals:
-            message.header.stamp = stamp
-            publisher.publish(message)
+            publisher.publish(message.like(data))
         self._cmd_pub.publish(self._command)
 
 
 class ReplicaListener(Node):
     """A monitor's or recorder's subscriptions; the callbacks keep nothing."""
 
-    def __init__(self, name: str, topics: Sequence[str], raw: bool = False,
+    def __init__(self, name: str, topics: Sequence[str], raw: bool = True,
                  sim_time: bool = False, **kwargs) -> None:
         """
         Subscribe the topics with the recording QoS (transient-local where latched).
 
         :param name: the node name.
         :param topics: the run's topics to subscribe.
-        :param raw: take the CDR bytes (as the recorder does) instead of messages.
+        :param raw: take the CDR bytes (as the recorder and the monitor do) instead of
+            messages.
         :param sim_time: ``use_sim_time`` (the recorder of a lock-step run has it).
         """
         super().__init__(name, parameter_overrides=_sim_time(sim_time), **kwargs)
@@ -306,15 +331,15 @@ def drive(executor, driver, ready, timeout: float = MATCH_TIMEOUT,
     while not ready():
         if time.monotonic() > deadline or should_stop():
             return {'steps': 0, 'seconds': None, 'error': 'peers did not match'}
-        executor.spin_once(timeout_sec=0.05)
+        spin_for(executor, 0.05)
     # Matching is per side: give the other side's discovery a moment to agree.
     settle = time.monotonic() + 0.5
     while time.monotonic() < settle:
-        executor.spin_once(timeout_sec=0.05)
+        spin_for(executor, 0.05)
     driver.start()
     last, last_count = time.monotonic(), -1
     while not driver.done:
-        executor.spin_once(timeout_sec=0.1)
+        spin_for(executor, 0.02)
         count = getattr(driver, 'step', getattr(driver, 'count', 0))
         if count != last_count:
             last, last_count = time.monotonic(), count
@@ -357,7 +382,8 @@ def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
 
     :param steps: steps to run.
     :param listener_topics: what the monitor (or recorder) replica subscribes; () for none.
-    :param raw_listener: the listener takes raw bytes and sim time (a recorder).
+    :param raw_listener: the listener has sim time (a recorder); every listener takes raw
+        bytes, as the package's monitor and recorder do.
     """
     context = _context()
     nodes: List[Node] = []
@@ -365,7 +391,7 @@ def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
     try:
         nodes = [ReplicaReference(context=context), ReplicaController(context=context)]
         if listener_topics:
-            nodes.append(ReplicaListener('ismc_run_monitor', listener_topics, raw=raw_listener,
+            nodes.append(ReplicaListener('ismc_run_monitor', listener_topics,
                                          sim_time=raw_listener, context=context))
         subscribers = 1 + int(contract.ODOM in listener_topics)
         plant = ReplicaPlant(steps, subscribers, context=context)
@@ -396,7 +422,7 @@ def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[
         executor = _executor(context, [listener] if listener is not None else [])
         deadline = time.monotonic() + timeout
         while driver.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+            spin_for(executor, 0.05)
         if driver.poll() is None:
             stop_processes({'driver': driver})
             return {'steps': 0, 'seconds': None, 'error': f'no result within {timeout:g} s'}
@@ -461,7 +487,7 @@ def _spin_forever(nodes_factory) -> int:
     try:
         executor = _executor(context, nodes_factory(context))
         while not stop:
-            executor.spin_once(timeout_sec=0.1)
+            spin_for(executor, 0.1)
     finally:
         context.try_shutdown()
     return 0

@@ -467,7 +467,8 @@ def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
     from ismc_controller.ros.monitor_node import RunMonitor
     topics = RunMonitor.METRIC_TOPICS if metrics_only or not lockstep else RunMonitor.TOPICS
     return RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
-                      context=context, namespace=namespace, topics=topics)
+                      context=context, namespace=namespace, topics=topics,
+                      best_effort=not lockstep)
 
 
 def _odom_subscribers(monitor, extra: int) -> int:
