@@ -25,17 +25,18 @@ command limits (:func:`~ismc_controller.tools.launch.with_real_time_limits`): th
 ideal.  What is asserted, and why:
 
 * never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s), and
-  no run diverges: RMS[3, 10] < 0.1 m at 100–500 Hz, < 0.5 m at 1 kHz (before the fixes:
-  661 mm to 125 m);
-* at 100, 200 and 500 Hz: RMS[3, 10] ≤ 2× that baseline (4× without real-time scheduling)
+  no run diverges: RMS[3, 10] < 0.1 m (before the fixes: 661 mm to 125 m);
+* at every rate: RMS[3, 10] ≤ 2× that baseline (4× without real-time scheduling)
   and sliding kept: max|s| ≤ 2× the spec's 0.03 (the spec's bound itself is not met in every
   run at 100 Hz, where the discretisation alone reaches 0.026: 0.050 once in ~17 runs, in a
   run with no stall; ``make realtime`` reports max|s| per run).  The robot latches its
   command at its ticks and the controller predicts (:mod:`ismc_controller.core.latency`);
   measured on the idle 2-core machine: 0.94–1.12× lock-step, max|s| ≤ 0.027 (the README's
   table);
-* at 1 kHz only the divergence bound: the loop does not fit on two cores in Python (the plant
-  reaches 400–550 steps/s and reports it);
+* at 1 kHz also the plant's report of its rate: the loop fits on two cores since its messages
+  are CDR bytes and its executors spin in chunks (``ros/wire.py``, ``ros/node_main.py``), but
+  with little to spare — measured, the rate held in about half the runs (650–1000 steps/s
+  otherwise, and said so) while RMS stayed at 0.88–1.38× lock-step in all 8 runs;
 * with one more process burning a core for the whole run (200 Hz): the same bounds as
   without it — under SCHED_FIFO the burner cannot take the loop's CPU; without, 4×.
 
@@ -102,8 +103,7 @@ def _run(rate, tmp_path):
     assert commands, outcome.failures
     assert max(abs(v) for v, _ in commands) <= REAL_TIME_LIMITS['v_max']
     assert max(abs(w) for _, w in commands) <= REAL_TIME_LIMITS['w_max']
-    bound = DIVERGED if rate < 1000.0 else 0.5
-    assert outcome.metrics['rms_position_error'] < bound, outcome.metrics
+    assert outcome.metrics['rms_position_error'] < DIVERGED, outcome.metrics
     assert 0.0 < outcome.wall['rate_reached'] <= rate * 1.01
     assert 0.0 <= outcome.wall['periods_within_10_percent'] <= 1.0
     return outcome, lockstep
@@ -175,8 +175,9 @@ def test_real_time_tracks_within_twice_the_lockstep_error(rate, run, tmp_path):
 
 
 @pytest.mark.parametrize('run', RUNS)
-def test_real_time_at_1_khz_stays_bounded_and_reports_its_rate(run, tmp_path):
-    outcome, _ = _run(1000.0, tmp_path)
+def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
+    outcome, lockstep = _run(1000.0, tmp_path)
+    _assert_tracks(outcome, lockstep)
     finished = _log_lines(outcome, 'sim_plant', ('run finished',))
     assert finished and 'odometry periods within 10 %' in finished[-1], finished
     if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %
