@@ -94,6 +94,7 @@ from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
+from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
@@ -127,6 +128,11 @@ class IsmcControllerNode(Node):
         frame = self._options.base_frame_id
         self._stamped_writer = wire.TwistStampedWriter(frame)
         self._vector_writer = wire.Vector3StampedWriter(frame)
+        # Decimated copies for viewers (ros/viewer_tap.py): a viewer is no reader of the loop.
+        self._taps = {name: ViewerTap(self, kind, name) for name, kind in (
+            (contract.CMD_VEL, self._cmd_type), (contract.SLIDING_SURFACE, Vector3Stamped),
+            (contract.TRACKING_ERROR, Vector3Stamped), (contract.NOMINAL_CMD, TwistStamped),
+            (contract.SWITCHING_CMD, TwistStamped))}
         self._surface_pub = self.create_publisher(
             Vector3Stamped, contract.SLIDING_SURFACE, topic_qos(contract.SLIDING_SURFACE))
         self._error_pub = self.create_publisher(
@@ -538,18 +544,23 @@ class IsmcControllerNode(Node):
     # ---------------------------------------------------------------------------- publishing
     def _publish_command(self, v: float, w: float, stamp: int) -> None:
         if self._cmd_type is TwistStamped:
-            self._cmd_pub.publish(self._stamped_writer.pack(stamp, v, w))
+            data = self._stamped_writer.pack(stamp, v, w)
         else:
-            self._cmd_pub.publish(wire.twist(v, w))
+            data = wire.twist(v, w)
+        self._cmd_pub.publish(data)
+        self._taps[contract.CMD_VEL].offer(data)
         if not self._options.lockstep:
             self._sent.append((float(v), float(w)))
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
-        vector, stamped = self._vector_writer.pack, self._stamped_writer.pack
-        self._surface_pub.publish(vector(stamp, *out.surface))
-        self._error_pub.publish(vector(stamp, *out.error))
-        self._nominal_pub.publish(stamped(stamp, *out.nominal))
-        self._switching_pub.publish(stamped(stamp, *out.switching))
+        vector, stamped, taps = self._vector_writer.pack, self._stamped_writer.pack, self._taps
+        for topic, publisher, data in (
+                (contract.SLIDING_SURFACE, self._surface_pub, vector(stamp, *out.surface)),
+                (contract.TRACKING_ERROR, self._error_pub, vector(stamp, *out.error)),
+                (contract.NOMINAL_CMD, self._nominal_pub, stamped(stamp, *out.nominal)),
+                (contract.SWITCHING_CMD, self._switching_pub, stamped(stamp, *out.switching))):
+            publisher.publish(data)
+            taps[topic].offer(data)
 
     def _watch_graph(self) -> None:
         """Report a second odom publisher or another cmd_vel publisher (ros/intruders.py)."""

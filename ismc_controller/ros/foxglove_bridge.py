@@ -36,11 +36,14 @@ The server is the ``foxglove-sdk`` one, bound to 127.0.0.1 on a private port, be
 ``foxglove.sdk.v1`` and the older ``foxglove.websocket.v1`` accepted).  ``host`` 127.0.0.1
 by default: only this machine can connect; pass ``--host 0.0.0.0`` to open it.
 
-Never slowing the run: a ROS topic is subscribed only while a viewer is subscribed to its
-channel (the scene needs ``odom`` and ``reference_path``), best effort (a reliable writer never
-waits for a best-effort reader; the latched ``reference_path`` alone is read reliably, one
-message), and at most ``max_rate`` messages per wall-clock second of each topic are forwarded
-(:class:`~ismc_controller.viewer.live.Throttle`); the others are dropped in the callback.
+Never slowing the run: a loop topic ``T`` is read from its viewer tap ``viewer/T``
+(:mod:`ismc_controller.ros.viewer_tap`: the same bytes, decimated by the publishing node to
+``VIEWER_RATE`` per wall-clock second before the transport), so a viewer is no reader of the
+loop's writers; in a graph whose nodes publish no tap the topic itself is read (the bridge
+switches when it sees which exists).  A topic is subscribed only while a viewer is subscribed
+to its channel (the scene needs ``odom`` and ``reference_path``), best effort (the latched
+``reference_path`` alone is read reliably, one message), and at most ``max_rate`` messages per
+wall-clock second of each topic are forwarded (:class:`~ismc_controller.viewer.live.Throttle`).
 The bridge is not counted among the ``odom`` subscribers a lock-step plant waits for.  Time:
 messages carry the node's clock (sim time with ``use_sim_time``), which is also sent as the
 server time, so the viewer's clock follows the run.
@@ -132,6 +135,10 @@ class FoxgloveBridge(Node):
                                      data=message_definition(type_name).encode())
             self._channels[resolved] = foxglove.Channel(
                 resolved, schema=schema, message_encoding='cdr', context=self._fox_context)
+        # Channel topic → its viewer tap (the decimated copy the loop's nodes publish).
+        self._taps = {self.resolve_topic_name(name):
+                      self.resolve_topic_name(contract.viewer_topic(name))
+                      for name in contract.VIEWER_TOPICS}
         self._odom = self.resolve_topic_name(contract.ODOM)
         self._path = self.resolve_topic_name(contract.REFERENCE_PATH)
         self._scene_topic = self.resolve_topic_name(SCENE_TOPIC)
@@ -176,15 +183,29 @@ class FoxgloveBridge(Node):
             wanted.add(self._odom)
         return wanted
 
+    def source(self, topic: str) -> str:
+        """
+        Return what a channel is read from.
+
+        The topic's viewer tap, unless only the topic is published (a graph of other nodes);
+        the tap while neither is (the nodes are not up yet).
+        """
+        tap = self._taps.get(topic)
+        if tap is None or self.count_publishers(tap) > 0 or self.count_publishers(topic) < 1:
+            return tap or topic
+        return topic
+
     def _reconcile(self) -> None:
         wanted = self.wanted_topics()
         for topic in list(self._viewer_subscriptions):
-            if topic not in wanted:
-                self.destroy_subscription(self._viewer_subscriptions.pop(topic))
+            source = self._viewer_subscriptions[topic][0]
+            if topic not in wanted or source != self.source(topic):
+                self.destroy_subscription(self._viewer_subscriptions.pop(topic)[1])
         for topic in wanted - set(self._viewer_subscriptions):
-            self._viewer_subscriptions[topic] = self._subscribe(topic)
+            source = self.source(topic)
+            self._viewer_subscriptions[topic] = (source, self._subscribe(topic, source))
 
-    def _subscribe(self, topic: str):
+    def _subscribe(self, topic: str, source: str):
         channel = self._channels[topic]
         throttle, clock = self._throttle, self.get_clock()
         listener = self._listener
@@ -202,7 +223,7 @@ class FoxgloveBridge(Node):
                 self.forwarded += 1
 
         qos = PATH_VIEWER_QOS if is_path else VIEWER_QOS
-        return self.create_subscription(message_class(self._types[topic]), topic, callback,
+        return self.create_subscription(message_class(self._types[topic]), source, callback,
                                         qos, raw=True)
 
     def _on_odom(self, data: bytes) -> None:

@@ -38,6 +38,7 @@ from ismc_controller.ros.conversions import ns_to_stamp
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, reader_qos, topic_qos
+from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
@@ -61,6 +62,7 @@ class ReferencePublisher(Node):
                                                topic_qos(contract.REFERENCE_PATH))
         # Published as CDR bytes (ros/wire.py: a fifth of the CPU of an rclpy message).
         self._writer = wire.OdometryWriter(self._options.frame_id, self._options.child_frame_id)
+        self._tap = ViewerTap(self, Odometry, contract.REFERENCE)  # for viewers, decimated
         self._origin_ns = None
         self._last_tick_ns = None
         self.published = 0
@@ -88,8 +90,10 @@ class ReferencePublisher(Node):
 
     def _publish_at(self, stamp_ns: int, t: float) -> None:
         sample = self._trajectory.sample(t)
-        self._reference_pub.publish(self._writer.pack(stamp_ns, sample.x, sample.y,
-                                                      sample.theta, sample.v, sample.w))
+        data = self._writer.pack(stamp_ns, sample.x, sample.y, sample.theta, sample.v,
+                                 sample.w)
+        self._reference_pub.publish(data)
+        self._tap.offer(data)
         self.published += 1
 
     def _on_clock(self, data: bytes) -> None:

@@ -202,6 +202,21 @@ REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
 #: The topic whose full name gives the namespace of a run in a bag.
 ANCHOR_TOPIC = TRACKING_ERROR
 
+#: Viewer taps: a decimated copy of each loop topic, ``viewer/<topic>`` (same type), published
+#: by the topic's own node at most :data:`VIEWER_RATE` times per wall-clock second and only
+#: while someone subscribes it (best effort, depth 1).  The Foxglove bridge reads these
+#: instead of the topics, so a viewer adds no reader to the loop's writers
+#: (``ros/viewer_tap.py``).  Not in :data:`TOPICS`: nothing records them.
+VIEWER_PREFIX = 'viewer/'
+VIEWER_RATE = 50.0
+VIEWER_TOPICS = (ODOM, REFERENCE, CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR, NOMINAL_CMD,
+                 SWITCHING_CMD, DISTURBANCE, GROUND_TRUTH, APPLIED_CMD)
+
+
+def viewer_topic(name: str) -> str:
+    """Return the viewer tap of a loop topic (relative: ``odom`` → ``viewer/odom``)."""
+    return VIEWER_PREFIX + name
+
 
 # ------------------------------------------------------------------------------ namespaces
 _NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')

@@ -70,6 +70,7 @@ from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, W
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
+from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
@@ -136,11 +137,16 @@ class SimPlantNode(Node):
                                                 self._options.base_frame_id)
         self._vector_writer = wire.Vector3StampedWriter(self._options.base_frame_id)
         self._stamped_writer = wire.TwistStampedWriter(self._options.base_frame_id)
+        # Decimated copies for viewers (ros/viewer_tap.py): a viewer is no reader of the loop.
+        self._taps = {name: ViewerTap(self, kind, name) for name, kind in (
+            (contract.ODOM, Odometry), (contract.DISTURBANCE, Vector3Stamped))}
         if self._wheels.enabled:
             self._ground_truth_pub = self.create_publisher(
                 Odometry, contract.GROUND_TRUTH, topic_qos(contract.GROUND_TRUTH))
             self._joint_states_pub = self.create_publisher(
                 JointState, contract.JOINT_STATES, topic_qos(contract.JOINT_STATES))
+            self._taps[contract.GROUND_TRUTH] = ViewerTap(self, Odometry,
+                                                          contract.GROUND_TRUTH)
             self._joint_states = JointState()
             self._joint_states.name = [self._wheels.left_joint_name,
                                        self._wheels.right_joint_name]
@@ -154,6 +160,8 @@ class SimPlantNode(Node):
         else:
             self._applied_pub = self.create_publisher(TwistStamped, contract.APPLIED_CMD,
                                                       topic_qos(contract.APPLIED_CMD))
+            self._taps[contract.APPLIED_CMD] = ViewerTap(self, TwistStamped,
+                                                         contract.APPLIED_CMD)
             self._last_tick_ns: Optional[int] = None
             self._origin_ns: Optional[int] = None
             self.create_timer(1.0 / self.params.odom_rate, self._on_realtime_timer)
@@ -418,9 +426,12 @@ class SimPlantNode(Node):
                 x, y, theta = self._drive.odometry
                 forward, yaw_rate = self._drive.odometry_twist
                 lateral = 0.0
-        self._odom_pub.publish(pack(stamp, x, y, theta, forward, yaw_rate, lateral))
+        data = pack(stamp, x, y, theta, forward, yaw_rate, lateral)
+        self._odom_pub.publish(data)
+        self._taps[contract.ODOM].offer(data)
         if ground_truth is not None:
             self._ground_truth_pub.publish(ground_truth)
+            self._taps[contract.GROUND_TRUTH].offer(ground_truth)
             self._joint_states.header.stamp = ns_to_stamp(stamp)
             self._joint_states.position = [float(a) for a in self._drive.encoder_angles]
             self._joint_states.velocity = [float(w) for w in self._drive.wheel_speeds]
@@ -429,10 +440,13 @@ class SimPlantNode(Node):
         # later subscriber): every publish costs the loop.
         if self._disturbance_pub.get_subscription_count() > 0:
             self._disturbance_pub.publish(self._vector_writer.pack(stamp, *p))
+        self._taps[contract.DISTURBANCE].offer(lambda: self._vector_writer.pack(stamp, *p))
 
     def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
         """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
-        self._applied_pub.publish(self._stamped_writer.pack(stamp, *command))
+        data = self._stamped_writer.pack(stamp, *command)
+        self._applied_pub.publish(data)
+        self._taps[contract.APPLIED_CMD].offer(data)
 
     def _publish_diagnostics(self) -> None:
         missed = self.counters['missed_steps']
