@@ -481,7 +481,16 @@ def test_plant_comes_to_rest_when_commands_stop():
         assert ros_harness.pose_of(resumed()) == resting
 
 
-def test_plant_refuses_a_nan_command_and_holds_the_last_one():
+# What a plant must refuse and ride over on cmd_vel: a NaN, and bytes that are not a Twist
+# (it reads cmd_vel from its CDR bytes, ros/wire.py).
+BAD_COMMANDS = {
+    'nan': lambda driver: driver.send(math.nan, 0.0),
+    'truncated_bytes': lambda driver: driver._cmd_pub.publish(wire.twist(-3.0, 1.0)[:20]),
+}
+
+
+@pytest.mark.parametrize('kind', sorted(BAD_COMMANDS))
+def test_plant_refuses_a_bad_command_and_holds_the_last_one(kind):
     with ros_harness.ros_session() as session:
         plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
             cmd_timeout=0.0, duration=0.0, odom_rate=50.0))
@@ -490,7 +499,7 @@ def test_plant_refuses_a_nan_command_and_holds_the_last_one():
         driver.send(0.5, 0.0)
         assert session.spin_until(lambda: driver.odometry
                                   and driver.odometry[-1].twist.twist.linear.x == 0.5, WAIT)
-        driver.send(math.nan, 0.0)
+        BAD_COMMANDS[kind](driver)
         assert session.spin_until(lambda: plant.counters['rejected_commands'] == 1, WAIT)
         count = len(driver.odometry)
         assert session.spin_until(lambda: len(driver.odometry) >= count + 10, WAIT)
@@ -502,24 +511,6 @@ def test_plant_refuses_a_nan_command_and_holds_the_last_one():
         elapsed = seconds(stamp_to_ns(last.header.stamp) - stamp_to_ns(first.header.stamp))
         assert elapsed > 0.0
         np.testing.assert_allclose(math.hypot(x1 - x0, y1 - y0), 0.5 * elapsed, rtol=1e-9)
-
-
-def test_plant_refuses_command_bytes_that_are_not_a_twist_and_holds_the_last_one():
-    """The plant reads cmd_vel from its CDR bytes (ros/wire.py): a truncated message."""
-    with ros_harness.ros_session() as session:
-        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
-            cmd_timeout=0.0, duration=0.0, odom_rate=50.0))
-        driver = session.add(PlantDriver)
-        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
-        driver.send(0.5, 0.0)
-        assert session.spin_until(lambda: driver.odometry
-                                  and driver.odometry[-1].twist.twist.linear.x == 0.5, WAIT)
-        driver._cmd_pub.publish(wire.twist(-3.0, 1.0)[:20])
-        assert session.spin_until(lambda: plant.counters['rejected_commands'] == 1, WAIT)
-        count = len(driver.odometry)
-        assert session.spin_until(lambda: len(driver.odometry) >= count + 10, WAIT)
-        assert all((m.twist.twist.linear.x, m.twist.twist.angular.z) == (0.5, 0.0)
-                   for m in driver.odometry[count:])
 
 
 PERIOD_NS = 10_000_000     # odom_rate 100 Hz

@@ -296,11 +296,15 @@ def _text(data: bytes, start: int, length: int) -> Tuple[str, int]:
     return data[start:end - 1].decode('utf-8', errors='replace'), end
 
 
+def _header_stamp(m) -> int:
+    return m.header.stamp.sec * _NS + m.header.stamp.nanosec
+
+
 def _odometry_slow(m) -> OdometryFields:
     p, q, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-    return OdometryFields(m.header.stamp.sec * _NS + m.header.stamp.nanosec, m.header.frame_id,
-                          m.child_frame_id, p.x, p.y, p.z, q.x, q.y, q.z, q.w, t.linear.x,
-                          t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z)
+    return OdometryFields(_header_stamp(m), m.header.frame_id, m.child_frame_id, p.x, p.y,
+                          p.z, q.x, q.y, q.z, q.w, t.linear.x, t.linear.y, t.linear.z,
+                          t.angular.x, t.angular.y, t.angular.z)
 
 
 def read_odometry(data: bytes) -> OdometryFields:
@@ -329,8 +333,8 @@ def read_twist_stamped(data: bytes) -> TwistFields:
         stamp = c.stamp()
         return TwistFields(stamp, c.string(), *c.take('6d', 48, 8))
     return _read(data, 'geometry_msgs/msg/TwistStamped', fast,
-                 lambda m: TwistFields(m.header.stamp.sec * _NS + m.header.stamp.nanosec,
-                                       m.header.frame_id, *_twist_values(m.twist)))
+                 lambda m: TwistFields(_header_stamp(m), m.header.frame_id,
+                                       *_twist_values(m.twist)))
 
 
 def read_vector3_stamped(data: bytes) -> Vector3Fields:
@@ -339,9 +343,8 @@ def read_vector3_stamped(data: bytes) -> Vector3Fields:
         stamp = c.stamp()
         return Vector3Fields(stamp, c.string(), *c.take('3d', 24, 8))
     return _read(data, 'geometry_msgs/msg/Vector3Stamped', fast,
-                 lambda m: Vector3Fields(m.header.stamp.sec * _NS + m.header.stamp.nanosec,
-                                         m.header.frame_id, m.vector.x, m.vector.y,
-                                         m.vector.z))
+                 lambda m: Vector3Fields(_header_stamp(m), m.header.frame_id, m.vector.x,
+                                         m.vector.y, m.vector.z))
 
 
 def read_clock(data: bytes) -> int:
