@@ -127,7 +127,9 @@ def run_node(node_factory: Callable[..., Node], args=None,
     SingleThreadedExecutor when ``ISMC_EXECUTOR=single`` or the node's ``executor_kind`` is
     ``'single'`` (the recorder with source timestamps: the EventsExecutor of rclpy 7.1.6 fails
     on callbacks that take the message info with "SystemError: null argument to internal
-    routine").  It is spun in chunks (:func:`spin_for`), not one callback per call.
+    routine").  It is spun in chunks (:func:`spin_for`), not one callback per call, unless the
+    node's ``spin_in_chunks`` is False (the recorder: its log times follow /clock closely only
+    one callback at a time).
     """
     import signal
 
@@ -160,8 +162,12 @@ def run_node(node_factory: Callable[..., Node], args=None,
         executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
         state['spinning'] = True
+        chunked = getattr(node, 'spin_in_chunks', True)
         while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
-            spin_for(executor, SPIN_CHUNK)
+            if chunked:
+                spin_for(executor, SPIN_CHUNK)
+            else:
+                executor.spin_once(timeout_sec=SPIN_CHUNK)
         if state['stop']:
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)

@@ -164,6 +164,11 @@ class Recorder(Node):
         self.path = output
         self._source_timestamps = self.get_parameter('source_timestamps').value
         self.executor_kind = 'single' if self._source_timestamps else 'events'
+        # One callback per spin (ros/node_main.py): spun in chunks, the EventsExecutor let
+        # this recorder's sim-time clock run ahead of the messages it was logging (measured,
+        # a bag played at 2x into it: log times off by a median of 0-20 ms and up to 335 ms,
+        # against <= 5 ms and 45 ms spun one callback at a time).  log_time is its promise.
+        self.spin_in_chunks = False
         known = dict(KNOWN_TOPICS)
         if self.get_parameter('stamped_cmd_vel').value:
             known[contract.CMD_VEL] = (contract.cmd_vel_type(True), known[contract.CMD_VEL][1])
