@@ -28,7 +28,7 @@ setup(
     # and sim_plant.
     packages=find_packages(exclude=['test']),
     # The Fast DDS profile the run launcher gives its processes (tools/launch.py).
-    package_data={'ismc_controller.ros': ['fastdds_profiles.xml']},
+    package_data={'ismc_controller.ros': ['fastdds_profiles.xml', 'fastdds_localhost.xml']},
     data_files=[
         # The ament index marker: lets ament_index_python find share/ismc_controller.
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -13,14 +13,18 @@
 # limitations under the License.
 
 """
-The Fast DDS profile the run launcher gives its processes (``ros/fastdds_profiles.xml``).
+The Fast DDS profiles the run launcher gives its processes (``ros/fastdds_*.xml``).
 
-It sets one thing, the reliable writers' heartbeat period (100 ms, default 3 s), so that a
-node's wait on shutdown for its last samples' acknowledgements ends at once instead of after
-1.4–2 s per process (the figure is the bench's ``run_overhead``, not a timed test).  Here:
-the launcher sets it unless the caller chose a profiles file or another RMW; the file is
-what it says; Fast DDS loads it without a parse error (a broken file does give one: the
-check can fail); the installed package carries it.
+Both set the reliable writers' heartbeat period (100 ms, default 3 s), so that a node's wait
+on shutdown for its last samples' acknowledgements ends at once instead of after 1.4–2 s per
+process (the figure is the bench's ``run_overhead``, not a timed test).  With LOCALHOST
+discovery (``fastdds_localhost.xml``) the participant also announces itself to 120
+participants of this host, not rmw_fastrtps's 32: two participants whose IDs are both 32 or
+more never discovered each other, and a fleet of 16 robots is 49 participants.  Here: the
+launcher picks the right file unless the caller chose a profiles file or another RMW; the
+files are what they say; Fast DDS loads them without a parse error (a broken file does give
+one: the check can fail); a publisher and a subscription started after 33 participants
+match; the installed package carries both files.
 """
 
 import pathlib
@@ -45,10 +49,30 @@ def clean_env(monkeypatch):
     return monkeypatch
 
 
-def test_the_launcher_gives_its_processes_the_profile(clean_env):
+PROFILES = (launch.FASTDDS_PROFILES, launch.FASTDDS_LOCALHOST_PROFILES)
+
+
+@pytest.mark.parametrize('discovery, domain, profile', [
+    ('LOCALHOST', '0', launch.FASTDDS_LOCALHOST_PROFILES),
+    ('LOCALHOST', '231', launch.FASTDDS_LOCALHOST_PROFILES),
+    ('LOCALHOST', '232', launch.FASTDDS_PROFILES),  # 120 participants' ports pass 65535
+    ('LOCALHOST', 'seven', launch.FASTDDS_PROFILES),
+    ('SUBNET', '0', launch.FASTDDS_PROFILES),
+    ('SYSTEM_DEFAULT', '0', launch.FASTDDS_PROFILES)])
+def test_the_launcher_gives_its_processes_the_profile_for_their_discovery(
+        clean_env, discovery, domain, profile):
+    clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', discovery)
+    clean_env.setenv('ROS_DOMAIN_ID', domain)
     env = launch.ros_environment()
-    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(launch.FASTDDS_PROFILES)
-    assert launch.FASTDDS_PROFILES.is_file()
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(profile)
+    assert profile.is_file()
+
+
+def test_the_launcher_sets_localhost_discovery_and_its_profile_when_unset(clean_env):
+    clean_env.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    env = launch.ros_environment(domain_id=17)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(launch.FASTDDS_LOCALHOST_PROFILES)
 
 
 @pytest.mark.parametrize('variable, value', [
@@ -63,14 +87,38 @@ def test_a_callers_own_dds_choice_is_left_alone(clean_env, variable, value):
     assert not any(env.get(name) for name in others), env
 
 
-def test_the_profile_sets_only_a_100_ms_heartbeat_as_the_default_writer():
-    root = ET.parse(launch.FASTDDS_PROFILES).getroot()
+@pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
+def test_each_profile_sets_a_100_ms_heartbeat_as_the_default_writer(path):
+    root = ET.parse(path).getroot()
     writers = root.findall('p:data_writer', NS)
     assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
-    assert len(list(root)) == 1, 'the profile sets writers only'
     period = writers[0].find('p:times/p:heartbeatPeriod', NS)
     seconds = int(period.find('p:sec', NS).text) + int(period.find('p:nanosec', NS).text) * 1e-9
     assert seconds == pytest.approx(0.1)
+
+
+def test_the_general_profile_sets_writers_only():
+    root = ET.parse(launch.FASTDDS_PROFILES).getroot()
+    assert [child.tag.split('}')[1] for child in root] == ['data_writer']
+
+
+def test_the_localhost_profile_adds_one_udp_transport_of_120_initial_peers():
+    root = ET.parse(launch.FASTDDS_LOCALHOST_PROFILES).getroot()
+    assert sorted(child.tag.split('}')[1] for child in root) == [
+        'data_writer', 'participant', 'transport_descriptors']
+    (transport,) = root.findall('p:transport_descriptors/p:transport_descriptor', NS)
+    assert transport.find('p:type', NS).text == 'UDPv4'
+    peers = int(transport.find('p:maxInitialPeersRange', NS).text)
+    assert peers == 120
+    # The highest participant's discovery port (RTPS 9.6.1.1: 7400 + 250 d + 10 + 2 i) fits.
+    assert 7400 + 250 * launch.LOCALHOST_PROFILE_MAX_DOMAIN + 10 + 2 * (peers - 1) <= 65535
+    assert 7400 + 250 * (launch.LOCALHOST_PROFILE_MAX_DOMAIN + 1) + 10 + 2 * (peers - 1) > 65535
+    (participant,) = root.findall('p:participant', NS)
+    assert participant.get('is_default_profile') == 'true'
+    used = [t.text for t in participant.findall('p:rtps/p:userTransports/p:transport_id', NS)]
+    assert used == [transport.find('p:transport_id', NS).text]
+    # rmw_fastrtps adds shared memory under LOCALHOST; the builtin ones would be a second copy.
+    assert participant.find('p:rtps/p:useBuiltinTransports', NS).text == 'false'
 
 
 def _child_output(env) -> str:
@@ -81,21 +129,55 @@ def _child_output(env) -> str:
 
 
 @pytest.mark.ros
-def test_fast_dds_loads_the_profile_and_reports_a_broken_one(clean_env, tmp_path):
+@pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
+def test_fast_dds_loads_the_profile_and_reports_a_broken_one(clean_env, tmp_path, path):
     pytest.importorskip('rclpy')
+    clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(path))
     output = _child_output(launch.ros_environment())
     assert 'XMLPARSER' not in output and 'Error' not in output, output
     broken = tmp_path / 'broken.xml'
-    broken.write_text(launch.FASTDDS_PROFILES.read_text().replace(
-        '<sec>0</sec>', '<sec>zero</sec>'))
+    broken.write_text(path.read_text().replace('<sec>0</sec>', '<sec>zero</sec>'))
     clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(broken))
     assert 'XMLPARSER' in _child_output(launch.ros_environment())
 
 
-def test_the_installed_package_carries_the_profile():
+# 33 participants first (one rclpy context each, in one process), then a publisher and a
+# subscription in two more: participant IDs 33 and 34, both beyond rmw_fastrtps's 32.
+CROWD = (
+    'import sys, time\nimport rclpy\nfrom rclpy.context import Context\n'
+    'from std_msgs.msg import Int32\n'
+    'def context():\n    c = Context()\n    rclpy.init(context=c)\n    return c\n'
+    'crowd = [rclpy.create_node(f"crowd_{i}", context=context()) for i in range(33)]\n'
+    'pub = rclpy.create_node("late_pub", context=context()).create_publisher('
+    'Int32, "late_topic", 10)\n'
+    'sub = rclpy.create_node("late_sub", context=context()).create_subscription('
+    'Int32, "late_topic", lambda m: None, 10)\n'
+    'end = time.monotonic() + float(sys.argv[1])\n'
+    'while time.monotonic() < end and not (pub.get_subscription_count() '
+    'and sub.get_publisher_count()):\n    time.sleep(0.05)\n'
+    'print("matched" if pub.get_subscription_count() and sub.get_publisher_count() '
+    'else "unmatched")\n')
+
+
+@pytest.mark.ros
+def test_two_participants_after_33_others_discover_each_other_with_the_localhost_profile(
+        clean_env):
+    # Without the profile they stay unmatched (measured: still after 15 s, at 32 and 34
+    # participants before them); with it they match within a second.  20 s is a bound on a
+    # failure, not a timing: a pass returns as soon as they match.
+    pytest.importorskip('rclpy')
+    clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = launch.ros_environment()
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(launch.FASTDDS_LOCALHOST_PROFILES)
+    done = subprocess.run([sys.executable, '-c', CROWD, '20'], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.stdout.strip().splitlines()[-1:] == ['matched'], done.stdout + done.stderr
+
+
+@pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
+def test_the_installed_package_carries_the_profile(path):
     prefix = pathlib.Path(sys.prefix)
-    installed = list(prefix.glob('lib/python3*/site-packages/ismc_controller/ros/'
-                                 'fastdds_profiles.xml'))
+    installed = list(prefix.glob(f'lib/python3*/site-packages/ismc_controller/ros/{path.name}'))
     if not installed:
         pytest.skip(f'ismc_controller is not installed in {prefix} (make venv installs it)')
-    assert installed[0].read_bytes() == launch.FASTDDS_PROFILES.read_bytes()
+    assert installed[0].read_bytes() == path.read_bytes()

@@ -102,24 +102,39 @@ class RunOutcome:
 
 #: The Fast DDS profile of the processes started here (a 100-ms heartbeat: the file says why).
 FASTDDS_PROFILES = pathlib.Path(__file__).resolve().parents[1] / 'ros' / 'fastdds_profiles.xml'
+#: The same with LOCALHOST discovery, and first announcements to 120 participants of this host
+#: instead of rmw_fastrtps's 32, so that a fleet of more than ~10 robots discovers itself.
+FASTDDS_LOCALHOST_PROFILES = FASTDDS_PROFILES.with_name('fastdds_localhost.xml')
 PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+#: The highest domain whose 120 participants' discovery ports stay below 65536 (7410 + 250 d
+#: + 2 × 119); Fast DDS exits on a higher port, so above it the 32-participant default stays.
+LOCALHOST_PROFILE_MAX_DOMAIN = 231
 
 
 def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     """
     Return a copy of os.environ for the processes of a run.
 
-    LOCALHOST discovery unless set, the domain if given, and :data:`FASTDDS_PROFILES` when
-    the RMW is Fast DDS and the caller chose no profiles file of their own.
+    LOCALHOST discovery unless set, the domain if given, and the package's Fast DDS profile
+    when the RMW is Fast DDS and the caller chose no profiles file of their own:
+    :data:`FASTDDS_LOCALHOST_PROFILES` with LOCALHOST discovery on a domain up to
+    :data:`LOCALHOST_PROFILE_MAX_DOMAIN`, else :data:`FASTDDS_PROFILES`.
     """
     env = dict(os.environ)
     env.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     fast_dds = env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith('rmw_fastrtps')
-    if fast_dds and not any(env.get(name) for name in PROFILE_VARIABLES) \
-            and FASTDDS_PROFILES.is_file():
-        env[PROFILE_VARIABLES[0]] = str(FASTDDS_PROFILES)
+    if fast_dds and not any(env.get(name) for name in PROFILE_VARIABLES):
+        profile = FASTDDS_PROFILES
+        try:
+            domain = int(env.get('ROS_DOMAIN_ID') or 0)
+        except ValueError:
+            domain = LOCALHOST_PROFILE_MAX_DOMAIN + 1  # rcl will say what is wrong with it
+        if env[DISCOVERY_VARIABLE] == 'LOCALHOST' and domain <= LOCALHOST_PROFILE_MAX_DOMAIN:
+            profile = FASTDDS_LOCALHOST_PROFILES
+        if profile.is_file():
+            env[PROFILE_VARIABLES[0]] = str(profile)
     return env
 
 

@@ -1,0 +1,51 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile of the processes that ismc_run (ismc_controller.tools.launch) starts with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (its default), unless the caller set
+  FASTRTPS_DEFAULT_PROFILES_FILE or FASTDDS_DEFAULT_PROFILES_FILE itself. With any other
+  range the launcher gives fastdds_profiles.xml, which is this file without the participant.
+
+  1. The participant: a UDPv4 transport that sends the first discovery announcements to 120
+     participants of this host, not 32. Under LOCALHOST, rmw_fastrtps (Jazzy) replaces the
+     transports with shared memory plus a UDPv4 transport whose maxInitialPeersRange is 32:
+     a participant announces itself to the ports of participant IDs 0-31 only, so two
+     participants whose IDs are both 32 or more never discover each other. Measured here
+     (tools' probe, one process per participant): with 32 participants up, a publisher and a
+     subscription started next were still unmatched after 15 s; with this profile they
+     matched at once beside 60. A fleet of 16 robots is 49 participants (three node processes
+     per robot, and ismc_run's monitors): some of its robots never started before this.
+     rmw_fastrtps still adds its own two transports after this one (it does not look at the
+     profile's in Jazzy), so a participant has two UDPv4 transports: the initial peers are
+     the union of both ranges. 120 is the most one domain has room for: participant i's
+     discovery port is 7410 + 250 domain + 2 i, and participant 120 would take the next
+     domain's first port. Domain IDs up to 231 keep every port below 65536.
+
+  2. Reliable writers send a heartbeat every 100 ms (default 3 s). A reader acknowledges
+     samples when a heartbeat asks, so a node that waits on shutdown until its last samples
+     are acknowledged (node_main.wait_for_acknowledgements: a recorder must get the plant's
+     last odometry) waited 1.4-2.0 s per process with the default, measured on loopback;
+     0.01 s with this period. The QoS of every topic still comes from ROS
+     (RMW_FASTRTPS_USE_QOS_FROM_XML is not set).
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>ismc_udpv4_host</transport_id>
+      <type>UDPv4</type>
+      <maxInitialPeersRange>120</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="ismc_default_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>ismc_udpv4_host</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+  <data_writer profile_name="ismc_default_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
