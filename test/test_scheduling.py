@@ -80,3 +80,51 @@ def test_an_explicit_priority_that_is_not_permitted_is_an_error(monkeypatch):
     with pytest.raises(ValueError, match='not permitted'):
         scheduling.resolve('30', True)
     assert scheduling.resolve('auto', True)[0] == 0
+
+
+# A node's process under SCHED_FIFO: the policy of each of its threads after node_main's
+# demotion of DDS's retrying threads (``demote`` 0 leaves them, as ISMC_DEMOTE_DDS_RETRY=0).
+THREADS = (
+    'import os, sys\nimport rclpy\nfrom ismc_controller.ros import node_main\n'
+    'rclpy.init()\nnode = rclpy.create_node("demote_probe")\n'
+    'moved = node_main.demote_retry_threads() if sys.argv[1] == "1" else []\n'
+    'print("moved", *moved)\n'
+    'for tid in os.listdir("/proc/self/task"):\n'
+    '    name = open(f"/proc/self/task/{tid}/comm").read().strip()\n'
+    '    print(name if int(tid) != os.getpid() else "main", os.sched_getscheduler(int(tid)))\n'
+    'node.destroy_node()\nrclpy.shutdown()\n')
+
+
+def _thread_policies(demote: str, priority: int):
+    done = subprocess.run([sys.executable, '-c', THREADS, demote], capture_output=True,
+                          text=True, timeout=60, preexec_fn=scheduling.preexec(priority))
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = [line.split() for line in done.stdout.splitlines()]
+    moved = next(line[1:] for line in lines if line[0] == 'moved')
+    threads = [line for line in lines if len(line) == 2 and line[0] != 'moved']
+    return moved, [(name, int(policy)) for name, policy in threads]
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(scheduling.permitted(5) is not None, reason='SCHED_FIFO not permitted here')
+def test_under_fifo_only_dds_retrying_threads_go_to_the_normal_scheduler():
+    pytest.importorskip('rclpy')
+    moved, policies = _thread_policies('1', 5)
+    retrying = [(n, p) for n, p in policies if n.startswith('dds.asyn')]
+    assert retrying and moved == [n for n, _ in retrying]
+    assert all(p == os.SCHED_OTHER for _, p in retrying), policies
+    others = [(n, p) for n, p in policies if not n.startswith('dds.asyn')]
+    assert ('main', os.SCHED_FIFO) in others
+    # The loop's DDS threads (events: heartbeats; receive: shared memory, UDP) keep FIFO.
+    assert any(n.startswith('dds.ev') for n, _ in others)
+    assert all(p == os.SCHED_FIFO for _, p in others), others
+    # Left alone (ISMC_DEMOTE_DDS_RETRY=0): every thread inherits FIFO — what was changed.
+    kept, untouched = _thread_policies('0', 5)
+    assert kept == [] and all(p == os.SCHED_FIFO for _, p in untouched), untouched
+
+
+@pytest.mark.ros
+def test_on_the_normal_scheduler_no_thread_is_touched():
+    pytest.importorskip('rclpy')
+    moved, policies = _thread_policies('1', 0)
+    assert moved == [] and all(p == os.SCHED_OTHER for _, p in policies), policies

@@ -83,6 +83,52 @@ def node_help(node: str, description: str, exit_codes: str = NODE_EXIT_CODES) ->
     return '\n'.join(lines)
 
 
+#: Fast DDS threads that retry in a loop without blocking: the flow controller's asynchronous
+#: sender (``dds.asyn.<n>.<m>``), which sends what a synchronous publish could not.
+RETRY_THREADS = ('dds.asyn',)
+
+
+def demote_retry_threads(prefixes: Sequence[str] = RETRY_THREADS) -> list:
+    """
+    Move DDS's retrying threads to the normal scheduler when this thread runs under SCHED_FIFO.
+
+    A real-time run starts each node under ``SCHED_FIFO`` (``tools/scheduling.py``) and DDS's
+    threads inherit it.  Measured with 8 real-time robots on 2 cores (24 node processes):
+    the reference publishers' ``dds.asyn.0.0`` threads took 77–91 % of a core each for
+    minutes (``perf``: ``FlowControllerImpl<SyncPublishMode>::run`` around a failing
+    ``pthread_mutex_trylock`` of the writer), and the run's observers got nothing.  Read as: the
+    thread retries until it gets the writer's lock; the thread that holds it (the node's main
+    thread, the same priority) waits behind it for the CPU, and SCHED_FIFO does not preempt
+    a thread for one of its own priority.  On the normal scheduler the retry gives way to the
+    node, which finishes its publish.  The loop's own threads — the main thread, the event
+    thread (heartbeats) and the receive threads — keep the node's priority.
+
+    ``ISMC_DEMOTE_DDS_RETRY=0`` in the environment leaves them (to measure the difference).
+
+    :return: the names of the threads moved (none if this thread is not under SCHED_FIFO/RR,
+        or the platform has no ``/proc/self/task``).
+    """
+    if os.environ.get('ISMC_DEMOTE_DDS_RETRY', '1') == '0':
+        return []
+    try:
+        if os.sched_getscheduler(0) not in (os.SCHED_FIFO, os.SCHED_RR):
+            return []
+        tasks = os.listdir('/proc/self/task')
+    except (AttributeError, OSError):
+        return []
+    moved = []
+    for tid in tasks:
+        try:
+            with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as handle:
+                name = handle.read().strip()
+            if name.startswith(tuple(prefixes)):
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+                moved.append(name)
+        except OSError:
+            continue  # the thread is gone, or not ours to change
+    return moved
+
+
 #: How long one :func:`spin_for` of a node's main loop lasts [s]: how late the loop notices
 #: Ctrl-C or the end of the run (a plant's ``until``).
 SPIN_CHUNK = 0.05
@@ -158,6 +204,10 @@ def run_node(node_factory: Callable[..., Node], args=None,
         except (ValueError, LookupError, ParameterException) as exc:  # bad start-up: say why
             rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
             return 1
+        moved = demote_retry_threads()
+        if moved:
+            node.get_logger().info(f'SCHED_FIFO, but DDS\'s retrying {", ".join(moved)} on '
+                                   'the normal scheduler (a busy retry must not hold the node)')
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
         executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
