@@ -45,7 +45,7 @@ from typing import Dict, List, Optional, Sequence
 
 from ismc_controller.system import contract
 from ismc_controller.system.fleet import Robot
-from ismc_controller.tools import launch
+from ismc_controller.tools import launch, scheduling
 
 
 #: [s] wall per robot the plants of a fleet wait for their peers at most (30 s solo).
@@ -114,7 +114,6 @@ class _Fleet(launch._Launcher):
         # lost), so in lock-step it runs at SCHED_FIFO (the observer priority) where that is
         # permitted.  Not in real time: there an observer's backlog under SCHED_FIFO
         # triggered RT throttling and stalled the plant (52-80 ms, measured on main).
-        from ismc_controller.tools import scheduling
         priority = scheduling.priority_for('recorder', scheduling.DEFAULT_PRIORITY) \
             if self._lockstep else 0
         if priority and scheduling.permitted(priority) is not None:
@@ -269,7 +268,7 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
               work_dir: Optional[pathlib.Path] = None, record: Optional[pathlib.Path] = None,
               bag_per_robot: bool = False, in_process: bool = False,
               reference_rate: Optional[float] = None,
-              domain_id: Optional[int] = None) -> FleetOutcome:
+              domain_id: Optional[int] = None, rt_priority: int = 0) -> FleetOutcome:
     """
     Run a fleet: every robot's three nodes, in its namespace, together.
 
@@ -284,6 +283,9 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         robot).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :param domain_id: in-process only: the ROS domain (None: ROS_DOMAIN_ID).
+    :param rt_priority: real time, as processes: every robot's nodes (and its recorder with
+        ``bag_per_robot``) at the SCHED_FIFO priorities of a solo run on this base, the
+        monitors at theirs (0: normal; :func:`ismc_controller.tools.scheduling.resolve`).
     :return: the outcome; each robot's :class:`RunOutcome` is what a solo run returns.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     :raises ValueError: on an empty fleet or one bag for mixed cmd_vel types.
@@ -304,6 +306,10 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                              'use bag_per_robot')
         fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep))
     recorders = 1 if record is not None else 0
+    base = 0 if lockstep or in_process else rt_priority
+    priorities = {name: scheduling.priority_for(name, base) for name in launch.NODES}
+    if bags:
+        priorities['extra_0'] = scheduling.priority_for('recorder', base)
     context = launch._private_context(domain_id if in_process else None)
     env = launch.ros_environment()
     try:
@@ -337,11 +343,12 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                 extra = [] if bag is None else [launch.recorder_command(
                     bag, scenario, lockstep, robot.namespace)]
                 launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
-                                                   robot_dir, extra, env))
+                                                   robot_dir, extra, env, priorities))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
         fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep)
-        wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
-                                                  lockstep, timeout)
+        with scheduling.this_thread(scheduling.priority_for('monitor', base)):
+            wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
+                                                      lockstep, timeout)
         outcomes = []
         prefixes = tuple(f'{r.namespace}: ' for r in robots)
         shared = [f for f in failures if not f.startswith(prefixes)]

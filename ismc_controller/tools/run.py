@@ -274,6 +274,7 @@ def fleet_main(args) -> int:
             base = load_scenario(args.scenario)
             robots = fleet_of(base, args.robots, names)
             name = f'{base.name}_fleet'
+        rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, args.real_time)
         plant = _scenario_changes(args)
         if plant:
             robots = [dataclasses.replace(r, scenario=r.scenario.replace(plant=plant))
@@ -294,7 +295,7 @@ def fleet_main(args) -> int:
     try:
         outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
                             bag_per_robot=args.bag_per_robot, in_process=args.in_process,
-                            reference_rate=args.reference_rate)
+                            reference_rate=args.reference_rate, rt_priority=rt_priority)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
@@ -318,16 +319,28 @@ def fleet_main(args) -> int:
             details += [f'  {robot.namespace}: {line.strip()}' for line in lines[1:]]
             details += [f'  {robot.namespace}: FAILURE: {f}' for f in run.failures]
         m = run.metrics
+        if lockstep:
+            pace = (str(m.get('missed_steps', '-')),)
+        else:  # what a real-time robot needs of the machine: its rate, held or not
+            rate, within = run.wall.get('rate_reached'), run.wall.get('periods_within_10_percent')
+            pace = (f'{rate:.0f}' if rate else '-', f'{100 * within:.1f}' if within else '-')
+            if within is not None and within < 0.99:
+                details.append(f'  {robot.namespace}: control rate reached {rate:.1f} Hz of '
+                               f'{run.scenario.plant.odom_rate:g} Hz; {100 * within:.1f} % of '
+                               'the periods within 10 % — the rate was NOT held')
         rows.append((robot.namespace, run.scenario.name,
                      *(_figure(m.get(k)) for k in ('rms_position_error', 'max_abs_s1',
                                                    'max_abs_s2')),
-                     str(m.get('missed_steps', '-')),
+                     *pace,
+                     # A run that failed (no samples, a node gone) fails, whatever bounds held.
+                     'FAIL ✗' if run.failures else
                      lines[0].split('(')[0].replace('verdict:', '').strip()
-                     + ('' if passed and not run.failures else ' ✗')))
+                     + ('' if passed else ' ✗')))
     timing = 'lock-step, each robot on its own clock' if lockstep else 'real time'
     print(f'fleet of {len(robots)} robots ({timing})')
-    print(_text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|', 'missed',
-                       'verdict'), rows))
+    pace_header = ('missed',) if lockstep else ('rate [Hz]', 'periods ±10 % [%]')
+    print(_text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|',
+                       *pace_header, 'verdict'), rows))
     for line in details:
         print(line)
     for failure in outcome.failures:
@@ -336,6 +349,9 @@ def fleet_main(args) -> int:
     if rate:
         print(f'  {outcome.wall["samples"]} steps in {outcome.wall["run_seconds"]:.1f} s wall: '
               f'{rate:.0f} steps/s for the fleet')
+    if not lockstep:
+        print(f'  {scheduling_line}' + (' (in one process: normal)' if args.in_process
+                                        and rt_priority else ''))
     print(f'  metrics written to {out / "metrics.json"}')
     if record is not None:
         where = outcome.bag or f'{out}/<robot>/<robot>.mcap'
