@@ -193,3 +193,26 @@ def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
         burner.terminate()
         burner.join()
     _assert_tracks(outcome, lockstep)
+
+
+def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_path):
+    # Two robots, six node processes at the solo run's priorities, each on its own clock
+    # (real time: the wall clock), on two cores.  Each robot is held to a solo run's bounds.
+    # Measured here: 4 robots at 200 Hz passed 4 of 4 under SCHED_FIFO and 0 of 4 on the
+    # normal scheduler; 8 overload the two cores (README, Fleets).
+    from ismc_controller.system.fleet import fleet_of
+    from ismc_controller.tools.fleet import run_fleet
+    scenario = presets()['paper_b'].replace(plant={'duration': 6.0})
+    lockstep = _baseline(scenario)
+    outcome = run_fleet(fleet_of(scenario, 2), lockstep=False, work_dir=tmp_path, timeout=120,
+                        rt_priority=RT_PRIORITY)
+    assert not outcome.failures, outcome.failures
+    assert [robot.namespace for robot, _ in outcome.robots] == ['/robot_0', '/robot_1']
+    for robot, run in outcome.robots:
+        assert not run.failures, (robot.namespace, run.failures)
+        commands = run.monitor_data['cmd_vel']
+        assert commands, robot.namespace
+        assert max(abs(v) for v, _ in commands) <= REAL_TIME_LIMITS['v_max']
+        assert max(abs(w) for _, w in commands) <= REAL_TIME_LIMITS['w_max']
+        assert 0.0 < run.wall['rate_reached'] <= 200.0 * 1.01
+        _assert_tracks(run, lockstep)
