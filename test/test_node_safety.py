@@ -726,6 +726,62 @@ def test_lockstep_refused_reference_is_answered_with_the_last_safe_command():
         track(session, driver, expected, warm_poses(2, start=4))
 
 
+def _listener(context):
+    """Return a second cmd_vel subscriber (an observer joining late), nothing else."""
+    from geometry_msgs.msg import TwistStamped
+    from ismc_controller.ros.qos import topic_qos
+    from ismc_controller.system import contract
+    node = Node('late_cmd_listener', context=context)
+    node.create_subscription(TwistStamped, contract.CMD_VEL, lambda msg: None,
+                             topic_qos(contract.CMD_VEL))
+    return node
+
+
+def test_lockstep_first_command_waits_for_its_subscribers_then_goes_out_unchanged():
+    """
+    Lock-step: the first command is held until ``min_cmd_subscribers`` readers are matched.
+
+    Matching is per side: a plant can see the controller's writer and start while that writer
+    has not matched the plant's reader; the first command sent then never arrives.
+    """
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session, lockstep=True, min_cmd_subscribers=2,
+                                              first_command_timeout=60.0)
+        stamp = driver.now_ns()
+        first = odometry(stamp, *warm_poses(1)[0])
+        driver.publish_reference(odometry(stamp, **REFERENCE))
+        driver.publish_odom(first)
+        assert session.spin_until(lambda: controller.counters['steps'] == 1, WAIT)
+        session.spin_until(lambda: bool(driver.commands_stamped(stamp)), 0.3)
+        assert driver.commands_stamped(stamp) == [], 'sent before its 2 readers matched'
+        session.add(_listener)
+        assert session.spin_until(lambda: driver.commands_stamped(stamp), WAIT), \
+            'the held command never went out'
+        out = ExpectedLaw().step(first)
+        assert command_of(driver.commands_stamped(stamp)[0]) == (out.v, out.w)
+        assert len(driver.commands_stamped(stamp)) == 1
+        assert controller.counters['first_command_hold_ms'] > 0
+
+
+def test_lockstep_first_command_goes_out_after_its_timeout_without_its_subscribers():
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session, lockstep=True, min_cmd_subscribers=5,
+                                              first_command_timeout=0.2)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        assert controller.counters['first_command_hold_ms'] >= 200
+        expected = ExpectedLaw()
+        expected.step(t0)
+        track(session, driver, expected, warm_poses(2, start=1))  # then nothing is held
+
+
+def test_real_time_commands_are_never_held():
+    with ros_harness.ros_session() as session:
+        controller, driver = exact_controller(session, min_cmd_subscribers=5,
+                                              first_command_timeout=60.0)
+        start_tracking(session, controller, driver, warm_poses(1)[0])
+        assert controller.counters['first_command_hold_ms'] == 0
+
+
 def test_stale_reference_in_real_time_resets_the_law():
     with ros_harness.ros_session() as session:
         controller, driver = exact_controller(session, reference_timeout=0.2)

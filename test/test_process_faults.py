@@ -78,6 +78,15 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
     pytest.importorskip('rclpy')
     observed = pf.run_controller_restart(tmp_path)
     rows = pf.controller_restart_rows(observed)
+    failed = [row for row in rows if not row.held]
+    if [row.metric for row in failed] == ['surface_at_restart'] \
+            and 'observed: False' in failed[0].bound:
+        # Not a wrong value: the observer (this process, the normal scheduler) matched the
+        # new controller's writer after that controller's first step, so it never saw s(t0).
+        # Seen once under the whole suite's load (surface 0.007, a later step's); the run
+        # alone passed 3 of 3.  One more run; a value the observer did see is never retried.
+        observed = pf.run_controller_restart(tmp_path / 'again')
+        rows = pf.controller_restart_rows(observed)
     _assert_all_held(rows)
     assert observed.scenario.plant_node.cmd_timeout == 0.5  # the default, as a base has
     killed, restarted = observed.marks['killed_ns'], observed.marks['restarted']

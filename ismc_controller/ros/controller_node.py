@@ -76,6 +76,7 @@ from __future__ import annotations
 import collections
 import itertools
 import math
+import time
 from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -123,6 +124,11 @@ class IsmcControllerNode(Node):
         self._cmd_type = TwistStamped if stamped else Twist
         self._cmd_pub = self.create_publisher(self._cmd_type, contract.CMD_VEL,
                                               topic_qos(contract.CMD_VEL))
+        # Lock-step: the first command(s) wait for min_cmd_subscribers (_flush_unsent).
+        self._unsent: Optional[list] = [] if self._options.lockstep \
+            and self._options.min_cmd_subscribers > 0 else None
+        self._hold_since: Optional[float] = None
+        self._hold_timer = None
         # The loop's messages go out and come in as CDR bytes (ros/wire.py: a fifth of the
         # CPU of rclpy's message objects); the types on the wire are the same.
         frame = self._options.base_frame_id
@@ -186,7 +192,7 @@ class IsmcControllerNode(Node):
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
                          'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
                          'reference_misaligned': 0, 'integral_corrections': 0,
-                         'reference_stale_events': 0}
+                         'reference_stale_events': 0, 'first_command_hold_ms': 0}
         self._intruders = IntruderWatch(self, contract.ODOM, contract.CMD_VEL, self.counters)
         self.create_timer(1.0, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
         mode = 'lock-step' if self._options.lockstep else 'real time'
@@ -547,10 +553,54 @@ class IsmcControllerNode(Node):
             data = self._stamped_writer.pack(stamp, v, w)
         else:
             data = wire.twist(v, w)
+        if self._unsent is not None:  # lock-step, before the first command went out
+            self._unsent.append(data)
+            self._flush_unsent()
+            return
         self._cmd_pub.publish(data)
         self._taps[contract.CMD_VEL].offer(data)
         if not self._options.lockstep:
             self._sent.append((float(v), float(w)))
+
+    def _flush_unsent(self) -> None:
+        """
+        Send the held first command(s) once ``min_cmd_subscribers`` readers are matched.
+
+        Lock-step only.  Matching is per side: the plant's reader may see this writer (and
+        the plant start) before this writer has matched that reader; a command sent meanwhile
+        never arrives (volatile), and the plant waits its whole start timeout for it —
+        measured with 8 robots on two cores: one plant in eight waited 48 s, its step 0 a
+        missed step, while this node had answered it at once.
+        """
+        if self._unsent is None or not self._unsent:
+            return
+        matched = self._cmd_pub.get_subscription_count()
+        wanted = self._options.min_cmd_subscribers
+        now = time.monotonic()
+        if self._hold_since is None:
+            self._hold_since = now
+        waited = now - self._hold_since
+        if matched < wanted and waited < self._options.first_command_timeout:
+            if self._hold_timer is None:
+                self._hold_timer = self.create_timer(
+                    0.005, self._flush_unsent, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            return
+        if matched < wanted:
+            self.get_logger().warning(
+                f'first command held {waited:.1f} s for {wanted} matched cmd_vel '
+                f'subscribers, {matched} matched: sent anyway')
+        elif waited > 0.0:
+            self.get_logger().info(f'first command held {waited * 1e3:.0f} ms until its '
+                                   f'{wanted} cmd_vel subscribers were matched')
+        self.counters['first_command_hold_ms'] = round(waited * 1e3)
+        unsent, self._unsent = self._unsent, None
+        if self._hold_timer is not None:
+            self._hold_timer.cancel()
+            self.destroy_timer(self._hold_timer)
+            self._hold_timer = None
+        for data in unsent:
+            self._cmd_pub.publish(data)
+            self._taps[contract.CMD_VEL].offer(data)
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
         vector, stamped, taps = self._vector_writer.pack, self._stamped_writer.pack, self._taps
@@ -590,6 +640,9 @@ class IsmcControllerNode(Node):
 
     def on_shutdown(self) -> None:
         """Publish a zero command (and the final counters) before the node goes."""
+        unsent, self._unsent = self._unsent or [], None   # nothing waits any longer
+        for data in unsent:
+            self._cmd_pub.publish(data)
         self._publish_command(0.0, 0.0, self._now_ns())
         self._publish_diagnostics()
         self.get_logger().info('zero command sent; controller stopped')

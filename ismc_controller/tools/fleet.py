@@ -324,7 +324,9 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             monitors.append(monitor)
             scenario = launch.prepare(robot.scenario, lockstep,
                                       launch._odom_subscribers(monitor, recorders),
-                                      reference_rate)
+                                      reference_rate,
+                                      None if in_process
+                                      else launch._cmd_subscribers(monitor, recorders))
             # Discovery among 3N + 2 participants on two cores takes longer than a solo
             # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
             wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT

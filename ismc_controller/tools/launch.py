@@ -171,7 +171,8 @@ def with_real_time_limits(scenario: Scenario) -> Scenario:
 
 
 def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
-            reference_rate: Optional[float] = None) -> Scenario:
+            reference_rate: Optional[float] = None,
+            cmd_subscribers: Optional[int] = None) -> Scenario:
     """
     Set the run-mode parameters of all three nodes consistently.
 
@@ -184,8 +185,13 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
     :param lockstep: the run mode.
     :param odom_subscribers: how many ``odom`` subscribers the lock-step plant waits for.
     :param reference_rate: real time: the reference's rate [Hz] instead of the control rate.
+    :param cmd_subscribers: how many ``cmd_vel`` subscribers the lock-step controller's first
+        command waits for (None: the parameter's default, one).
     """
     reference = {'lockstep': lockstep}
+    controller = {'lockstep': lockstep}
+    if cmd_subscribers is not None:
+        controller['min_cmd_subscribers'] = cmd_subscribers
     if not lockstep:
         reference['publish_rate'] = reference_rate or scenario.plant.odom_rate
         scenario = with_real_time_limits(scenario)
@@ -195,7 +201,7 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
         # publisher and the controller (use_sim_time): the plant waits for all three.
         plant_node={'lockstep': lockstep, 'min_odom_subscribers': odom_subscribers,
                     'min_clock_subscribers': 3 if lockstep else 1},
-        controller_node={'lockstep': lockstep}, reference_node=reference)
+        controller_node=controller, reference_node=reference)
 
 
 def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
@@ -491,6 +497,13 @@ def _odom_subscribers(monitor, extra: int) -> int:
     return 1 + (1 if contract.ODOM in monitor.topics else 0) + extra
 
 
+def _cmd_subscribers(monitor, extra: int, link=None) -> int:
+    """Count the plant, the monitor if it reads ``cmd_vel``, and every extra participant."""
+    if link is not None:
+        return 1
+    return 1 + (1 if contract.CMD_VEL in monitor.topics else 0) + extra
+
+
 def _private_context(domain_id: Optional[int] = None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -780,8 +793,10 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
                            lockstep=lockstep)
         executor = _executor('events', context)
         executor.add_node(monitor)
+        # The controller's first command waits for the plant, the monitor and the extras
+        # (through a link relay: the relay alone reads the controller's commands).
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
-                           reference_rate)
+                           reference_rate, _cmd_subscribers(monitor, len(extra), link))
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
                               ros_environment(), priorities, node_prefixes, link)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
