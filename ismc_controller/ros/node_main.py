@@ -100,8 +100,12 @@ def demote_retry_threads(prefixes: Sequence[str] = RETRY_THREADS) -> list:
     thread retries until it gets the writer's lock; the thread that holds it (the node's main
     thread, the same priority) waits behind it for the CPU, and SCHED_FIFO does not preempt
     a thread for one of its own priority.  On the normal scheduler the retry gives way to the
-    node, which finishes its publish.  The loop's own threads — the main thread, the event
-    thread (heartbeats) and the receive threads — keep the node's priority.
+    node, which finishes its publish.  One priority below the node was tried too: the plants'
+    ``dds.asyn.0.0`` then spun at 83 % of a core at that priority and starved every lower
+    one (the reference publishers, the observers).  Solo at 200 Hz the loop did not tell the
+    two apart: RMS 3.3–5.2 mm in 8 runs left alone, 4.6–5.1 mm in 8 moved (and once 13.4 mm).
+    The loop's own threads — the main thread,
+    the event thread (heartbeats) and the receive threads — keep the node's priority.
 
     ``ISMC_DEMOTE_DDS_RETRY=0`` in the environment leaves them (to measure the difference).
 

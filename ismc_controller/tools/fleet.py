@@ -50,6 +50,11 @@ from ismc_controller.tools import launch, scheduling
 
 #: [s] wall per robot the plants of a fleet wait for their peers at most (30 s solo).
 FLEET_START_TIMEOUT_PER_ROBOT = 6.0
+#: [s] wall per robot a lock-step plant of a fleet waits for a step's command (1 s solo).
+#: With Twist a command later than that is taken for the next step's (one period of delay
+#: from then on): measured with 16 robots on two cores, starved controllers answered 1-4
+#: steps in a run later than 1 s.  16 robots: 4 s.
+FLEET_STEP_TIMEOUT_PER_ROBOT = 0.25
 
 
 @dataclasses.dataclass
@@ -222,7 +227,7 @@ def concurrent_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
 
 
 def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8, 16),
-                      scenario_name: str = 'paper_b') -> List[str]:
+                      scenario_name: str = 'paper_b', timeout: float = 300.0) -> List[str]:
     """
     ``make bench``'s scale figure: lock-step steps/s of a fleet against its size N.
 
@@ -235,6 +240,8 @@ def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8,
     perfect scaling; on a machine with C cores it cannot stay near 1 beyond the N whose 3N
     processes keep C cores busy.
 
+    :param timeout: the wall-clock limit of each fleet's run [s] (a fleet whose robots do not
+        all finish is a row with its failure, not a bench that hangs).
     :return: the printed lines (a table).
     """
     from ismc_controller.system.fleet import fleet_of
@@ -243,7 +250,8 @@ def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8,
     rows, single = [], None
     with tempfile.TemporaryDirectory() as directory:
         for count in sizes:
-            outcome = run_fleet(fleet_of(scenario, count), work_dir=f'{directory}/n{count}')
+            outcome = run_fleet(fleet_of(scenario, count), work_dir=f'{directory}/n{count}',
+                                timeout=timeout)
             failed = outcome.failures + [f for _, o in outcome.robots for f in o.failures]
             missed = sum(o.metrics.get('missed_steps', 0) for _, o in outcome.robots)
             rate = outcome.wall.get('active_steps_per_second')
@@ -331,7 +339,10 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
             wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT
                        * len(robots))
-            scenario = scenario.replace(plant_node={'start_timeout': min(wait, 600.0)})
+            step_wait = max(scenario.plant_node.lockstep_timeout,
+                            FLEET_STEP_TIMEOUT_PER_ROBOT * len(robots))
+            scenario = scenario.replace(plant_node={'start_timeout': min(wait, 600.0),
+                                                    'lockstep_timeout': min(step_wait, 60.0)})
             scenarios.append(scenario)
             robot_dir = work_dir / robot.name
             robot_dir.mkdir(parents=True, exist_ok=True)
