@@ -557,8 +557,7 @@ class IsmcControllerNode(Node):
             self._unsent.append(data)
             self._flush_unsent()
             return
-        self._cmd_pub.publish(data)
-        self._taps[contract.CMD_VEL].offer(data)
+        self._send_command(data)
         if not self._options.lockstep:
             self._sent.append((float(v), float(w)))
 
@@ -572,7 +571,7 @@ class IsmcControllerNode(Node):
         measured with 8 robots on two cores: one plant in eight waited 48 s, its step 0 a
         missed step, while this node had answered it at once.
         """
-        if self._unsent is None or not self._unsent:
+        if not self._unsent:
             return
         matched = self._cmd_pub.get_subscription_count()
         wanted = self._options.min_cmd_subscribers
@@ -599,8 +598,11 @@ class IsmcControllerNode(Node):
             self.destroy_timer(self._hold_timer)
             self._hold_timer = None
         for data in unsent:
-            self._cmd_pub.publish(data)
-            self._taps[contract.CMD_VEL].offer(data)
+            self._send_command(data)
+
+    def _send_command(self, data: bytes) -> None:
+        self._cmd_pub.publish(data)
+        self._taps[contract.CMD_VEL].offer(data)
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
         vector, stamped, taps = self._vector_writer.pack, self._stamped_writer.pack, self._taps
@@ -642,7 +644,7 @@ class IsmcControllerNode(Node):
         """Publish a zero command (and the final counters) before the node goes."""
         unsent, self._unsent = self._unsent or [], None   # nothing waits any longer
         for data in unsent:
-            self._cmd_pub.publish(data)
+            self._send_command(data)
         self._publish_command(0.0, 0.0, self._now_ns())
         self._publish_diagnostics()
         self.get_logger().info('zero command sent; controller stopped')
