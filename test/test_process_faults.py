@@ -85,6 +85,7 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
         # new controller's writer after that controller's first step, so it never saw s(t0).
         # Seen once under the whole suite's load (surface 0.007, a later step's); the run
         # alone passed 3 of 3.  One more run; a value the observer did see is never retried.
+        (tmp_path / 'again').mkdir()
         observed = pf.run_controller_restart(tmp_path / 'again')
         rows = pf.controller_restart_rows(observed)
     _assert_all_held(rows)
