@@ -43,6 +43,7 @@ from ismc_controller.core.link import DelayLine, LINES, link_lines, LinkParams
 from ismc_controller.core.parameters import from_mapping, ParameterError
 import numpy as np
 import pytest
+from timing_retry import retry_once
 
 MS = 1_000_000  # [ns]
 
@@ -210,22 +211,28 @@ def test_over_a_5_ms_lossy_link_the_loop_stays_within_the_one_period_delay_model
                                                cmd_drop_probability=0.01)).rms_error
     lockstep = simulate(ideal).metrics()['rms_position_error']
     priority, _ = scheduling.resolve('auto', True)
-    direct = run_link(None, duration=6.0, rt_priority=priority, work_dir=tmp_path / 'direct')
-    link = run_link(0.005, 0.01, duration=6.0, rt_priority=priority,
-                    work_dir=tmp_path / 'link')
-    for run in (direct, link):
-        assert run.failures == [], run.failures
-        assert run.max_command[0] <= REAL_TIME_LIMITS['v_max']
-        assert run.max_command[1] <= REAL_TIME_LIMITS['w_max']
-    counters = link.relay
-    assert counters['odom']['lost'] > 0 or counters['cmd_vel']['lost'] > 0, counters
-    rms, base = (run.metrics['rms_position_error'] for run in (link, direct))
-    bound = 2.0 * model * max(1.0, base / lockstep)
-    report = (f'RMS {rms * 1e3:.2f} mm over the link (bound {bound * 1e3:.2f}: model '
-              f'{model * 1e3:.2f}), {base * 1e3:.2f} mm direct (lock-step {lockstep * 1e3:.2f}); '
-              f'guard trips {link.guard_trips}, load {link.load}; {link.wall}')
-    assert link.guard_trips == 0, report
-    assert rms <= bound, report
+
+    def attempt(directory):
+        direct = run_link(None, duration=6.0, rt_priority=priority,
+                          work_dir=directory / 'direct')
+        link = run_link(0.005, 0.01, duration=6.0, rt_priority=priority,
+                        work_dir=directory / 'link')
+        for run in (direct, link):
+            assert run.failures == [], run.failures
+            assert run.max_command[0] <= REAL_TIME_LIMITS['v_max']
+            assert run.max_command[1] <= REAL_TIME_LIMITS['w_max']
+        counters = link.relay
+        assert counters['odom']['lost'] > 0 or counters['cmd_vel']['lost'] > 0, counters
+        rms, base = (run.metrics['rms_position_error'] for run in (link, direct))
+        bound = 2.0 * model * max(1.0, base / lockstep)
+        report = (f'RMS {rms * 1e3:.2f} mm over the link (bound {bound * 1e3:.2f}: model '
+                  f'{model * 1e3:.2f}), {base * 1e3:.2f} mm direct '
+                  f'(lock-step {lockstep * 1e3:.2f}); '
+                  f'guard trips {link.guard_trips}, load {link.load}; {link.wall}')
+        assert link.guard_trips == 0, report
+        assert rms <= bound, report
+
+    retry_once(attempt, tmp_path, 'real time over a 5-ms lossy link')
 
 
 @pytest.mark.ros

@@ -24,6 +24,7 @@ from ismc_controller.system.simulation import simulate
 from ismc_controller.tools.launch import run_in_process, run_processes
 import numpy as np
 import pytest
+from timing_retry import retry_once
 
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
@@ -112,19 +113,26 @@ def test_diff_drive_lockstep_is_bit_identical_to_the_simulation(name):
 
 
 @pytest.mark.slow
-def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs):
+def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs, tmp_path):
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
     lockstep = run_in_process(short)
     # With the scheduling ismc_run uses (SCHED_FIFO where permitted; tools/scheduling.py).
     from ismc_controller.tools.scheduling import resolve
-    real_time = run_in_process(short, lockstep=False, rt_priority=resolve('auto', True)[0])
-    assert not real_time.failures, real_time.failures
-    assert real_time.metrics['samples'] >= 0.8 * 5.0 * 100.0
-    assert real_time.metrics['rms_position_error'] <= \
-        2.0 * lockstep.metrics['rms_position_error']
-    # s stays small (typically 0.02 here), but a stall of the loaded machine in the middle of
-    # a real-time run shows in s: only a loose sanity bound, the RMS bound is the promise.
-    assert real_time.metrics['max_abs_s1'] <= 0.5
+    priority = resolve('auto', True)[0]
+
+    def attempt(_directory):
+        real_time = run_in_process(short, lockstep=False, rt_priority=priority)
+        assert not real_time.failures, real_time.failures
+        assert real_time.metrics['samples'] >= 0.8 * 5.0 * 100.0
+        assert real_time.metrics['rms_position_error'] <= \
+            2.0 * lockstep.metrics['rms_position_error'], (real_time.metrics, real_time.wall)
+        # s stays small (typically 0.02 here), but a stall of the loaded machine in the
+        # middle of a real-time run shows in s: only a loose sanity bound, the RMS bound is
+        # the promise.
+        assert real_time.metrics['max_abs_s1'] <= 0.5, real_time.metrics
+
+    # One more run if a stall of the machine broke the first (timing_retry.py).
+    retry_once(attempt, tmp_path, 'real time, in one process, at 100 Hz')
 
 
 def test_two_robots_in_namespaces_do_not_cross_talk():

@@ -24,15 +24,14 @@ simulation of the scenario the real-time run commands — at the same rate, with
 command limits (:func:`~ismc_controller.tools.launch.with_real_time_limits`): the loop's
 ideal.  What is asserted, and why:
 
-* never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s), and
-  no run diverges: RMS[3, 10] < 0.1 m (before the fixes: 661 mm to 125 m);
-* at every rate: RMS[3, 10] ≤ 2× that baseline (4× without real-time scheduling)
-  and sliding kept: max|s| ≤ 2× the spec's 0.03 (the spec's bound itself is not met in every
-  run at 100 Hz, where the discretisation alone reaches 0.026: 0.050 once in ~17 runs, in a
-  run with no stall; ``make realtime`` reports max|s| per run).  The robot latches its
-  command at its ticks and the controller predicts (:mod:`ismc_controller.core.latency`);
-  measured on the idle 2-core machine: 0.94–1.12× lock-step, max|s| ≤ 0.027 (the README's
-  table);
+* never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s);
+* at every rate: RMS[3, 10] ≤ 2× that baseline, 4× without real-time scheduling (before
+  the fixes: 661 mm to 125 m), and sliding kept: max|s| ≤ 2× the spec's 0.03 (the spec's
+  bound itself is not met in every run at 100 Hz, where the discretisation alone reaches
+  0.026: 0.050 once in ~17 runs, in a run with no stall; ``make realtime`` reports max|s|
+  per run).  The robot latches its command at its ticks and the controller predicts
+  (:mod:`ismc_controller.core.latency`); measured on the idle 2-core machine: 0.94–1.12×
+  lock-step, max|s| ≤ 0.027 (the README's table);
 * at 1 kHz also the plant's report of its rate: the loop fits on two cores since its messages
   are CDR bytes and its executors spin in chunks (``ros/wire.py``, ``ros/node_main.py``), but
   with little to spare — measured, the rate held in about half the runs (650–1000 steps/s
@@ -43,7 +42,9 @@ ideal.  What is asserted, and why:
 A run that misses a bound fails with its figures: the RMS per second, the largest gap
 between the odometry stamps the monitor saw (a stall of the loop shows there), the CPU time a
 hypervisor took from the machine during the run (``steal_seconds``, /proc/stat), the load and
-the warnings of the nodes' logs.
+the warnings of the nodes' logs.  A run that fails is run once more, and the test fails only
+if that one fails too (``timing_retry.py``: a stall of this virtual machine breaks one run, a
+regression every run); the first failure's report is kept as a warning.
 """
 
 import multiprocessing
@@ -61,8 +62,8 @@ from ismc_controller.system.simulation import simulate  # noqa: E402
 from ismc_controller.tools import scheduling  # noqa: E402
 from ismc_controller.tools.launch import REAL_TIME_LIMITS, run_processes  # noqa: E402
 from ismc_controller.tools.launch import with_real_time_limits  # noqa: E402
+from timing_retry import retry_once  # noqa: E402
 
-DIVERGED = 0.1           # [m] RMS
 SURFACE_BOUND = 0.03     # the spec's max|s| (config/specs/paper_b.yaml)
 REPEAT = int(os.environ.get('ISMC_REALTIME_REPEAT', '1'))
 RT_PRIORITY, SCHEDULING = scheduling.resolve('auto', True)
@@ -103,7 +104,6 @@ def _run(rate, tmp_path):
     assert commands, outcome.failures
     assert max(abs(v) for v, _ in commands) <= REAL_TIME_LIMITS['v_max']
     assert max(abs(w) for _, w in commands) <= REAL_TIME_LIMITS['w_max']
-    assert outcome.metrics['rms_position_error'] < DIVERGED, outcome.metrics
     assert 0.0 < outcome.wall['rate_reached'] <= rate * 1.01
     assert 0.0 <= outcome.wall['periods_within_10_percent'] <= 1.0
     return outcome, lockstep
@@ -171,13 +171,20 @@ def _assert_tracks(outcome, lockstep):
 @pytest.mark.parametrize('run', RUNS)
 @pytest.mark.parametrize('rate', [100.0, 200.0, 500.0])
 def test_real_time_tracks_within_twice_the_lockstep_error(rate, run, tmp_path):
-    _assert_tracks(*_run(rate, tmp_path))
+    retry_once(lambda directory: _assert_tracks(*_run(rate, directory)), tmp_path,
+               f'real time at {rate:g} Hz')
 
 
 @pytest.mark.parametrize('run', RUNS)
 def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
-    outcome, lockstep = _run(1000.0, tmp_path)
-    _assert_tracks(outcome, lockstep)
+    def attempt(directory):
+        outcome, lockstep = _run(1000.0, directory)
+        _assert_tracks(outcome, lockstep)
+        return outcome
+
+    outcome = retry_once(attempt, tmp_path, 'real time at 1 kHz')
+    # What the plant reports about its rate is checked on the run that held (the report is
+    # there whatever the rate: no bound of the machine's speed).
     finished = _log_lines(outcome, 'sim_plant', ('run finished',))
     assert finished and 'odometry periods within 10 %' in finished[-1], finished
     if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %
@@ -185,14 +192,17 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
 
 
 def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
-    burner = multiprocessing.Process(target=_burn, args=(time.monotonic() + 60.0,))
-    burner.start()
-    try:
-        outcome, lockstep = _run(200.0, tmp_path)
-    finally:
-        burner.terminate()
-        burner.join()
-    _assert_tracks(outcome, lockstep)
+    def attempt(directory):
+        burner = multiprocessing.Process(target=_burn, args=(time.monotonic() + 60.0,))
+        burner.start()
+        try:
+            outcome, lockstep = _run(200.0, directory)
+        finally:
+            burner.terminate()
+            burner.join()
+        _assert_tracks(outcome, lockstep)
+
+    retry_once(attempt, tmp_path, 'real time at 200 Hz beside a CPU burner')
 
 
 @pytest.mark.skipif(os.environ.get('ISMC_REALTIME_FLEET') != '1',
@@ -206,8 +216,10 @@ def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_
     # in the fresh-clone CI, and in 4 of 6 runs beside one CPU burner (2 of 3 at 100 Hz), one
     # robot's odometry stalled 0.3-0.5 s (sliding lost, RMS 13-600 mm), with the retry
     # thread demoted or not; idle it passed.  A solo run under the same burner holds (the
-    # stress test above).  Not yet understood; one suspect is the start-up of the second
-    # robot's processes, which runs under SCHED_FIFO beside the first robot's running loop.
+    # stress test above).  Two causes found (README, Fleets): reliable readers waiting
+    # ~300 ms for a lost sample's repair (odom and cmd_vel are now read best effort in real
+    # time), and a reference publisher whose first odometry came 2-3 s after the plant
+    # started, so the trajectory started late (not fixed: why this test is not in make test).
     from ismc_controller.system.fleet import fleet_of
     from ismc_controller.tools.fleet import run_fleet
     scenario = presets()['paper_b'].replace(plant={'duration': 6.0})
