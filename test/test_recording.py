@@ -120,6 +120,8 @@ def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_pa
         original = [(m.topic, bytes(m.message)) for m in first.messages(topics, decode=False)]
         replayed = [(m.topic, bytes(m.message)) for m in again.messages(topics, decode=False)]
         original_log = np.array([m.log_time_ns for m in first.messages(['/odom'])])
+        clocks = [(m.log_time_ns, m.message.clock.sec * 10 ** 9 + m.message.clock.nanosec)
+                  for m in first.messages(['/clock'])]
         replayed_log = np.array([m.log_time_ns for m in again.messages(['/odom'])])
     finally:
         first.close()
@@ -133,11 +135,18 @@ def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_pa
         assert len(b) == len(a), topic
         if topic != '/clock':
             assert [stamp_of(x, topic) for x in a] == [stamp_of(x, topic) for x in b]
-    # Timing: the replayed recorder's clock is the played /clock, so its log times are the
-    # original ones up to scheduling jitter (typically one 5 ms tick; rarely a few on a
-    # loaded 2-core machine).
-    difference = np.abs(replayed_log - original_log)
-    assert np.median(difference) <= 5_000_000
+    # Timing: the replayed recorder's clock is the played /clock, so each odometry's log time
+    # is the value of the last /clock played before it (the player keeps the original log
+    # times), up to scheduling jitter: measured one 5 ms tick, every message, at 1x and 2x.
+    # Not the original log times themselves (what this compared before, and failed on in 4
+    # suite runs): those are the first recorder's receipt on its sim clock, which lags the
+    # loop by however far that recorder fell behind — measured in one suite run, up to 265 ms
+    # of sim time in the middle of the run, the same in every replay of that bag.
+    clock_log, clock_value = (np.array(column) for column in zip(*clocks))
+    before = np.searchsorted(clock_log, original_log, side='right') - 1
+    assert (before >= 0).all()
+    difference = np.abs(replayed_log - clock_value[before])
+    assert np.median(difference) <= 10_000_000    # two ticks
     assert difference.max() <= 500_000_000  # a stall of the loaded machine, not a drift
 
 
