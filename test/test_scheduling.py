@@ -128,3 +128,65 @@ def test_on_the_normal_scheduler_no_thread_is_touched():
     pytest.importorskip('rclpy')
     moved, policies = _thread_policies('1', 0)
     assert moved == [] and all(p == os.SCHED_OTHER for _, p in policies), policies
+
+
+# A node process started by a launcher: on the normal scheduler until its node is built, then
+# SCHED_FIFO (all its threads but DDS's retrying ones), as the environment asks.
+RAISE = (
+    'import os\nimport rclpy\nfrom ismc_controller.ros import node_main\n'
+    'rclpy.init()\nnode = rclpy.create_node("raise_probe")\n'
+    'print("before", os.sched_getscheduler(0))\n'
+    'print("requested", node_main.enter_requested_fifo())\n'
+    'for tid in os.listdir("/proc/self/task"):\n'
+    '    name = open(f"/proc/self/task/{tid}/comm").read().strip()\n'
+    '    print(name if int(tid) != os.getpid() else "main", os.sched_getscheduler(int(tid)),\n'
+    '          os.sched_getparam(int(tid)).sched_priority)\n'
+    'node.destroy_node()\nrclpy.shutdown()\n')
+
+
+def test_node_start_asks_for_fifo_through_the_environment_and_not_at_exec(monkeypatch):
+    monkeypatch.delenv('ISMC_FIFO_AT_EXEC', raising=False)
+    env, preexec = scheduling.node_start({'A': '1'}, 7)
+    assert preexec is None and env == {'A': '1', scheduling.FIFO_REQUEST: '7'}
+    # The normal scheduler, and the background nice, are applied at exec; no request left
+    # over from the launcher's own environment.
+    env, preexec = scheduling.node_start({scheduling.FIFO_REQUEST: '9'}, 0)
+    assert preexec is None and scheduling.FIFO_REQUEST not in env
+    env, preexec = scheduling.node_start({}, -1)
+    assert preexec is not None and scheduling.FIFO_REQUEST not in env
+    # ISMC_FIFO_AT_EXEC=1: the old way (the process starts under SCHED_FIFO).
+    env, preexec = scheduling.node_start({'ISMC_FIFO_AT_EXEC': '1'}, 7)
+    assert preexec is not None and scheduling.FIFO_REQUEST not in env
+
+
+def test_the_node_side_of_the_request_refuses_a_bad_priority(monkeypatch):
+    pytest.importorskip('rclpy')
+    from ismc_controller.ros import node_main
+    assert node_main.FIFO_REQUEST == scheduling.FIFO_REQUEST
+    monkeypatch.delenv(node_main.FIFO_REQUEST, raising=False)
+    assert node_main.enter_requested_fifo() is None
+    for bad in ('high', '-3', '100'):
+        monkeypatch.setenv(node_main.FIFO_REQUEST, bad)
+        with pytest.raises(ValueError, match='1 … 99'):
+            node_main.enter_requested_fifo()
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(scheduling.permitted(5) is not None, reason='SCHED_FIFO not permitted here')
+def test_a_node_process_switches_to_fifo_once_built_all_but_the_retrying_threads():
+    pytest.importorskip('rclpy')
+    env, preexec = scheduling.node_start(None, 5)
+    env.pop('ISMC_FIFO_AT_EXEC', None)
+    done = subprocess.run([sys.executable, '-c', RAISE], capture_output=True, text=True,
+                          timeout=60, env=env, preexec_fn=preexec)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = [line.split() for line in done.stdout.splitlines()]
+    assert ['before', str(os.SCHED_OTHER)] in lines   # built on the normal scheduler
+    threads = [(name, int(policy), int(prio)) for name, policy, prio in
+               (line for line in lines if len(line) == 3 and line[0] != 'requested')]
+    retrying = [t for t in threads if t[0].startswith('dds.asyn')]
+    others = [t for t in threads if not t[0].startswith('dds.asyn')]
+    assert retrying and all(p == os.SCHED_OTHER for _, p, _ in retrying), threads
+    assert ('main', os.SCHED_FIFO, 5) in others
+    assert any(n.startswith('dds.ev') for n, _, _ in others)
+    assert all((p, q) == (os.SCHED_FIFO, 5) for _, p, q in others), threads

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import sys
 import textwrap
+import threading
 from typing import Callable, Optional, Sequence
 
 from rclpy.node import Node
@@ -133,6 +134,50 @@ def demote_retry_threads(prefixes: Sequence[str] = RETRY_THREADS) -> list:
     return moved
 
 
+#: The environment variable by which a launcher asks a node process for SCHED_FIFO once its
+#: node is built (``tools/scheduling.py``, :func:`enter_requested_fifo`).
+FIFO_REQUEST = 'ISMC_SCHED_FIFO'
+
+
+def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tuple]:
+    """
+    Switch this process's threads to the ``SCHED_FIFO`` priority ``$ISMC_SCHED_FIFO`` asks for.
+
+    Called once the node is built, so that a process's start-up — about a second of imports,
+    ``rclpy.init`` and the node's construction — runs on the normal scheduler, beside a robot
+    whose loop is already running at that priority, instead of taking the CPU from it.
+    Every thread that exists then is moved (the main thread; DDS's event and receive threads),
+    except DDS's retrying threads (:func:`demote_retry_threads` says why), which stay on the
+    normal scheduler; threads started later inherit their creator's policy.
+
+    :return: None if nothing was asked; else (priority, threads moved, threads left).
+    :raises ValueError: if the request is not a priority 1 … 99.
+    :raises PermissionError: if this process may not use SCHED_FIFO.
+    """
+    text = os.environ.get(FIFO_REQUEST, '').strip()
+    if not text or text == '0':
+        return None
+    if not text.isdigit() or not 1 <= int(text) <= 99:
+        raise ValueError(f'{FIFO_REQUEST}={text!r}: a SCHED_FIFO priority is 1 … 99')
+    priority = int(text)
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # the main thread
+    moved, left = ['main'], []
+    for tid in os.listdir('/proc/self/task'):
+        if int(tid) == threading.get_native_id():
+            continue
+        try:
+            with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as handle:
+                name = handle.read().strip()
+            if name.startswith(tuple(prefixes)):
+                left.append(name)
+                continue
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            moved.append(name)
+        except OSError:
+            continue  # the thread is gone
+    return priority, moved, left
+
+
 #: How long one :func:`spin_for` of a node's main loop lasts [s]: how late the loop notices
 #: Ctrl-C or the end of the run (a plant's ``until``).
 SPIN_CHUNK = 0.05
@@ -208,7 +253,17 @@ def run_node(node_factory: Callable[..., Node], args=None,
         except (ValueError, LookupError, ParameterException) as exc:  # bad start-up: say why
             rclpy.logging.get_logger('ismc_controller').fatal(str(exc))
             return 1
-        moved = demote_retry_threads()
+        try:
+            requested = enter_requested_fifo()
+        except (ValueError, OSError) as exc:   # a launcher's request that cannot be met
+            node.get_logger().fatal(f'{FIFO_REQUEST}: {exc}')
+            return 1
+        if requested is not None:
+            priority, raised, left = requested
+            node.get_logger().info(
+                f'SCHED_FIFO {priority} now that the node is built ({len(raised)} threads); '
+                f'DDS\'s retrying {", ".join(left) or "threads"} on the normal scheduler')
+        moved = demote_retry_threads() if requested is None else []   # started under FIFO
         if moved:
             node.get_logger().info(f'SCHED_FIFO, but DDS\'s retrying {", ".join(moved)} on '
                                    'the normal scheduler (a busy retry must not hold the node)')

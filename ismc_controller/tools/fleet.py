@@ -126,9 +126,10 @@ class _Fleet(launch._Launcher):
         for index, command in enumerate(self._commands):
             log = open(self._work_dir / f'fleet_{index}.log', 'w', encoding='utf-8')
             self._logs.append(log)
+            env, preexec = scheduling.node_start(self._env, priority)
             self._processes[f'fleet_{index}'] = subprocess.Popen(
-                command, env=self._env, stdout=log, stderr=subprocess.STDOUT,
-                start_new_session=True, preexec_fn=scheduling.preexec(priority))
+                command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                start_new_session=True, preexec_fn=preexec)
         for launcher in self.launchers:
             launcher.start_peers()
 

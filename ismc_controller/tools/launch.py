@@ -682,10 +682,10 @@ class _Processes(_Launcher):
     def _start(self, name, command):
         self._logs[name] = open(self._work_dir / f'{name.replace("/", "_")}.log', 'w',
                                 encoding='utf-8')
+        env, preexec = scheduling.node_start(self._env, self._priorities.get(name, 0))
         self.processes[name] = subprocess.Popen(
-            command, env=self._env, stdout=self._logs[name], stderr=subprocess.STDOUT,
-            start_new_session=True,
-            preexec_fn=scheduling.preexec(self._priorities.get(name, 0)))
+            command, env=env, stdout=self._logs[name], stderr=subprocess.STDOUT,
+            start_new_session=True, preexec_fn=preexec)
 
     def _node(self, name):
         command = list(self._prefixes.get(name, ())) + node_command(

@@ -32,10 +32,10 @@ real-time thread for the rest of the second — 52–80 ms stalls of the plant, 
 sliding (max|s| 0.08–0.12).  On the normal scheduler they cannot stall the loop; under a heavy
 foreign load (a load average of 15 here) they lose samples instead, which the run reports
 (``samples``, ``ismc_check``'s message counts) — the loop's data is what a robot cannot lose.
-Threads inherit the policy of the
-thread that creates them, so a process is switched before it starts (``preexec_fn``) and
-DDS's threads follow.  Lock-step runs never use it: they run as fast as they can, and a busy
-loop under ``SCHED_FIFO`` would starve everything else.
+Threads inherit the policy of the thread that creates them: a node process switches all its
+threads once its node is built (:func:`node_start`), all but DDS's retrying one, and the
+threads it starts later follow.  Lock-step runs never use it: they run as fast as they can,
+and a busy loop under ``SCHED_FIFO`` would starve everything else.
 
 Permission: root, ``CAP_SYS_NICE`` or an ``rtprio`` limit (``/etc/security/limits.conf``,
 ``@realtime - rtprio 98``, as the ros2_control real-time guide sets it).  Without it
@@ -116,6 +116,35 @@ def preexec(priority: int) -> Optional[Callable[[], None]]:
     def switch() -> None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     return switch
+
+
+#: What a node process reads to switch itself to SCHED_FIFO once its node is built
+#: (``ros/node_main.py``'s ``enter_requested_fifo``; the same name, kept here so that this
+#: module does not import rclpy).
+FIFO_REQUEST = 'ISMC_SCHED_FIFO'
+
+
+def node_start(env: Optional[dict], priority: int) -> tuple:
+    """
+    Return the ``env`` and ``preexec_fn`` that start a node process at a priority.
+
+    A node process (one that spins through ``node_main.run_node``) starts on the normal
+    scheduler and switches to ``SCHED_FIFO`` once its node is built: the environment asks
+    (:data:`FIFO_REQUEST`).  Started under ``SCHED_FIFO`` (``preexec_fn``, as before, and as
+    ``ISMC_FIFO_AT_EXEC=1`` still does, to measure the difference), its second of imports and
+    construction ran at the loop's priority beside the loops of robots already running.
+    Other priorities (0, the background nice) are applied at exec, as :func:`preexec` does.
+
+    :param env: the process's environment (None: this process's).
+    :param priority: :func:`priority_for`'s value.
+    :return: (env, preexec_fn) for :class:`subprocess.Popen`.
+    """
+    base = dict(os.environ if env is None else env)
+    base.pop(FIFO_REQUEST, None)
+    if priority <= 0 or base.get('ISMC_FIFO_AT_EXEC') == '1':
+        return base, preexec(priority)
+    base[FIFO_REQUEST] = str(priority)
+    return base, None
 
 
 @contextlib.contextmanager
