@@ -28,7 +28,8 @@ QoS choices (why each):
 
 * ``odom``: reliable, volatile.  Before step 0 the lock-step plant waits until its ``odom``
   has the subscribers it expects, so nothing is lost to late discovery; volatile, so a late
-  joiner does not get a burst of stale odometry.
+  joiner does not get a burst of stale odometry.  In real time the loop reads ``odom`` and
+  ``cmd_vel`` best effort, depth 1 (:data:`REAL_TIME_BEST_EFFORT` says why).
 * ``reference``: reliable, transient-local, so a controller that matches the reference
   publisher a moment late (DDS discovery of a late joiner takes seconds here) still gets the
   references of the first steps instead of stalling the loop.
@@ -140,6 +141,16 @@ GROUND_TRUTH = 'ground_truth'
 JOINT_STATES = 'joint_states'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
+#: Real time: the topics the loop reads best effort (the writers stay reliable; a best-effort
+#: reader matches both).  A reliable reader delivers in order, so one sample lost on the way
+#: (where, not identified) holds back every later one until the writer repairs it, a
+#: heartbeat and a resend later.  Measured in real-time fleets of two robots beside a CPU
+#: burner: the controller got odometry 275-336 ms old on arrival in 5 of 16 runs with
+#: reliable readers, among them all 4 runs that failed; in none of 6 runs with these readers
+#: best effort, which all passed.  For the loop only the newest state and command count; a
+#: lost one is replaced a period later.  The reference stays reliable and transient-local (a
+#: late controller still gets it).
+REAL_TIME_BEST_EFFORT = frozenset({ODOM, CMD_VEL})
 
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
@@ -281,6 +292,9 @@ def reader_qos(name: str, lockstep: bool) -> Qos:
         return dataclasses.replace(qos, depth=REAL_TIME_APPLIED_DEPTH)
     if lockstep or name not in (ODOM, REFERENCE, CMD_VEL):
         return qos
+    if name in REAL_TIME_BEST_EFFORT:
+        return dataclasses.replace(qos, depth=REAL_TIME_READER_QOS.depth,
+                                   reliability='best_effort')
     return dataclasses.replace(qos, depth=REAL_TIME_READER_QOS.depth)
 
 
