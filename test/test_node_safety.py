@@ -202,7 +202,12 @@ def test_no_odometry_gives_zero_commands_and_a_warning():
     with ros_harness.ros_session() as session:
         session.add(IsmcControllerNode, parameter_overrides=controller_overrides())
         driver = session.add(ControllerDriver)
-        assert session.spin_until(lambda: driver.matched(with_outputs=False), MATCH_TIMEOUT)
+        assert session.spin_until(lambda: driver.matched(with_outputs=True), MATCH_TIMEOUT)
+        # No reference yet: no command at all (a simulated plant starts on the first one, and
+        # the reference publisher sends a reference only once its odometry path is there).
+        session.spin_for(0.5)
+        assert driver.commands == []
+        driver.publish_reference(odometry(driver.now_ns(), **REFERENCE))
         assert session.spin_until(
             lambda: driver.control_statuses() and len(driver.commands) >= 5, WAIT)
         assert all(is_zero_command(m) for m in driver.commands)
@@ -626,10 +631,12 @@ def test_controller_process_stops_the_robot_on_sigint(tmp_path):
     try:
         with ros_harness.ros_session() as session:
             driver = session.add(ControllerDriver)
-            # Matched both ways (cmd_vel discovered), and the watchdog's zeros arriving.
-            assert session.spin_until(lambda: driver.matched() and driver.commands,
-                                      MATCH_TIMEOUT + PROCESS_TIMEOUT), \
+            # Matched both ways (cmd_vel discovered), and the watchdog's zeros arriving once a
+            # first reference came.
+            assert session.spin_until(lambda: driver.matched(), MATCH_TIMEOUT + PROCESS_TIMEOUT), \
                 'the controller process was not discovered'
+            driver.publish_reference(odometry(driver.now_ns(), **REFERENCE))
+            assert session.spin_until(lambda: driver.commands, WAIT), 'no hold command'
             pose = (0.3, -0.2, 0.2)
 
             def feed():
@@ -837,3 +844,80 @@ def test_lockstep_plant_without_its_peers_refuses_to_start():
         assert time.monotonic() - start < 5.0
         assert plant.exit_code == 1
         assert not plant.started and plant.counters['steps'] == 0
+
+
+# ------------------------------------------------------------ the loop's reader QoS
+@pytest.mark.parametrize('lockstep', [False, True], ids=['real_time', 'lockstep'])
+def test_in_real_time_the_loop_reads_odometry_and_commands_best_effort(lockstep):
+    # Real time: one lost sample must not hold back the later ones (a reliable reader waits
+    # for the repair: odometry arrived 275-336 ms old; contract.REAL_TIME_BEST_EFFORT).
+    # Lock-step: nothing may be lost, so reliable.
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    with ros_harness.ros_session() as session:
+        controller = session.add(IsmcControllerNode, parameter_overrides=[
+            *controller_overrides(), Parameter('lockstep', value=lockstep),
+            Parameter('use_sim_time', value=lockstep)])
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            lockstep=lockstep, use_sim_time=False))
+
+        def reader(node, topic):
+            infos = [info for info in node.get_subscriptions_info_by_topic(topic)
+                     if info.node_name == node.get_name()]
+            assert len(infos) == 1, infos
+            return infos[0].qos_profile
+
+        assert session.spin_until(lambda: controller.get_subscriptions_info_by_topic('/odom')
+                                  and plant.get_subscriptions_info_by_topic('/cmd_vel'), WAIT)
+        expected = ReliabilityPolicy.RELIABLE if lockstep else ReliabilityPolicy.BEST_EFFORT
+        for node, topic in ((controller, '/odom'), (plant, '/cmd_vel')):
+            profile = reader(node, topic)
+            assert profile.reliability == expected, (topic, profile)
+        # The reference keeps reliable and transient-local: a late controller still gets it.
+        reference = reader(controller, '/reference')
+        assert reference.reliability == ReliabilityPolicy.RELIABLE
+        assert reference.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    # The depth is not in the graph's information: the contract's, which the nodes use.
+    from ismc_controller.system import contract
+    for topic in (contract.ODOM, contract.CMD_VEL):
+        assert contract.reader_qos(topic, lockstep).depth == \
+            (contract.HISTORY_DEPTH if lockstep else 1)
+
+
+# ------------------------------------------- real time: the start of the reference's clock
+def test_in_real_time_the_reference_waits_for_its_odometry_path_then_starts_at_the_first_stamp():
+    """qr(0) at rest once its odom reader is matched; t = 0 at the first odometry's stamp."""
+    from ismc_controller.ros.reference_node import ReferencePublisher
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy
+    with ros_harness.ros_session() as session:
+        received = []
+        listener = session.add(lambda **kw: Node('reference_listener', **kw))
+        listener.create_subscription(Odometry, 'reference', received.append,
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        session.add(ReferencePublisher, parameter_overrides=[
+            Parameter('lockstep', value=False), Parameter('use_sim_time', value=False),
+            Parameter('publish_rate', value=50.0)])
+        assert session.spin_until(lambda: listener.count_publishers('reference') >= 1,
+                                  MATCH_TIMEOUT)
+        session.spin_for(0.5)
+        assert received == [], 'a reference before any odometry writer was matched'
+        odom_pub = listener.create_publisher(Odometry, 'odom', STATE_QOS)
+        # At rest, at qr(0), stamped now, while no odometry has come.
+        assert session.spin_until(lambda: len(received) >= 3, WAIT)
+        assert session.spin_until(lambda: odom_pub.get_subscription_count() >= 1, WAIT)
+        assert all(m.twist.twist.linear.x == 0.0 and m.twist.twist.angular.z == 0.0
+                   for m in received)
+        start = received[0].pose.pose.position
+        assert all(m.pose.pose.position == start for m in received)
+        stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in received]
+        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+        # The first odometry: t = 0 at its stamp, the trajectory's own twist from then on.
+        first_stamp = listener.get_clock().now().nanoseconds - 10 ** 9   # an old stamp: still
+        received.clear()                                                # the origin
+        odom_pub.publish(odometry(first_stamp, 0.0, 0.0, 0.0))
+        assert session.spin_until(lambda: any(m.twist.twist.linear.x != 0.0 for m in received),
+                                  WAIT)
+        moving = [m for m in received if m.twist.twist.linear.x != 0.0]
+        assert moving[0].header.stamp.sec * 10 ** 9 + moving[0].header.stamp.nanosec == \
+            first_stamp
+        assert moving[0].pose.pose.position == start   # qr(0)

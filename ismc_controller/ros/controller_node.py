@@ -61,14 +61,14 @@ and restarts tracking with s(t0) = 0 only after odometry and reference have flow
 matched disturbance bound, T the control period, τ the filter): 0.13 for the paper's case at
 200 Hz, so the default 0.25 never trips there, and does when M < d̄ (the guard test).
 
-Safety: odometry older than ``odom_timeout`` (or none yet, in real time) → zero command,
-integral reset, throttled warning, diagnostics WARN; tracking restarts (s(t0) = 0) when it
-returns.  The same for a reference older than ``reference_timeout`` in real time (the
-reference publisher stopped): counted once per outage (``reference_stale_events``),
-diagnostics WARN "no fresh reference" until it is back.  A message with NaN/Inf or a bad
-quaternion is refused and counted; the last safe command is sent instead.  Odometry stamped
-before the last one (sim restart, bag loop) resets the law (logged).  On shutdown a zero
-command is published.
+Safety: odometry older than ``odom_timeout`` (or none yet, in real time, once a first
+reference came: before it no command at all) → zero command, integral reset, throttled
+warning, diagnostics WARN; tracking restarts (s(t0) = 0) when it returns.  The same for a
+reference older than ``reference_timeout`` in real time (the reference publisher stopped):
+counted once per outage (``reference_stale_events``), diagnostics WARN "no fresh reference"
+until it is back.  A message with NaN/Inf or a bad quaternion is refused and counted; the last
+safe command is sent instead.  Odometry stamped before the last one (sim restart, bag loop)
+resets the law (logged).  On shutdown a zero command is published.
 """
 
 from __future__ import annotations
@@ -525,14 +525,17 @@ class IsmcControllerNode(Node):
     def _on_watchdog(self) -> None:
         if self._last_usable_odom is None:
             if not self._options.lockstep:
-                # Real time, nothing yet: hold the robot — once a reference publisher is
-                # matched, since a simulated plant starts on our first command, and tracking
-                # must be able to start with it.  (In lock-step the plant waits for us, so a
-                # command now would be taken as the answer to its first step.)
-                if self._reference_sub.get_publisher_count() >= 1:
+                # Real time, nothing yet: hold the robot — once a reference has come, since a
+                # simulated plant starts on our first command, and tracking must be able to
+                # start with it.  A reference received, not only a publisher matched: the
+                # reference publisher sends one only once its own odometry reader is matched,
+                # so the plant's first odometry (the trajectory's t = 0) reaches it too.
+                # (In lock-step the plant waits for us, so a command now would be taken as the
+                # answer to its first step.)
+                if self._latest_reference is not None:
                     self._publish_command(0.0, 0.0, self._now_ns())
                 else:
-                    self.get_logger().info('waiting for a reference publisher before the first '
+                    self.get_logger().info('waiting for a first reference before the first '
                                            'command', throttle_duration_sec=2.0)
             return
         age = seconds(self._now_ns() - self._last_usable_odom)

@@ -18,15 +18,22 @@ The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.cor
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
   ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``.
-Subscribes (lock-step)
-  ``/clock`` (rosgraph_msgs/Clock): one reference per tick, for the tick's time.
+Subscribes
+  ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
+  ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable.
 
 Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
-the reference is published at ``publish_rate`` on the node clock and t counts from the node's
-first tick.
+the reference is published at ``publish_rate`` on the node clock and t = 0 at the stamp of the
+first odometry.  Before that, once the ``odom`` reader has matched a writer on this side, qr(0)
+*at rest* (twist zero) stamped now: a controller sends its first command only after some
+reference came, and a simulated plant starts on that command — so the plant's first
+odometry, t = 0, reaches this reader (matching is per side: without this, the reader matched
+2–3 s after the plant's start in some real-time fleet runs, and the trajectory started late).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 from geometry_msgs.msg import PoseStamped
 from ismc_controller.core.geometry import yaw_to_quaternion
@@ -37,7 +44,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import ns_to_stamp
 from ismc_controller.ros.node_main import node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
-from ismc_controller.ros.qos import clock_subscription_qos, reader_qos, topic_qos
+from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
@@ -80,18 +87,20 @@ class ReferencePublisher(Node):
             # t = 0 at the stamp of the first odometry: the plant's start, as in lock-step.
             # (Counting from this node's own first tick started the trajectory 3–7 s before
             # the robot, so each run began from another, often large, initial error.)
+            # Reliable, depth 1 (the loop's readers of odom are best effort in real time: this
+            # one wants the *first* sample, not the newest).
             self._odom_subscription = self.create_subscription(
                 Odometry, contract.ODOM, self._on_first_odom,
-                reader_qos(contract.ODOM, lockstep=False), raw=True)
+                to_rclpy(dataclasses.replace(contract.STATE_QOS, depth=1)), raw=True)
             self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
         timing = ('lock-step on /clock' if self._options.lockstep
                   else f'{self._options.publish_rate:g} Hz')
         self.get_logger().info(f'reference {self._trajectory.params.kind}, {timing}')
 
-    def _publish_at(self, stamp_ns: int, t: float) -> None:
+    def _publish_at(self, stamp_ns: int, t: float, at_rest: bool = False) -> None:
         sample = self._trajectory.sample(t)
-        data = self._writer.pack(stamp_ns, sample.x, sample.y, sample.theta, sample.v,
-                                 sample.w)
+        v, w = (0.0, 0.0) if at_rest else (sample.v, sample.w)
+        data = self._writer.pack(stamp_ns, sample.x, sample.y, sample.theta, v, w)
         self._reference_pub.publish(data)
         self._tap.offer(data)
         self.published += 1
@@ -140,7 +149,16 @@ class ReferencePublisher(Node):
 
     def _on_timer(self) -> None:
         if self._origin_ns is None:
-            return  # no odometry yet: the trajectory has not started
+            # No odometry yet: the trajectory has not started.  Once this node's odometry
+            # reader has matched a writer (on its own side), say so with qr(0) at rest,
+            # stamped now: the controller sends its first command only after a reference came,
+            # and a simulated plant starts on that command, so the plant's first odometry
+            # (t = 0) reaches this reader.  Before, the match on this side came 2-3 s after
+            # the plant's start in some real-time fleet runs, and the trajectory with it.
+            if self._odom_subscription is not None \
+                    and self._odom_subscription.get_publisher_count() >= 1:
+                self._publish_at(self.get_clock().now().nanoseconds, 0.0, at_rest=True)
+            return
         now_ns = self.get_clock().now().nanoseconds
         if now_ns < self._origin_ns:
             self.get_logger().warning('clock jumped back: reference restarts at that time')
