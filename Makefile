@@ -113,10 +113,9 @@ test: venv test-deps
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
 
-# The real-time tests of the suite (one run per rate there) with three runs per rate, and the
-# real-time fleet test (not in make test: under load a real-time fleet stalls).
+# The real-time tests of the suite (one run per rate there) with three runs per rate.
 test-realtime: venv
-	ISMC_REALTIME_REPEAT=3 ISMC_REALTIME_FLEET=1 $(BIN)/python -m pytest -q test/test_realtime.py $(PYTEST_ARGS)
+	ISMC_REALTIME_REPEAT=3 $(BIN)/python -m pytest -q test/test_realtime.py $(PYTEST_ARGS)
 
 bench: venv
 	$(BIN)/python -m ismc_controller.tools.bench $(BENCH_ARGS)

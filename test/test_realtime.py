@@ -205,34 +205,35 @@ def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
     retry_once(attempt, tmp_path, 'real time at 200 Hz beside a CPU burner')
 
 
-@pytest.mark.skipif(os.environ.get('ISMC_REALTIME_FLEET') != '1',
-                    reason='make test-realtime runs it (ISMC_REALTIME_FLEET=1): under load a '
-                    'real-time fleet stalls (see the test), so it is not in make test')
 def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_path):
     # Two robots, six node processes at the solo run's priorities, each on its own clock
     # (real time: the wall clock), on two cores.  Each robot is held to a solo run's bounds.
     # Measured here: 4 robots at 200 Hz passed 4 of 4 under SCHED_FIFO and 0 of 4 on the
-    # normal scheduler; 8 overload the two cores (README, Fleets).  Not robust under a load:
-    # in the fresh-clone CI, and in 4 of 6 runs beside one CPU burner (2 of 3 at 100 Hz), one
-    # robot's odometry stalled 0.3-0.5 s (sliding lost, RMS 13-600 mm), with the retry
-    # thread demoted or not; idle it passed.  A solo run under the same burner holds (the
-    # stress test above).  Two causes found (README, Fleets): reliable readers waiting
-    # ~300 ms for a lost sample's repair (odom and cmd_vel are now read best effort in real
-    # time), and a reference publisher whose first odometry came 2-3 s after the plant
-    # started, so the trajectory started late (not fixed: why this test is not in make test).
+    # normal scheduler; 8 overload the two cores (README, Fleets).  Until this session it
+    # was not robust under a load (in a fresh-clone CI, and in 4 of 6 runs beside one CPU
+    # burner, one robot lost sliding, RMS 13-600 mm), and ran in make test-realtime only.
+    # Two causes found (README, Fleets): reliable readers waiting ~300 ms for a lost sample's
+    # repair (odom and cmd_vel are now read best effort in real time), and a reference
+    # publisher whose odometry reader matched 2-3 s after the plant started, so the
+    # trajectory started late (the start handshake: reference_node, controller_node).  Since
+    # both: 8 of 8 runs beside a burner passed, each robot 5.8-7.8 mm.
     from ismc_controller.system.fleet import fleet_of
     from ismc_controller.tools.fleet import run_fleet
     scenario = presets()['paper_b'].replace(plant={'duration': 6.0})
     lockstep = _baseline(scenario)
-    outcome = run_fleet(fleet_of(scenario, 2), lockstep=False, work_dir=tmp_path, timeout=120,
-                        rt_priority=RT_PRIORITY)
-    assert not outcome.failures, outcome.failures
-    assert [robot.namespace for robot, _ in outcome.robots] == ['/robot_0', '/robot_1']
-    for robot, run in outcome.robots:
-        assert not run.failures, (robot.namespace, run.failures)
-        commands = run.monitor_data['cmd_vel']
-        assert commands, robot.namespace
-        assert max(abs(v) for v, _ in commands) <= REAL_TIME_LIMITS['v_max']
-        assert max(abs(w) for _, w in commands) <= REAL_TIME_LIMITS['w_max']
-        assert 0.0 < run.wall['rate_reached'] <= 200.0 * 1.01
-        _assert_tracks(run, lockstep)
+
+    def attempt(directory):
+        outcome = run_fleet(fleet_of(scenario, 2), lockstep=False, work_dir=directory,
+                            timeout=120, rt_priority=RT_PRIORITY)
+        assert not outcome.failures, outcome.failures
+        assert [robot.namespace for robot, _ in outcome.robots] == ['/robot_0', '/robot_1']
+        for robot, run in outcome.robots:
+            assert not run.failures, (robot.namespace, run.failures)
+            commands = run.monitor_data['cmd_vel']
+            assert commands, robot.namespace
+            assert max(abs(v) for v, _ in commands) <= REAL_TIME_LIMITS['v_max']
+            assert max(abs(w) for _, w in commands) <= REAL_TIME_LIMITS['w_max']
+            assert 0.0 < run.wall['rate_reached'] <= 200.0 * 1.01
+            _assert_tracks(run, lockstep)
+
+    retry_once(attempt, tmp_path, 'a real-time fleet of two robots at 200 Hz')
