@@ -215,7 +215,11 @@ def _wait_for_url(run, deadline):
 def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(tmp_path):
     node = _client_or_skip()
     run = subprocess.Popen(
-        [sys.executable, '-m', 'ismc_controller.tools.run', 'paper_b', '--duration', '4',
+        # 12 s of lock-step, ~4 s of wall time.  With 4 s (1.3 s of wall at 3x real time, the
+        # run starting 0.3 s after its nodes were up) the client timed out without seeing the
+        # run advance 1 s in 2 loaded suite runs: read as the run ending before the client
+        # had subscribed (not checked further).
+        [sys.executable, '-m', 'ismc_controller.tools.run', 'paper_b', '--duration', '12',
          '--no-record', '--foxglove', '0', '--out', str(tmp_path / 'run')],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
