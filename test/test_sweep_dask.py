@@ -108,7 +108,8 @@ def test_a_real_cluster_on_loopback_gives_the_local_table(tmp_path):
                 process.kill()
 
 
-def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sweep, 'SCHEDULER_TIMEOUT', 1.0)   # 10 s of the suite's time, else
     spec_file = tmp_path / 'engines.yaml'
     spec_file.write_text(SPEC, encoding='utf-8')
     status = sweep.main([str(spec_file), '--out', str(tmp_path / 'out'), '--scheduler',

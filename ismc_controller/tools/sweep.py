@@ -75,6 +75,8 @@ BYTES_PER_SCENARIO = 8 * 1024
 DEFAULT_MEMORY_BUDGET_MB = 512
 #: Chunk size bounds of the default (enough tasks to keep the workers busy, big batches).
 MIN_CHUNK, MAX_CHUNK = 500, 10_000
+#: How long a Dask scheduler named by ``--scheduler`` may take to answer [s].
+SCHEDULER_TIMEOUT = 10.0
 RESULTS = 'results.parquet'
 SUMMARY = 'summary.json'
 MANIFEST = 'manifest.json'
@@ -303,7 +305,7 @@ def start_engine(scheduler: Optional[str], workers: Optional[int]) -> Engine:
     from dask.distributed import Client, LocalCluster
     if scheduler:
         try:
-            client = Client(scheduler, timeout='10s')
+            client = Client(scheduler, timeout=f'{SCHEDULER_TIMEOUT:g}s')
         except (OSError, TimeoutError) as error:
             raise RuntimeError(f'cannot reach the Dask scheduler at {scheduler}: {error}') \
                 from None
