@@ -885,7 +885,7 @@ def test_in_real_time_the_loop_reads_odometry_and_commands_best_effort(lockstep)
 
 # ------------------------------------------- real time: the start of the reference's clock
 def test_in_real_time_the_reference_waits_for_its_odometry_path_then_starts_at_the_first_stamp():
-    """qr(0) at rest once its odom reader is matched; t = 0 at the first odometry's stamp."""
+    """qr(0) at rest, stamped 0, once its odom reader is matched; then t = 0 at the first stamp."""
     from ismc_controller.ros.reference_node import ReferencePublisher
     from rclpy.qos import QoSProfile
     from rclpy.qos import ReliabilityPolicy
@@ -902,15 +902,14 @@ def test_in_real_time_the_reference_waits_for_its_odometry_path_then_starts_at_t
         session.spin_for(0.5)
         assert received == [], 'a reference before any odometry writer was matched'
         odom_pub = listener.create_publisher(Odometry, 'odom', STATE_QOS)
-        # At rest, at qr(0), stamped now, while no odometry has come.
+        # At rest, at qr(0), stamped 0 ("ready, not started"), while no odometry has come.
         assert session.spin_until(lambda: len(received) >= 3, WAIT)
         assert session.spin_until(lambda: odom_pub.get_subscription_count() >= 1, WAIT)
         assert all(m.twist.twist.linear.x == 0.0 and m.twist.twist.angular.z == 0.0
                    for m in received)
         start = received[0].pose.pose.position
         assert all(m.pose.pose.position == start for m in received)
-        stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in received]
-        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+        assert all(m.header.stamp.sec == 0 and m.header.stamp.nanosec == 0 for m in received)
         # The first odometry: t = 0 at its stamp, the trajectory's own twist from then on.
         first_stamp = listener.get_clock().now().nanoseconds - 10 ** 9   # an old stamp: still
         received.clear()                                                # the origin
@@ -921,3 +920,24 @@ def test_in_real_time_the_reference_waits_for_its_odometry_path_then_starts_at_t
         assert moving[0].header.stamp.sec * 10 ** 9 + moving[0].header.stamp.nanosec == \
             first_stamp
         assert moving[0].pose.pose.position == start   # qr(0)
+
+
+def test_a_reference_stamped_0_lets_the_first_command_go_but_is_not_tracked():
+    # The reference publisher's "ready, not started" (real time): the controller may hold the
+    # robot with zeros (a simulated plant starts on them), and odometry meanwhile is answered
+    # with zeros and no tracking, until a reference with a real stamp comes.
+    with ros_harness.ros_session() as session:
+        controller = session.add(IsmcControllerNode, parameter_overrides=controller_overrides())
+        driver = session.add(ControllerDriver)
+        assert session.spin_until(lambda: driver.matched(with_outputs=True), MATCH_TIMEOUT)
+        driver.publish_reference(odometry(0, 0.0, 0.0, 0.0))
+        assert session.spin_until(lambda: len(driver.commands) >= 3, WAIT), 'no hold command'
+        pose = (0.3, -0.2, 0.2)
+        for _ in range(10):
+            driver.publish_odom(odometry(driver.now_ns(), *pose))
+            session.spin_for(0.02)
+        assert all(is_zero_command(m) for m in driver.commands)
+        assert not controller.law.started
+        feed_at_50_hz(session, driver, pose, 0.5)   # references with real stamps: tracking
+        assert controller.law.started
+        assert not is_zero_command(driver.commands[-1])

@@ -25,10 +25,11 @@ Subscribes
 Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
 the reference is published at ``publish_rate`` on the node clock and t = 0 at the stamp of the
 first odometry.  Before that, once the ``odom`` reader has matched a writer on this side, qr(0)
-*at rest* (twist zero) stamped now: a controller sends its first command only after some
-reference came, and a simulated plant starts on that command — so the plant's first
-odometry, t = 0, reaches this reader (matching is per side: without this, the reader matched
-2–3 s after the plant's start in some real-time fleet runs, and the trajectory started late).
+*at rest* (twist zero) stamped 0 — "ready, not started", which the controller does not track:
+a controller sends its first command only after some reference came, and a simulated plant
+starts on that command — so the plant's first odometry, t = 0, reaches this reader (matching
+is per side: without this, the reader matched 2–3 s after the plant's start in some real-time
+fleet runs, and the trajectory started late).
 """
 
 from __future__ import annotations
@@ -151,13 +152,14 @@ class ReferencePublisher(Node):
         if self._origin_ns is None:
             # No odometry yet: the trajectory has not started.  Once this node's odometry
             # reader has matched a writer (on its own side), say so with qr(0) at rest,
-            # stamped now: the controller sends its first command only after a reference came,
+            # stamped 0 ("ready, not started": a real-time stamp is never 0; the controller
+            # does not track it): the controller sends its first command only after one came,
             # and a simulated plant starts on that command, so the plant's first odometry
             # (t = 0) reaches this reader.  Before, the match on this side came 2-3 s after
             # the plant's start in some real-time fleet runs, and the trajectory with it.
             if self._odom_subscription is not None \
                     and self._odom_subscription.get_publisher_count() >= 1:
-                self._publish_at(self.get_clock().now().nanoseconds, 0.0, at_rest=True)
+                self._publish_at(0, 0.0, at_rest=True)
             return
         now_ns = self.get_clock().now().nanoseconds
         if now_ns < self._origin_ns:
