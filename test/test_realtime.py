@@ -216,7 +216,8 @@ def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_
     # repair (odom and cmd_vel are now read best effort in real time), and a reference
     # publisher whose odometry reader matched 2-3 s after the plant started, so the
     # trajectory started late (the start handshake: reference_node, controller_node).  Since
-    # both: 8 of 8 runs beside a burner passed, each robot 5.8-7.8 mm.
+    # both: 12 of 13 runs beside a burner passed, each robot 5.5-7.8 mm (the failure: a stall
+    # of the whole machine, both robots at once).
     from ismc_controller.system.fleet import fleet_of
     from ismc_controller.tools.fleet import run_fleet
     scenario = presets()['paper_b'].replace(plant={'duration': 6.0})

@@ -146,8 +146,9 @@ DIAGNOSTICS = '/diagnostics'
 #: (where, not identified) holds back every later one until the writer repairs it, a
 #: heartbeat and a resend later.  Measured in real-time fleets of two robots beside a CPU
 #: burner: the controller got odometry 275-336 ms old on arrival in 5 of 16 runs with
-#: reliable readers, among them all 4 runs that failed; in none of 6 runs with these readers
-#: best effort, which all passed.  For the loop only the newest state and command count; a
+#: reliable readers, among them all 4 runs that failed; with these readers best effort in 1
+#: of 19, where both robots' controllers got it at the same instant (a stall of the whole
+#: machine, which no QoS helps).  For the loop only the newest state and command count; a
 #: lost one is replaced a period later.  The reference stays reliable and transient-local (a
 #: late controller still gets it).
 REAL_TIME_BEST_EFFORT = frozenset({ODOM, CMD_VEL})
