@@ -488,3 +488,18 @@ def test_missed_steps_the_plant_reports_fail_the_run_even_with_every_sample(tmp_
     assert report.figures['plant_reported_missed_steps'] == 2
     assert checks['no_missed_steps'].ok is False
     assert report.verdict['result'] == 'fail'
+
+
+def test_a_real_time_runs_not_started_references_are_left_out_of_the_series():
+    # The reference publisher's "ready, not started" (qr(0) at rest, stamped 0) before a
+    # real-time run's trajectory: left out, since every other stamp is a wall-clock time.
+    from ismc_controller.bag.check.extract import drop_references_not_started, Recording
+    start = 1_797_000_000 * 10 ** 9
+    pose = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    real_time = Recording(reference=[(0, pose), (0, pose), (start, pose), (start + 5, pose)])
+    assert drop_references_not_started(real_time) == 2
+    assert [stamp for stamp, _ in real_time.reference] == [start, start + 5]
+    assert any('stamped 0' in note for note in real_time.notes)
+    # Lock-step: stamp 0 is the run's first instant, and stays.
+    lockstep = Recording(reference=[(0, pose), (5_000_000, pose)])
+    assert drop_references_not_started(lockstep) == 0 and len(lockstep.reference) == 2

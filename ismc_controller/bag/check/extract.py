@@ -268,7 +268,35 @@ def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
                 for data in payloads:
                     _add_message(recording, topic, decode(data), relative)
         recording.early_commands = _early_commands(bag, raw, names)
+    drop_references_not_started(recording)
     return recording
+
+
+#: A stamp this late is a wall-clock time (real time), never a sim time [ns] (11.6 days).
+WALL_CLOCK_STAMP = 10 ** 15
+
+
+def drop_references_not_started(recording: Recording) -> int:
+    """
+    Drop a real-time run's references stamped 0: the reference publisher's "ready, not started".
+
+    Before the first odometry the reference publisher sends qr(0) at rest stamped 0
+    (``ros/reference_node.py``); in a recorded real-time run those messages come before the
+    trajectory, and a time axis from the run's stamps would put them 1.8e9 s before it.  In
+    lock-step a stamp 0 is the run's first instant, so only a bag whose references carry
+    wall-clock stamps loses them.
+
+    :return: how many were dropped (also said in ``recording.notes``).
+    """
+    if not recording.reference or max(s for s, _ in recording.reference) < WALL_CLOCK_STAMP:
+        return 0
+    kept = [(stamp, pose) for stamp, pose in recording.reference if stamp != 0]
+    dropped = len(recording.reference) - len(kept)
+    if dropped:
+        recording.reference = kept
+        recording.notes.append(f'{dropped} reference message(s) stamped 0 before the '
+                               'trajectory started (ready, not started) left out of the series')
+    return dropped
 
 
 def _early_commands(bag, raw, names) -> int:
