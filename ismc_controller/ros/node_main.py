@@ -118,20 +118,35 @@ def demote_retry_threads(prefixes: Sequence[str] = RETRY_THREADS) -> list:
     try:
         if os.sched_getscheduler(0) not in (os.SCHED_FIFO, os.SCHED_RR):
             return []
-        tasks = os.listdir('/proc/self/task')
-    except (AttributeError, OSError):
+    except AttributeError:
         return []
     moved = []
+    for tid, name in _other_threads():
+        if name.startswith(tuple(prefixes)):
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                continue  # the thread is gone, or not ours to change
+            moved.append(name)
+    return moved
+
+
+def _other_threads() -> list:
+    """Return (thread id, name) of each thread of this process but the caller (none: no /proc)."""
+    try:
+        tasks = os.listdir('/proc/self/task')
+    except OSError:
+        return []
+    threads = []
     for tid in tasks:
+        if int(tid) == threading.get_native_id():
+            continue
         try:
             with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as handle:
-                name = handle.read().strip()
-            if name.startswith(tuple(prefixes)):
-                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
-                moved.append(name)
+                threads.append((int(tid), handle.read().strip()))
         except OSError:
-            continue  # the thread is gone, or not ours to change
-    return moved
+            continue  # the thread is gone
+    return threads
 
 
 #: The environment variable by which a launcher asks a node process for SCHED_FIFO once its
@@ -162,19 +177,15 @@ def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tu
     priority = int(text)
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))   # the main thread
     moved, left = ['main'], []
-    for tid in os.listdir('/proc/self/task'):
-        if int(tid) == threading.get_native_id():
+    for tid, name in _other_threads():
+        if name.startswith(tuple(prefixes)):
+            left.append(name)
             continue
         try:
-            with open(f'/proc/self/task/{tid}/comm', encoding='utf-8') as handle:
-                name = handle.read().strip()
-            if name.startswith(tuple(prefixes)):
-                left.append(name)
-                continue
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
-            moved.append(name)
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         except OSError:
             continue  # the thread is gone
+        moved.append(name)
     return priority, moved, left
 
 
