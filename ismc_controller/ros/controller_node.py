@@ -129,7 +129,7 @@ class IsmcControllerNode(Node):
         self._unsent: Optional[list] = [] if self._options.lockstep \
             and self._options.min_cmd_subscribers > 0 else None
         self._hold_since: Optional[float] = None
-        self._reference_ready = False   # real time: a "ready, not started" reference came
+        self._reference_ready = False   # a reference came ("ready, not started" too)
         self._hold_timer = None
         # The loop's messages go out and come in as CDR bytes (ros/wire.py: a fifth of the
         # CPU of rclpy's message objects); the types on the wire are the same.
@@ -402,12 +402,12 @@ class IsmcControllerNode(Node):
                         self._refused_references.discard(min(self._refused_references))
             return
         stamp = message.stamp
+        self._reference_ready = True
         if stamp == 0 and not self._options.lockstep:
             # The reference publisher's "ready, not started" (stamp 0 never occurs in real time
             # otherwise): its odometry path is there, so the first command may go; nothing to
             # track yet (tracking a held qr(0) would wind up the integral until the trajectory
             # moved: measured max|s2| 0.031-0.038 at t = 0.05 s when it was tracked).
-            self._reference_ready = True
             return
         self._latest_reference = reference
         self._latest_reference_receipt = self._now_ns()
@@ -541,7 +541,7 @@ class IsmcControllerNode(Node):
                 # so the plant's first odometry (the trajectory's t = 0) reaches it too.
                 # (In lock-step the plant waits for us, so a command now would be taken as the
                 # answer to its first step.)
-                if self._reference_ready or self._latest_reference is not None:
+                if self._reference_ready:
                     self._publish_command(0.0, 0.0, self._now_ns())
                 else:
                     self.get_logger().info('waiting for a first reference before the first '

@@ -27,6 +27,7 @@ import textwrap
 import threading
 from typing import Callable, Optional, Sequence
 
+from ismc_controller.system import contract
 from rclpy.node import Node
 
 #: What every node executable's exit status means (``run_node``'s return value).
@@ -149,9 +150,8 @@ def _other_threads() -> list:
     return threads
 
 
-#: The environment variable by which a launcher asks a node process for SCHED_FIFO once its
-#: node is built (``tools/scheduling.py``, :func:`enter_requested_fifo`).
-FIFO_REQUEST = 'ISMC_SCHED_FIFO'
+#: The environment variable by which a launcher asks for SCHED_FIFO (:func:`enter_requested_fifo`).
+FIFO_REQUEST = contract.FIFO_REQUEST
 
 
 def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tuple]:

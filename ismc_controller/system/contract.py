@@ -307,6 +307,10 @@ def cmd_vel_type(stamped: bool) -> str:
 # ------------------------------------------------------------------------------ run record
 #: Name of the MCAP metadata record holding the run's context.
 RUN_RECORD = 'ismc_run'
+#: The environment variable by which a launcher (``tools/scheduling.node_start``) asks a node
+#: process for SCHED_FIFO at that priority once its node is built
+#: (``ros/node_main.enter_requested_fifo``).
+FIFO_REQUEST = 'ISMC_SCHED_FIFO'
 RUN_MODES = ('lockstep', 'real_time')
 #: Name of the metadata record of a fleet bag: ``namespaces`` (comma-separated); each robot's
 #: run record is ``ismc_run<namespace>`` (:func:`run_record_name`).

@@ -49,6 +49,8 @@ import os
 import threading
 from typing import Callable, Dict, Optional
 
+from ismc_controller.system import contract
+
 #: Priority offsets from the base, per role (the loop's periodic processes).
 #: The link relay (a degraded network between plant and controller) is part of the loop.
 OFFSETS: Dict[str, int] = {'sim_plant': 0, 'ismc_controller': 0, 'link_relay': 0,
@@ -118,10 +120,8 @@ def preexec(priority: int) -> Optional[Callable[[], None]]:
     return switch
 
 
-#: What a node process reads to switch itself to SCHED_FIFO once its node is built
-#: (``ros/node_main.py``'s ``enter_requested_fifo``; the same name, kept here so that this
-#: module does not import rclpy).
-FIFO_REQUEST = 'ISMC_SCHED_FIFO'
+#: What a node process reads to switch itself to SCHED_FIFO once its node is built.
+FIFO_REQUEST = contract.FIFO_REQUEST
 
 
 def node_start(env: Optional[dict], priority: int) -> tuple:
