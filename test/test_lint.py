@@ -24,6 +24,8 @@ with its summary on the line after the opening quotes).
 
 import os
 from pathlib import Path
+import subprocess
+import sys
 
 import pytest
 
@@ -49,9 +51,19 @@ def existing_lint_paths() -> list:
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8(in_repo_root):
-    main = pytest.importorskip('ament_flake8.main')
-    rc, errors = main.main_with_errors(argv=existing_lint_paths())
-    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)
+    # flake8 checks files in a multiprocessing pool, which forks. Forked from this pytest
+    # process, which earlier tests have left with DDS and executor threads, a child can inherit
+    # a lock held by one of them and hang forever: the CI run at 0b49864 lost its 300-s
+    # timeout here (14 s when run alone). A fresh interpreter has no such threads.
+    pytest.importorskip('ament_flake8.main')
+    script = ('import sys\n'
+              'from ament_flake8.main import main_with_errors\n'
+              'rc, errors = main_with_errors(argv=sys.argv[1:])\n'
+              'sys.exit(rc)\n')
+    result = subprocess.run([sys.executable, '-c', script, *existing_lint_paths()],
+                            capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, \
+        'flake8 found code style errors / warnings:\n' + result.stdout + result.stderr
 
 
 @pytest.mark.pep257
