@@ -25,6 +25,7 @@ host's own interfaces that must see no RTPS frame.
 import os
 import socket
 import struct
+import subprocess
 
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
@@ -104,4 +105,5 @@ def test_plant_and_controller_on_two_hosts_run_the_solo_run_and_nothing_leaves(
     assert host, 'no host interface was captured'
     assert report['leaks'] == 0 and all(s['rtps'] == 0 for s in host.values()), host
     # nothing is left behind
-    assert link.plant_host not in os.popen('ip netns list').read()
+    listed = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert link.plant_host not in listed
