@@ -147,7 +147,7 @@ def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
     from rclpy.parameter import Parameter
 
     from ismc_controller.ros.conversions import ns_to_stamp, stamp_to_ns
-    from ismc_controller.ros.link_relay import LinkRelay
+    from ismc_controller.ros.link_relay import LinkRelay, ROUTES
     from ismc_controller.ros.qos import topic_qos
     from ismc_controller.system import contract
     delay = 0.02
@@ -171,6 +171,14 @@ def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
                relay.count_subscribers(contract.FAULTY_ODOM) < 1) and \
                 time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
+        # Every line's source is read best effort: a reliable reader would hold later samples
+        # behind a lost one until the writer's repair (odometry 341 ms old, the guard tripping).
+        from rclpy.qos import ReliabilityPolicy
+        for _, source, _ in ROUTES.values():
+            readers = [info for info in node.get_subscriptions_info_by_topic(source)
+                       if info.node_name == 'link_relay']
+            assert [info.qos_profile.reliability for info in readers] == \
+                [ReliabilityPolicy.BEST_EFFORT], (source, readers)
         sent = {}
         for k in range(20):
             msg = Odometry()

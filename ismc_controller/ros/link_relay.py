@@ -28,7 +28,15 @@ Deliveries: with ``delay`` 0 a message is published from its callback; otherwise
 thread sleeps until the next message is due (a condition variable, no polling), so a message
 leaves within the wake-up latency of the thread (under ``SCHED_FIFO``, tens of µs) of its
 due time.  The relay is part of the loop: it runs at the loop's priority
-(:mod:`ismc_controller.tools.scheduling`).  On shutdown the relay logs its counters as one
+(:mod:`ismc_controller.tools.scheduling`).
+
+It reads every line **best effort** (each source's depth), for the reason the controller reads
+``odom`` best effort in real time (:data:`ismc_controller.system.contract.REAL_TIME_BEST_EFFORT`):
+a reliable reader that misses one sample holds every later one until the writer's repair, and
+on this machine that came as odometry 341 ms old on arrival, then the guard tripping (the
+5-ms link test's first run failed so in 2 of 3 full-suite runs; its relay read reliably).  The
+relay stands for a network: it loses what its seeded draw says, and must not add a stall of
+its own on the local hop in front of it.  On shutdown the relay logs its counters as one
 JSON line (``link relay counters: {...}``).
 """
 
@@ -48,6 +56,7 @@ from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 #: line → (message type, the topic it is read from, the topic it is delivered on).
 ROUTES: Dict[str, Tuple[type, str, str]] = {
@@ -64,6 +73,13 @@ def _qos(name: str):
     return to_rclpy(topic.qos)
 
 
+def input_qos(name: str) -> QoSProfile:
+    """Return the QoS the relay reads a line's source with: its own, but best effort."""
+    qos = topic_qos(name) if name in contract.TOPICS else _qos(name)
+    qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    return qos
+
+
 class LinkRelay(Node):
     """Delays and drops the messages between plant and controller (one LinkParams table)."""
 
@@ -78,8 +94,7 @@ class LinkRelay(Node):
             self._outputs[line] = self.create_publisher(message_type, target, _qos(target))
             self.create_subscription(message_type, source,
                                      lambda msg, line=line: self._on_message(line, msg),
-                                     topic_qos(source) if source in contract.TOPICS
-                                     else _qos(source))
+                                     input_qos(source))
         self._condition = threading.Condition()
         self._running = True
         self._sender = None
