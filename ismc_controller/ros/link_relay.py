@@ -34,7 +34,7 @@ It reads every line **best effort** (each source's depth), for the reason the co
 ``odom`` best effort in real time (:data:`ismc_controller.system.contract.REAL_TIME_BEST_EFFORT`):
 a reliable reader that misses one sample holds every later one until the writer's repair, and
 on this machine that came as odometry 341 ms old on arrival, then the guard tripping (the
-5-ms link test's first run failed so in 2 of 3 full-suite runs; its relay read reliably).  The
+5-ms link test's first run failed so in 3 of 5 full-suite runs while its relay read reliably).  The
 relay stands for a network: it loses what its seeded draw says, and must not add a stall of
 its own on the local hop in front of it.  On shutdown the relay logs its counters as one
 JSON line (``link relay counters: {...}``).
