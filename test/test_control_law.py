@@ -374,6 +374,36 @@ def test_controller_matches_an_independent_implementation(params, variable_dt):
     assert max(np.max(np.abs(o.surface)) for o in outputs) > 1e-3   # s did move
 
 
+@pytest.mark.parametrize('params', [ControllerParams(tau=0.0), ControllerParams(phi=0.5, tau=0.0),
+                                    ControllerParams(tau=0.0, theta_e_tan_limit=0.3)],
+                         ids=['table1_unfiltered', 'wide_boundary_layer', 'tight_tan_clip'])
+def test_the_step_is_the_documented_functions_bit_for_bit(params):
+    # step() inlines tracking_error, nominal_control, error_drift, switching_term and H for
+    # speed: the same doubles, not merely close (lock-step runs are compared bit for bit),
+    # over poses far off (|θe| up to π and beyond the tan clip, the wrap at ±π, φ > ‖z‖).
+    rng = np.random.default_rng(7)
+    law = IsmcController(params)
+    for k in range(400):
+        reference = ReferenceSample(*(float(v) for v in rng.uniform(-5.0, 5.0, 3)),
+                                    float(rng.uniform(-3.0, 3.0)), float(rng.uniform(-2.0, 2.0)))
+        theta = reference.theta + (math.pi if k % 50 == 0 else float(rng.uniform(-4.0, 4.0)))
+        pose = (reference.x + float(rng.normal(0.0, 0.5)),
+                reference.y + float(rng.normal(0.0, 0.5)), theta)
+        dt = 0.0 if k == 0 else float(rng.uniform(1e-4, 0.02))
+        out = law.step(pose, reference, dt)
+        error = tracking_error(pose, reference)
+        assert tuple(out.error) == tuple(error)
+        assert out.nominal == nominal_control(error, reference, params)
+        c, s = math.cos(error.theta), math.sin(error.theta)
+        z = (out.surface[1], out.surface[0] + (error.y * c - error.x * s) * out.surface[1])
+        assert out.switching == switching_term(z, params.m1, params.m2, params.phi)
+        # the integral's input H (f + g uc), from the documented matrices
+        h, f, g = surface_jacobian(error), error_drift(error, reference), input_matrix(error)
+        gu = [g[0][i] * out.nominal[0] + g[1][i] * out.nominal[1] for i in range(3)]
+        rate = [sum(h[r][i] * (f[i] + gu[i]) for i in range(3)) for r in range(2)]
+        np.testing.assert_allclose(law._pending, rate, rtol=1e-12, atol=1e-12)
+
+
 def test_surface_is_exactly_zero_at_the_first_step_and_after_reset():
     poses, references, steps = noisy_sequence(count=50)
     controller = IsmcController()

@@ -369,10 +369,15 @@ class IsmcController:
             finite (an absurd but finite input, e.g. a pose 1e300 m away); the state is then
             unchanged.
         """
-        _check_finite('pose', pose)
-        _check_finite('reference', reference)
-        if not math.isfinite(dt):
-            raise ValueError(f'dt must be finite, got {(dt,)!r}')
+        xr, yr, thr, vr, wr = reference
+        x, y, theta = pose
+        # One test of all inputs (a finite sum proves each finite; see _all_finite); only a
+        # sum that is not finite needs the value-by-value tests, which name the culprit.
+        if not math.isfinite(x + y + theta + xr + yr + thr + vr + wr + dt):
+            _check_finite('pose', pose)
+            _check_finite('reference', reference)
+            if not math.isfinite(dt):
+                raise ValueError(f'dt must be finite, got {(dt,)!r}')
         if dt < 0.0:
             raise ValueError(f'dt must not be negative, got {dt!r}')
         if self._started and dt == 0.0 and self._last is not None:
@@ -385,22 +390,38 @@ class IsmcController:
                         self._integral[1] + self._pending[1] * dt)
         else:
             integral = (0.0, 0.0)
-        error = tracking_error(pose, reference)
-        uc = nominal_control(error, reference, params)
-        # cos θe, sin θe once per step: s0 (surface_function), H (surface_jacobian) and Hg
-        # below are those functions' arithmetic, term for term.
-        cos_e, sin_e = math.cos(error.theta), math.sin(error.theta)
-        s0 = (error.theta, error.x * cos_e + error.y * sin_e)
+        # The documented functions' arithmetic, term for term and in their order (one call
+        # each cost this step more than its arithmetic; test_control_law holds the two
+        # bit-identical): tracking_error (30), nominal_control (36), surface_function (43),
+        # surface_jacobian (44), error_drift (32), switching_term (14).
+        ex, ey = x - xr, y - yr
+        cr, sr = math.cos(thr), math.sin(thr)
+        xe, ye = cr * ex + sr * ey, -sr * ex + cr * ey
+        te = math.remainder(theta - thr, 2.0 * math.pi)     # wrap_angle
+        if te == -math.pi:
+            te = math.pi
+        error = TrackingError(xe, ye, te)
+        limit = params.theta_e_tan_limit
+        clipped = te if -limit <= te <= limit else (limit if te > limit else -limit)
+        avr = abs(vr)
+        uc = (vr - params.kx * avr * xe,
+              wr - params.ky * vr * ye - params.k_theta * avr * math.tan(clipped))
+        cos_e, sin_e = math.cos(te), math.sin(te)
+        s0 = (te, xe * cos_e + ye * sin_e)
         origin = self._origin if self._started else s0
         surface = (s0[0] - origin[0] - integral[0], s0[1] - origin[1] - integral[1])
         if not self._started:
             surface = (0.0, 0.0)  # s(t0) = 0 exactly, whatever rounding says
 
         # (Hg)ᵀ s with Hg = [[0, 1], [1, b]], b = ye cos θe − xe sin θe.
-        b = error.y * cos_e - error.x * sin_e
+        b = ye * cos_e - xe * sin_e
         if params.mode == 'ismc':
-            z = (surface[1], surface[0] + b * surface[1])
-            raw = switching_term(z, params.m1, params.m2, params.phi)
+            z0, z1 = surface[1], surface[0] + b * surface[1]
+            norm = math.hypot(z0, z1)
+            phi = params.phi
+            denominator = phi if phi > norm else norm      # max(‖z‖, φ)
+            raw = (0.0, 0.0) if denominator == 0.0 else \
+                (-params.m1 * (z0 / denominator), -params.m2 * (z1 / denominator))
             if params.tau > 0.0 and self._started:
                 alpha = -math.expm1(-dt / params.tau)
                 udisc = (self._filtered[0] + alpha * (raw[0] - self._filtered[0]),
@@ -440,8 +461,8 @@ class IsmcController:
         # The integral's input: uc, or under saturation the nominal share of what was applied.
         uc_eff = (v - udisc[0], w - udisc[1]) if saturated else uc
 
-        drift = error_drift(error, reference)
-        row1 = (cos_e, sin_e, -error.x * sin_e + error.y * cos_e)  # H's second row, eq. (44)
+        drift = (ye * wr - vr, -xe * wr, -wr)                 # error_drift, eq. (32)
+        row1 = (cos_e, sin_e, -xe * sin_e + ye * cos_e)     # H's second row, eq. (44)
         # H (f + g uc): row 1 of H is (0, 0, 1); g uc = (cos θe·vc, sin θe·vc, wc).
         pending = (drift[2] + uc_eff[1],
                    row1[0] * (drift[0] + cos_e * uc_eff[0])
