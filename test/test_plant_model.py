@@ -198,3 +198,35 @@ def test_step_count_covers_the_duration_with_whole_periods(duration, rate):
     assert isinstance(steps, int)
     # The nearest whole number of periods: within half a period of the duration.
     assert abs(steps * period - duration * NANOSECONDS_PER_SECOND) <= period / 2
+
+
+# --------------------------------------------------------------- the plant's latency counts
+def test_latency_histogram_percentiles_are_within_one_bin_of_the_exact_ones():
+    from ismc_controller.core.timing import LatencyHistogram
+    rng = np.random.default_rng(3)
+    values = rng.lognormal(mean=13.0, sigma=1.0, size=5000).astype(np.int64)  # ~0.4 ms
+    histogram = LatencyHistogram(bin_ns=10_000, limit_ns=100_000_000)
+    for value in values:
+        histogram.add(int(value))
+    assert histogram.count == len(values) and histogram.max_ns == int(values.max())
+    for q in (0.0, 0.5, 0.9, 0.99, 1.0):
+        exact = int(np.sort(values)[max(0, int(np.ceil(q * len(values))) - 1)])
+        assert exact <= histogram.percentile(q) <= exact + 10_000, q
+
+
+def test_latency_histogram_overflow_negatives_and_bad_use():
+    from ismc_controller.core.timing import LatencyHistogram
+    histogram = LatencyHistogram(bin_ns=1_000, limit_ns=10_000)
+    with pytest.raises(ValueError, match='no latency'):
+        histogram.percentile(0.5)
+    for value in (-5, 500, 2_000_000, 3_000_000):
+        histogram.add(value)
+    # -5 (a clock step) counts as 0; 0 and 500 share the first bin: its upper edge
+    assert histogram.percentile(0.25) == histogram.percentile(0.5) == 1_000
+    assert histogram.percentile(0.75) == 3_000_000  # in the overflow bin: the maximum
+    assert histogram.percentile(1.0) == 3_000_000
+    with pytest.raises(ValueError, match=r'\[0, 1\]'):
+        histogram.percentile(1.5)
+    for bad in ((0, 10), (3, 10), (10, -10)):
+        with pytest.raises(ValueError):
+            LatencyHistogram(*bad)

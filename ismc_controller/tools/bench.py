@@ -327,13 +327,32 @@ def _plant_rate_seconds(log: pathlib.Path) -> Optional[float]:
 # ------------------------------------------------------------------------------ real time
 @figure('realtime_latency_1khz')
 def realtime_latency_1khz(bench: Bench) -> List[Row]:
-    """Real time at 1 kHz over three processes: latency and late periods."""
-    from ismc_controller.tools import bench_graph as graph
+    """
+    Real time at 1 kHz over three processes: latency and late periods, as the robot sees them.
+
+    Run as ``ismc_run --real-time`` runs by default (``--rt-priority auto``: ``SCHED_FIFO``
+    where permitted).  The figures are the plant's own (its ``run finished`` line: odometry →
+    the first command after it, and its odometry periods), measured in its process; the run
+    monitor's (normal scheduler, best effort) add its own wake-ups and lost samples, and are
+    used only if the plant reported none.
+    """
+    from ismc_controller.tools import bench_graph as graph, scheduling
     from ismc_controller.tools.launch import run_processes
+    from sim_plant.ros.plant_node import run_report
     duration = 3.0 if bench.quick else 10.0
     scenario = bench.scenario().replace(plant={'duration': duration})
-    outcome = run_processes(scenario, lockstep=False, work_dir=bench.work / 'realtime')
-    wall = outcome.wall
+    priority, note = scheduling.resolve('auto', True)
+    work = bench.work / 'realtime'
+    outcome = run_processes(scenario, lockstep=False, work_dir=work, rt_priority=priority)
+    log = work / 'sim_plant.log'
+    finished = [line for line in (log.read_text(errors='replace').splitlines()
+                                  if log.exists() else []) if 'run finished' in line]
+    figures = dict(outcome.wall)
+    source = 'monitor'
+    if finished and 'latency_p50' in run_report(finished[-1]):
+        figures.update(run_report(finished[-1]))
+        source = 'plant'
+    print(f'  real time: {note}; latency and periods from the {source}', flush=True)
     pingpong = bench.once('pingpong_processes_small',
                           lambda: _rate(graph.pingpong_processes(2000)))
     round_trip = 1e3 / pingpong if pingpong else None   # [ms]
@@ -342,10 +361,10 @@ def realtime_latency_1khz(bench: Bench) -> List[Row]:
     for key, label, target in (('latency_p50', 'ms p50', None),
                                ('latency_p99', 'ms p99', ('value', '<', 1.0)),
                                ('latency_max', 'ms max', None)):
-        value = wall.get(key)
+        value = figures.get(key)
         rows.append(row(name, value * 1e3 if value is not None else None, label,
                         'pingpong_processes_round_trip', round_trip, target))
-    within = wall.get('periods_within_10_percent')
+    within = figures.get('periods_within_10_percent')
     late = 100.0 * (1.0 - within) if within is not None else None
     rows.append(row(name, late, '% late periods', 'none', None, ('value', '<', 1.0)))
     return rows

@@ -53,18 +53,27 @@ integrated up to that moment with the previous one).  A command older than
 brings the robot to rest: a controller that died without a last zero command (SIGKILL, a
 crash) does not leave the robot driving on its last command.
 
+The loop's latency, seen from the robot: in real time the plant counts, for each odometry it
+publishes, the time until the first command that arrives after it (:class:`LatencyHistogram`,
+10-µs bins, constant memory) and reports p50 / p99 / max in its ``run finished`` line and in
+``/diagnostics`` at shutdown.  Measured here, in the plant's own process under ``SCHED_FIFO``,
+it is free of an observer's scheduling (the run monitor, on the normal scheduler, sees the
+same pairs later).
+
 A command with NaN/Inf is refused and counted; the held command stays in force.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import time
 from typing import Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, seconds,
+                                         step_count)
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, WARN
 from ismc_controller.ros.node_main import node_help, run_node
@@ -83,6 +92,33 @@ from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import PlantParams
 from sim_plant.params import PlantNodeParams
 from sim_plant.wheels import WheelParams
+
+
+#: The real-time figures of the plant's ``run finished`` line (:func:`run_report`).
+_REPORT = re.compile(r'(?P<within>[\d.]+) % of the odometry periods within 10 %'
+                     r'(?:.*?odometry → command at the plant p50 (?P<p50>[\d.]+) ms, '
+                     r'p99 (?P<p99>[\d.]+) ms, max (?P<max>[\d.]+) ms '
+                     r'\((?P<count>\d+) commands\))?')
+
+
+def run_report(line: str) -> dict:
+    """
+    Return the real-time figures of a plant's ``run finished`` log line.
+
+    :return: ``periods_within_10_percent`` (share) and, once a command came,
+        ``latency_p50`` / ``latency_p99`` / ``latency_max`` [s] and ``latency_count``; {} if
+        the line has none (lock-step).
+    """
+    match = _REPORT.search(line)
+    if match is None:
+        return {}
+    figures = {'periods_within_10_percent': float(match['within']) / 100.0}
+    if match['p50'] is not None:
+        figures.update(latency_p50=float(match['p50']) * 1e-3,
+                       latency_p99=float(match['p99']) * 1e-3,
+                       latency_max=float(match['max']) * 1e-3,
+                       latency_count=int(match['count']))
+    return figures
 
 
 class SimPlantNode(Node):
@@ -107,6 +143,9 @@ class SimPlantNode(Node):
         self._held = (0.0, 0.0)
         self._received = (0.0, 0.0)    # real time, command_latch tick: latched at the next tick
         self._last_cmd_receipt: Optional[int] = None
+        # Real time: odometry → the first command after it, at the plant.
+        self.latency = LatencyHistogram()
+        self._unanswered_odom: Optional[int] = None
         self._resting = False
         self._awaiting = False
         self._waiting_since = 0.0
@@ -211,6 +250,9 @@ class SimPlantNode(Node):
                 # update cycle: the delay is a whole number of periods, not a random one.
                 self._received = command
             self._last_cmd_receipt = self.get_clock().now().nanoseconds
+            if self._unanswered_odom is not None:
+                self.latency.add(self._last_cmd_receipt - self._unanswered_odom)
+                self._unanswered_odom = None
             if self._resting:
                 self._resting = False
                 self.get_logger().info('commands are back')
@@ -349,6 +391,7 @@ class SimPlantNode(Node):
             held = (f'; {100 * within:.1f} % of the odometry periods within 10 % of '
                     f'{seconds(self._period_ns) * 1e3:g} ms'
                     + ('' if within >= 0.99 else ' — the rate was NOT held'))
+            held += self.latency_text()
         self.get_logger().info(
             f'run finished: {self._step} steps, {simulated:g} s simulated in '
             f'{self.wall_time:.2f} s wall ({speed:.1f}× real time), '
@@ -428,6 +471,8 @@ class SimPlantNode(Node):
                 lateral = 0.0
         data = pack(stamp, x, y, theta, forward, yaw_rate, lateral)
         self._odom_pub.publish(data)
+        if not self._options.lockstep:
+            self._unanswered_odom = stamp
         self._taps[contract.ODOM].offer(data)
         if ground_truth is not None:
             self._ground_truth_pub.publish(ground_truth)
@@ -448,7 +493,16 @@ class SimPlantNode(Node):
         self._applied_pub.publish(data)
         self._taps[contract.APPLIED_CMD].offer(data)
 
-    def _publish_diagnostics(self) -> None:
+    def latency_text(self) -> str:
+        """Return '; odometry → command at the plant p50 … ms, …' (empty before a command)."""
+        h = self.latency
+        if not h.count:
+            return ''
+        return (f'; odometry → command at the plant p50 {h.percentile(0.5) * 1e-6:.2f} ms, '
+                f'p99 {h.percentile(0.99) * 1e-6:.2f} ms, max {h.max_ns * 1e-6:.2f} ms '
+                f'({h.count} commands)')
+
+    def _publish_diagnostics(self, final: bool = False) -> None:
         missed = self.counters['missed_steps']
         level = WARN if missed or self.counters['rejected_commands'] else OK
         message = f'{missed} missed steps' if missed else 'running'
@@ -461,11 +515,17 @@ class SimPlantNode(Node):
                            f'within 10 % of {seconds(self._period_ns) * 1e3:g} ms')
         values = dict(self.counters, step=self._step, finished=self.finished,
                       x=self.state[0], y=self.state[1], theta=self.state[2])
+        if not self._options.lockstep and self.latency.count:
+            values.update(latency_count=self.latency.count,
+                          latency_max_ms=self.latency.max_ns * 1e-6)
+            if final:   # the percentiles walk the bins: not once a second beside the loop
+                values.update(latency_p50_ms=self.latency.percentile(0.5) * 1e-6,
+                              latency_p99_ms=self.latency.percentile(0.99) * 1e-6)
         self._diagnostics_pub.publish(diagnostic_array(self, 'plant', level, message, values))
 
     def on_shutdown(self) -> None:
         """Report the final state."""
-        self._publish_diagnostics()
+        self._publish_diagnostics(final=True)
 
 
 HELP = ('The simulated unicycle (33) with matched and unmatched disturbances: cmd_vel in, '
