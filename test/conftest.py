@@ -32,6 +32,15 @@ if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 if not os.environ.get('ROS_DOMAIN_ID'):
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
+# The test process's own participants (in-process nodes, the runs' monitors) get the Fast DDS
+# profile the runs' node processes get, before anything creates one: with Fast DDS's default
+# first announcements a node process found them only 3 s later (tools/launch.adopt_profile).
+try:
+    from ismc_controller.tools.launch import adopt_profile
+except ImportError:   # the package is not importable: the tests say so themselves
+    pass
+else:
+    adopt_profile()
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -27,6 +27,7 @@ one: the check can fail); a publisher and a subscription started after 33 partic
 match; the installed package carries both files.
 """
 
+import os
 import pathlib
 import subprocess
 import sys
@@ -97,9 +98,39 @@ def test_each_profile_sets_a_100_ms_heartbeat_as_the_default_writer(path):
     assert seconds == pytest.approx(0.1)
 
 
-def test_the_general_profile_sets_writers_only():
+def test_the_general_profile_sets_writers_and_discovery_only():
     root = ET.parse(launch.FASTDDS_PROFILES).getroot()
-    assert [child.tag.split('}')[1] for child in root] == ['data_writer']
+    assert [child.tag.split('}')[1] for child in root] == ['participant', 'data_writer']
+    (participant,) = root.findall('p:participant', NS)
+    # no transports: those stay rmw_fastrtps's own (the discovery range's)
+    assert [c.tag.split('}')[1] for c in participant.find('p:rtps', NS)] == ['builtin']
+
+
+@pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
+def test_each_profile_sends_10_first_announcements_200_ms_apart(path):
+    # Fast DDS's 5 × 100 ms let a participant that became ready later find this one only at
+    # its periodic announcement, 3 s on (launch.adopt_profile has the figures).
+    root = ET.parse(path).getroot()
+    (participant,) = root.findall('p:participant', NS)
+    assert participant.get('is_default_profile') == 'true'
+    first = participant.find('p:rtps/p:builtin/p:discovery_config/p:initialAnnouncements', NS)
+    period = first.find('p:period', NS)
+    assert int(first.find('p:count', NS).text) == 10
+    assert int(period.find('p:sec', NS).text) + int(period.find('p:nanosec', NS).text) * 1e-9 \
+        == pytest.approx(0.2)
+
+
+def test_adopt_profile_gives_this_process_the_runs_profile_and_keeps_a_chosen_one(monkeypatch):
+    for name in launch.PROFILE_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    assert launch.adopt_profile() == str(launch.FASTDDS_LOCALHOST_PROFILES)
+    assert os.environ[launch.PROFILE_VARIABLES[0]] == str(launch.FASTDDS_LOCALHOST_PROFILES)
+    monkeypatch.delenv(launch.PROFILE_VARIABLES[0])
+    monkeypatch.setenv(launch.PROFILE_VARIABLES[1], '/somewhere/mine.xml')
+    assert launch.adopt_profile() == '/somewhere/mine.xml'
+    assert not os.environ.get(launch.PROFILE_VARIABLES[0])
 
 
 def test_the_localhost_profile_adds_one_udp_transport_of_120_initial_peers():

@@ -26,6 +26,13 @@
      last odometry) waited 1.4-2.0 s per process with the default, measured on loopback;
      0.01 s with this period. The QoS of every topic still comes from ROS
      (RMW_FASTRTPS_USE_QOS_FROM_XML is not set).
+  3. The first discovery announcements: 10, 200 ms apart (Fast DDS's default: 5, 100 ms
+     apart). Measured here (a subscriber's process, then three publishers' processes started
+     at once): with the default two of the three were matched only after 3.4-3.8 s, by the
+     participants' periodic announcement (every 3 s); with this, all three within 0.6-0.8 s,
+     in each of two runs. A run starts its processes together, so every run waited on it
+     (ismc_run: 3 s from its peers' start to its monitor matching them, and again for the
+     plant).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -41,6 +48,15 @@
         <transport_id>ismc_udpv4_host</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <!-- 10 first announcements 200 ms apart (default: 5, 100 ms apart): see above. -->
+          <initialAnnouncements>
+            <count>10</count>
+            <period><sec>0</sec><nanosec>200000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
   <data_writer profile_name="ismc_default_writer" is_default_profile="true">

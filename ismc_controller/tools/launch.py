@@ -504,9 +504,31 @@ def _cmd_subscribers(monitor, extra: int, link=None) -> int:
     return 1 + (1 if contract.CMD_VEL in monitor.topics else 0) + extra
 
 
+def adopt_profile() -> Optional[str]:
+    """
+    Give this process the Fast DDS profile its run's processes get (:func:`ros_environment`).
+
+    The run's own participant (its monitor, the in-process nodes) is one of the run's
+    participants: with Fast DDS's default of 5 first announcements 100 ms apart, a node
+    process that became ready after them found this one only at its periodic announcement,
+    3 s later — ``ismc_run`` waited 3 s for its monitor to match the peers and ~3 s more for
+    the plant (a 10-s lock-step run: 9.9–10.8 s of wall time; 4.8–5.6 s with the profile here
+    too, measured in the same hour).  Fast DDS reads the variable when the process creates its
+    first participant, so call this before that; a profile the caller chose is left alone.
+
+    :return: the profiles file now in force through the environment, or None.
+    """
+    if not any(os.environ.get(name) for name in PROFILE_VARIABLES):
+        chosen = ros_environment().get(PROFILE_VARIABLES[0])
+        if chosen:
+            os.environ[PROFILE_VARIABLES[0]] = chosen
+    return next((os.environ[name] for name in PROFILE_VARIABLES if os.environ.get(name)), None)
+
+
 def _private_context(domain_id: Optional[int] = None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    adopt_profile()
     context = rclpy.Context()
     init_kwargs = {'domain_id': domain_id} if domain_id is not None else {}
     # Ctrl-C must reach the caller as KeyboardInterrupt, with the context still valid.
