@@ -147,7 +147,13 @@ def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_pa
     assert (before >= 0).all()
     difference = np.abs(replayed_log - clock_value[before])
     assert np.median(difference) <= 10_000_000    # two ticks
-    assert difference.max() <= 500_000_000  # a stall of the loaded machine, not a drift
+    # The rest is the second recorder's own lag (one SingleThreadedExecutor reading a 2x
+    # replay, ~2000 messages/s): over 10 runs on an idle machine, at most 20 of the 401
+    # odometries more than 20 ms off, in stretches of 235-395 ms and once 980 ms, with the
+    # player's own participant on either Fast DDS profile.  A drift of the player would move
+    # most of them, and a lost /clock all after it.
+    assert np.mean(difference > 20_000_000) <= 0.1, np.sort(difference)[-20:]
+    assert difference.max() <= 2_000_000_000, np.sort(difference)[-20:]
 
 
 def stamp_of(cdr: bytes, topic: str):
