@@ -337,20 +337,17 @@ def realtime_latency_1khz(bench: Bench) -> List[Row]:
     used only if the plant reported none.
     """
     from ismc_controller.tools import bench_graph as graph, scheduling
-    from ismc_controller.tools.launch import run_processes
-    from sim_plant.ros.plant_node import run_report
+    from ismc_controller.tools.launch import plant_report, run_processes
     duration = 3.0 if bench.quick else 10.0
     scenario = bench.scenario().replace(plant={'duration': duration})
     priority, note = scheduling.resolve('auto', True)
     work = bench.work / 'realtime'
     outcome = run_processes(scenario, lockstep=False, work_dir=work, rt_priority=priority)
-    log = work / 'sim_plant.log'
-    finished = [line for line in (log.read_text(errors='replace').splitlines()
-                                  if log.exists() else []) if 'run finished' in line]
     figures = dict(outcome.wall)
     source = 'monitor'
-    if finished and 'latency_p50' in run_report(finished[-1]):
-        figures.update(run_report(finished[-1]))
+    plant = plant_report(work)
+    if 'latency_p50' in plant:
+        figures.update(plant)
         source = 'plant'
     print(f'  real time: {note}; latency and periods from the {source}', flush=True)
     pingpong = bench.once('pingpong_processes_small',

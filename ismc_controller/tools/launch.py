@@ -525,6 +525,25 @@ def adopt_profile() -> Optional[str]:
     return next((os.environ[name] for name in PROFILE_VARIABLES if os.environ.get(name)), None)
 
 
+def plant_report(work_dir) -> dict:
+    """
+    Return the real-time figures of the plant's last ``run finished`` line in a run's logs.
+
+    The plant measures them in its own process (its periods, odometry → command at the
+    robot: :func:`sim_plant.ros.plant_node.run_report`); {} without a log or such a line.
+    """
+    log = pathlib.Path(work_dir or '.') / 'sim_plant.log'
+    try:
+        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
+    except OSError:
+        return {}
+    finished = [line for line in lines if 'run finished' in line]
+    if not finished:
+        return {}
+    from sim_plant.ros.plant_node import run_report
+    return run_report(finished[-1])
+
+
 def _private_context(domain_id: Optional[int] = None):
     import rclpy
     from rclpy.signals import SignalHandlerOptions

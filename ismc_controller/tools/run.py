@@ -40,7 +40,8 @@ from ismc_controller.system.contract import qualify_namespace
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
 from ismc_controller.tools import scheduling
 from ismc_controller.tools.launch import (DISCOVERY_VARIABLE, in_process_recorder,
-                                          run_in_process, run_processes, RunOutcome)
+                                          plant_report, run_in_process, run_processes,
+                                          RunOutcome)
 
 
 def format_metrics(outcome: RunOutcome) -> str:
@@ -62,10 +63,18 @@ def format_metrics(outcome: RunOutcome) -> str:
                      f'{100 * within:.1f} % of the periods within 10 %'
                      + ('' if within >= 0.99 else ' — the rate was NOT held'))
         if 'latency_p50' in outcome.wall:
-            lines.append('  odometry → command latency p50 '
+            lines.append('  odometry → command latency at the run monitor p50 '
                          f'{outcome.wall["latency_p50"] * 1e3:.2f} ms, p99 '
                          f'{outcome.wall["latency_p99"] * 1e3:.2f} ms, max '
                          f'{outcome.wall["latency_max"] * 1e3:.2f} ms')
+        # The plant's own figures (its process, its scheduling: what the robot saw).
+        plant = plant_report(outcome.work_dir) if outcome.work_dir else {}
+        if 'latency_p50' in plant:
+            lines.append(f'  at the plant: {100 * plant["periods_within_10_percent"]:.1f} % '
+                         'of the odometry periods within 10 %; odometry → command p50 '
+                         f'{plant["latency_p50"] * 1e3:.2f} ms, p99 '
+                         f'{plant["latency_p99"] * 1e3:.2f} ms, max '
+                         f'{plant["latency_max"] * 1e3:.2f} ms')
     speed = outcome.wall.get('speed_vs_real_time')
     if speed and rate is None:
         lines.append(f'  ran {speed:.1f}× faster than real time '
