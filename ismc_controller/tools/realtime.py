@@ -19,9 +19,11 @@ Case (b), three processes over DDS, ``--repeat`` runs per rate: RMS[3, 10] again
 lock-step RMS of the ROS-free simulation at the same rate with the same command limits (the
 baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
 command, the control rate reached, the share of periods within 10 % of nominal, the
-odometry → command latency (p50, p99), the share of the loop's samples the monitor kept (the
-figures are of that share), and whether the run diverged (RMS
-above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.
+odometry → command latency (p50, p99), all three at the run's monitor (normal scheduler,
+best effort: its wake-ups and lost samples are in them), the plant's own periods within 10 %
+and latency (p50, p99, max; measured in the plant's process, what the robot saw), the share of
+the loop's samples the monitor kept (the monitor's figures are of that share), and whether the
+run diverged (RMS above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.
 Nothing here asserts: a slower machine gives other figures, not a failure; the table and
 ``realtime.json`` are the report.
 """
@@ -52,7 +54,8 @@ def _burn(stop_at: float) -> None:
 def run_rate(rate: float, repeat: int, duration: float, stress: bool,
              reference_rate: Optional[float] = None, rt_priority: int = 0) -> List[dict]:
     """Run case (b) in real time at one rate ``repeat`` times; return one row per run."""
-    from ismc_controller.tools.launch import run_processes, with_real_time_limits
+    from ismc_controller.tools.launch import (plant_report, run_processes,
+                                              with_real_time_limits)
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate, 'duration': duration})
     # The baseline: the scenario as the real-time run commands it (the real-time limits).
     lockstep_rms = simulate(with_real_time_limits(scenario)).metrics()['rms_position_error']
@@ -68,6 +71,7 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
                 outcome = run_processes(scenario, lockstep=False, work_dir=pathlib.Path(work),
                                         reference_rate=reference_rate,
                                         rt_priority=rt_priority)
+                plant = plant_report(work)   # measured in the plant's own process
         finally:
             if burner is not None:
                 burner.terminate()
@@ -90,6 +94,10 @@ def run_rate(rate: float, repeat: int, duration: float, stress: bool,
             'rate_reached': w.get('rate_reached'),
             'periods_within_10_percent': w.get('periods_within_10_percent'),
             'latency_p50': w.get('latency_p50'), 'latency_p99': w.get('latency_p99'),
+            'plant_periods_within_10_percent': plant.get('periods_within_10_percent'),
+            'plant_latency_p50': plant.get('latency_p50'),
+            'plant_latency_p99': plant.get('latency_p99'),
+            'plant_latency_max': plant.get('latency_max'),
             'monitor_kept': kept / (duration * rate + 1),
             'diverged': rms is None or rms > 0.5, 'failures': outcome.failures})
     return rows
@@ -101,8 +109,9 @@ def format_table(rows: List[dict]) -> str:
         return '-' if value is None else f'{value * scale:.{digits}f}'
     lines = ['| rate | run | RMS [mm] | lock-step [mm] | ratio | max\\|s1\\| | max\\|s2\\| | '
              'max\\|v\\| | rate reached [Hz] | periods ±10 % | latency p50 / p99 [ms] | '
-             'monitor kept | load |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'plant: periods ±10 % | plant: latency p50 / p99 / max [ms] | monitor kept | '
+             'load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         lines.append(
             f'| {r["rate"]:g} Hz | {r["run"]} | {f(r["rms_position_error"], 1e3)} | '
@@ -111,6 +120,9 @@ def format_table(rows: List[dict]) -> str:
             f'{f(r["max_abs_v"], 1, 2)} | {f(r["rate_reached"])} | '
             f'{f(r["periods_within_10_percent"], 100)} % | '
             f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)} | '
+            f'{f(r.get("plant_periods_within_10_percent"), 100)} % | '
+            f'{f(r.get("plant_latency_p50"), 1e3, 2)} / {f(r.get("plant_latency_p99"), 1e3, 2)}'
+            f' / {f(r.get("plant_latency_max"), 1e3, 2)} | '
             f'{f(r.get("monitor_kept"), 100, 0)} % | {f(r.get("load_average"), 1, 1)} |')
     return '\n'.join(lines)
 
