@@ -17,13 +17,13 @@
 
 Case (b), three processes over DDS, ``--repeat`` runs per rate: RMS[3, 10] against the
 lock-step RMS of the ROS-free simulation at the same rate with the same command limits (the
-baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest
-command, the control rate reached, the share of periods within 10 % of nominal, the
-odometry → command latency (p50, p99), all three at the run's monitor (normal scheduler,
-best effort: its wake-ups and lost samples are in them), the plant's own periods within 10 %
-and latency (p50, p99, max; measured in the plant's process, what the robot saw), the share of
-the loop's samples the monitor kept (the monitor's figures are of that share), and whether the
-run diverged (RMS above 0.5 m).  ``--stress`` runs one extra process that burns a core for the whole run.
+baseline, computed in the same run: the loop's ideal), max|s1|, max|s2|, the largest command,
+the control rate reached, the share of periods within 10 % of nominal, the odometry → command
+latency (p50, p99), all three at the run's monitor (normal scheduler, best effort: its wake-ups
+and lost samples are in them), the plant's own periods within 10 % and latency (p50, p99, max;
+measured in the plant's process, what the robot saw), the share of the loop's samples the
+monitor kept (the monitor's figures are of that share), and whether the run diverged (RMS above
+0.5 m). ``--stress`` runs one extra process that burns a core for the whole run.
 Nothing here asserts: a slower machine gives other figures, not a failure; the table and
 ``realtime.json`` are the report.
 """
