@@ -50,7 +50,6 @@ regression every run); the first failure's report is kept as a warning.
 import multiprocessing
 import os
 import pathlib
-import re
 import time
 
 import pytest
@@ -191,8 +190,7 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
     # and the loop's latency as the robot sees it: one figure per command, ordered
     from sim_plant.ros.plant_node import run_report
     report = run_report(finished[-1])
-    steps = int(re.search(r'run finished: (\d+) steps', finished[-1]).group(1))
-    assert report.get('latency_count', 0) > 0.9 * steps, finished[-1]
+    assert report.get('latency_count', 0) > 0.9 * report['steps'], finished[-1]
     assert 0.0 < report['latency_p50'] <= report['latency_p99'] <= report['latency_max'], report
     if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %
         assert 'the rate was NOT held' in finished[-1], (outcome.wall, finished)

@@ -213,6 +213,7 @@ def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(t
         'the rate was NOT held; odometry → command at the plant p50 0.57 ms, p99 0.90 ms, '
         'max 1.29 ms (9988 commands)\n', encoding='utf-8')
     assert plant_report(tmp_path) == {
+        'steps': 9990, 'wall_seconds': pytest.approx(10.0),
         'periods_within_10_percent': pytest.approx(0.987), 'latency_p50': pytest.approx(57e-5),
         'latency_p99': pytest.approx(9e-4), 'latency_max': pytest.approx(1.29e-3),
         'latency_count': 9988}
@@ -224,6 +225,11 @@ def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(t
     assert ('at the plant: 98.7 % of the odometry periods within 10 %; odometry → command '
             'p50 0.57 ms, p99 0.90 ms, max 1.29 ms') in text
     assert plant_report(tmp_path / 'nowhere') == {}
+    # a lock-step line: steps and wall time only
+    (tmp_path / 'sim_plant.log').write_text(
+        '[INFO] [9.0] [sim_plant]: run finished: 2000 steps, 10 s simulated in 1.90 s wall '
+        '(5.3× real time), 0 missed\n', encoding='utf-8')
+    assert plant_report(tmp_path) == {'steps': 2000, 'wall_seconds': pytest.approx(1.9)}
     lockstep = RunOutcome(presets()['paper_b'], {}, {'speed_vs_real_time': 5.0,
                                                      'steps_per_second': 1000.0}, {}, [])
     assert 'at the plant' not in format_metrics(lockstep)

@@ -184,17 +184,11 @@ def _rate(result: dict) -> Optional[float]:
 
 
 # ------------------------------------------------------------------------------ lock-step
-_FINISHED = re.compile(r'run finished: (\d+) steps, .* in ([0-9.]+) s wall')
-
-
-def _plant_rate(log: pathlib.Path) -> Optional[float]:
-    """Steps/s the plant reported (its own wall time from step 0 to the last)."""
-    try:
-        match = _FINISHED.search(log.read_text(encoding='utf-8', errors='replace'))
-    except OSError:
-        return None
-    return int(match.group(1)) / float(match.group(2)) if match and float(match.group(2)) \
-        else None
+def _plant_rate(directory: pathlib.Path) -> Optional[float]:
+    """Steps/s the plant reported in a run's logs (its own wall time from step 0 to the last)."""
+    from ismc_controller.tools.launch import plant_report
+    report = plant_report(directory)
+    return report['steps'] / report['wall_seconds'] if report.get('wall_seconds') else None
 
 
 def _package_in_process(bench: Bench) -> Optional[float]:
@@ -215,7 +209,7 @@ def _package_processes(bench: Bench, recorded: bool, index: int) -> Optional[flo
     if outcome.failures:
         print(f'  lock-step processes failed: {outcome.failures}', file=sys.stderr)
         return None
-    return _plant_rate(directory / 'sim_plant.log')
+    return _plant_rate(directory)
 
 
 def _in_process_shape() -> Tuple[str, ...]:
@@ -304,7 +298,7 @@ def run_overhead(bench: Bench) -> List[Row]:
         done = subprocess.run(command, env=ros_environment(), capture_output=True, text=True,
                               timeout=600)
         wall = time.monotonic() - start
-        stepping = _plant_rate_seconds(out / 'logs' / 'sim_plant.log')
+        stepping = _plant_rate_seconds(out / 'logs')
         if done.returncode != 0 or stepping is None:
             print(f'  ismc_run failed ({done.returncode}): {done.stdout[-500:]}',
                   file=sys.stderr)
@@ -316,12 +310,9 @@ def run_overhead(bench: Bench) -> List[Row]:
     return rows
 
 
-def _plant_rate_seconds(log: pathlib.Path) -> Optional[float]:
-    try:
-        match = _FINISHED.search(log.read_text(encoding='utf-8', errors='replace'))
-    except OSError:
-        return None
-    return float(match.group(2)) if match else None
+def _plant_rate_seconds(directory: pathlib.Path) -> Optional[float]:
+    from ismc_controller.tools.launch import plant_report
+    return plant_report(directory).get('wall_seconds')
 
 
 # ------------------------------------------------------------------------------ real time

@@ -527,10 +527,11 @@ def adopt_profile() -> Optional[str]:
 
 def plant_report(work_dir) -> dict:
     """
-    Return the real-time figures of the plant's last ``run finished`` line in a run's logs.
+    Return the figures of the plant's last ``run finished`` line in a run's logs.
 
-    The plant measures them in its own process (its periods, odometry → command at the
-    robot: :func:`sim_plant.ros.plant_node.run_report`); {} without a log or such a line.
+    Steps and wall time; in real time what the plant measures in its own process (its
+    periods, odometry → command at the robot): :func:`sim_plant.ros.plant_node.run_report`;
+    {} without a log or such a line.
     """
     log = pathlib.Path(work_dir or '.') / 'sim_plant.log'
     try:

@@ -94,30 +94,35 @@ from sim_plant.params import PlantNodeParams
 from sim_plant.wheels import WheelParams
 
 
-#: The real-time figures of the plant's ``run finished`` line (:func:`run_report`).
-_REPORT = re.compile(r'(?P<within>[\d.]+) % of the odometry periods within 10 %'
-                     r'(?:.*?odometry → command at the plant p50 (?P<p50>[\d.]+) ms, '
-                     r'p99 (?P<p99>[\d.]+) ms, max (?P<max>[\d.]+) ms '
-                     r'\((?P<count>\d+) commands\))?')
+#: The figures of the plant's ``run finished`` line (:func:`run_report`, its one reader).
+_FINISHED = re.compile(r'run finished: (?P<steps>\d+) steps, .*? in (?P<wall>[\d.]+) s wall')
+_PERIODS = re.compile(r'(?P<within>[\d.]+) % of the odometry periods within 10 %')
+_LATENCY = re.compile(r'odometry → command at the plant p50 (?P<p50>[\d.]+) ms, '
+                      r'p99 (?P<p99>[\d.]+) ms, max (?P<max>[\d.]+) ms '
+                      r'\((?P<count>\d+) commands\)')
 
 
 def run_report(line: str) -> dict:
     """
-    Return the real-time figures of a plant's ``run finished`` log line.
+    Return the figures of a plant's ``run finished`` log line.
 
-    :return: ``periods_within_10_percent`` (share) and, once a command came,
-        ``latency_p50`` / ``latency_p99`` / ``latency_max`` [s] and ``latency_count``; {} if
-        the line has none (lock-step).
+    :return: ``steps`` and ``wall_seconds`` (from step 0 to the last); in real time also
+        ``periods_within_10_percent`` (share) and, once a command came, ``latency_p50`` /
+        ``latency_p99`` / ``latency_max`` [s] and ``latency_count``; {} if the line is not one.
     """
-    match = _REPORT.search(line)
-    if match is None:
+    finished = _FINISHED.search(line)
+    if finished is None:
         return {}
-    figures = {'periods_within_10_percent': float(match['within']) / 100.0}
-    if match['p50'] is not None:
-        figures.update(latency_p50=float(match['p50']) * 1e-3,
-                       latency_p99=float(match['p99']) * 1e-3,
-                       latency_max=float(match['max']) * 1e-3,
-                       latency_count=int(match['count']))
+    figures = {'steps': int(finished['steps']), 'wall_seconds': float(finished['wall'])}
+    periods = _PERIODS.search(line)
+    if periods is not None:
+        figures['periods_within_10_percent'] = float(periods['within']) / 100.0
+    latency = _LATENCY.search(line)
+    if latency is not None:
+        figures.update(latency_p50=float(latency['p50']) * 1e-3,
+                       latency_p99=float(latency['p99']) * 1e-3,
+                       latency_max=float(latency['max']) * 1e-3,
+                       latency_count=int(latency['count']))
     return figures
 
 
