@@ -46,6 +46,10 @@ class PlantNodeParams:
                                       '(the reference publisher, and the time source of '
                                       'each node on sim time) before step 0.',
                                       minimum=0, maximum=100)
+    start_gate: str = spec('', 'Besides its peers, the run waits until this file exists '
+                           "(ismc_run sets it: the plant's process starts beside its peers and "
+                           "begins once the run's monitor and recorder have matched them); "
+                           'empty: no gate.')
     cmd_timeout: float = spec(0.5, 'Real time: a command older than this brings the robot '
                               'to rest, as the cmd_vel timeout of a base does '
                               '(diff_drive_controller: 0.5 s); 0 = off: the last command is '

@@ -548,6 +548,28 @@ def lockstep_plant(session, answer, **values):
     return driver, plant
 
 
+def test_lockstep_plant_starts_only_once_its_start_gate_exists(tmp_path):
+    """``start_gate``: ismc_run starts the plant's process early and opens the gate later."""
+    gate = tmp_path / 'start_gate'
+
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        return [(*lockstep_command(stamp // PERIOD_NS), stamp)]
+
+    with ros_harness.ros_session() as session:
+        driver = session.add(PlantDriver, answer=answer)
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
+            min_odom_subscribers=1, start_gate=str(gate), start_timeout=120.0))
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        session.spin_for(1.0)
+        assert not plant.started and driver.odometry == [], 'started with the gate shut'
+        gate.touch()
+        assert session.spin_until(lambda: plant.finished, 2 * MATCH_TIMEOUT)
+        assert plant.exit_code == 0 and plant.counters['missed_steps'] == 0
+        assert len(driver.odometry) == 6   # steps 0 … 5
+
+
 @pytest.mark.parametrize('policy', ['hold', 'zero'])
 def test_lockstep_missed_step_proceeds_with_the_policy_command(policy):
     missed = 2
@@ -749,7 +771,9 @@ def test_lockstep_first_command_waits_for_its_subscribers_then_goes_out_unchange
     Lock-step: the first command is held until ``min_cmd_subscribers`` readers are matched.
 
     Matching is per side: a plant can see the controller's writer and start while that writer
-    has not matched the plant's reader; the first command sent then never arrives.
+    has not matched the plant's reader; the first command sent then never arrives.  The
+    step's internals are held with it (a recorder or monitor matched on cmd_vel has had its
+    readers of them matched first; sent before, they would be lost to it).
     """
     with ros_harness.ros_session() as session:
         controller, driver = exact_controller(session, lockstep=True, min_cmd_subscribers=2,
@@ -761,12 +785,17 @@ def test_lockstep_first_command_waits_for_its_subscribers_then_goes_out_unchange
         assert session.spin_until(lambda: controller.counters['steps'] == 1, WAIT)
         session.spin_until(lambda: bool(driver.commands_stamped(stamp)), 0.3)
         assert driver.commands_stamped(stamp) == [], 'sent before its 2 readers matched'
+        assert driver.surfaces_stamped(stamp) == [], \
+            'the internals went out before the command they belong to'
         session.add(_listener)
         assert session.spin_until(lambda: driver.commands_stamped(stamp), WAIT), \
             'the held command never went out'
+        assert session.spin_until(lambda: driver.surfaces_stamped(stamp), WAIT), \
+            'the held internals never went out'
         out = ExpectedLaw().step(first)
         assert command_of(driver.commands_stamped(stamp)[0]) == (out.v, out.w)
         assert len(driver.commands_stamped(stamp)) == 1
+        assert len(driver.surfaces_stamped(stamp)) == 1
         assert controller.counters['first_command_hold_ms'] > 0
 
 

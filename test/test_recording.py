@@ -72,6 +72,31 @@ def test_recorded_run_starts_as_soon_as_its_nodes_are_up(recorded_run):
             assert warning not in text, f'{log.name}: {warning}'
 
 
+def test_recorded_run_starts_once_its_recorder_is_ready_through_the_plants_gate(recorded_run):
+    """The plant's process starts with its peers; its run only once the gate is open."""
+    import re
+    _, _, outcome = recorded_run
+    logs = pathlib.Path(outcome.work_dir)
+
+    def logged(name, text):
+        found = re.search(r'\[(\d+\.\d+)\] \[[^]]+\]: ' + text, (logs / name).read_text())
+        assert found, f'{name}: no {text!r}'
+        return float(found.group(1))
+    ready = logged('extra_0.log', 'ready: ')
+    created = logged('sim_plant.log', 'plant at ')
+    started = logged('sim_plant.log', 'lock-step run starts')
+    gate = (logs / 'start_gate').stat().st_mtime
+    assert ready <= gate <= started, (ready, gate, started)
+    assert 'start_gate' in (logs / 'parameters.yaml').read_text()
+    # the phases in order, and the plant's process spawned before its run could start
+    marks = outcome.timeline.marks()
+    order = ['peers_started', 'matched', 'plant_started', 'first_sample', 'plant_finished',
+             'settled', 'nodes_stopped', 'stopped', 'summarised']
+    assert [m for m in marks if m in order] == order
+    assert [marks[m] for m in order] == sorted(marks[m] for m in order)
+    assert created < started
+
+
 def test_recorder_loses_nothing_of_a_lockstep_run(recorded_run):
     scenario, bag, _ = recorded_run
     expected = simulate(scenario)
@@ -269,6 +294,8 @@ def test_ctrl_c_finishes_the_file(tmp_path):
         context.try_shutdown()
     assert recorder.returncode == 0, output
     assert 'Traceback' not in output
+    # its last line is there: node_main.exit_process flushes before it skips the teardown
+    assert f'wrote 500 messages to {bag}' in output, output
     contents = open_bag(bag)
     try:
         data = [m.message.data for m in contents.messages(['/chatter'])]
@@ -276,3 +303,104 @@ def test_ctrl_c_finishes_the_file(tmp_path):
     finally:
         contents.close()
     assert data == [f'message {i}' for i in range(500)]
+
+
+def test_recorder_creates_its_ready_file_only_once_every_ready_topic_has_a_writer(tmp_path):
+    """``ready_file``: ismc_run starts the plant only then, so the bag has the run's step 0."""
+    import ros_harness
+    from geometry_msgs.msg import Twist
+    from ismc_controller.ros.qos import COMMAND_QOS, STATE_QOS
+    from ismc_controller.ros.recorder_node import Recorder
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    ready = tmp_path / 'ready'
+    ready.write_text('from an earlier run')   # a stale one is removed at start
+    with ros_harness.ros_session() as session:
+        recorder = session.add(Recorder, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'ready.mcap')),
+            Parameter('ready_file', value=str(ready)),
+            Parameter('ready_topics', value='odom, cmd_vel')])
+        try:
+            assert not ready.exists()
+            talker = session.add(Node, node_name='half_a_run')
+            talker.create_publisher(Odometry, 'odom', STATE_QOS)
+            session.spin_for(0.5)
+            assert not ready.exists(), 'ready with a writer on odom only'
+            talker.create_publisher(Twist, 'cmd_vel', COMMAND_QOS)
+            assert session.spin_until(ready.exists, ros_harness.MATCH_TIMEOUT), \
+                'never ready with writers on both'
+        finally:
+            recorder.on_shutdown()
+
+
+def test_recorder_refuses_ready_topics_it_does_not_record(tmp_path):
+    import ros_harness
+    from ismc_controller.ros.recorder_node import Recorder
+    from rclpy.parameter import Parameter
+    with ros_harness.ros_session() as session:
+        with pytest.raises(ValueError, match='ready_topics.*chatter'):
+            session.add(Recorder, parameter_overrides=[
+                Parameter('output', value=str(tmp_path / 'refused.mcap')),
+                Parameter('topics', value=['odom']),
+                Parameter('ready_file', value=str(tmp_path / 'ready')),
+                Parameter('ready_topics', value='odom,chatter')])
+
+
+def test_recorder_creates_its_readers_in_reverse_and_lists_its_channels_in_order(tmp_path):
+    """
+    The readers in reverse, so that a writer waiting for its readers has matched the others.
+
+    The plant waits on odom, the controller on cmd_vel; a participant announces its readers
+    in creation order, and odom and cmd_vel are listed before those nodes' other topics.
+    """
+    import ros_harness
+    from ismc_controller.bag.reader import open_bag as open_recorded
+    from ismc_controller.ros.recorder_node import DEFAULT_TOPICS, Recorder
+    from rclpy.parameter import Parameter
+    bag = tmp_path / 'order.mcap'
+    with ros_harness.ros_session() as session:
+        recorder = session.add(Recorder, parameter_overrides=[
+            Parameter('output', value=str(bag))])
+        readers = [s.topic_name for s in recorder.subscriptions]
+        recorder.on_shutdown()
+    resolved = [t if t.startswith('/') else f'/{t}' for t in DEFAULT_TOPICS]
+    assert readers == resolved[::-1]
+    for before, after in (('/odom', '/sim_plant/disturbance'), ('/odom', '/clock'),
+                          ('/cmd_vel', '/ismc/tracking_error'),
+                          ('/cmd_vel', '/ismc/switching_cmd')):
+        assert readers.index(before) > readers.index(after), (before, after)
+    contents = open_recorded(bag)
+    try:
+        assert list(contents.topics()) == resolved
+    finally:
+        contents.close()
+
+
+class _Executor:
+    """Spins nothing: each spin_once waits its timeout (``delivering``: one message each)."""
+
+    def __init__(self, delivering=0):
+        self.calls, self.delivering = 0, delivering
+
+    def spin_once(self, timeout_sec):
+        self.calls += 1
+        if self.delivering:
+            self.delivering -= 1
+            return
+        time.sleep(timeout_sec)
+
+
+def test_drain_ends_once_no_writer_is_left_and_a_spin_brought_nothing():
+    from ismc_controller.ros.node_main import _drain
+    idle = _Executor()
+    _drain(idle, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.01)
+    assert idle.calls == 1
+    # with writers left it waits for quiet, as before (a live robot's topics on Ctrl-C)
+    waiting = _Executor()
+    _drain(waiting, lambda: 0, writers_left=lambda: 1, quiet=0.2, poll=0.01)
+    assert waiting.calls >= 2
+    # a spin that dispatched something (returned before its timeout) does not end it
+    busy = _Executor(delivering=3)
+    _drain(busy, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.05)
+    assert busy.calls == 4

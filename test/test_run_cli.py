@@ -89,6 +89,15 @@ def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
     assert report['metrics']['samples'] == 201 and report['metrics']['missed_steps'] == 0
     assert 'speed_vs_real_time' in report['wall']
     assert 'faster than real time' in done.stdout
+    # where the wall time went, in the order a run passes its phases
+    from ismc_controller.tools.launch import Timeline
+    marks = report['timeline']
+    assert list(marks) == [m for m in Timeline.PHASES if m in marks]
+    for name in ('peers_started', 'matched', 'plant_started', 'first_sample', 'plant_finished',
+                 'stopped', 'summarised', 'checked'):
+        assert name in marks, name
+    assert list(marks.values()) == sorted(marks.values()) and marks['peers_started'] > 0
+    assert f'wall time {marks["checked"]:.2f} s: start-up ' in done.stdout
 
 
 def test_ismc_run_refuses_an_unknown_scenario(tmp_path):
@@ -233,3 +242,17 @@ def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(t
     lockstep = RunOutcome(presets()['paper_b'], {}, {'speed_vs_real_time': 5.0,
                                                      'steps_per_second': 1000.0}, {}, [])
     assert 'at the plant' not in format_metrics(lockstep)
+
+
+def test_timeline_phases_add_up_to_its_marks():
+    from ismc_controller.tools.launch import Timeline
+    timeline = Timeline(origin=100.0)
+    timeline._marks.update({'peers_started': 100.5, 'matched': 101.75, 'plant_finished': 104.0})
+    timeline.mark('matched')   # the first mark of a name holds
+    assert timeline.marks() == {'peers_started': 0.5, 'matched': 1.75, 'plant_finished': 4.0}
+    assert timeline.phases() == {'peers_started': 0.5, 'matched': 1.25,
+                                 'plant_finished': 2.25}
+    assert timeline.summary() == 'wall time 4.00 s: start-up 0.50, peers 1.25, stepping 2.25'
+    since_start = Timeline.since_process_start()
+    assert since_start.origin <= time.monotonic()
+    assert time.monotonic() - since_start.origin < 3600.0   # this process, not the machine

@@ -93,7 +93,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import (diagnostic_array, ERROR, OK, pose_of,
                                              reference_of, WARN)
 from ismc_controller.ros.intruders import IntruderWatch
-from ismc_controller.ros.node_main import node_help, run_node
+from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -566,7 +566,7 @@ class IsmcControllerNode(Node):
         else:
             data = wire.twist(v, w)
         if self._unsent is not None:  # lock-step, before the first command went out
-            self._unsent.append(data)
+            self._unsent.append((contract.CMD_VEL, self._cmd_pub, data))
             self._flush_unsent()
             return
         self._send_command(data)
@@ -609,8 +609,13 @@ class IsmcControllerNode(Node):
             self._hold_timer.cancel()
             self.destroy_timer(self._hold_timer)
             self._hold_timer = None
-        for data in unsent:
-            self._send_command(data)
+        self._send_held(unsent)
+
+    def _send_held(self, held: list) -> None:
+        """Send the held first outputs (internals and commands) in the order they came."""
+        for topic, publisher, data in held:
+            publisher.publish(data)
+            self._taps[topic].offer(data)
 
     def _send_command(self, data: bytes) -> None:
         self._cmd_pub.publish(data)
@@ -623,6 +628,12 @@ class IsmcControllerNode(Node):
                 (contract.TRACKING_ERROR, self._error_pub, vector(stamp, *out.error)),
                 (contract.NOMINAL_CMD, self._nominal_pub, stamped(stamp, *out.nominal)),
                 (contract.SWITCHING_CMD, self._switching_pub, stamped(stamp, *out.switching))):
+            if self._unsent is not None:
+                # Held with the first command: a monitor or recorder whose cmd_vel reader
+                # this node's writer has matched has had its other readers matched first
+                # (they are created before it), so what is held reaches every one of them.
+                self._unsent.append((topic, publisher, data))
+                continue
             publisher.publish(data)
             taps[topic].offer(data)
 
@@ -655,8 +666,7 @@ class IsmcControllerNode(Node):
     def on_shutdown(self) -> None:
         """Publish a zero command (and the final counters) before the node goes."""
         unsent, self._unsent = self._unsent or [], None   # nothing waits any longer
-        for data in unsent:
-            self._send_command(data)
+        self._send_held(unsent)
         self._publish_command(0.0, 0.0, self._now_ns())
         self._publish_diagnostics()
         self.get_logger().info('zero command sent; controller stopped')
@@ -674,4 +684,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())

@@ -49,7 +49,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath, RelayNodeParams
 from ismc_controller.core.timing import period_nanoseconds
 from ismc_controller.ros.conversions import ns_to_stamp, pose_from_odometry, stamp_to_ns
-from ismc_controller.ros.node_main import node_help, run_node
+from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import to_rclpy, topic_qos
 from ismc_controller.system import contract
@@ -207,4 +207,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())

@@ -49,7 +49,7 @@ from typing import Dict, List, Tuple
 
 from geometry_msgs.msg import TwistStamped
 from ismc_controller.core.link import DelayLine, link_lines, LinkParams
-from ismc_controller.ros.node_main import node_help, run_node
+from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import to_rclpy, topic_qos
 from ismc_controller.system import contract
@@ -153,4 +153,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())

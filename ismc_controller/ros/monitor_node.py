@@ -126,7 +126,11 @@ class RunMonitor(Node):
                 contract.SWITCHING_CMD: (TwistStamped, twist_stamped, volatile),
                 contract.DISTURBANCE: (Vector3Stamped, vector, volatile),
                 contract.GROUND_TRUTH: (Odometry, odometry, volatile)}
-        for topic, (msg_type, convert, qos) in spec.items():
+        # Created in reverse: a writer that waits for its readers before it sends (the plant
+        # on odom, the controller on cmd_vel) has then matched this node's other readers too,
+        # since a participant announces its readers in creation order over one reliable,
+        # ordered discovery stream (SEDP) and the writer's side matches them in that order.
+        for topic, (msg_type, convert, qos) in reversed(list(spec.items())):
             if topic not in topics:
                 continue
             self._subscriptions_by_topic[topic] = self.create_subscription(

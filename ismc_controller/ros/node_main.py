@@ -292,7 +292,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)
             if drain is not None and rclpy.ok():
-                _drain(executor, drain)
+                _drain(executor, drain, getattr(node, 'publishers_left', None))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -310,16 +310,48 @@ def run_node(node_factory: Callable[..., Node], args=None,
     return int(getattr(node, 'exit_code', 0) or 0) if node is not None else 0
 
 
-def _drain(executor, progress: Callable[[], int], quiet: float = 0.3,
-           limit: float = 5.0) -> None:
-    """Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s)."""
+def exit_process(code: int) -> None:
+    """
+    End a node's process once its ``main()`` has returned: without the interpreter's teardown.
+
+    By then :func:`run_node` has done the ROS teardown: the last command sent and
+    acknowledged, the node destroyed, the context shut down (its DDS participant gone, its
+    disposal sent to the others) and rcl's logging finished.  What the normal exit adds is
+    ~0.2 s of nothing (measured with strace: 75 ms finalising the modules, then a 100-ms
+    sleep in a static destructor of the DDS libraries), paid by every node that ``ismc_run``
+    stops, twice in a row (the nodes, then the recorder).  Used by the modules' ``__main__``
+    (``python -m``, as ``ismc_run`` starts them); the console scripts of ``ros2 run`` exit
+    normally, and so does a process measured by coverage (its data is written at exit).
+
+    :param code: the exit code.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if 'coverage' in sys.modules:
+        raise SystemExit(code)
+    os._exit(code)
+
+
+def _drain(executor, progress: Callable[[], int],
+           writers_left: Optional[Callable[[], int]] = None, quiet: float = 0.3,
+           limit: float = 5.0, poll: float = 0.05) -> None:
+    """
+    Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s).
+
+    With ``writers_left``: also stop once a spin of ``poll`` s brought nothing and no writer
+    is left (nothing more can come: a recorder stopped after the nodes it records).
+    """
     import time
     deadline = time.monotonic() + limit
     last, last_change = progress(), time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - last_change < quiet:
-        executor.spin_once(timeout_sec=0.05)
+        spun = time.monotonic()
+        executor.spin_once(timeout_sec=poll)
+        idle = time.monotonic() - spun >= 0.9 * poll   # it waited: nothing was ready
         if progress() != last:
             last, last_change = progress(), time.monotonic()
+        elif idle and writers_left is not None and writers_left() == 0:
+            break
 
 
 def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:

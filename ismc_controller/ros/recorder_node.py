@@ -51,11 +51,11 @@ import json
 import pathlib
 import sys
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 from ismc_controller.bag.qos import QosProfile
 from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
-from ismc_controller.ros.node_main import run_node
+from ismc_controller.ros.node_main import exit_process, run_node
 from ismc_controller.ros.qos import recording_qos, to_rclpy
 from ismc_controller.system import contract
 from rcl_interfaces.msg import ParameterDescriptor
@@ -86,6 +86,12 @@ OPTIONS = {
                    'recorded (each relative topic and /clock under each).'),
     'metadata_json': ('{}', 'Run context (JSON object of strings) stored as the MCAP metadata '
                       f'record "{contract.RUN_RECORD}".'),
+    'ready_file': ('', 'Create this file once every topic of ready_topics has a matched '
+                   'publisher (ismc_run starts the run only then: nothing of its start is '
+                   'lost); empty: none.'),
+    'ready_topics': ('', 'Comma-separated recorded topics (as listed in topics) that must have '
+                     'a matched publisher before ready_file is created; a fleet: under each '
+                     'namespace.'),
 }
 
 
@@ -175,16 +181,40 @@ class Recorder(Node):
         self._known = known
         self._unresolved: Dict[str, str] = {}
         self.counts: Dict[str, int] = {}
+        self._readers: Dict[str, object] = {}
+        ready_topics = [t.strip() for t in self.get_parameter('ready_topics').value.split(',')
+                        if t.strip()]
+        self._ready_file = self.get_parameter('ready_file').value
+        self._ready_wanted: List[str] = []
         try:
-            for topic, resolved in self._targets(self.get_parameter('topics').value,
-                                                 namespaces):
+            targets = list(self._targets(self.get_parameter('topics').value, namespaces))
+            # The channels in the order listed; the readers created in reverse: a writer
+            # that waits for its readers before it sends (the plant on odom, the controller
+            # on cmd_vel, each listed before the node's other topics) has then matched this
+            # node's readers of that node's other topics too — a participant announces its
+            # readers in creation order over one reliable, ordered discovery stream (SEDP),
+            # and the writer's side matches them in that order.  Nothing of step 0 is lost.
+            readers = []
+            for topic, resolved in targets:
                 if topic in known:
-                    self._subscribe(resolved, *known[topic])
+                    readers.append(self._add_channel(resolved, *known[topic]))
                 else:
                     self._unresolved[resolved] = resolved
+            for create in reversed(readers):
+                create()
+            unknown = sorted(set(ready_topics) - {topic for topic, _ in targets})
+            if unknown:
+                raise ValueError(f'ready_topics: {unknown} are not recorded (topics)')
+            self._ready_wanted = [resolved for topic, resolved in targets
+                                  if topic in ready_topics]
         except Exception:
             self.writer.close()  # a finished (empty) file rather than a truncated one
             raise
+        if self._ready_file:
+            pathlib.Path(self._ready_file).unlink(missing_ok=True)
+            self._ready_since = time.monotonic()
+            self._ready_timer = self.create_timer(
+                0.01, self._check_ready, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self._unresolved:
             self.create_timer(0.5, self._resolve_types,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -209,6 +239,11 @@ class Recorder(Node):
                               else f'{namespace}/{topic}')
 
     def _subscribe(self, topic: str, type_name: str, offered: Optional[QoSProfile]) -> None:
+        self._add_channel(topic, type_name, offered)()
+
+    def _add_channel(self, topic: str, type_name: str,
+                     offered: Optional[QoSProfile]) -> Callable[[], None]:
+        """Add the topic's channel to the bag; return what creates its reader."""
         profiles = [bag_qos(offered)] if offered is not None else self._offered(topic)
         self.writer.add_topic(topic, type_name, profiles)
         latched = offered is not None and \
@@ -231,9 +266,27 @@ class Recorder(Node):
                          int(info.get('source_timestamp', 0)))
             counts[topic] += 1
 
-        self.create_subscription(
-            message_class(type_name), topic,
-            callback_with_info if self._source_timestamps else callback, qos, raw=True)
+        def create() -> None:
+            self._readers[topic] = self.create_subscription(
+                message_class(type_name), topic,
+                callback_with_info if self._source_timestamps else callback, qos, raw=True)
+        return create
+
+    def _check_ready(self) -> None:
+        """Create ``ready_file`` once every ``ready_topics`` reader has matched a writer."""
+        waiting = [topic for topic in self._ready_wanted
+                   if topic not in self._readers
+                   or self._readers[topic].get_publisher_count() < 1]
+        if waiting:
+            return
+        self._ready_timer.cancel()
+        pathlib.Path(self._ready_file).touch()
+        self.get_logger().info(f'ready: {len(self._ready_wanted)} topics matched after '
+                               f'{time.monotonic() - self._ready_since:.2f} s')
+
+    def publishers_left(self) -> int:
+        """Return how many writers are still matched with this recorder's readers."""
+        return sum(s.get_publisher_count() for s in self._readers.values())
 
     def _offered(self, topic: str) -> list:
         return [bag_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
@@ -248,7 +301,13 @@ class Recorder(Node):
                 self.get_logger().info(f'recording {resolved} ({types[0]})')
 
     def drain_on_shutdown(self) -> int:
-        """Messages written so far (run_node drains the queue until this stops changing)."""
+        """
+        Messages written so far (run_node drains the queue until this stops changing).
+
+        The drain ends early once no writer is left (:meth:`publishers_left`): a writer that
+        is gone had its samples acknowledged (``wait_for_acknowledgements``) before it left,
+        so they are in this node's queue and one more spin takes them.
+        """
         return sum(self.counts.values())
 
     def _flush(self) -> None:
@@ -290,6 +349,8 @@ def parser() -> argparse.ArgumentParser:
                         help=OPTIONS['stamped_cmd_vel'][1])
     result.add_argument('--namespaces', metavar='NS,NS', help=OPTIONS['namespaces'][1])
     result.add_argument('--metadata-json', metavar='JSON', help=OPTIONS['metadata_json'][1])
+    result.add_argument('--ready-file', metavar='PATH', help=OPTIONS['ready_file'][1])
+    result.add_argument('--ready-topics', metavar='TOPIC,TOPIC', help=OPTIONS['ready_topics'][1])
     return result
 
 
@@ -311,4 +372,4 @@ def main(args: Optional[Sequence[str]] = None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())

@@ -43,7 +43,7 @@ from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import ns_to_stamp
-from ismc_controller.ros.node_main import node_help, run_node
+from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -200,4 +200,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())

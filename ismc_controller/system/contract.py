@@ -209,6 +209,19 @@ RUN_TOPICS = tuple(name for name in TOPICS if name != DIAGNOSTICS)
 METRIC_TOPICS = (CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR)
 #: Published only with the wheel layer on (``wheels.enabled``).
 WHEEL_TOPICS = (GROUND_TRUTH, JOINT_STATES)
+#: What every run publishes from its first step on, by node: a recorder of the run has a
+#: matched writer on each before the run starts (``ismc_record``'s ``ready_topics``), or it
+#: loses the start.  ``/clock`` in lock-step only; the applied command in real time only.
+START_TOPICS = (ODOM, DISTURBANCE, REFERENCE, CMD_VEL, SLIDING_SURFACE, TRACKING_ERROR,
+                NOMINAL_CMD, SWITCHING_CMD)
+
+
+def start_topics(lockstep: bool, wheels: bool = False) -> Tuple[str, ...]:
+    """Return :data:`START_TOPICS` of a run in this mode (with the wheel layer's topics)."""
+    return ((CLOCK,) if lockstep else (APPLIED_CMD,)) + START_TOPICS \
+        + (WHEEL_TOPICS if wheels else ())
+
+
 #: The topics a bag must hold to be checked.
 REQUIRED_TOPICS = (ODOM, REFERENCE, CMD_VEL, TRACKING_ERROR, SLIDING_SURFACE)
 #: The topic whose full name gives the namespace of a run in a bag.

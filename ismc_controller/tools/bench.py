@@ -304,6 +304,10 @@ def run_overhead(bench: Bench) -> List[Row]:
                   file=sys.stderr)
             stepping = None
         overhead = wall - stepping if stepping is not None else None
+        summary = [line.strip() for line in done.stdout.splitlines()
+                   if line.strip().startswith('wall time ')]
+        if summary:   # where it went, as ismc_run measured it (launch.Timeline)
+            print(f'  {"recorded" if recorded else "unrecorded"}: {summary[0]}', flush=True)
         rows.append(row('run_overhead', overhead, 's',
                         f'stepping_time_{"recorded" if recorded else "unrecorded"}', stepping,
                         ('value', '<=', 3.0)))

@@ -105,8 +105,9 @@ class _Fleet(launch._Launcher):
     """Every robot's launcher, and the fleet's own processes (the fleet recorder)."""
 
     def __init__(self, robots: Sequence[Robot], launchers, fleet_commands, work_dir, env,
-                 lockstep=True):
+                 lockstep=True, ready_files=()):
         self._names = [r.namespace for r in robots]
+        self._ready_files = [pathlib.Path(f) for f in ready_files]  # the fleet recorder's
         self._lockstep = lockstep
         self.launchers = list(launchers)
         self._commands, self._work_dir, self._env = fleet_commands, work_dir, env
@@ -132,6 +133,10 @@ class _Fleet(launch._Launcher):
                 start_new_session=True, preexec_fn=preexec)
         for launcher in self.launchers:
             launcher.start_peers()
+
+    def peers_ready(self):
+        return all(ready.exists() for ready in self._ready_files) \
+            and all(launcher.peers_ready() for launcher in self.launchers)
 
     def peer_failures(self):
         failures = [f'{name} exited early with {p.returncode}'
@@ -172,12 +177,13 @@ class _Fleet(launch._Launcher):
 
 
 def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
-                           lockstep: bool) -> List[str]:
+                           lockstep: bool, ready_file: Optional[pathlib.Path] = None) -> List[str]:
     """
     Return the command of the one recorder of a fleet bag.
 
     It records every robot's topics under its namespace, logs on the wall clock (the robots'
-    clocks are independent) and stores one run record per robot.
+    clocks are independent) and stores one run record per robot.  ``ready_file``: created
+    once it has matched a writer on every robot's start topics (:func:`contract.start_topics`).
     """
     import yaml
     records = {r.namespace: launch.run_context(r.scenario, lockstep) for r in robots}
@@ -190,6 +196,10 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
                   'namespaces': ','.join(r.namespace for r in robots),
                   'metadata_json': yaml.safe_dump(json.dumps(records),
                                                   default_style="'").strip()}
+    if ready_file is not None:
+        parameters['ready_file'] = str(ready_file)
+        wheels = all(r.scenario.wheels.enabled for r in robots)  # every robot publishes them
+        parameters['ready_topics'] = ','.join(contract.start_topics(lockstep, wheels))
     command = [sys.executable, '-m', launch.RECORDER_MODULE, '--ros-args']
     for name, text in parameters.items():
         command += ['-p', f'{name}:={text}']
@@ -307,13 +317,17 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
     work_dir.mkdir(parents=True, exist_ok=True)
     bags: Dict[str, pathlib.Path] = {}
     fleet_commands: List[List[str]] = []
+    fleet_ready: List[pathlib.Path] = []
     if record is not None and bag_per_robot:
         bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap' for r in robots}
     elif record is not None:
         if in_process:
             raise ValueError('one fleet bag is recorded by a recorder process; in one process '
                              'use bag_per_robot')
-        fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep))
+        fleet_ready.append(work_dir / 'recorder_ready')
+        fleet_ready[-1].unlink(missing_ok=True)
+        fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep,
+                                                     fleet_ready[-1]))
     recorders = 1 if record is not None else 0
     base = 0 if lockstep or in_process else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in launch.NODES}
@@ -354,12 +368,14 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                 launchers.append(launch._InProcess(scenario, lockstep, context, robot.namespace,
                                                    executor, [], extra))
             else:
+                ready = [] if bag is None else [robot_dir / 'recorder_ready']
                 extra = [] if bag is None else [launch.recorder_command(
-                    bag, scenario, lockstep, robot.namespace)]
+                    bag, scenario, lockstep, robot.namespace, ready_file=ready[0])]
                 launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
-                                                   robot_dir, extra, env, priorities))
+                                                   robot_dir, extra, env, priorities,
+                                                   ready_files=ready))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
-        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep)
+        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep, fleet_ready)
         with scheduling.this_thread(scheduling.priority_for('monitor', base)):
             wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
                                                       lockstep, timeout)

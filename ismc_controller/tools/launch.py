@@ -90,6 +90,7 @@ class RunOutcome:
     controller_counters: dict = dataclasses.field(default_factory=dict)
     work_dir: Optional[str] = None
     bag: Optional[str] = None
+    timeline: Optional['Timeline'] = None
 
     def to_json(self) -> dict:
         """Return the JSON report: the scenario, metrics, failures, and wall figures apart."""
@@ -97,7 +98,76 @@ class RunOutcome:
                   'failures': self.failures, 'wall': self.wall}
         if self.bag is not None:
             report['bag'] = self.bag
+        if self.timeline is not None:
+            report['timeline'] = self.timeline.marks()
         return report
+
+
+class Timeline:
+    """
+    When each phase of a run ended, on the monotonic clock: where a run's wall time goes.
+
+    ``ismc_run`` starts it at its own process's start (:meth:`since_process_start`: the
+    interpreter's start-up and imports count), :func:`_run_sequence` marks the run's phases,
+    and ``ismc_run`` the check.  :meth:`marks` gives each mark's seconds since the origin (in
+    ``metrics.json`` as ``timeline``), :meth:`phases` the seconds between consecutive marks.
+    """
+
+    #: The marks, in the order a run passes them: mark → (short name of the phase that ends
+    #: there, what it holds).
+    PHASES = {'peers_started': ('start-up', "imports, this process's participant, the peers "
+                                'spawned'),
+              'matched': ('peers', 'the peers up and discovered'),
+              'plant_started': ('plant start', "the plant node created, or its process's "
+                                'start gate opened'),
+              'first_sample': ('first step', "the plant's peers found, its first step"),
+              'plant_finished': ('stepping', 'the run'),
+              'settled': ('last samples', "the monitor's last samples"),
+              'nodes_stopped': ('node stop', 'the nodes stopped, their last command '
+                                'acknowledged'),
+              'stopped': ('recorder stop', 'the recorder and extras stopped, the bag written'),
+              'summarised': ('metrics', "metrics; this process's participant closed"),
+              'checked': ('check', 'the bag checked, the report written')}
+
+    def __init__(self, origin: Optional[float] = None):
+        """Start at ``origin`` (a ``time.monotonic()`` value; None: now)."""
+        self.origin = time.monotonic() if origin is None else origin
+        self._marks: Dict[str, float] = {}
+
+    @classmethod
+    def since_process_start(cls) -> 'Timeline':
+        """Start at this process's start (``/proc/self/stat``; now where that is unknown)."""
+        try:
+            fields = pathlib.Path('/proc/self/stat').read_text().rsplit(')', 1)[1].split()
+            started = int(fields[19]) / os.sysconf('SC_CLK_TCK')  # since boot [s]
+            age = time.clock_gettime(time.CLOCK_BOOTTIME) - started
+            return cls(time.monotonic() - max(0.0, age))
+        except (OSError, ValueError, IndexError, AttributeError):
+            return cls()
+
+    def mark(self, name: str) -> None:
+        """Mark that the phase ending with ``name`` ended now (the first mark of a name holds)."""
+        self._marks.setdefault(name, time.monotonic())
+
+    def marks(self) -> Dict[str, float]:
+        """Return each mark's seconds since the origin, in the order they were made."""
+        return {name: at - self.origin for name, at in self._marks.items()}
+
+    def phases(self) -> Dict[str, float]:
+        """Return the seconds of each phase that was marked (from the previous mark)."""
+        out, last = {}, 0.0
+        for name, at in sorted(self.marks().items(), key=lambda item: item[1]):
+            out[name] = at - last
+            last = at
+        return out
+
+    def summary(self) -> str:
+        """Return one line: the total and each phase's seconds, by its short name."""
+        marks = self.marks()
+        total = max(marks.values(), default=0.0)
+        parts = [f'{self.PHASES.get(name, (name,))[0]} {seconds:.2f}'
+                 for name, seconds in self.phases().items()]
+        return f'wall time {total:.2f} s: ' + ', '.join(parts)
 
 
 #: The Fast DDS profile of the processes started here (a 100-ms heartbeat: the file says why).
@@ -219,19 +289,32 @@ def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
 
 
 def recorder_parameters(output: pathlib.Path, scenario: Scenario, lockstep: bool,
-                        compression: str = 'zstd') -> Dict[str, object]:
-    """Return the recorder's parameters for this run (one place, both run paths)."""
-    return {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
-            'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
-            'metadata_json': json.dumps(run_context(scenario, lockstep))}
+                        compression: str = 'zstd',
+                        ready_file: Optional[pathlib.Path] = None) -> Dict[str, object]:
+    """
+    Return the recorder's parameters for this run (one place, both run paths).
+
+    :param ready_file: the recorder creates it once it has matched a writer on every topic
+        the run publishes from its first step (:func:`contract.start_topics`).
+    """
+    parameters = {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
+                  'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
+                  'metadata_json': json.dumps(run_context(scenario, lockstep))}
+    if ready_file is not None:
+        parameters['ready_file'] = str(ready_file)
+        parameters['ready_topics'] = ','.join(
+            contract.start_topics(lockstep, scenario.wheels.enabled))
+    return parameters
 
 
 def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
-                     namespace: str = '', compression: str = 'zstd') -> List[str]:
+                     namespace: str = '', compression: str = 'zstd',
+                     ready_file: Optional[pathlib.Path] = None) -> List[str]:
     """Return the command line of an ``ismc_record`` process for this run."""
     import yaml
     command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
-    for name, value in recorder_parameters(output, scenario, lockstep, compression).items():
+    for name, value in recorder_parameters(output, scenario, lockstep, compression,
+                                           ready_file).items():
         if isinstance(value, bool):
             text = 'true' if value else 'false'
         elif name == 'metadata_json':
@@ -298,9 +381,16 @@ def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
 class _Launcher:
     """How the participants of a run are started, watched and stopped (one per layout)."""
 
+    #: Set by :func:`_run_sequence`: where ``stop`` marks ``nodes_stopped``.
+    timeline: Optional['Timeline'] = None
+
     def start_peers(self) -> None:
         """Start the extra participants, the reference publisher and the controller."""
         raise NotImplementedError
+
+    def peers_ready(self) -> bool:
+        """Tell whether the extras are ready for the run to start (the monitor is matched)."""
+        return True
 
     def peer_failures(self) -> List[str]:
         """Return why a peer is gone, if one is (checked while waiting and running)."""
@@ -324,26 +414,33 @@ class _Launcher:
 
 
 def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
-                  lockstep: bool, timeout: float) -> tuple:
+                  lockstep: bool, timeout: float, timeline: Optional[Timeline] = None) -> tuple:
     """
     Run the one sequence both layouts share.
 
+    :param timeline: where the phases are marked (None: not kept).
     :return: (wall seconds of the run from the first sample, failures).
     """
     from ismc_controller.ros.node_main import spin_for
     failures: List[str] = []
     interrupted = False
     wall_run = 0.0
+    timeline = timeline if timeline is not None else Timeline()
+    launcher.timeline = timeline
     try:
         launcher.start_peers()
+        timeline.mark('peers_started')
         deadline = time.monotonic() + MATCH_TIMEOUT
-        while not monitor.matched() and time.monotonic() < deadline:
+        while not (monitor.matched() and launcher.peers_ready()) \
+                and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
             failures += launcher.peer_failures()
             if failures:
                 break
         if not failures:
+            timeline.mark('matched')
             launcher.start_plant()
+            timeline.mark('plant_started')
             started = time.monotonic()
             first = None
             deadline = started + timeout
@@ -353,11 +450,13 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                 progress.update(_received(monitor) // len(contract.METRIC_TOPICS))
                 if first is None and _started(monitor):
                     first = time.monotonic()
+                    timeline.mark('first_sample')
                 gone = launcher.peer_failures()
                 if gone:
                     failures += gone
                     break
             wall_run = time.monotonic() - (first or started)
+            timeline.mark('plant_finished')
             progress.close()
             if launcher.plant_running():
                 failures.append(f'the run did not finish within {timeout:g} s')
@@ -383,11 +482,13 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
                                      deadline + SETTLE_TIMEOUT)
                 elif not lockstep and time.monotonic() - idle_since > DRAIN_IDLE:
                     break
+            timeline.mark('settled')
     except KeyboardInterrupt:
         interrupted = True
         failures.append('interrupted')
     finally:
         failures += launcher.stop(interrupted)
+        timeline.mark('stopped')
     return wall_run, failures
 
 
@@ -626,7 +727,8 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
                    timeout: float = 600.0, domain_id: Optional[int] = None,
                    executor_kind: str = 'events', extra_nodes=(),
                    reference_rate: Optional[float] = None, rt_priority: int = 0,
-                   metrics_only: bool = False, faults=None) -> RunOutcome:
+                   metrics_only: bool = False, faults=None,
+                   timeline: Optional[Timeline] = None) -> RunOutcome:
     """
     Run the three nodes and a monitor in one executor with a private context.
 
@@ -645,23 +747,30 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         subscriber costs the loop, and the publishers skip what nobody reads); default: all.
     :param faults: a :class:`~ismc_controller.core.faults.FaultParams`: insert the fault relay
         between plant and controller (lock-step; :mod:`ismc_controller.tools.robustness`).
+    :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
+        new one from now).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
     namespace = contract.qualify_namespace(namespace)
+    timeline = timeline if timeline is not None else Timeline()
     if faults is not None:
         from ismc_controller.tools.robustness import with_relay
         scenario = with_relay(scenario)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
-        return _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
-                               executor_kind, list(extra_nodes), reference_rate, metrics_only,
-                               faults)
+        outcome = _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
+                                  executor_kind, list(extra_nodes), reference_rate,
+                                  metrics_only, faults, timeline)
+    timeline.mark('summarised')
+    outcome.timeline = timeline
+    return outcome
 
 
 def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
-                    reference_rate, metrics_only=False, faults=None) -> RunOutcome:
+                    reference_rate, metrics_only=False, faults=None,
+                    timeline=None) -> RunOutcome:
     context = _private_context(domain_id)
     nodes: list = []
     try:
@@ -675,7 +784,7 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
         launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra,
                               faults)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                           timeout)
+                                           timeout, timeline)
         plant = launcher.plant
         wall_run = (plant.wall_time or 0.0) if plant is not None else wall_run
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
@@ -711,12 +820,21 @@ RELAY_REMAPS = ('-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
 
 class _Processes(_Launcher):
     def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
-                 prefixes=None, link=None):
+                 prefixes=None, link=None, ready_files=()):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
         self._link = link
         self._work_dir, self._extra, self._env = work_dir, extra, env
         self._priorities = priorities or {}   # process name → SCHED_FIFO priority (0: normal)
         self._prefixes = dict(prefixes or {})  # process name → command prefix (another host)
+        # The plant's process starts with its peers (its start-up and discovery overlap
+        # theirs: about a second of every run) and waits for this file, created once the
+        # monitor has matched the peers (sim_plant's start_gate).
+        self._gate = work_dir / 'start_gate'
+        self._gate.unlink(missing_ok=True)
+        self._ready_files = [pathlib.Path(f) for f in ready_files]  # the recorders' (extras)
+        for ready in self._ready_files:
+            ready.unlink(missing_ok=True)
+        scenario = scenario.replace(plant_node={'start_gate': str(self._gate)})
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}
@@ -741,16 +859,20 @@ class _Processes(_Launcher):
             self._start(f'extra_{index}', command)
         if self._link is not None:
             self._start('link_relay', link_relay_command(self._link, self._namespace))
-        for name in ('reference_publisher', 'ismc_controller'):
+        for name in ('reference_publisher', 'ismc_controller', 'sim_plant'):
             self._node(name)
+
+    def peers_ready(self):
+        return all(ready.exists() for ready in self._ready_files)
 
     def peer_failures(self):
         return [f'{name} exited early with {process.returncode}'
                 for name, process in self.processes.items()
-                if name != 'sim_plant' and process.poll() is not None]
+                if process.poll() is not None
+                and (name != 'sim_plant' or not self._gate.exists())]
 
     def start_plant(self):
-        self._node('sim_plant')
+        self._gate.touch()
 
     def plant_running(self):
         return self.processes['sim_plant'].poll() is None
@@ -762,6 +884,8 @@ class _Processes(_Launcher):
     def stop(self, interrupted):
         nodes_first = {n: p for n, p in self.processes.items() if not n.startswith('extra_')}
         codes = stop_processes(nodes_first)
+        if self.timeline is not None:
+            self.timeline.mark('nodes_stopped')
         codes.update(stop_processes({n: p for n, p in self.processes.items()
                                      if n.startswith('extra_')}))
         for handle in self._logs.values():
@@ -777,7 +901,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                   extra_processes=(), record: Optional[pathlib.Path] = None,
                   reference_rate: Optional[float] = None, rt_priority: int = 0,
                   node_prefixes: Optional[Dict[str, List[str]]] = None,
-                  link=None) -> RunOutcome:
+                  link=None, timeline: Optional[Timeline] = None) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -799,10 +923,13 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :param link: a :class:`~ismc_controller.core.link.LinkParams`: put the link relay (a
         degraded network, real time) between plant and controller, at the loop's priority;
         commands become TwistStamped (the relay's type).  Its log is ``link_relay.log``.
+    :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
+        new one from now).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
     _require_discovery_range()
+    timeline = timeline if timeline is not None else Timeline()
     namespace = contract.qualify_namespace(namespace)
     base = 0 if lockstep else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
@@ -811,14 +938,20 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         scenario = with_relay(scenario)
         priorities['link_relay'] = scheduling.priority_for('link_relay', base)
     extra = [list(c) for c in extra_processes]
-    if record is not None:
-        priorities[f'extra_{len(extra)}'] = scheduling.priority_for('recorder', base)
-        extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace))
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_run_'))
     work_dir.mkdir(parents=True, exist_ok=True)
+    ready_files = []
+    if record is not None:
+        priorities[f'extra_{len(extra)}'] = scheduling.priority_for('recorder', base)
+        ready_files.append(work_dir / 'recorder_ready')
+        extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace,
+                                      ready_file=ready_files[-1]))
     with scheduling.this_thread(scheduling.priority_for('monitor', base)):
         outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
-                                 record, reference_rate, priorities, node_prefixes, link)
+                                 record, reference_rate, priorities, node_prefixes, link,
+                                 timeline, ready_files)
+    timeline.mark('summarised')
+    outcome.timeline = timeline
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)
@@ -826,7 +959,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
 
 
 def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
-                   reference_rate, priorities, node_prefixes=None, link=None) -> RunOutcome:
+                   reference_rate, priorities, node_prefixes=None, link=None,
+                   timeline=None, ready_files=()) -> RunOutcome:
     context = _private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
@@ -840,9 +974,9 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
         scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
                            reference_rate, _cmd_subscribers(monitor, len(extra), link))
         launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment(), priorities, node_prefixes, link)
+                              ros_environment(), priorities, node_prefixes, link, ready_files)
         wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                           timeout)
+                                           timeout, timeline)
         outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
         monitor.destroy_node()
     finally:

@@ -41,7 +41,7 @@ from ismc_controller.system.scenarios import dump_scenario, load_scenario
 from ismc_controller.tools import scheduling
 from ismc_controller.tools.launch import (DISCOVERY_VARIABLE, in_process_recorder,
                                           plant_report, run_in_process, run_processes,
-                                          RunOutcome)
+                                          RunOutcome, Timeline)
 
 
 def format_metrics(outcome: RunOutcome) -> str:
@@ -86,6 +86,7 @@ def format_metrics(outcome: RunOutcome) -> str:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
+    timeline = Timeline.since_process_start()
     parser = argparse.ArgumentParser(
         prog='ismc_run', description=__doc__.strip().split('\n')[0],
         epilog='exit status: 0 the run passes (ismc_check on its bag, or its live metrics); '
@@ -175,14 +176,15 @@ def main(argv: Optional[List[str]] = None) -> int:
             # the loop; a recorder, if any, keeps the rest).
             outcome = run_in_process(scenario, lockstep=lockstep, namespace=args.namespace,
                                      extra_nodes=extra, reference_rate=args.reference_rate,
-                                     rt_priority=rt_priority, metrics_only=lockstep)
+                                     rt_priority=rt_priority, metrics_only=lockstep,
+                                     timeline=timeline)
             if record is not None:
                 outcome.bag = str(record)
         else:
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
                                     work_dir=out / 'logs', record=record,
                                     reference_rate=args.reference_rate,
-                                    rt_priority=rt_priority)
+                                    rt_priority=rt_priority, timeline=timeline)
     except RuntimeError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
@@ -192,19 +194,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     finally:
         if viewer is not None and viewer.stop() not in (0, None):
             print(f'ismc_run: ismc_foxglove failed (log: {viewer.log})', file=sys.stderr)
+    interrupted = 'interrupted' in outcome.failures
+    passed, lines = (False, []) if interrupted else verdict(
+        outcome, use_spec=not changed,
+        why_not=f'the run is not {scenario.name} as specified ({", ".join(changed)}): '
+        'invariants only')
+    timeline.mark('checked')
     (out / 'metrics.json').write_text(json.dumps(outcome.to_json(), indent=2) + '\n',
                                       encoding='utf-8')
     print(format_metrics(outcome))
     if not lockstep:
         print(f'  {scheduling_line}')
+    print(f'  {timeline.summary()}')
     print(f'  metrics written to {out / "metrics.json"}')
     if outcome.bag is not None:
         print(f'  recorded to {outcome.bag} (check it: ismc_check {outcome.bag})')
-    if 'interrupted' in outcome.failures:
+    if interrupted:
         return 130
-    passed, lines = verdict(outcome, use_spec=not changed,
-                            why_not=f'the run is not {scenario.name} as specified '
-                            f'({", ".join(changed)}): invariants only')
     for line in lines:
         print(line)
     return 1 if outcome.failures or not passed else 0

@@ -39,7 +39,10 @@ TwistStamped, the one stamped t_k (late or repeated ones are ignored); with Twis
 one received after step k was published.  No command within ``lockstep_timeout`` (wall clock):
 the step proceeds with the held (or zero) command and counts as missed.  Before step 0 the
 plant waits (up to ``start_timeout``) until something subscribes ``odom`` and ``/clock`` and
-publishes ``cmd_vel``.  The run ends after step N = duration·odom_rate has been answered.
+publishes ``cmd_vel``, and, if ``start_gate`` names a file, until that file exists (``ismc_run``
+starts the plant's process beside its peers, so that its start-up and discovery overlap
+theirs, and opens the gate once its monitor and recorder have matched them).  The run ends
+after step N = duration·odom_rate has been answered.
 
 Real time (``lockstep: false``): once the same peers are there (or ``start_timeout`` passed),
 a timer at ``odom_rate`` on the node clock integrates over the elapsed time and publishes
@@ -66,6 +69,7 @@ A command with NaN/Inf is refused and counted; the held command stays in force.
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from typing import Optional, Tuple
@@ -76,7 +80,7 @@ from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, s
                                          step_count)
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, WARN
-from ismc_controller.ros.node_main import node_help, run_node
+from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -346,6 +350,9 @@ class SimPlantNode(Node):
             missing.append(f'{clock_wanted - clock_subscribers} '
                            '/clock subscriber(s) (the reference publisher, the nodes on sim '
                            'time)')
+        if self._options.start_gate and not os.path.exists(self._options.start_gate):
+            missing.append(f'the start gate {self._options.start_gate} (opened by ismc_run once '
+                           'its monitor has matched the peers)')
         if not missing:
             return True
         waited = time.monotonic() - self._created
@@ -544,4 +551,4 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    exit_process(main())
