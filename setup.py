@@ -57,7 +57,7 @@ setup(
             'reference_publisher = ismc_controller.ros.reference_node:main',
             'ismc_controller = ismc_controller.ros.controller_node:main',
             'sim_plant = sim_plant.ros.plant_node:main',
-            'ismc_run = ismc_controller.tools.run:main',
+            'ismc_run = ismc_controller.tools.run:cli',
             'ismc_record = ismc_controller.ros.recorder_node:main',
             'ismc_play = ismc_controller.ros.player:main',
             'ismc_check = ismc_controller.bag.check.cli:main',

@@ -35,13 +35,13 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_NAME = 'ismc_controller'
 
-# The console scripts the README, the launch code and the tests rely on: script -> module:main.
+# The console scripts the README, the launch code and the tests rely on: script -> entry point.
 EXPECTED_CONSOLE_SCRIPTS = {
     'ismc_demo': 'ismc_controller.tools.demo:main',
     'reference_publisher': 'ismc_controller.ros.reference_node:main',
     'ismc_controller': 'ismc_controller.ros.controller_node:main',
     'sim_plant': 'sim_plant.ros.plant_node:main',
-    'ismc_run': 'ismc_controller.tools.run:main',
+    'ismc_run': 'ismc_controller.tools.run:cli',
     'ismc_record': 'ismc_controller.ros.recorder_node:main',
     'ismc_play': 'ismc_controller.ros.player:main',
     'ismc_check': 'ismc_controller.bag.check.cli:main',

@@ -391,5 +391,17 @@ def _text_table(header, rows) -> str:
     return '\n'.join(lines)
 
 
+def cli() -> None:
+    """
+    Run ``ismc_run``: :func:`main`, then end the process without the teardown.
+
+    Once ``main()`` has returned, every node is stopped and this process's participant is
+    gone; :func:`~ismc_controller.ros.node_main.exit_process` skips the ~0.2 s the
+    interpreter's exit adds after that.
+    """
+    from ismc_controller.ros.node_main import exit_process
+    exit_process(main())
+
+
 if __name__ == '__main__':
-    raise SystemExit(main())
+    cli()
