@@ -82,7 +82,8 @@ def test_recorded_run_starts_once_its_recorder_is_ready_through_the_plants_gate(
         found = re.search(r'\[(\d+\.\d+)\] \[[^]]+\]: ' + text, (logs / name).read_text())
         assert found, f'{name}: no {text!r}'
         return float(found.group(1))
-    ready = logged('extra_0.log', 'ready: ')
+    assert logged('extra_0.log', 'ready: ')
+    ready = (logs / 'recorder_ready').stat().st_mtime
     created = logged('sim_plant.log', 'plant at ')
     started = logged('sim_plant.log', 'lock-step run starts')
     gate = (logs / 'start_gate').stat().st_mtime
@@ -160,25 +161,22 @@ def test_record_play_record_reproduces_the_message_sequence(recorded_run, tmp_pa
         assert len(b) == len(a), topic
         if topic != '/clock':
             assert [stamp_of(x, topic) for x in a] == [stamp_of(x, topic) for x in b]
-    # Timing: the replayed recorder's clock is the played /clock, so each odometry's log time
-    # is the value of the last /clock played before it (the player keeps the original log
-    # times), up to scheduling jitter: measured one 5 ms tick, every message, at 1x and 2x.
-    # Not the original log times themselves (what this compared before, and failed on in 4
-    # suite runs): those are the first recorder's receipt on its sim clock, which lags the
-    # loop by however far that recorder fell behind — measured in one suite run, up to 265 ms
-    # of sim time in the middle of the run, the same in every replay of that bag.
+    # Timing: the second recorder logs on the played /clock, and takes its sim time from the
+    # /clock it records itself, in order with everything else it takes; so each odometry's
+    # log time is the value of the last /clock played before it (the player keeps the
+    # original log times).  Not the original log times themselves: those are the first
+    # recorder's receipt on its sim clock.  Before the recorder followed its own /clock,
+    # rclpy's time source (depth 1: the newest clock only) ran ahead of what the recorder
+    # still had queued: over 10 runs up to 20 of the 401 odometries more than 20 ms off, in
+    # stretches of 235-395 ms and once 980 ms.  Since: 0 ns off, every odometry of 5 runs.
+    # At most one tick is allowed: a clock and the odometry after it come from different
+    # writers, whose order on arrival DDS does not promise.
     clock_log, clock_value = (np.array(column) for column in zip(*clocks))
     before = np.searchsorted(clock_log, original_log, side='right') - 1
     assert (before >= 0).all()
     difference = np.abs(replayed_log - clock_value[before])
-    assert np.median(difference) <= 10_000_000    # two ticks
-    # The rest is the second recorder's own lag (one SingleThreadedExecutor reading a 2x
-    # replay, ~2000 messages/s): over 10 runs on an idle machine, at most 20 of the 401
-    # odometries more than 20 ms off, in stretches of 235-395 ms and once 980 ms, with the
-    # player's own participant on either Fast DDS profile.  A drift of the player would move
-    # most of them, and a lost /clock all after it.
-    assert np.mean(difference > 20_000_000) <= 0.1, np.sort(difference)[-20:]
-    assert difference.max() <= 2_000_000_000, np.sort(difference)[-20:]
+    assert np.median(difference) == 0, np.sort(difference)[-20:]
+    assert difference.max() <= 5_000_000, np.sort(difference)[-20:]   # one tick at 200 Hz
 
 
 def stamp_of(cdr: bytes, topic: str):

@@ -24,7 +24,11 @@ The ``ros2 bag record`` of this package (rosbag2 is not available here), built o
 * Subscriptions are raw (the CDR bytes are written as received), reliable and deep
   (:func:`ismc_controller.ros.qos.recording_qos`), transient-local for the latched topics.
   Channel metadata ``offered_qos_profiles`` holds the QoS the publishers offer.
-* ``log_time`` = receive time on the node clock (sim time when ``use_sim_time``).
+* ``log_time`` = receive time on the node clock (sim time when ``use_sim_time``).  With
+  ``use_sim_time`` and ``/clock`` among the recorded topics, the sim time is the value of the
+  last ``/clock`` message this recorder has taken, in order with everything else it takes:
+  rclpy's time source keeps only the newest clock (depth 1), so a recorder behind a fast
+  lock-step run would log what is still queued at a time up to its lag later.
   ``publish_time`` = the DDS source timestamp when ``source_timestamps`` is true; rclpy 7.1.6's
   EventsExecutor fails on callbacks that take the message info ("SystemError: null argument
   to internal routine"), so that mode runs the SingleThreadedExecutor, which here keeps up
@@ -55,6 +59,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from ismc_controller.bag.qos import QosProfile
 from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
+from ismc_controller.ros import wire
 from ismc_controller.ros.node_main import exit_process, run_node
 from ismc_controller.ros.qos import recording_qos, to_rclpy
 from ismc_controller.system import contract
@@ -170,11 +175,18 @@ class Recorder(Node):
         self.path = output
         self._source_timestamps = self.get_parameter('source_timestamps').value
         self.executor_kind = 'single' if self._source_timestamps else 'events'
-        # One callback per spin (ros/node_main.py): spun in chunks, the EventsExecutor let
-        # this recorder's sim-time clock run ahead of the messages it was logging (measured,
-        # a bag played at 2x into it: log times off by a median of 0-20 ms and up to 335 ms,
-        # against <= 5 ms and 45 ms spun one callback at a time).  log_time is its promise.
-        self.spin_in_chunks = False
+        # The sim time of log_time: the recorded /clock itself, when it is recorded.
+        clock_topic = self.resolve_topic_name(contract.CLOCK)
+        self._clock_topic = clock_topic if self.get_parameter('use_sim_time').value and any(
+            resolved == clock_topic for _, resolved in self._targets(
+                self.get_parameter('topics').value, namespaces)) else None
+        self._sim_now: List[Optional[int]] = [None]   # the last /clock taken [ns]
+        # Otherwise one callback per spin (ros/node_main.py): spun in chunks, the
+        # EventsExecutor let the node's sim-time clock run ahead of the messages it was
+        # logging (measured, a bag played at 2x into it: log times off by a median of 0-20 ms
+        # and up to 335 ms, against <= 5 ms and 45 ms spun one callback at a time).  Following
+        # the recorded /clock, chunks are safe, and a third of the recorder's CPU cheaper.
+        self.spin_in_chunks = self._clock_topic is not None
         known = dict(KNOWN_TOPICS)
         if self.get_parameter('stamped_cmd_vel').value:
             known[contract.CMD_VEL] = (contract.cmd_vel_type(True), known[contract.CMD_VEL][1])
@@ -253,16 +265,27 @@ class Recorder(Node):
         self.counts[topic] = 0
         clock = self.get_clock()
         writer = self.writer
-
         counts = self.counts
+        sim_now = self._sim_now
+        if topic == self._clock_topic:
+            def now_of(data: bytes) -> int:
+                sim_now[0] = wire.read_clock(data)
+                return sim_now[0]
+        elif self._clock_topic is not None:
+            def now_of(data: bytes) -> int:
+                value = sim_now[0]
+                return clock.now().nanoseconds if value is None else value
+        else:
+            def now_of(data: bytes) -> int:
+                return clock.now().nanoseconds
 
         def callback(data: bytes) -> None:
-            now = clock.now().nanoseconds
+            now = now_of(data)
             writer.write(topic, data, now, now)
             counts[topic] += 1
 
         def callback_with_info(data: bytes, info: dict) -> None:
-            writer.write(topic, data, clock.now().nanoseconds,
+            writer.write(topic, data, now_of(data),
                          int(info.get('source_timestamp', 0)))
             counts[topic] += 1
 
