@@ -85,3 +85,15 @@ def test_bench_writes_the_rows_and_exits_zero_when_a_target_is_missed(
     not_met = [line for line in printed.out.splitlines() if 'not met:' in line]
     assert not_met and 'broken' in not_met[0] and 'missed' in not_met[0]
     assert 'no such thing' in printed.err
+
+
+def test_cpu_steal_is_read_from_proc_stat():
+    before = bench.cpu_counters('cpu  100 0 50 800 10 0 5 40 0 0\ncpu0 1 2 3\n')
+    after = bench.cpu_counters('cpu  150 0 70 900 10 0 5 60 0 0\n')
+    assert before == (40, 1005) and after == (60, 1195)
+    assert bench.steal_percent(before, after) == pytest.approx(100 * 20 / 190)
+    assert bench.steal_percent(None, after) is None
+    assert bench.steal_percent(after, after) is None
+    assert bench.cpu_counters('garbage') is None
+    live = bench.cpu_counters()
+    assert live is None or (0 <= live[0] <= live[1])

@@ -58,6 +58,9 @@ registered with :func:`figure`; figures share baselines through :meth:`Bench.onc
 * ``viewer_…`` — a lock-step three-process run with ``ismc_foxglove`` and no client, and with
   a client on every channel, against no viewer, interleaved
   (:func:`ismc_controller.tools.viewer.bench_viewer`);
+* ``lockstep_modes`` — the cross-process replica, run after run, against the hypervisor's
+  CPU steal over each run: their correlation (context: what the two modes of the
+  cross-process rate follow); the machine object holds the steal over the whole bench;
 * ``fleet_scale`` — lock-step steps/s of 1, 2, 4, 8, 16 robots against N times one robot
   (:func:`ismc_controller.tools.fleet.bench_fleet_scale`; printed as its own table).
 
@@ -670,6 +673,67 @@ def viewer_figure(bench: Bench) -> List[Row]:
             for label in ('bridge, no client', 'bridge + client on every channel')]
 
 
+def cpu_counters(stat: Optional[str] = None) -> Optional[Tuple[int, int]]:
+    """
+    Return (steal, total) jiffies of all CPUs from ``/proc/stat`` (None where unreadable).
+
+    Steal is the time the hypervisor gave this VM's virtual CPUs to someone else: on this
+    machine (a Firecracker VM) 3-25 % while the figures ran, and the slow mode of the
+    cross-process lock-step rate follows it (:func:`lockstep_modes_figure`).
+
+    :param stat: the text of ``/proc/stat`` (None: read it).
+    """
+    try:
+        text = stat if stat is not None else pathlib.Path('/proc/stat').read_text()
+        words = text.splitlines()[0].split()
+        fields = [int(v) for v in words[1:]]
+    except (OSError, ValueError, IndexError):
+        return None
+    if words[0] != 'cpu' or len(fields) < 4:
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_percent(before, after) -> Optional[float]:
+    """Return the share of CPU time stolen between two :func:`cpu_counters` readings [%]."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+
+
+@figure('lockstep_modes')
+def lockstep_modes_figure(bench: Bench) -> List[Row]:
+    """
+    Time the cross-process replica, run after run, against the CPU steal during each run.
+
+    The cross-process lock-step rate was bimodal in earlier sessions (the package and its
+    replica alike, ~320 or ~630-1300 steps/s in the same hour).  Each sample here is one
+    replica run (three processes' shape, a monitor on every topic; no package code) with
+    the hypervisor's steal over it; the row's value is their correlation.  Measured here
+    over 16 runs: -0.86.
+    """
+    from ismc_controller.tools import bench_graph as graph
+    import numpy as np
+    samples = []
+    for _ in range(4 if bench.quick else 12):
+        before = cpu_counters()
+        rate = _rate(graph.replica_processes(2000, graph.MONITOR_ALL))
+        steal = steal_percent(before, cpu_counters())
+        if rate is not None and steal is not None:
+            samples.append((rate, steal))
+            print(f'  replica {rate:6.0f} steps/s, CPU steal {steal:4.1f} %', flush=True)
+    if len(samples) < 3:
+        return [row('lockstep_modes', None, 'correlation', 'cpu_steal_percent', None)]
+    rates, steals = (np.array(column) for column in zip(*samples))
+    correlation = float(np.corrcoef(rates, steals)[0, 1]) if steals.std() > 0 else None
+    print(f'  {len(samples)} runs: replica {rates.min():.0f}-{rates.max():.0f} steps/s, CPU '
+          f'steal {steals.min():.1f}-{steals.max():.1f} %', flush=True)
+    return [row('lockstep_modes', correlation, 'correlation (replica steps/s, CPU steal)',
+                'replica_processes_per_run', None),
+            row('lockstep_modes', float(rates.max() / rates.min()),
+                'x (fastest / slowest replica run)', 'replica_processes_per_run', None)]
+
+
 @figure('fleet_scale')
 def fleet_scale_figure(bench: Bench) -> List[Row]:
     """Time fleets of 1, 2, 4, 8, 16 robots in lock-step against N times one robot."""
@@ -750,6 +814,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     repeat = args.repeat or (1 if args.quick else 3)
     info = machine()
+    counters = cpu_counters()
     rows: List[Row] = []
     with tempfile.TemporaryDirectory(prefix='ismc_bench_') as directory:
         bench = Bench(args.quick, repeat, pathlib.Path(directory), args.memory_duration,
@@ -766,9 +831,12 @@ def main(argv: Optional[List[str]] = None) -> int:
                 new = [row(name, None, '', 'failed', None, ('value', '>=', 0.0))]
             rows.extend(new)
             print(f'  ({time.monotonic() - start:.0f} s)', flush=True)
+    info['cpu_steal_percent'] = steal_percent(counters, cpu_counters())  # the hypervisor's
+    steal = info['cpu_steal_percent']
     print(f'machine: {info["cores"]} cores, {info["cpu_model"]}, Python {info["python"]}, '
           f'rclpy {info["rclpy"]}, Fast DDS {info["fast_dds"]}, load average at start '
-          f'{info["load_average_at_start"]}')
+          f'{info["load_average_at_start"]}, CPU steal over the run '
+          + ('unknown' if steal is None else f'{steal:.1f} %'))
     print(table(rows))
     missed = [r for r in rows if r.met is False]
     print(f'{len(rows) - len(missed)} of {len(rows)} rows meet their target or have none; '
