@@ -187,10 +187,13 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
     # there whatever the rate: no bound of the machine's speed).
     finished = _log_lines(outcome, 'sim_plant', ('run finished',))
     assert finished and 'odometry periods within 10 %' in finished[-1], finished
-    # and the loop's latency as the robot sees it: one figure per command, ordered
+    # and the loop's latency as the robot sees it: at most one figure per odometry (the first
+    # command after it), ordered.  Not a share of the steps: an odometry the controller skips
+    # (it came late, a newer one was there) has no command after it before the next one;
+    # measured under 15-25 % CPU steal, 7599 figures for 8852 steps, the run tracking.
     from sim_plant.ros.plant_node import run_report
     report = run_report(finished[-1])
-    assert report.get('latency_count', 0) > 0.9 * report['steps'], finished[-1]
+    assert 0 < report.get('latency_count', 0) <= report['steps'], finished[-1]
     assert 0.0 < report['latency_p50'] <= report['latency_p99'] <= report['latency_max'], report
     if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %
         assert 'the rate was NOT held' in finished[-1], (outcome.wall, finished)

@@ -181,12 +181,14 @@ class Recorder(Node):
             resolved == clock_topic for _, resolved in self._targets(
                 self.get_parameter('topics').value, namespaces)) else None
         self._sim_now: List[Optional[int]] = [None]   # the last /clock taken [ns]
-        # Otherwise one callback per spin (ros/node_main.py): spun in chunks, the
-        # EventsExecutor let the node's sim-time clock run ahead of the messages it was
-        # logging (measured, a bag played at 2x into it: log times off by a median of 0-20 ms
-        # and up to 335 ms, against <= 5 ms and 45 ms spun one callback at a time).  Following
-        # the recorded /clock, chunks are safe, and a third of the recorder's CPU cheaper.
-        self.spin_in_chunks = self._clock_topic is not None
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        # On sim time without /clock recorded, one callback per spin (ros/node_main.py):
+        # spun in chunks, the EventsExecutor let the node's sim-time clock run ahead of the
+        # messages it was logging (measured, a bag played at 2x into it: log times off by a
+        # median of 0-20 ms and up to 335 ms, against <= 5 ms and 45 ms spun one callback at
+        # a time).  Following the recorded /clock, or on the wall clock (the receipt time,
+        # chunks or not), chunks are safe, and a third of the recorder's CPU cheaper.
+        self.spin_in_chunks = self._clock_topic is not None or not self._sim_time
         known = dict(KNOWN_TOPICS)
         if self.get_parameter('stamped_cmd_vel').value:
             known[contract.CMD_VEL] = (contract.cmd_vel_type(True), known[contract.CMD_VEL][1])
@@ -275,9 +277,14 @@ class Recorder(Node):
             def now_of(data: bytes) -> int:
                 value = sim_now[0]
                 return clock.now().nanoseconds if value is None else value
-        else:
+        elif self._sim_time:
             def now_of(data: bytes) -> int:
                 return clock.now().nanoseconds
+        else:
+            # The node's clock off sim time is the system clock, CLOCK_REALTIME, as this
+            # (without the Time object Clock.now() builds per message).
+            def now_of(data: bytes) -> int:
+                return time.time_ns()
 
         def callback(data: bytes) -> None:
             now = now_of(data)
