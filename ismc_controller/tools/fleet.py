@@ -167,6 +167,8 @@ class _Fleet(launch._Launcher):
             results = [launcher.stop(interrupted) for launcher in self.launchers]
         for name, result in zip(self._names, results):
             failures += [f'{name}: {f}' for f in result]
+        if self.timeline is not None:
+            self.timeline.mark('nodes_stopped')
         codes = launch.stop_processes(self._processes)
         for log in self._logs:
             log.close()
@@ -287,7 +289,8 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
               work_dir: Optional[pathlib.Path] = None, record: Optional[pathlib.Path] = None,
               bag_per_robot: bool = False, in_process: bool = False,
               reference_rate: Optional[float] = None,
-              domain_id: Optional[int] = None, rt_priority: int = 0) -> FleetOutcome:
+              domain_id: Optional[int] = None, rt_priority: int = 0,
+              timeline: Optional[launch.Timeline] = None) -> FleetOutcome:
     """
     Run a fleet: every robot's three nodes, in its namespace, together.
 
@@ -301,6 +304,7 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
     :param in_process: every node in this process, in one executor (else 3 processes per
         robot).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
+    :param timeline: where the run's phases are marked (:class:`launch.Timeline`).
     :param domain_id: in-process only: the ROS domain (None: ROS_DOMAIN_ID).
     :param rt_priority: real time, as processes: every robot's nodes (and its recorder with
         ``bag_per_robot``) at the SCHED_FIFO priorities of a solo run on this base, the
@@ -373,12 +377,12 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                     bag, scenario, lockstep, robot.namespace, ready_file=ready[0])]
                 launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
                                                    robot_dir, extra, env, priorities,
-                                                   ready_files=ready))
+                                                   ready_files=ready, early_plant=False))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
         fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep, fleet_ready)
         with scheduling.this_thread(scheduling.priority_for('monitor', base)):
             wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
-                                                      lockstep, timeout)
+                                                      lockstep, timeout, timeline)
         outcomes = []
         prefixes = tuple(f'{r.namespace}: ' for r in robots)
         shared = [f for f in failures if not f.startswith(prefixes)]

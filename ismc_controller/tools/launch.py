@@ -820,7 +820,7 @@ RELAY_REMAPS = ('-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
 
 class _Processes(_Launcher):
     def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
-                 prefixes=None, link=None, ready_files=()):
+                 prefixes=None, link=None, ready_files=(), early_plant=True):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
         self._link = link
         self._work_dir, self._extra, self._env = work_dir, extra, env
@@ -828,13 +828,17 @@ class _Processes(_Launcher):
         self._prefixes = dict(prefixes or {})  # process name → command prefix (another host)
         # The plant's process starts with its peers (its start-up and discovery overlap
         # theirs: about a second of every run) and waits for this file, created once the
-        # monitor has matched the peers (sim_plant's start_gate).
+        # monitor has matched the peers (sim_plant's start_gate).  Not in a fleet
+        # (early_plant false): there 3N processes starting at once on two cores made
+        # discovery slower than the overlap gains (16 robots: 120-168 s against 124 s).
+        self._early = early_plant
         self._gate = work_dir / 'start_gate'
         self._gate.unlink(missing_ok=True)
         self._ready_files = [pathlib.Path(f) for f in ready_files]  # the recorders' (extras)
         for ready in self._ready_files:
             ready.unlink(missing_ok=True)
-        scenario = scenario.replace(plant_node={'start_gate': str(self._gate)})
+        if early_plant:
+            scenario = scenario.replace(plant_node={'start_gate': str(self._gate)})
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}
@@ -859,7 +863,8 @@ class _Processes(_Launcher):
             self._start(f'extra_{index}', command)
         if self._link is not None:
             self._start('link_relay', link_relay_command(self._link, self._namespace))
-        for name in ('reference_publisher', 'ismc_controller', 'sim_plant'):
+        for name in ('reference_publisher', 'ismc_controller') \
+                + (('sim_plant',) if self._early else ()):
             self._node(name)
 
     def peers_ready(self):
@@ -872,7 +877,9 @@ class _Processes(_Launcher):
                 and (name != 'sim_plant' or not self._gate.exists())]
 
     def start_plant(self):
-        self._gate.touch()
+        if not self._early:
+            self._node('sim_plant')
+        self._gate.touch()   # early: the plant's run starts; else it says when it was started
 
     def plant_running(self):
         return self.processes['sim_plant'].poll() is None

@@ -132,7 +132,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
     if args.robots is not None or args.fleet:
-        return fleet_main(args)
+        return fleet_main(args, timeline)
     if not args.scenario:
         parser.error('a scenario is needed (or --fleet FILE)')
     if args.bag_per_robot:
@@ -271,10 +271,11 @@ def _scenario_changes(args) -> dict:
     return plant
 
 
-def fleet_main(args) -> int:
+def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     """``ismc_run SCENARIO --robots N`` / ``ismc_run --fleet FILE``: run a fleet, one table."""
     from ismc_controller.system.fleet import fleet_of, load_fleet
     from ismc_controller.tools.fleet import run_fleet
+    timeline = timeline if timeline is not None else Timeline()
     try:
         if args.fleet:
             robots = load_fleet(args.fleet, args.scenario)
@@ -310,7 +311,8 @@ def fleet_main(args) -> int:
     try:
         outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
                             bag_per_robot=args.bag_per_robot, in_process=args.in_process,
-                            reference_rate=args.reference_rate, rt_priority=rt_priority)
+                            reference_rate=args.reference_rate, rt_priority=rt_priority,
+                            timeline=timeline)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
@@ -371,6 +373,8 @@ def fleet_main(args) -> int:
     if record is not None:
         where = outcome.bag or f'{out}/<robot>/<robot>.mcap'
         print(f'  recorded to {where} (check it: ismc_check {outcome.bag or where})')
+    timeline.mark('checked')
+    print(f'  {timeline.summary()}')
     ok = not failed and not outcome.failures
     print(f'  fleet verdict: {"PASS" if ok else "FAIL"} ({len(robots) - len(failed)} of '
           f'{len(robots)} robots pass)')
