@@ -319,9 +319,10 @@ def exit_process(code: int) -> None:
     disposal sent to the others) and rcl's logging finished.  What the normal exit adds is
     ~0.2 s of nothing (measured with strace: 75 ms finalising the modules, then a 100-ms
     sleep in a static destructor of the DDS libraries), paid by every node that ``ismc_run``
-    stops, twice in a row (the nodes, then the recorder).  Used by the modules' ``__main__``
-    (``python -m``, as ``ismc_run`` starts them); the console scripts of ``ros2 run`` exit
-    normally, and so does a process measured by coverage (its data is written at exit).
+    stops, twice in a row (the nodes, then the recorder).  Used by the node modules'
+    ``__main__`` (``python -m``, as ``ismc_run`` starts them) and by ``ismc_run`` itself; the
+    nodes' console scripts (``ros2 run``) exit normally, and so does a process measured by
+    coverage (its data is written at exit).
 
     :param code: the exit code.
     """

@@ -175,13 +175,13 @@ class Recorder(Node):
         self.path = output
         self._source_timestamps = self.get_parameter('source_timestamps').value
         self.executor_kind = 'single' if self._source_timestamps else 'events'
+        targets = list(self._targets(self.get_parameter('topics').value, namespaces))
         # The sim time of log_time: the recorded /clock itself, when it is recorded.
-        clock_topic = self.resolve_topic_name(contract.CLOCK)
-        self._clock_topic = clock_topic if self.get_parameter('use_sim_time').value and any(
-            resolved == clock_topic for _, resolved in self._targets(
-                self.get_parameter('topics').value, namespaces)) else None
-        self._sim_now: List[Optional[int]] = [None]   # the last /clock taken [ns]
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        clock_topic = self.resolve_topic_name(contract.CLOCK)
+        self._clock_topic = clock_topic if self._sim_time and any(
+            resolved == clock_topic for _, resolved in targets) else None
+        self._sim_now: List[Optional[int]] = [None]   # the last /clock taken [ns]
         # On sim time without /clock recorded, one callback per spin (ros/node_main.py):
         # spun in chunks, the EventsExecutor let the node's sim-time clock run ahead of the
         # messages it was logging (measured, a bag played at 2x into it: log times off by a
@@ -201,7 +201,6 @@ class Recorder(Node):
         self._ready_file = self.get_parameter('ready_file').value
         self._ready_wanted: List[str] = []
         try:
-            targets = list(self._targets(self.get_parameter('topics').value, namespaces))
             # The channels in the order listed; the readers created in reverse: a writer
             # that waits for its readers before it sends (the plant on odom, the controller
             # on cmd_vel, each listed before the node's other topics) has then matched this
