@@ -23,15 +23,27 @@ CI run failed more often than not. A regression fails every run, a stall one run
 real-time run is run once more, and the test fails only if both fail. The first failure is not
 hidden: it is reported as a :class:`TimingRetryWarning` (pytest's warnings summary, in the CI
 log) with its whole report, and a double failure shows both.
+
+Each run's CPU steal (the hypervisor's, ``/proc/stat``) is measured and reported with its
+failure. Two failed runs during both of which the hypervisor took more than
+:data:`STARVED_PERCENT` of the CPU are skipped as inconclusive, with both reports: neither a
+pass nor a failure of the code. A failed run with the CPU there is a failure.
 """
 
 import pathlib
-from typing import Callable, TypeVar
+from typing import Callable, Optional, TypeVar
 import warnings
 
+from ismc_controller.tools.bench import cpu_counters, steal_percent
 import pytest
 
 T = TypeVar('T')
+
+#: A run during which the hypervisor took more than this share of the machine's CPU [%] says
+#: nothing about the code's real time: measured in a fresh-clone CI whose real-time test
+#: failed twice, 35-40 % stolen (load average 17-20) with the 500 Hz loop at 290-320 Hz;
+#: the runs that passed in this session's suites had 3-25 %.
+STARVED_PERCENT = 30.0
 
 
 class TimingRetryWarning(UserWarning):
@@ -48,18 +60,32 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     :param label: what the run is, for the warning and the failure.
     :returns: what the run that held returned.
     """
+    before = cpu_counters()
     try:
         return attempt(directory)
     except (AssertionError, pytest.fail.Exception) as failure:
-        first = f'{type(failure).__name__}: {failure}'
+        first_steal = steal_percent(before, cpu_counters())
+        first = f'{type(failure).__name__}: {failure}\n{_stolen(first_steal)}'
     again = directory / 'again'
     again.mkdir(exist_ok=True)
+    before = cpu_counters()
     try:
         result = attempt(again)
     except (AssertionError, pytest.fail.Exception) as failure:
+        second_steal = steal_percent(before, cpu_counters())
+        second = f'{type(failure).__name__}: {failure}\n{_stolen(second_steal)}'
+        if all(s is not None and s > STARVED_PERCENT for s in (first_steal, second_steal)):
+            # Not a pass: the machine gave neither run the CPU real time needs.
+            pytest.skip(f'{label}: inconclusive, the hypervisor took {first_steal:.0f} % and '
+                        f'{second_steal:.0f} % of the CPU in the two runs (> '
+                        f'{STARVED_PERCENT:g} %).\n--- first run:\n{first}\n--- second run:\n'
+                        f'{second}')
         pytest.fail(f'{label}: failed twice (a regression, not a stall).\n'
-                    f'--- first run:\n{first}\n--- second run:\n'
-                    f'{type(failure).__name__}: {failure}')
+                    f'--- first run:\n{first}\n--- second run:\n{second}')
     warnings.warn(TimingRetryWarning(f'{label}: the first run failed, the second held. '
                                      f'First run:\n{first}'))
     return result
+
+
+def _stolen(percent: Optional[float]) -> str:
+    return 'CPU steal over the run: ' + ('unknown' if percent is None else f'{percent:.1f} %')

@@ -1,0 +1,63 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The real-time tests' retry (``timing_retry.py``): a stall is retried, starvation skipped."""
+
+import pytest
+import timing_retry
+
+
+def _failing(directory):
+    raise AssertionError('RMS 8.6 mm')
+
+
+def _counters(*readings):
+    """Make cpu_counters return these (steal, total) readings in turn."""
+    values = iter(readings)
+    return lambda: next(values)
+
+
+def test_two_failures_with_the_cpu_there_fail(tmp_path, monkeypatch):
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (5, 100), (5, 100), (10, 200)))
+    with pytest.raises(pytest.fail.Exception,
+                       match='(?s)failed twice.*CPU steal over the run: 5.0 %'):
+        timing_retry.retry_once(_failing, tmp_path, 'a run')
+
+
+def test_two_failures_on_a_starved_machine_are_skipped_not_passed(tmp_path, monkeypatch):
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (40, 100), (40, 100), (80, 200)))
+    with pytest.raises(pytest.skip.Exception, match='(?s)inconclusive.*40 % and 40 %'):
+        timing_retry.retry_once(_failing, tmp_path, 'a run')
+
+
+def test_one_starved_failure_beside_one_with_the_cpu_fails(tmp_path, monkeypatch):
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (40, 100), (40, 100), (41, 200)))
+    with pytest.raises(pytest.fail.Exception, match='failed twice'):
+        timing_retry.retry_once(_failing, tmp_path, 'a run')
+
+
+def test_a_first_failure_then_a_pass_warns_and_returns(tmp_path):
+    runs = []
+
+    def flaky(directory):
+        runs.append(directory)
+        if len(runs) == 1:
+            raise AssertionError('stalled')
+        return 'held'
+    with pytest.warns(timing_retry.TimingRetryWarning, match='stalled'):
+        assert timing_retry.retry_once(flaky, tmp_path, 'a run') == 'held'
+    assert runs == [tmp_path, tmp_path / 'again']
