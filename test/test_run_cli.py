@@ -256,3 +256,50 @@ def test_timeline_phases_add_up_to_its_marks():
     since_start = Timeline.since_process_start()
     assert since_start.origin <= time.monotonic()
     assert time.monotonic() - since_start.origin < 3600.0   # this process, not the machine
+
+
+def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypatch, capsys):
+    """After MATCH_TIMEOUT the plant starts (it waits for its peers itself), with a line."""
+    from ismc_controller.system import contract
+    from ismc_controller.system.scenarios import presets
+    from ismc_controller.tools import launch
+
+    class Monitor:
+        data = {topic: [] for topic in contract.METRIC_TOPICS}
+
+        def matched(self):
+            return False
+
+    class Executor:
+        def spin_once(self, timeout_sec):
+            time.sleep(timeout_sec)
+
+        def spin_until_future_complete(self, future, timeout_sec):
+            time.sleep(timeout_sec)
+
+    class Launcher(launch._Launcher):
+        started = stopped = False
+
+        def start_peers(self):
+            pass
+
+        def peers_ready(self):
+            return False
+
+        def start_plant(self):
+            self.started = True
+
+        def plant_running(self):
+            return False
+
+        def stop(self, interrupted):
+            self.stopped = True
+            return []
+    monkeypatch.setattr(launch, 'MATCH_TIMEOUT', 0.2)
+    launcher = Launcher()
+    _, failures = launch._run_sequence(presets()['paper_b'], Monitor(), Executor(), launcher,
+                                       lockstep=False, timeout=5.0)
+    assert launcher.started and launcher.stopped and failures == []
+    said = capsys.readouterr().err
+    assert "after 0.2 s the run's monitor had not matched its peers and a recorder was not " \
+        'ready: starting the plant' in said, said

@@ -438,6 +438,16 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             if failures:
                 break
         if not failures:
+            late = [what for what, ready in (("the run's monitor had not matched its peers",
+                                              monitor.matched()),
+                                             ('a recorder was not ready',
+                                              launcher.peers_ready())) if not ready]
+            if late:
+                # The plant still waits for its own peers (start_timeout); a sample the
+                # monitor or a recorder then misses shows as a missed step.  Said, not hidden.
+                print(f'ismc_run: after {MATCH_TIMEOUT:g} s {" and ".join(late)}: starting '
+                      'the plant, which waits for its peers itself', file=sys.stderr,
+                      flush=True)
             timeline.mark('matched')
             launcher.start_plant()
             timeline.mark('plant_started')
