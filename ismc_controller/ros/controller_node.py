@@ -623,17 +623,18 @@ class IsmcControllerNode(Node):
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
         vector, stamped, taps = self._vector_writer.pack, self._stamped_writer.pack, self._taps
-        for topic, publisher, data in (
-                (contract.SLIDING_SURFACE, self._surface_pub, vector(stamp, *out.surface)),
-                (contract.TRACKING_ERROR, self._error_pub, vector(stamp, *out.error)),
-                (contract.NOMINAL_CMD, self._nominal_pub, stamped(stamp, *out.nominal)),
-                (contract.SWITCHING_CMD, self._switching_pub, stamped(stamp, *out.switching))):
-            if self._unsent is not None:
-                # Held with the first command: a monitor or recorder whose cmd_vel reader
-                # this node's writer has matched has had its other readers matched first
-                # (they are created before it), so what is held reaches every one of them.
-                self._unsent.append((topic, publisher, data))
-                continue
+        outputs = ((contract.SLIDING_SURFACE, self._surface_pub, vector(stamp, *out.surface)),
+                   (contract.TRACKING_ERROR, self._error_pub, vector(stamp, *out.error)),
+                   (contract.NOMINAL_CMD, self._nominal_pub, stamped(stamp, *out.nominal)),
+                   (contract.SWITCHING_CMD, self._switching_pub,
+                    stamped(stamp, *out.switching)))
+        if self._unsent is not None:
+            # Held with the first command: a monitor or recorder whose cmd_vel reader this
+            # node's writer has matched has had its other readers matched first (they are
+            # created before it), so what is held reaches every one of them.
+            self._unsent.extend(outputs)
+            return
+        for topic, publisher, data in outputs:
             publisher.publish(data)
             taps[topic].offer(data)
 

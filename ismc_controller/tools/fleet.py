@@ -198,10 +198,8 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
                   'namespaces': ','.join(r.namespace for r in robots),
                   'metadata_json': yaml.safe_dump(json.dumps(records),
                                                   default_style="'").strip()}
-    if ready_file is not None:
-        parameters['ready_file'] = str(ready_file)
-        wheels = all(r.scenario.wheels.enabled for r in robots)  # every robot publishes them
-        parameters['ready_topics'] = ','.join(contract.start_topics(lockstep, wheels))
+    wheels = all(r.scenario.wheels.enabled for r in robots)  # only if every robot has them
+    parameters.update(launch.ready_parameters(ready_file, lockstep, wheels))
     command = [sys.executable, '-m', launch.RECORDER_MODULE, '--ros-args']
     for name, text in parameters.items():
         command += ['-p', f'{name}:={text}']

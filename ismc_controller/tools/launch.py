@@ -156,7 +156,7 @@ class Timeline:
     def phases(self) -> Dict[str, float]:
         """Return the seconds of each phase that was marked (from the previous mark)."""
         out, last = {}, 0.0
-        for name, at in sorted(self.marks().items(), key=lambda item: item[1]):
+        for name, at in self.marks().items():   # in the order made: in time order
             out[name] = at - last
             last = at
         return out
@@ -300,11 +300,16 @@ def recorder_parameters(output: pathlib.Path, scenario: Scenario, lockstep: bool
     parameters = {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
                   'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
                   'metadata_json': json.dumps(run_context(scenario, lockstep))}
-    if ready_file is not None:
-        parameters['ready_file'] = str(ready_file)
-        parameters['ready_topics'] = ','.join(
-            contract.start_topics(lockstep, scenario.wheels.enabled))
-    return parameters
+    return {**parameters, **ready_parameters(ready_file, lockstep, scenario.wheels.enabled)}
+
+
+def ready_parameters(ready_file: Optional[pathlib.Path], lockstep: bool,
+                     wheels: bool) -> Dict[str, str]:
+    """Return a recorder's ``ready_file``/``ready_topics`` (none without a ready file)."""
+    if ready_file is None:
+        return {}
+    return {'ready_file': str(ready_file),
+            'ready_topics': ','.join(contract.start_topics(lockstep, wheels))}
 
 
 def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
@@ -889,7 +894,7 @@ class _Processes(_Launcher):
     def start_plant(self):
         if not self._early:
             self._node('sim_plant')
-        self._gate.touch()   # early: the plant's run starts; else it says when it was started
+        self._gate.touch()   # early: the plant's run starts; both: its exit is its own now
 
     def plant_running(self):
         return self.processes['sim_plant'].poll() is None

@@ -352,7 +352,7 @@ class SimPlantNode(Node):
                            'time)')
         if self._options.start_gate and not os.path.exists(self._options.start_gate):
             missing.append(f'the start gate {self._options.start_gate} (opened by ismc_run once '
-                           'its monitor has matched the peers)')
+                           'its monitor has matched the peers and its recorder is ready)')
         if not missing:
             return True
         waited = time.monotonic() - self._created
