@@ -50,6 +50,10 @@ class PlantNodeParams:
                            "(ismc_run sets it: the plant's process starts beside its peers and "
                            "begins once the run's monitor and recorder have matched them); "
                            'empty: no gate.')
+    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
+                        'to this MCAP file too, in its own process (no recorder on the '
+                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
+                        "the run's bag); empty: none.")
     cmd_timeout: float = spec(0.5, 'Real time: a command older than this brings the robot '
                               'to rest, as the cmd_vel timeout of a base does '
                               '(diff_drive_controller: 0.5 s); 0 = off: the last command is '

@@ -358,13 +358,16 @@ def test_a_namespace_without_a_slash_runs_in_process(tmp_path):
 
 
 @pytest.mark.ros
-def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path):
+@pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
+def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, in_nodes):
     short = {'plant': {'duration': 1.0}}
     robots = fleet_of(presets()['paper_b'].replace(**short), 2, ['robot1', 'robot2'])
     robots[1] = Robot('/robot2', presets()['paper_c'].replace(**short))
     bag = tmp_path / 'fleet.mcap'
-    outcome = run_fleet(robots, work_dir=tmp_path / 'logs', record=bag, timeout=300)
+    outcome = run_fleet(robots, work_dir=tmp_path / 'logs', record=bag, timeout=300,
+                        record_in_nodes=in_nodes)
     assert not outcome.failures, outcome.failures
+    assert any((tmp_path / 'logs').glob('fleet_*.log')) != in_nodes   # a recorder or none
     for robot, run_outcome in outcome.robots:
         _assert_equals_its_solo_run(robot, run_outcome)
     assert run_namespaces(bag) == ['/robot1', '/robot2']

@@ -97,6 +97,10 @@ class ControllerNodeParams:
                                         'min_cmd_subscribers; then the first command is sent '
                                         'anyway, with a warning naming what was missing.', 's',
                                         minimum=0.0, maximum=600.0)
+    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
+                        'to this MCAP file too, in its own process (no recorder on the '
+                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
+                        "the run's bag); empty: none.")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,3 +116,7 @@ class ReferenceNodeParams:
                                 minimum=0.0, maximum=1e4)
     path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
                                   minimum=1e-3, maximum=10.0)
+    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
+                        'to this MCAP file too, in its own process (no recorder on the '
+                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
+                        "the run's bag); empty: none.")

@@ -94,6 +94,7 @@ from ismc_controller.ros.conversions import (diagnostic_array, ERROR, OK, pose_o
                                              reference_of, WARN)
 from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -111,7 +112,7 @@ _MAX_BUFFERED = 200
 _MAX_LATCH_PERIODS = 8
 
 
-class IsmcControllerNode(Node):
+class IsmcControllerNode(OwnBagNode, Node):
     """ROS adapter of the ISMC law."""
 
     def __init__(self, **kwargs) -> None:
@@ -120,6 +121,7 @@ class IsmcControllerNode(Node):
         self._parameter_tables = ParameterTables(
             self, node_tables('ismc_controller'), on_change=self._on_parameters)
         self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
+        self.open_own_bag(self._options.own_bag)
         self.law = IsmcController(self._parameter_tables.get(ControllerParams))
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist

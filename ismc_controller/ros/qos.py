@@ -21,6 +21,7 @@ turns that plain data into rclpy's profiles.
 
 from __future__ import annotations
 
+from ismc_controller.bag.qos import QosProfile
 from ismc_controller.system import contract
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -77,3 +78,18 @@ def recording_qos(durability: DurabilityPolicy) -> QoSProfile:
     """Return a monitor's or recorder's subscription QoS: reliable, deep, given durability."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDING_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def bag_qos(profile: QoSProfile) -> QosProfile:
+    """Convert an rclpy QoS profile to the bag's offered-QoS record."""
+    def duration(d):
+        sec, nsec = divmod(d.nanoseconds, 1_000_000_000)
+        return (sec, nsec) if d.nanoseconds > 0 else (9223372036, 854775807)
+    return QosProfile(
+        history=profile.history.name.lower(), depth=int(profile.depth),
+        reliability=profile.reliability.name.lower(),
+        durability=profile.durability.name.lower(),
+        deadline=duration(profile.deadline), lifespan=duration(profile.lifespan),
+        liveliness=profile.liveliness.name.lower(),
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))

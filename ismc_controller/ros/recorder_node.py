@@ -57,11 +57,11 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence
 
-from ismc_controller.bag.qos import QosProfile
 from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
 from ismc_controller.ros import wire
 from ismc_controller.ros.node_main import exit_process, run_node
-from ismc_controller.ros.qos import recording_qos, to_rclpy
+# bag_qos lives in ros/qos.py now (the nodes' own bags use it); imported here for callers.
+from ismc_controller.ros.qos import bag_qos, recording_qos, to_rclpy  # noqa: F401
 from ismc_controller.system import contract
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -103,21 +103,6 @@ OPTIONS = {
 def default_output() -> str:
     """Return ``ros2 bag record``'s default bag name for now: a directory."""
     return time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-
-
-def bag_qos(profile: QoSProfile) -> QosProfile:
-    """Convert an rclpy QoS profile to the bag's offered-QoS record."""
-    def duration(d):
-        sec, nsec = divmod(d.nanoseconds, 1_000_000_000)
-        return (sec, nsec) if d.nanoseconds > 0 else (9223372036, 854775807)
-    return QosProfile(
-        history=profile.history.name.lower(), depth=int(profile.depth),
-        reliability=profile.reliability.name.lower(),
-        durability=profile.durability.name.lower(),
-        deadline=duration(profile.deadline), lifespan=duration(profile.lifespan),
-        liveliness=profile.liveliness.name.lower(),
-        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
-        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
 def message_class(type_name: str):

@@ -44,6 +44,7 @@ from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import ns_to_stamp
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -55,7 +56,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 
-class ReferencePublisher(Node):
+class ReferencePublisher(OwnBagNode, Node):
     """Publishes the reference trajectory; thin adapter over :class:`Trajectory`."""
 
     def __init__(self, **kwargs) -> None:
@@ -63,6 +64,7 @@ class ReferencePublisher(Node):
         super().__init__('reference_publisher', **kwargs)
         self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
+        self.open_own_bag(self._options.own_bag)
         self._trajectory = Trajectory(self._parameter_tables.get(TrajectoryParams))
         self._reference_pub = self.create_publisher(Odometry, contract.REFERENCE,
                                                     topic_qos(contract.REFERENCE))

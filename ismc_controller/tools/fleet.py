@@ -206,6 +206,29 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
     return command
 
 
+def _fleet_records(robots: Sequence[Robot], lockstep: bool) -> List[tuple]:
+    """Return the metadata records of a fleet bag: ``ismc_fleet``, one run record per robot."""
+    records = [(contract.FLEET_RECORD, {'namespaces': ','.join(r.namespace for r in robots)})]
+    return records + [(contract.run_record_name(r.namespace),
+                       launch.run_context(r.scenario, lockstep)) for r in robots]
+
+
+def _merge_fleet(robots, own_dirs, record, bags, outcomes, lockstep, fleet_records):
+    """Merge the nodes' own bags: into the fleet's bag, or each robot's; return the notes."""
+    if fleet_records is not None:
+        report = launch.merge_own_bags([own_dirs[r.namespace] for r in robots],
+                                       pathlib.Path(record), fleet_records,
+                                       [r.namespace for r in robots])
+        return [f'own bag {line}' for line in report.notes()]
+    for robot, (_, outcome) in zip(robots, outcomes):
+        report = launch.merge_own_bags(
+            [own_dirs[robot.namespace]], bags[robot.namespace],
+            [(contract.RUN_RECORD, launch.run_context(robot.scenario, lockstep))],
+            [robot.namespace])
+        outcome.failures += [f'own bag {line}' for line in report.notes()]
+    return []
+
+
 def active_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
     """
     Return the fleet's steps/s from its first command to its last (all robots' commands).
@@ -288,7 +311,8 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
               bag_per_robot: bool = False, in_process: bool = False,
               reference_rate: Optional[float] = None,
               domain_id: Optional[int] = None, rt_priority: int = 0,
-              timeline: Optional[launch.Timeline] = None) -> FleetOutcome:
+              timeline: Optional[launch.Timeline] = None,
+              record_in_nodes: bool = False) -> FleetOutcome:
     """
     Run a fleet: every robot's three nodes, in its namespace, together.
 
@@ -303,6 +327,9 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         robot).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :param timeline: where the run's phases are marked (:class:`launch.Timeline`).
+    :param record_in_nodes: with ``record``, as processes: no recorder; every node writes
+        what it publishes to its own bag (``<work_dir>/<robot>/own_bags/``), merged after the
+        run into the fleet's bag (or each robot's): the loops carry no recorder's readers.
     :param domain_id: in-process only: the ROS domain (None: ROS_DOMAIN_ID).
     :param rt_priority: real time, as processes: every robot's nodes (and its recorder with
         ``bag_per_robot``) at the SCHED_FIFO priorities of a solo run on this base, the
@@ -320,8 +347,14 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
     bags: Dict[str, pathlib.Path] = {}
     fleet_commands: List[List[str]] = []
     fleet_ready: List[pathlib.Path] = []
+    if record_in_nodes and (record is None or in_process):
+        raise ValueError('record_in_nodes: a recorded fleet of node processes only')
+    own_dirs = {r.namespace: work_dir / r.name / 'own_bags' for r in robots} \
+        if record_in_nodes else {}
     if record is not None and bag_per_robot:
         bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap' for r in robots}
+    elif record is not None and record_in_nodes:
+        fleet_records = _fleet_records(robots, lockstep)
     elif record is not None:
         if in_process:
             raise ValueError('one fleet bag is recorded by a recorder process; in one process '
@@ -330,10 +363,10 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         fleet_ready[-1].unlink(missing_ok=True)
         fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep,
                                                      fleet_ready[-1]))
-    recorders = 1 if record is not None else 0
+    recorders = 1 if record is not None and not record_in_nodes else 0
     base = 0 if lockstep or in_process else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in launch.NODES}
-    if bags:
+    if bags and not record_in_nodes:
         priorities['extra_0'] = scheduling.priority_for('recorder', base)
     context = launch._private_context(domain_id if in_process else None)
     env = launch.ros_environment()
@@ -363,7 +396,9 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             scenarios.append(scenario)
             robot_dir = work_dir / robot.name
             robot_dir.mkdir(parents=True, exist_ok=True)
-            bag = bags.get(robot.namespace)
+            bag = None if record_in_nodes else bags.get(robot.namespace)
+            if record_in_nodes:
+                scenario = launch.with_own_bags(scenario, own_dirs[robot.namespace])
             if in_process:
                 extra = [] if bag is None else [launch.in_process_recorder(bag, scenario,
                                                                            lockstep)]
@@ -399,6 +434,11 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             monitor.destroy_node()
     finally:
         context.try_shutdown()
+    if record_in_nodes:
+        shared += _merge_fleet(robots, own_dirs, record, bags, outcomes, lockstep,
+                               None if bag_per_robot else fleet_records)
+        if timeline is not None:
+            timeline.mark('merged')
     samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})
                   for _, o in outcomes)
     arrivals = [o.monitor_data['arrivals'].get(contract.CMD_VEL) or [] for _, o in outcomes]

@@ -42,7 +42,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence
 
 from ismc_controller.core.progress import Progress
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
@@ -127,6 +127,7 @@ class Timeline:
                                 'acknowledged'),
               'stopped': ('recorder stop', 'the recorder and extras stopped, the bag written'),
               'summarised': ('metrics', "metrics; this process's participant closed"),
+              'merged': ('bag merge', "the nodes' own bags merged into the run's bag"),
               'checked': ('check', 'the bag checked, the report written')}
 
     def __init__(self, origin: Optional[float] = None):
@@ -330,6 +331,62 @@ def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
     if namespace:
         command += namespace_arguments(namespace)
     return command
+
+
+def with_own_bags(scenario: Scenario, directory: pathlib.Path) -> Scenario:
+    """
+    Return the scenario with each of its nodes writing its own bag into ``directory``.
+
+    ``<directory>/<node>.mcap`` (:mod:`ismc_controller.ros.own_bag`); old ones are removed, so
+    a missing file after the run is a node that never wrote.
+    """
+    directory.mkdir(parents=True, exist_ok=True)
+    files = own_bag_files(directory)
+    for path in files.values():
+        path.unlink(missing_ok=True)
+    return scenario.replace(**{f'{role}_node': {'own_bag': str(files[name])}
+                               for name, role in (('ismc_controller', 'controller'),
+                                                  ('reference_publisher', 'reference'),
+                                                  ('sim_plant', 'plant'))})
+
+
+def own_bag_files(directory: pathlib.Path) -> Dict[str, pathlib.Path]:
+    """Return node name → its own bag in ``directory``."""
+    return {name: pathlib.Path(directory) / f'{name}.mcap' for name in NODES}
+
+
+def recorded_order(namespaces: Sequence[str] = ('',)) -> List[str]:
+    """Return the full names of the recorder's default topics in its channel order."""
+    names: List[str] = []
+    for topic in contract.TOPICS:
+        for namespace in namespaces:
+            namespace = contract.qualify_namespace(namespace)
+            if topic == contract.CLOCK:
+                name = contract.clock_topic(namespace)
+            elif topic.startswith('/'):
+                name = topic
+            else:
+                name = f'{namespace}/{topic}'
+            if name not in names:
+                names.append(name)
+    return names
+
+
+def merge_own_bags(directories: Sequence[pathlib.Path], output: pathlib.Path,
+                   records: Sequence[tuple], namespaces: Sequence[str] = ('',)):
+    """
+    Merge the nodes' own bags of ``directories`` into the run's bag ``output``.
+
+    :param records: the bag's metadata records, (name, string pairs): what a recorder of
+        the run writes (``ismc_run``; a fleet's ``ismc_fleet`` and one per robot).
+    :return: the :class:`ismc_controller.bag.merge.MergeReport`.
+    """
+    from ismc_controller.bag.merge import merge_bags
+    sources = [path for directory in directories
+               for path in own_bag_files(directory).values()]
+    pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
+    return merge_bags(sources, output, metadata=records,
+                      topic_order=recorded_order(namespaces), overwrite=True)
 
 
 def namespace_arguments(namespace: str) -> List[str]:
@@ -764,6 +821,9 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         between plant and controller (lock-step; :mod:`ismc_controller.tools.robustness`).
     :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
         new one from now).
+    :param record_in_nodes: with ``record``: no recorder; each node writes what it publishes
+        to its own bag (``<work_dir>/own_bags/``) and they are merged into ``record`` after
+        the run (:func:`merge_own_bags`): the loop carries no recorder's readers.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -923,7 +983,8 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                   extra_processes=(), record: Optional[pathlib.Path] = None,
                   reference_rate: Optional[float] = None, rt_priority: int = 0,
                   node_prefixes: Optional[Dict[str, List[str]]] = None,
-                  link=None, timeline: Optional[Timeline] = None) -> RunOutcome:
+                  link=None, timeline: Optional[Timeline] = None,
+                  record_in_nodes: bool = False) -> RunOutcome:
     """
     Run the three nodes as separate processes; a monitor in this process collects.
 
@@ -947,6 +1008,9 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         commands become TwistStamped (the relay's type).  Its log is ``link_relay.log``.
     :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
         new one from now).
+    :param record_in_nodes: with ``record``: no recorder; each node writes what it publishes
+        to its own bag (``<work_dir>/own_bags/``) and they are merged into ``record`` after
+        the run (:func:`merge_own_bags`): the loop carries no recorder's readers.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
@@ -963,7 +1027,14 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_run_'))
     work_dir.mkdir(parents=True, exist_ok=True)
     ready_files = []
-    if record is not None:
+    as_run = scenario
+    own_dir = work_dir / 'own_bags' if record is not None and record_in_nodes else None
+    if own_dir is not None:
+        if link is not None:
+            raise ValueError('record_in_nodes: not with a link relay (its lines would not be '
+                             'recorded)')
+        scenario = with_own_bags(scenario, own_dir)
+    elif record is not None:
         priorities[f'extra_{len(extra)}'] = scheduling.priority_for('recorder', base)
         ready_files.append(work_dir / 'recorder_ready')
         extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace,
@@ -973,6 +1044,12 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                                  record, reference_rate, priorities, node_prefixes, link,
                                  timeline, ready_files)
     timeline.mark('summarised')
+    if own_dir is not None:
+        report = merge_own_bags([own_dir], pathlib.Path(record),
+                                [(contract.RUN_RECORD, run_context(as_run, lockstep))],
+                                [namespace])
+        outcome.failures += [f'own bag {line}' for line in report.notes()]
+        timeline.mark('merged')
     outcome.timeline = timeline
     outcome.work_dir = str(work_dir)
     if record is not None:

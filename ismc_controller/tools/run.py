@@ -110,6 +110,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--bag-per-robot', action='store_true',
                         help='a fleet: one bag per robot (default: one bag for the fleet)')
     parser.add_argument('--no-record', action='store_true', help='do not record an MCAP bag')
+    parser.add_argument('--record-in-nodes', action='store_true',
+                        help='record without a recorder: each node writes what it publishes '
+                        "to its own bag (logs/own_bags/), merged into the run's bag after "
+                        "the run; no recorder's readers on the loop (for real time, fleets)")
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
@@ -131,6 +135,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     # SIGTERM (a supervisor, `timeout`) stops the run like Ctrl-C: children are stopped too.
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
+    if args.record_in_nodes and (args.no_record or args.in_process):
+        parser.error('--record-in-nodes records node processes: not with --no-record or '
+                     '--in-process')
     if args.robots is not None or args.fleet:
         return fleet_main(args, timeline)
     if not args.scenario:
@@ -184,7 +191,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             outcome = run_processes(scenario, lockstep=lockstep, namespace=args.namespace,
                                     work_dir=out / 'logs', record=record,
                                     reference_rate=args.reference_rate,
-                                    rt_priority=rt_priority, timeline=timeline)
+                                    rt_priority=rt_priority, timeline=timeline,
+                                    record_in_nodes=args.record_in_nodes)
     except RuntimeError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
@@ -312,7 +320,7 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
         outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
                             bag_per_robot=args.bag_per_robot, in_process=args.in_process,
                             reference_rate=args.reference_rate, rt_priority=rt_priority,
-                            timeline=timeline)
+                            timeline=timeline, record_in_nodes=args.record_in_nodes)
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130

@@ -81,6 +81,7 @@ from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, s
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, WARN
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -130,7 +131,7 @@ def run_report(line: str) -> dict:
     return figures
 
 
-class SimPlantNode(Node):
+class SimPlantNode(OwnBagNode, Node):
     """ROS adapter of the unicycle model."""
 
     def __init__(self, **kwargs) -> None:
@@ -140,6 +141,7 @@ class SimPlantNode(Node):
             self, node_tables('sim_plant'), on_change=self._on_parameters)
         self.params: PlantParams = self._parameter_tables.get(PlantParams)
         self._options: PlantNodeParams = self._parameter_tables.get(PlantNodeParams)
+        self.open_own_bag(self._options.own_bag)
         self._disturbance = DisturbanceModel(self._parameter_tables.get(DisturbanceParams))
         self.state: Tuple[float, float, float] = (
             self.params.initial_x, self.params.initial_y, self.params.initial_theta)
@@ -493,9 +495,9 @@ class SimPlantNode(Node):
             self._joint_states.position = [float(a) for a in self._drive.encoder_angles]
             self._joint_states.velocity = [float(w) for w in self._drive.wheel_speeds]
             self._joint_states_pub.publish(self._joint_states)
-        # Only when someone reads it (a recorder, a viewer; volatile: nothing is owed to a
-        # later subscriber): every publish costs the loop.
-        if self._disturbance_pub.get_subscription_count() > 0:
+        # Only when someone reads it (a recorder, a viewer, this node's own bag; volatile:
+        # nothing is owed to a later subscriber): every publish costs the loop.
+        if self.own_bag is not None or self._disturbance_pub.get_subscription_count() > 0:
             self._disturbance_pub.publish(self._vector_writer.pack(stamp, *p))
         self._taps[contract.DISTURBANCE].offer(lambda: self._vector_writer.pack(stamp, *p))
 
