@@ -113,7 +113,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--record-in-nodes', action='store_true',
                         help='record without a recorder: each node writes what it publishes '
                         "to its own bag (logs/own_bags/), merged into the run's bag after "
-                        "the run; no recorder's readers on the loop (for real time, fleets)")
+                        "the run; no recorder's readers on the loop (the default of a "
+                        'real-time fleet)')
+    parser.add_argument('--record-with-recorder', action='store_true',
+                        help='a real-time fleet: record with an ismc_record process instead '
+                        'of in the nodes')
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
@@ -138,6 +142,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     if args.record_in_nodes and (args.no_record or args.in_process):
         parser.error('--record-in-nodes records node processes: not with --no-record or '
                      '--in-process')
+    if args.record_in_nodes and args.record_with_recorder:
+        parser.error('--record-in-nodes or --record-with-recorder, not both')
     if args.robots is not None or args.fleet:
         return fleet_main(args, timeline)
     if not args.scenario:
@@ -279,6 +285,20 @@ def _scenario_changes(args) -> dict:
     return plant
 
 
+def fleet_records_in_nodes(args) -> bool:
+    """
+    Tell whether a fleet run records in its nodes (``--record-in-nodes``).
+
+    A recorded real-time fleet of node processes does unless ``--record-with-recorder``: one
+    recorder's reliable readers on every robot's loop held the loops back (README, "Real-time
+    fleets": 0 of 4 robots passed in 3 of 4 runs, against 0-3 of 4 in the nodes and 1-4 of 4
+    unrecorded, alternating in one hour).
+    """
+    if args.no_record or args.in_process:
+        return False
+    return args.record_in_nodes or (args.real_time and not args.record_with_recorder)
+
+
 def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     """``ismc_run SCENARIO --robots N`` / ``ismc_run --fleet FILE``: run a fleet, one table."""
     from ismc_controller.system.fleet import fleet_of, load_fleet
@@ -320,7 +340,7 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
         outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
                             bag_per_robot=args.bag_per_robot, in_process=args.in_process,
                             reference_rate=args.reference_rate, rt_priority=rt_priority,
-                            timeline=timeline, record_in_nodes=args.record_in_nodes)
+                            timeline=timeline, record_in_nodes=fleet_records_in_nodes(args))
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
