@@ -40,7 +40,7 @@ import heapq
 import os
 from pathlib import Path
 import tempfile
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Mapping, Sequence, Tuple, Union
 
 from mcap.reader import make_reader, NonSeekingReader
 
@@ -174,11 +174,3 @@ def _merge(report, names, handles, output, metadata, topic_order, compression,
             taken[source] += 1
     for name, count in zip(names, taken):
         report.sources[name] = count
-
-
-def merge_report_lines(report: MergeReport, limit: Optional[int] = None) -> List[str]:
-    """Return the report as lines for a person (the merged counts, then the notes)."""
-    total = sum(report.counts.values())
-    lines = [f'merged {total} messages from {len(report.sources)} own bags into '
-             f'{report.output}']
-    return lines + report.notes()[:limit]

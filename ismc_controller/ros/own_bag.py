@@ -79,7 +79,6 @@ class OwnBag:
         self.writer = BagWriter(path, overwrite=True)
         self.writer.add_metadata(OWN_BAG_RECORD, {
             'node': node.get_fully_qualified_name(), 'namespace': node.get_namespace()})
-        self.counts: dict = {}
         self._node = node
         self._sim_time = bool(node.get_parameter('use_sim_time').value)
         self._clock_topic = node.resolve_topic_name(contract.CLOCK)
@@ -105,7 +104,6 @@ class OwnBag:
         """Return ``publisher`` with every message it publishes written to this bag too."""
         topic = publisher.topic_name
         self.writer.add_topic(topic, type_name_of(msg_type), [bag_qos(publisher.qos_profile)])
-        self.counts[topic] = 0
         fields = list(msg_type.get_fields_and_field_types())
         kind = 'clock' if topic == self._clock_topic else \
             'stamped' if fields[:1] == ['header'] else 'other'
@@ -115,7 +113,6 @@ class OwnBag:
         """Write one message published on ``topic``."""
         now = self.log_time(data, kind)
         self.writer.write(topic, data, now, now)
-        self.counts[topic] += 1
 
     def flush(self) -> None:
         """Write the open chunk (the flush timer's callback)."""
@@ -127,8 +124,8 @@ class OwnBag:
         self._timer.cancel()
         if not self.writer.closed:
             self.writer.close()
-            self._node.get_logger().info(
-                f'wrote {sum(self.counts.values())} published messages to {self.path}')
+            total = sum(self.writer.message_counts().values())
+            self._node.get_logger().info(f'wrote {total} published messages to {self.path}')
 
 
 class OwnBagPublisher:
