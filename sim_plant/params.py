@@ -43,8 +43,9 @@ class PlantNodeParams:
                                      '(controller, monitors, recorders) before step 0.',
                                      minimum=0, maximum=100)
     min_clock_subscribers: int = spec(1, 'Lock-step waits for this many `/clock` subscribers '
-                                      '(the reference publisher, and the time source of '
-                                      'each node on sim time) before step 0.',
+                                      'of other nodes (the reference publisher, and the '
+                                      'time source of each other node on sim time; the '
+                                      "plant's own is not counted) before step 0.",
                                       minimum=0, maximum=100)
     start_gate: str = spec('', 'Besides its peers, the run waits until this file exists '
                            "(ismc_run sets it: the plant's process starts beside its peers and "

@@ -537,10 +537,16 @@ def integrated_chain(commands):
     return np.array(state)
 
 
+# A lock-step plant waits for /clock readers of other nodes; the controller's time source
+# is one, so a driver standing in for it runs on sim time too.
+ON_SIM_TIME = [Parameter('use_sim_time', value=True)]
+
+
 def lockstep_plant(session, answer, **values):
     """Start a fake controller answering with ``answer``, then a 5-step lock-step plant."""
     driver = session.add(PlantDriver, answer=answer,
-                         stamped_cmd_vel=values.get('use_stamped_cmd_vel', False))
+                         stamped_cmd_vel=values.get('use_stamped_cmd_vel', False),
+                         parameter_overrides=ON_SIM_TIME)
     plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
         use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
         lockstep_timeout=0.3, min_odom_subscribers=1, **values))
@@ -557,7 +563,7 @@ def test_lockstep_plant_starts_only_once_its_start_gate_exists(tmp_path):
         return [(*lockstep_command(stamp // PERIOD_NS), stamp)]
 
     with ros_harness.ros_session() as session:
-        driver = session.add(PlantDriver, answer=answer)
+        driver = session.add(PlantDriver, answer=answer, parameter_overrides=ON_SIM_TIME)
         plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
             use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
             min_odom_subscribers=1, start_gate=str(gate), start_timeout=120.0))
@@ -873,6 +879,33 @@ def test_lockstep_plant_without_its_peers_refuses_to_start():
         assert time.monotonic() - start < 5.0
         assert plant.exit_code == 1
         assert not plant.started and plant.counters['steps'] == 0
+
+
+def test_lockstep_plant_does_not_count_its_own_clock_reader_as_a_peer():
+    # A plant on sim time reads its own /clock (rclpy's time source): that reader matched at
+    # once and stood in for a peer's, so a driver with no /clock reader at all let a run
+    # start that waits for one. The driver below answers every step but reads no /clock.
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        return [(*lockstep_command(stamp // PERIOD_NS), stamp)]
+
+    with ros_harness.ros_session() as session:
+        driver = session.add(PlantDriver, answer=answer)
+        plant = session.add(SimPlantNode, parameter_overrides=plant_overrides(
+            use_sim_time=True, lockstep=True, duration=0.05, odom_rate=100.0,
+            min_odom_subscribers=1, min_clock_subscribers=1, start_timeout=2.0))
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT)
+        own = [info for info in plant.get_subscriptions_info_by_topic('/clock')
+               if info.node_name == plant.get_name()]
+        assert len(own) == 1, 'the plant on sim time should read its own /clock'
+        assert session.spin_until(lambda: plant.finished, 10.0), 'the plant kept waiting'
+        assert not plant.started and plant.exit_code == 1 and driver.odometry == []
+        # A node on sim time beside it is the reader it waits for.
+        reader = session.add(lambda **kwargs: Node('clock_reader', **kwargs),
+                             parameter_overrides=ON_SIM_TIME)
+        assert session.spin_until(
+            lambda: plant._peer_clock_readers() == 1, MATCH_TIMEOUT), 'the reader never counted'
+        assert reader.get_clock().ros_time_is_active
 
 
 # ------------------------------------------------------------ the loop's reader QoS

@@ -343,15 +343,15 @@ class SimPlantNode(OwnBagNode, Node):
             missing.append('a first command on cmd_vel (the controller holds with zeros before '
                            'odometry)')
         clock_wanted = max(1, self._options.min_clock_subscribers)
-        clock_subscribers = self._clock_pub.get_subscription_count() \
-            if self._options.lockstep else clock_wanted
+        clock_subscribers = self._peer_clock_readers() if self._options.lockstep \
+            else clock_wanted
         if clock_subscribers < clock_wanted:
             # The controller's time source alone counts as one: measured with 16 robots on
             # two cores, a plant started while its reference publisher had not yet seen its
             # clock, and the run was 600 missed steps.
-            missing.append(f'{clock_wanted - clock_subscribers} '
-                           '/clock subscriber(s) (the reference publisher, the nodes on sim '
-                           'time)')
+            missing.append(f'{clock_wanted - clock_subscribers} of {clock_wanted} '
+                           '/clock subscribers of other nodes (the reference publisher, the '
+                           'nodes on sim time)')
         if self._options.start_gate and not os.path.exists(self._options.start_gate):
             missing.append(f'the start gate {self._options.start_gate} (opened by ismc_run once '
                            'its monitor has matched the peers and its recorder is ready)')
@@ -370,6 +370,20 @@ class SimPlantNode(OwnBagNode, Node):
         self.get_logger().warning(f'after {waited:.1f} s still missing {"; ".join(missing)}: '
                                   'starting anyway (real time)')
         return True
+
+    def _peer_clock_readers(self) -> int:
+        """
+        Return how many matched ``/clock`` readers belong to other nodes.
+
+        A plant on sim time reads its own ``/clock`` (rclpy's time source subscribes it), and
+        that reader matches at once: counted, it stood in for one of the peers the wait is
+        for. Its own readers are taken off the matched count; one that is listed but not yet
+        matched only makes the wait longer.
+        """
+        own = sum(1 for info in self.get_subscriptions_info_by_topic(self._clock_pub.topic_name)
+                  if info.node_name == self.get_name()
+                  and info.node_namespace == self.get_namespace())
+        return self._clock_pub.get_subscription_count() - own
 
     def _advance(self, command: Tuple[float, float]) -> None:
         self._awaiting = False
