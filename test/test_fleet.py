@@ -380,3 +380,34 @@ def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, i
         expected = simulate(robot.scenario).metrics(window=(0.0, 1.0))
         assert check.metrics['rms_position_error'] == pytest.approx(
             expected['rms_position_error'], abs=1e-9)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
+def test_a_fleet_records_one_bag_per_robot(tmp_path, in_nodes):
+    # --bag-per-robot: a recorder per robot, in its namespace and on its clock; or, with
+    # --record-in-nodes, each robot's own bags merged into its bag, which holds what that
+    # recorder would: every step, checked like a solo run's.
+    from ismc_controller.bag.check.report import check_bag
+    from ismc_controller.bag.reader import open_bag
+    short = {'plant': {'duration': 0.5}}
+    robots = fleet_of(presets()['paper_b'].replace(**short), 2, ['robot1', 'robot2'])
+    robots[1] = Robot('/robot2', presets()['paper_c'].replace(**short))
+    outcome = run_fleet(robots, work_dir=tmp_path / 'logs', record=tmp_path / 'bags',
+                        bag_per_robot=True, record_in_nodes=in_nodes, timeout=300)
+    assert not outcome.failures, outcome.failures
+    recorder_logs = list((tmp_path / 'logs').rglob('extra_*.log'))   # each robot's recorder
+    assert len(recorder_logs) == (0 if in_nodes else 2), recorder_logs
+    for robot, run_outcome in outcome.robots:
+        _assert_equals_its_solo_run(robot, run_outcome)
+        bag = tmp_path / 'bags' / robot.name / f'{robot.name}.mcap'
+        own_bags = list((tmp_path / 'logs' / robot.name / 'own_bags').glob('*.mcap'))
+        assert len(own_bags) == (3 if in_nodes else 0), own_bags
+        with open_bag(bag) as contents:
+            assert contract.RUN_RECORD in contents.metadata_names()
+        report = check_bag(bag, Spec(window=(0.0, 0.5)))
+        assert report.passed, report.to_text()
+        assert report.scenario == robot.scenario.name
+        assert report.metrics['samples'] == 101
+        assert report.message_counts[f'{robot.namespace}/clock'] == 101
+        assert report.message_counts[f'{robot.namespace}/cmd_vel'] >= 101
