@@ -256,13 +256,14 @@ def test_record_in_nodes_is_refused_in_process_and_unrecorded(capsys):
 
 
 @pytest.mark.parametrize('flags, in_nodes', [
-    ([], False), (['--real-time'], True), (['--real-time', '--record-with-recorder'], False),
-    (['--record-in-nodes'], True), (['--real-time', '--no-record'], False),
-    (['--real-time', '--in-process'], False)])
-def test_a_recorded_real_time_fleet_records_in_its_nodes_unless_told(flags, in_nodes):
+    ([], True), (['--real-time'], True), (['--real-time', '--record-with-recorder'], False),
+    (['--record-with-recorder'], False), (['--record-in-nodes'], True),
+    (['--real-time', '--no-record'], False), (['--real-time', '--in-process'], False),
+    (['--in-process'], False)])
+def test_a_recorded_run_of_processes_records_in_its_nodes_unless_told(flags, in_nodes):
     import argparse
-    from ismc_controller.tools.run import fleet_records_in_nodes
+    from ismc_controller.tools.run import records_in_nodes
     options = {'no_record': False, 'in_process': False, 'record_in_nodes': False,
                'real_time': False, 'record_with_recorder': False}
     options.update({flag[2:].replace('-', '_'): True for flag in flags})
-    assert fleet_records_in_nodes(argparse.Namespace(**options)) == in_nodes
+    assert records_in_nodes(argparse.Namespace(**options)) == in_nodes

@@ -53,13 +53,14 @@ def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
                             '--duration', '600', '--out', str(out)],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        # Wait until the plant runs (its log exists and says so), then interrupt.
+        # Wait until the plant steps (its log exists and says so), then interrupt.
         deadline = time.monotonic() + 60
         plant_log = out / 'logs' / 'sim_plant.log'
         while time.monotonic() < deadline and not (
-                plant_log.exists() and 'plant at' in plant_log.read_text()):
+                plant_log.exists() and 'lock-step run starts' in plant_log.read_text()):
             time.sleep(0.1)
-        assert plant_log.exists(), 'the run never started'
+        assert plant_log.exists() and 'lock-step run starts' in plant_log.read_text(), \
+            'the run never started'
         assert processes_mentioning(str(out)), 'the node processes should be running'
         run.send_signal(stop)
         output = run.communicate(timeout=60)[0].decode()
@@ -75,6 +76,15 @@ def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
     for log in (out / 'logs').glob('*.log'):
         assert 'Traceback' not in log.read_text(), log.name
         assert 'Exception in' not in log.read_text(), log.name
+    # Recorded in its nodes (the default): no recorder ran, and the interrupted run's bag is
+    # the nodes' own bags merged, finished and readable, with the steps taken before the stop.
+    from ismc_controller.bag.reader import open_bag
+    assert not (out / 'logs' / 'extra_0.log').exists(), 'a recorder ran'
+    assert sorted(p.name for p in (out / 'logs' / 'own_bags').glob('*.mcap')) == [
+        'ismc_controller.mcap', 'reference_publisher.mcap', 'sim_plant.mcap']
+    with open_bag(out / 'paper_b.mcap') as contents:
+        counts = {name: info.message_count for name, info in contents.topics().items()}
+    assert counts['/odom'] >= 1 and counts['/clock'] >= counts['/odom'], counts
 
 
 def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):

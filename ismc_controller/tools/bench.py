@@ -35,7 +35,8 @@ registered with :func:`figure`; figures share baselines through :meth:`Bench.onc
 * ``lockstep_processes``, ``lockstep_processes_recorded`` — three processes
   (:func:`~ismc_controller.tools.launch.run_processes`), without and with the recorder, against
   the replica with the same process layout (≥ 0.7×) and the two-process ping-pong (context),
-  and × real time at 1 kHz;
+  and × real time at 1 kHz; recorded also in its nodes (``ismc_run``'s default), against the
+  unrecorded replica (its graph is the unrecorded one);
 * ``run_overhead`` — wall time of ``ismc_run`` minus its stepping time, recorded and not
   (≤ 3 s);
 * ``realtime_latency_1khz`` — real time at 1 kHz, three processes: odometry → command latency
@@ -43,7 +44,8 @@ registered with :func:`figure`; figures share baselines through :meth:`Bench.onc
   ping-pong's round trip;
 * ``recorder`` — the recorder's sustained messages/s with zero loss from another process
   against a bare raw subscription writing MCAP (≥ 0.75×), and how much recording slows a
-  1 kHz lock-step run (recorded ≥ 0.9× unrecorded);
+  1 kHz lock-step run (recorded ≥ 0.9× unrecorded), by the recorder and by the nodes
+  themselves (``--record-in-nodes``);
 * ``checker_vs_raw``, ``checker_vs_decoder`` — ``ismc_check`` on a long bag (a generated 1 kHz
   lock-step run of 2 minutes, 1 with ``--quick``, ``--checker-minutes 10`` for the issue's
   10 minutes; cached in ``runs/bench/``), messages/s, against iterating the bag with
@@ -204,11 +206,14 @@ def _package_in_process(bench: Bench) -> Optional[float]:
     return steps / outcome.wall['run_seconds'] if outcome.wall.get('run_seconds') else None
 
 
-def _package_processes(bench: Bench, recorded: bool, index: int) -> Optional[float]:
+def _package_processes(bench: Bench, recorded: bool, index: int,
+                       in_nodes: bool = False) -> Optional[float]:
     from ismc_controller.tools.launch import run_processes
-    directory = bench.work / f'processes_{"rec" if recorded else "plain"}_{index}'
+    kind = ('in_nodes' if in_nodes else 'rec') if recorded else 'plain'
+    directory = bench.work / f'processes_{kind}_{index}'
     outcome = run_processes(bench.scenario(), work_dir=directory,
-                            record=directory / 'run.mcap' if recorded else None)
+                            record=directory / 'run.mcap' if recorded else None,
+                            record_in_nodes=recorded and in_nodes)
     if outcome.failures:
         print(f'  lock-step processes failed: {outcome.failures}', file=sys.stderr)
         return None
@@ -235,10 +240,11 @@ def _lockstep_in_process(bench: Bench) -> dict:
 
 def _lockstep_processes(bench: Bench) -> dict:
     from ismc_controller.tools import bench_graph as graph
-    runs: Dict[str, list] = {'plain': [], 'recorded': [], 'replica_plain': [],
+    runs: Dict[str, list] = {'plain': [], 'recorded': [], 'in_nodes': [], 'replica_plain': [],
                              'replica_recorded': [], 'pingpong': []}
     for index in range(bench.repeat):
         runs['plain'].append(_package_processes(bench, False, index))
+        runs['in_nodes'].append(_package_processes(bench, True, index, in_nodes=True))
         runs['replica_plain'].append(_rate(graph.replica_processes(
             bench.steps, graph.MONITOR_ALL)))
         runs['recorded'].append(_package_processes(bench, True, index))
@@ -278,10 +284,16 @@ def lockstep_processes_recorded(bench: Bench) -> List[Row]:
     """Lock-step in three processes with the recorder, against its replica and the ping-pong."""
     m = bench.once('lockstep_processes', lambda: _lockstep_processes(bench))
     name, unit = 'lockstep_processes_recorded', 'steps/s'
+    in_nodes = 'steps/s (recorded in its nodes)'
     return [row(name, m['recorded'], unit, 'replica_processes_recorded', m['replica_recorded'],
                 ('ratio', '>=', 0.7)),
             row(name, m['recorded'], unit, 'pingpong_processes', m['pingpong']),
-            row(name, m['recorded'], unit, 'real_time_1khz', bench.rate)]
+            row(name, m['recorded'], unit, 'real_time_1khz', bench.rate),
+            # Recorded in its nodes (ismc_run's default) the graph is the unrecorded one's:
+            # its replica is the unrecorded replica; the files are written in the nodes.
+            row(name, m['in_nodes'], in_nodes, 'replica_processes', m['replica_plain'],
+                ('ratio', '>=', 0.7)),
+            row(name, m['in_nodes'], in_nodes, 'real_time_1khz', bench.rate)]
 
 
 # ---------------------------------------------------------------------------- run overhead
@@ -380,6 +392,11 @@ def recorder(bench: Bench) -> List[Row]:
                 ('ratio', '>=', 0.75))]
     m = bench.once('lockstep_processes', lambda: _lockstep_processes(bench))
     rows.append(row('recorder', m['recorded'], 'steps/s (recorded 1 kHz lock-step)',
+                    'lockstep_processes', m['plain'], ('ratio', '>=', 0.9)))
+    # The same run recorded by its nodes (ismc_run --record-in-nodes): no recorder's readers
+    # on the loop's writers, each node writing its own bag, merged after the run.
+    rows.append(row('recorder', m['in_nodes'],
+                    'steps/s (1 kHz lock-step recorded in its nodes)',
                     'lockstep_processes', m['plain'], ('ratio', '>=', 0.9)))
     return rows
 

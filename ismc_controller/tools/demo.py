@@ -18,10 +18,10 @@
 First it prints the ROS-free simulation of cases (a)–(e) and of the differential-drive presets
 (the reference).  Then, for the paper's cases (a)–(c) and ``diff_drive_slip`` (case (c) as
 wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step,
-200 Hz), records each run to MCAP, checks the bag offline against the case's spec
-(``ismc_check``), and writes the plots of Figs. 4–7 and the HTML report of each case
-(``report.html``, as ``ismc_check --html`` writes it) with an index page over them
-(``runs/demo/index.html``); it ends with the metrics and verdict table and how much faster
+200 Hz), records each run to MCAP (in its nodes, as ``ismc_run`` does), checks the bag offline
+against the case's spec (``ismc_check``), and writes the plots of Figs. 4–7 and the HTML
+report of each case (``report.html``, as ``ismc_check --html`` writes it) with an index page
+over them (``runs/demo/index.html``); it ends with the metrics and verdict table and how much faster
 than real time each run went; for the wheel cases also the RMS error of the true pose
 (``ground_truth``) over the same window and the odometry drift at the end.  Output goes to
 ``runs/demo/`` (git-ignored).
@@ -128,7 +128,9 @@ def main(argv: Optional[List[str]] = None) -> int:
               flush=True)
         directory = args.out / case
         bag = directory / f'{case}.mcap'
-        outcome = run_processes(scenarios[case], work_dir=directory / 'logs', record=bag)
+        # Recorded as ismc_run records by default: in the nodes (no recorder on the loop).
+        outcome = run_processes(scenarios[case], work_dir=directory / 'logs', record=bag,
+                                record_in_nodes=True)
         (directory / 'metrics.json').write_text(
             json.dumps(outcome.to_json(), indent=2) + '\n', encoding='utf-8')
         print(format_metrics(outcome), flush=True)

@@ -114,10 +114,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help='record without a recorder: each node writes what it publishes '
                         "to its own bag (logs/own_bags/), merged into the run's bag after "
                         "the run; no recorder's readers on the loop (the default of a "
-                        'real-time fleet)')
+                        'recorded run of node processes)')
     parser.add_argument('--record-with-recorder', action='store_true',
-                        help='a real-time fleet: record with an ismc_record process instead '
-                        'of in the nodes')
+                        help='record with an ismc_record process instead of in the nodes '
+                        '(it records whoever publishes on the run\'s topics; the loop '
+                        "carries its readers: a 1 kHz lock-step run ~0.6x as fast)")
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
@@ -198,7 +199,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                                     work_dir=out / 'logs', record=record,
                                     reference_rate=args.reference_rate,
                                     rt_priority=rt_priority, timeline=timeline,
-                                    record_in_nodes=args.record_in_nodes)
+                                    record_in_nodes=records_in_nodes(args))
     except RuntimeError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
@@ -285,18 +286,20 @@ def _scenario_changes(args) -> dict:
     return plant
 
 
-def fleet_records_in_nodes(args) -> bool:
+def records_in_nodes(args) -> bool:
     """
-    Tell whether a fleet run records in its nodes (``--record-in-nodes``).
+    Tell whether a run records in its nodes (``--record-in-nodes``).
 
-    A recorded real-time fleet of node processes does unless ``--record-with-recorder``: one
-    recorder's reliable readers on every robot's loop held the loops back (README, "Real-time
-    fleets": 0 of 4 robots passed in 3 of 4 runs, against 0-3 of 4 in the nodes and 1-4 of 4
-    unrecorded, alternating in one hour).
+    A recorded run of node processes, solo or fleet, does unless ``--record-with-recorder``.
+    A recorder is one more reliable reader on every writer of the loop, and it held the loop
+    back: a 1 kHz lock-step run at ~0.6x of its unrecorded rate, recorded in its nodes at
+    ~1.0x (``make bench``, ``recorder`` rows); a real-time 4-robot fleet with 0 of 4 robots
+    passing in 3 of 4 rounds, in its nodes as unrecorded (README, "Real-time fleets").
+    In one process the recorder is a node of that process (``--in-process``).
     """
     if args.no_record or args.in_process:
         return False
-    return args.record_in_nodes or (args.real_time and not args.record_with_recorder)
+    return args.record_in_nodes or not args.record_with_recorder
 
 
 def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
@@ -340,7 +343,7 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
         outcome = run_fleet(robots, lockstep=lockstep, work_dir=out / 'logs', record=record,
                             bag_per_robot=args.bag_per_robot, in_process=args.in_process,
                             reference_rate=args.reference_rate, rt_priority=rt_priority,
-                            timeline=timeline, record_in_nodes=fleet_records_in_nodes(args))
+                            timeline=timeline, record_in_nodes=records_in_nodes(args))
     except KeyboardInterrupt:
         print('ismc_run: interrupted', file=sys.stderr)
         return 130
