@@ -21,8 +21,8 @@ wheel slip under encoder odometry), it starts the three nodes as separate proces
 200 Hz), records each run to MCAP (in its nodes, as ``ismc_run`` does), checks the bag offline
 against the case's spec (``ismc_check``), and writes the plots of Figs. 4–7 and the HTML
 report of each case (``report.html``, as ``ismc_check --html`` writes it) with an index page
-over them (``runs/demo/index.html``); it ends with the metrics and verdict table and how much faster
-than real time each run went; for the wheel cases also the RMS error of the true pose
+over them (``runs/demo/index.html``); it ends with the metrics and verdict table and how much
+faster than real time each run went; for the wheel cases also the RMS error of the true pose
 (``ground_truth``) over the same window and the odometry drift at the end.  Output goes to
 ``runs/demo/`` (git-ignored).
 

@@ -117,8 +117,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                         'recorded run of node processes)')
     parser.add_argument('--record-with-recorder', action='store_true',
                         help='record with an ismc_record process instead of in the nodes '
-                        '(it records whoever publishes on the run\'s topics; the loop '
-                        "carries its readers: a 1 kHz lock-step run ~0.6x as fast)")
+                        "(it records whoever publishes on the run's topics; the loop "
+                        'carries its readers: a 1 kHz lock-step run ~0.6x as fast)')
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
