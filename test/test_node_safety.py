@@ -1003,3 +1003,53 @@ def test_a_reference_stamped_0_lets_the_first_command_go_but_is_not_tracked():
         feed_at_50_hz(session, driver, pose, 0.5)   # references with real stamps: tracking
         assert controller.law.started
         assert not is_zero_command(driver.commands[-1])
+
+
+def test_spin_for_returns_on_time_while_callbacks_never_pause():
+    # The EventsExecutor checks spin_until_future_complete's timeout only when its queue runs
+    # empty: under a ping-pong that never pauses (16 lock-step robots in one executor) a
+    # 20-ms spin_for did not return until the traffic stopped.  Here the traffic stops by
+    # itself after STOP seconds, so an overdue return shows as a duration, not a hang.
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Int64
+
+    from ismc_controller.ros.node_main import spin_for
+    stop_after = 3.0
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        ping = rclpy.create_node('ping', context=context)
+        pong = rclpy.create_node('pong', context=context)
+        deadline = time.monotonic() + stop_after
+        to_pong = ping.create_publisher(Int64, 'spin_ping', 10)
+        to_ping = pong.create_publisher(Int64, 'spin_pong', 10)
+        counts = []
+
+        def forward(publisher):
+            def callback(msg):
+                counts.append(msg.data)
+                if time.monotonic() < deadline:
+                    publisher.publish(Int64(data=msg.data + 1))
+            return callback
+        pong.create_subscription(Int64, 'spin_ping', forward(to_ping), 10)
+        ping.create_subscription(Int64, 'spin_pong', forward(to_pong), 10)
+        executor = EventsExecutor(context=context)
+        executor.add_node(ping)
+        executor.add_node(pong)
+        while not (to_pong.get_subscription_count() and to_ping.get_subscription_count()):
+            assert time.monotonic() < deadline, 'ping and pong never matched'
+            spin_for(executor, 0.01)
+        to_pong.publish(Int64(data=0))
+        spin_for(executor, 0.05)
+        assert counts, 'the ping-pong did not start'
+        start = time.monotonic()
+        spin_for(executor, 0.02)
+        took = time.monotonic() - start
+        flowing = time.monotonic() < deadline
+        assert flowing and took < 1.0, (
+            f'spin_for(0.02) returned after {took:.2f} s, '
+            + ('with the traffic still flowing' if flowing else 'once the traffic stopped'))
+        executor.shutdown()
+    finally:
+        context.try_shutdown()

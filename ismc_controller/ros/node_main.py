@@ -201,11 +201,26 @@ def spin_for(executor, seconds: float) -> None:
     ``spin_once`` returns after each callback; measured here (rclpy 7.1.6, EventsExecutor, a
     1 kHz timer with an empty callback) a loop of ``spin_once`` calls took 12 % of a core and
     ``spin_until_future_complete`` with a timeout 4 %: about 80 µs per callback, paid by
-    every message and tick of the loop.  The future never completes (a new one per call:
-    each call adds a done-callback to it).
+    every message and tick of the loop.
+
+    The EventsExecutor checks that timeout only when its queue runs empty: with events always
+    waiting (16 lock-step robots in one executor, or two nodes ping-ponging) one call did not
+    return for the whole run, so a run's progress, first-sample time and timeout went
+    unseen (a 16-robot fleet in one process printed "16016 steps in 0.0 s wall").  A timer
+    thread completes the call's future after ``seconds``, which the executor sees between
+    two callbacks (measured: 21-39 ms for a 20-ms call under a ping-pong that never pauses).
     """
+    import threading
+
     from rclpy.task import Future
-    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
+    future = Future()
+    timer = threading.Timer(seconds, future.set_result, [None])
+    timer.daemon = True
+    timer.start()
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=seconds)
+    finally:
+        timer.cancel()
 
 
 def run_node(node_factory: Callable[..., Node], args=None,
