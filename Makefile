@@ -136,7 +136,7 @@ robustness: venv
 BAG_CASES := paper_a paper_b paper_c diff_drive_slip
 bags: venv
 	@set -e; for case in $(BAG_CASES); do \
-		$(BIN)/ismc_run $$case --out runs/bags/$$case; \
+		$(BIN)/ismc_run $$case --record-with-recorder --out runs/bags/$$case; \
 		cp runs/bags/$$case/$$case.mcap bags/$$case.mcap; \
 	done
 	$(BIN)/ismc_check bags/paper_c.mcap --plots docs/figures

@@ -118,7 +118,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--record-with-recorder', action='store_true',
                         help='record with an ismc_record process instead of in the nodes '
                         "(it records whoever publishes on the run's topics; the loop "
-                        'carries its readers: a 1 kHz lock-step run ~0.6x as fast)')
+                        'carries its readers: a 1 kHz lock-step run 0.6-0.86x as fast)')
     parser.add_argument('--reference-rate', type=float, metavar='HZ',
                         help='real time: publish the reference at HZ (default: the control '
                         'rate); the controller moves each reference to the odometry stamp')
@@ -292,9 +292,10 @@ def records_in_nodes(args) -> bool:
 
     A recorded run of node processes, solo or fleet, does unless ``--record-with-recorder``.
     A recorder is one more reliable reader on every writer of the loop, and it held the loop
-    back: a 1 kHz lock-step run at ~0.6x of its unrecorded rate, recorded in its nodes at
-    ~1.0x (``make bench``, ``recorder`` rows); a real-time 4-robot fleet with 0 of 4 robots
-    passing in 3 of 4 rounds, in its nodes as unrecorded (README, "Real-time fleets").
+    back: a 1 kHz lock-step run at 0.61-0.86x of its unrecorded rate, recorded in its nodes
+    at 0.99-1.00x (``make bench``, ``recorder`` rows); a real-time 4-robot fleet with 0 of 4
+    robots passing in 3 of 4 rounds with the recorder, in its nodes close to unrecorded
+    (README, "Real-time fleets").
     In one process the recorder is a node of that process (``--in-process``).
     """
     if args.no_record or args.in_process:
