@@ -28,7 +28,7 @@ from ismc_controller.bag.check.fleet import check_fleet, run_namespaces
 from ismc_controller.bag.writer import BagWriter
 from ismc_controller.core.parameters import ParameterError
 from ismc_controller.system import contract
-from ismc_controller.system.fleet import fleet_of, load_fleet, parse_fleet, Robot, robot_names
+from ismc_controller.system.fleet import load_fleet, parse_fleet, Robot, robot_names
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
 from ismc_controller.tools import run
@@ -357,12 +357,17 @@ def test_a_namespace_without_a_slash_runs_in_process(tmp_path):
     _assert_equals_its_solo_run(Robot('/robot1', outcome.scenario), outcome)
 
 
+def _two_robots(duration: float):
+    """Return /robot1 on case (b) and /robot2 on case (c), each ``duration`` [s] long."""
+    short = {'plant': {'duration': duration}}
+    return [Robot('/robot1', presets()['paper_b'].replace(**short)),
+            Robot('/robot2', presets()['paper_c'].replace(**short))]
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
 def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, in_nodes):
-    short = {'plant': {'duration': 1.0}}
-    robots = fleet_of(presets()['paper_b'].replace(**short), 2, ['robot1', 'robot2'])
-    robots[1] = Robot('/robot2', presets()['paper_c'].replace(**short))
+    robots = _two_robots(1.0)
     bag = tmp_path / 'fleet.mcap'
     outcome = run_fleet(robots, work_dir=tmp_path / 'logs', record=bag, timeout=300,
                         record_in_nodes=in_nodes)
@@ -390,9 +395,7 @@ def test_a_fleet_records_one_bag_per_robot(tmp_path, in_nodes):
     # recorder would: every step, checked like a solo run's.
     from ismc_controller.bag.check.report import check_bag
     from ismc_controller.bag.reader import open_bag
-    short = {'plant': {'duration': 0.5}}
-    robots = fleet_of(presets()['paper_b'].replace(**short), 2, ['robot1', 'robot2'])
-    robots[1] = Robot('/robot2', presets()['paper_c'].replace(**short))
+    robots = _two_robots(0.5)
     outcome = run_fleet(robots, work_dir=tmp_path / 'logs', record=tmp_path / 'bags',
                         bag_per_robot=True, record_in_nodes=in_nodes, timeout=300)
     assert not outcome.failures, outcome.failures
