@@ -82,6 +82,11 @@ def test_ismc_run_stops_every_process_when_interrupted(tmp_path, stop):
     assert not (out / 'logs' / 'extra_0.log').exists(), 'a recorder ran'
     assert sorted(p.name for p in (out / 'logs' / 'own_bags').glob('*.mcap')) == [
         'ismc_controller.mcap', 'reference_publisher.mcap', 'sim_plant.mcap']
+    # The timeline says where the interrupt came: once the plant ran, before the nodes' stop
+    # (the stepping is not counted as "node stop").
+    marks = list(json.loads((out / 'metrics.json').read_text())['timeline'])
+    assert marks.index('plant_started') < marks.index('interrupted') \
+        < marks.index('nodes_stopped'), marks
     with open_bag(out / 'paper_b.mcap') as contents:
         counts = {name: info.message_count for name, info in contents.topics().items()}
     assert counts['/odom'] >= 1 and counts['/clock'] >= counts['/odom'], counts

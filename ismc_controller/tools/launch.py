@@ -122,6 +122,9 @@ class Timeline:
                                 'start gate opened'),
               'first_sample': ('first step', "the plant's peers found, its first step"),
               'plant_finished': ('stepping', 'the run'),
+              # Ctrl-C/SIGTERM: the phase it cut short ends here (else the run's whole time
+              # up to it read as the next marked phase, "node stop").
+              'interrupted': ('until interrupted', 'the phase a Ctrl-C or SIGTERM ended'),
               'settled': ('last samples', "the monitor's last samples"),
               'nodes_stopped': ('node stop', 'the nodes stopped, their last command '
                                 'acknowledged'),
@@ -557,6 +560,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             timeline.mark('settled')
     except KeyboardInterrupt:
         interrupted = True
+        timeline.mark('interrupted')
         failures.append('interrupted')
     finally:
         failures += launcher.stop(interrupted)
