@@ -169,6 +169,35 @@ def test_a_lockstep_run_recorded_in_its_nodes_is_the_recorders_bag(two_recording
 
 
 @ros
+def test_a_bag_recorded_in_the_nodes_decodes_with_two_independent_readers(two_recordings):
+    # ismc_run's default bag is now a merge of the nodes' own bags: what rosbag2's users
+    # open it with must read every message of it, as of a recorder's bag (test_bags).
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    path = pathlib.Path(two_recordings[True].bag)
+    with open_bag(path) as contents:
+        counts = {name: info.message_count for name, info in contents.topics().items()}
+    with open(path, 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        by_mcap = [(channel.topic, message.log_time, decoded) for _, channel, message, decoded
+                   in reader.iter_decoded_messages()]
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        by_rosbags = [(connection.topic, timestamp,
+                       reader.deserialize(raw, connection.msgtype))
+                      for connection, timestamp, raw in reader.messages()]
+    for messages in (by_mcap, by_rosbags):
+        found = {}
+        for topic, _, _ in messages:
+            found[topic] = found.get(topic, 0) + 1
+        assert found == counts
+    assert sorted((t, n) for t, n, _ in by_mcap) == sorted((t, n) for t, n, _ in by_rosbags)
+    odometry = [m for topic, _, m in by_rosbags if topic == '/odom']
+    assert len(odometry) == 401 and odometry[0].header.frame_id == 'odom'
+
+
+@ros
 def test_a_run_recorded_in_its_nodes_passes_ismc_check(two_recordings):
     from ismc_controller.bag.check.report import check_bag
     from ismc_controller.bag.check.spec import Spec
