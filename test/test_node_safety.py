@@ -1041,14 +1041,14 @@ def test_spin_for_returns_on_time_while_callbacks_never_pause():
             assert time.monotonic() < deadline, 'ping and pong never matched'
             spin_for(executor, 0.01)
         to_pong.publish(Int64(data=0))
-        spin_for(executor, 0.05)
+        spin_for(executor, 0.05, bounded=True)
         assert counts, 'the ping-pong did not start'
         start = time.monotonic()
-        spin_for(executor, 0.02)
+        spin_for(executor, 0.02, bounded=True)
         took = time.monotonic() - start
         flowing = time.monotonic() < deadline
         assert flowing and took < 1.0, (
-            f'spin_for(0.02) returned after {took:.2f} s, '
+            f'spin_for(0.02, bounded=True) returned after {took:.2f} s, '
             + ('with the traffic still flowing' if flowing else 'once the traffic stopped'))
         executor.shutdown()
     finally:

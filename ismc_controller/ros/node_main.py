@@ -194,88 +194,41 @@ def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tu
 SPIN_CHUNK = 0.05
 
 
-class _Deadlines:
-    """
-    One daemon thread per process that completes futures at their deadlines (:func:`spin_for`).
-
-    A ``threading.Timer`` per call cost a thread's start every call, waited for in the calling
-    thread: 3 % of a 1 kHz lock-step plant's samples (py-spy), between two dispatches of the
-    loop.  Here a call only queues its deadline.  The result is set under the lock that
-    :meth:`cancel` takes, so once a call has returned its future is never completed.
-    """
-
-    def __init__(self) -> None:
-        self._lock = threading.Condition()
-        self._queue: list = []          # heap of [deadline, sequence, future]
-        self._sequence = 0
-        self._thread: Optional[threading.Thread] = None
-
-    def add(self, seconds: float, future) -> list:
-        """Complete ``future`` in ``seconds`` unless cancelled; return the entry to cancel."""
-        import heapq
-        import time
-        with self._lock:
-            self._sequence += 1
-            entry = [time.monotonic() + seconds, self._sequence, future]
-            heapq.heappush(self._queue, entry)
-            if self._thread is None:
-                self._thread = threading.Thread(target=self._run, name='spin_for_deadlines',
-                                                daemon=True)
-                self._thread.start()
-            self._lock.notify()
-        return entry
-
-    def cancel(self, entry: list) -> None:
-        """Forget ``entry``: its future will not be completed (after this returns)."""
-        with self._lock:
-            entry[2] = None
-
-    def _run(self) -> None:
-        import heapq
-        import time
-        with self._lock:
-            while True:
-                while self._queue and self._queue[0][2] is None:
-                    heapq.heappop(self._queue)
-                if not self._queue:
-                    self._lock.wait()
-                    continue
-                wait = self._queue[0][0] - time.monotonic()
-                if wait > 0:
-                    self._lock.wait(wait)
-                    continue
-                future = heapq.heappop(self._queue)[2]
-                if not future.done():
-                    future.set_result(None)
-
-
-_DEADLINES = _Deadlines()
-
-
-def spin_for(executor, seconds: float) -> None:
+def spin_for(executor, seconds: float, *, bounded: bool = False) -> None:
     """
     Dispatch callbacks for ``seconds`` without coming back to Python between them.
 
     ``spin_once`` returns after each callback; measured here (rclpy 7.1.6, EventsExecutor, a
     1 kHz timer with an empty callback) a loop of ``spin_once`` calls took 12 % of a core and
     ``spin_until_future_complete`` with a timeout 4 %: about 80 µs per callback, paid by
-    every message and tick of the loop.
+    every message and tick of the loop.  The future never completes (a new one per call:
+    each call adds a done-callback to it).
 
-    The EventsExecutor checks that timeout only when its queue runs empty: with events always
-    waiting (16 lock-step robots in one executor, or two nodes ping-ponging) one call did not
-    return for the whole run, so a run's progress, first-sample time and timeout went
-    unseen (a 16-robot fleet in one process printed "16016 steps in 0.0 s wall").  The
-    process's deadline thread (:class:`_Deadlines`) completes the call's future after
-    ``seconds``, which the executor sees between two callbacks (measured: 21-39 ms for a
-    20-ms call under a ping-pong that never pauses).
+    :param bounded: return after ``seconds`` even if callbacks never pause.  The
+        EventsExecutor checks the timeout only when its queue runs empty: with events always
+        waiting (16 lock-step robots in one executor, or two nodes ping-ponging) one call did
+        not return for the whole run, so a run's progress, first-sample time and timeout went
+        unseen (a 16-robot fleet in one process printed "16016 steps in 0.0 s wall").  Bounded,
+        a timer thread completes the call's future after ``seconds``, which the executor sees
+        between two callbacks (measured: 21-39 ms for a 20-ms call under a ping-pong that
+        never pauses).  Only the run's own loop (``launch``) needs it, where a whole run may
+        share one executor.  Not a node's main loop, whose queue empties between steps: a
+        thread per call there cost 3 % of a 1 kHz plant's samples (``Thread.start``, py-spy),
+        and one persistent deadline thread per process instead made a 2-robot real-time
+        fleet fail its bounds in 7 of 15 runs against 1 of 11 (alternating; not understood).
     """
     from rclpy.task import Future
     future = Future()
-    entry = _DEADLINES.add(seconds, future)
+    if not bounded:
+        executor.spin_until_future_complete(future, timeout_sec=seconds)
+        return
+    timer = threading.Timer(seconds, future.set_result, [None])
+    timer.daemon = True
+    timer.start()
     try:
         executor.spin_until_future_complete(future, timeout_sec=seconds)
     finally:
-        _DEADLINES.cancel(entry)
+        timer.cancel()
 
 
 def run_node(node_factory: Callable[..., Node], args=None,

@@ -521,7 +521,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             deadline = started + timeout
             progress = Progress(expected_samples(scenario), scenario.name)  # terminal only
             while launcher.plant_running() and time.monotonic() < deadline:
-                spin_for(executor, RUN_CHUNK)
+                spin_for(executor, RUN_CHUNK, bounded=True)
                 progress.update(_received(monitor) // len(contract.METRIC_TOPICS))
                 if first is None and _started(monitor):
                     first = time.monotonic()
@@ -548,7 +548,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             while time.monotonic() < settle:
                 if lockstep and _complete(monitor, expected):
                     break
-                spin_for(executor, RUN_CHUNK)
+                spin_for(executor, RUN_CHUNK, bounded=True)
                 now_count = _received(monitor) if lockstep else _received(monitor, LOOP_TOPICS)
                 if now_count != count:
                     count, idle_since = now_count, time.monotonic()
