@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from ismc_controller.core.node_params import OWN_BAG_HELP
 from ismc_controller.core.parameters import spec
 
 
@@ -51,10 +52,7 @@ class PlantNodeParams:
                            "(ismc_run sets it: the plant's process starts beside its peers and "
                            "begins once the run's monitor and recorder have matched them); "
                            'empty: no gate.')
-    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
-                        'to this MCAP file too, in its own process (no recorder on the '
-                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
-                        "the run's bag); empty: none.")
+    own_bag: str = spec('', OWN_BAG_HELP)
     cmd_timeout: float = spec(0.5, 'Real time: a command older than this brings the robot '
                               'to rest, as the cmd_vel timeout of a base does '
                               '(diff_drive_controller: 0.5 s); 0 = off: the last command is '

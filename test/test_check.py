@@ -48,7 +48,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # n
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
 from ismc_controller.ros.conversions import fill_odometry  # noqa: E402
 from ismc_controller.ros.conversions import ns_to_stamp, vector3_stamped  # noqa: E402
-from ismc_controller.ros.recorder_node import bag_qos, KNOWN_TOPICS  # noqa: E402
+from ismc_controller.ros.qos import bag_qos  # noqa: E402
+from ismc_controller.ros.recorder_node import KNOWN_TOPICS  # noqa: E402
 from ismc_controller.tools.launch import run_context  # noqa: E402
 from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402

@@ -38,6 +38,13 @@ import dataclasses
 from ismc_controller.core.parameters import spec
 
 
+#: The ``own_bag`` parameter's description (the three nodes share it).
+OWN_BAG_HELP = ("Write every message this node publishes on the run's topics to this MCAP "
+                'file too, in its own process (no recorder on the loop; ismc_run sets it '
+                "for a recorded run of node processes and merges the nodes' files into the "
+                "run's bag); empty: none.")
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerNodeParams:
     """ROS-side options of the controller node."""
@@ -97,10 +104,7 @@ class ControllerNodeParams:
                                         'min_cmd_subscribers; then the first command is sent '
                                         'anyway, with a warning naming what was missing.', 's',
                                         minimum=0.0, maximum=600.0)
-    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
-                        'to this MCAP file too, in its own process (no recorder on the '
-                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
-                        "the run's bag); empty: none.")
+    own_bag: str = spec('', OWN_BAG_HELP)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,7 +120,4 @@ class ReferenceNodeParams:
                                 minimum=0.0, maximum=1e4)
     path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
                                   minimum=1e-3, maximum=10.0)
-    own_bag: str = spec('', "Write every message this node publishes on the run's topics "
-                        'to this MCAP file too, in its own process (no recorder on the '
-                        "loop; ismc_run --record-in-nodes merges the nodes' files into "
-                        "the run's bag); empty: none.")
+    own_bag: str = spec('', OWN_BAG_HELP)

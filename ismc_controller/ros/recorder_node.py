@@ -60,8 +60,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
 from ismc_controller.ros import wire
 from ismc_controller.ros.node_main import exit_process, run_node
-# bag_qos lives in ros/qos.py now (the nodes' own bags use it); imported here for callers.
-from ismc_controller.ros.qos import bag_qos, recording_qos, to_rclpy  # noqa: F401
+from ismc_controller.ros.qos import bag_qos, recording_qos, to_rclpy
 from ismc_controller.system import contract
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType

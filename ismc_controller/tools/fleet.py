@@ -351,6 +351,7 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         raise ValueError('record_in_nodes: a recorded fleet of node processes only')
     own_dirs = {r.namespace: work_dir / r.name / 'own_bags' for r in robots} \
         if record_in_nodes else {}
+    fleet_records = None   # one fleet bag merged from the nodes' own bags: its records
     if record is not None and bag_per_robot:
         bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap' for r in robots}
     elif record is not None and record_in_nodes:
@@ -436,7 +437,7 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         context.try_shutdown()
     if record_in_nodes:
         shared += _merge_fleet(robots, own_dirs, record, bags, outcomes, lockstep,
-                               None if bag_per_robot else fleet_records)
+                               fleet_records)
         if timeline is not None:
             timeline.mark('merged')
     samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})

@@ -825,9 +825,6 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         between plant and controller (lock-step; :mod:`ismc_controller.tools.robustness`).
     :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
         new one from now).
-    :param record_in_nodes: with ``record``: no recorder; each node writes what it publishes
-        to its own bag (``<work_dir>/own_bags/``) and they are merged into ``record`` after
-        the run (:func:`merge_own_bags`): the loop carries no recorder's readers.
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
