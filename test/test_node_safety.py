@@ -1014,7 +1014,7 @@ def test_spin_for_returns_on_time_while_callbacks_never_pause():
     from rclpy.experimental import EventsExecutor
     from std_msgs.msg import Int64
 
-    from ismc_controller.ros.node_main import spin_for
+    from ismc_controller.ros.node_main import SpinBound, spin_for
     stop_after = 3.0
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -1040,15 +1040,16 @@ def test_spin_for_returns_on_time_while_callbacks_never_pause():
         while not (to_pong.get_subscription_count() and to_ping.get_subscription_count()):
             assert time.monotonic() < deadline, 'ping and pong never matched'
             spin_for(executor, 0.01)
+        bound = SpinBound(ping, 0.02)
         to_pong.publish(Int64(data=0))
-        spin_for(executor, 0.05, bounded=True)
+        spin_for(executor, 0.05, bound=bound)
         assert counts, 'the ping-pong did not start'
         start = time.monotonic()
-        spin_for(executor, 0.02, bounded=True)
+        spin_for(executor, 0.02, bound=bound)
         took = time.monotonic() - start
         flowing = time.monotonic() < deadline
         assert flowing and took < 1.0, (
-            f'spin_for(0.02, bounded=True) returned after {took:.2f} s, '
+            f'spin_for(0.02, bound=SpinBound(0.02)) returned after {took:.2f} s, '
             + ('with the traffic still flowing' if flowing else 'once the traffic stopped'))
         executor.shutdown()
     finally:

@@ -194,7 +194,7 @@ def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tu
 SPIN_CHUNK = 0.05
 
 
-def spin_for(executor, seconds: float, *, bounded: bool = False) -> None:
+def spin_for(executor, seconds: float, *, bound: Optional['SpinBound'] = None) -> None:
     """
     Dispatch callbacks for ``seconds`` without coming back to Python between them.
 
@@ -202,33 +202,59 @@ def spin_for(executor, seconds: float, *, bounded: bool = False) -> None:
     1 kHz timer with an empty callback) a loop of ``spin_once`` calls took 12 % of a core and
     ``spin_until_future_complete`` with a timeout 4 %: about 80 µs per callback, paid by
     every message and tick of the loop.  The future never completes (a new one per call:
-    each call adds a done-callback to it).
+    each call adds a done-callback to it), unless ``bound`` completes it.
 
-    :param bounded: return after ``seconds`` even if callbacks never pause.  The
-        EventsExecutor checks the timeout only when its queue runs empty: with events always
-        waiting (16 lock-step robots in one executor, or two nodes ping-ponging) one call did
-        not return for the whole run, so a run's progress, first-sample time and timeout went
-        unseen (a 16-robot fleet in one process printed "16016 steps in 0.0 s wall").  Bounded,
-        a timer thread completes the call's future after ``seconds``, which the executor sees
-        between two callbacks (measured: 21-39 ms for a 20-ms call under a ping-pong that
-        never pauses).  Only the run's own loop (``launch``) needs it, where a whole run may
-        share one executor.  Not a node's main loop, whose queue empties between steps: a
-        thread per call there cost 3 % of a 1 kHz plant's samples (``Thread.start``, py-spy),
-        and one persistent deadline thread per process instead made a 2-robot real-time
-        fleet fail its bounds in 7 of 15 runs against 1 of 11 (alternating; not understood).
+    :param bound: return after about ``seconds`` even if callbacks never pause
+        (:class:`SpinBound`).  The EventsExecutor checks the timeout only when its queue runs
+        empty: with events always waiting (16 lock-step robots in one executor, or two nodes
+        ping-ponging) one call did not return for the whole run, so a run's progress,
+        first-sample time and timeout went unseen (a 16-robot fleet in one process printed
+        "16016 steps in 0.0 s wall").  Only the run's own loop (``launch``) needs it, where a
+        whole run may share one executor; a node's main loop empties its queue between steps.
     """
     from rclpy.task import Future
     future = Future()
-    if not bounded:
-        executor.spin_until_future_complete(future, timeout_sec=seconds)
-        return
-    timer = threading.Timer(seconds, future.set_result, [None])
-    timer.daemon = True
-    timer.start()
-    try:
-        executor.spin_until_future_complete(future, timeout_sec=seconds)
-    finally:
-        timer.cancel()
+    if bound is not None:
+        bound.future = future
+    executor.spin_until_future_complete(future, timeout_sec=seconds)
+
+
+class SpinBound:
+    """
+    What makes :func:`spin_for` return on time under traffic that never pauses.
+
+    A steady-clock rclpy timer on ``node`` (a node of the executor) completes the future of
+    the call in progress at each tick: the executor runs the tick in turn with the traffic
+    and sees the future done after it.  So a call lasts at most about one ``period``, however
+    busy the queue.  A first version started a ``threading.Timer`` per call instead: in a
+    1 kHz lock-step run in one process that cost 3.7 % of the run loop's samples in
+    ``Thread.start`` and 3 % waiting for the thread to start (py-spy, 50 threads a second),
+    and one persistent Python deadline thread per process made a 2-robot real-time fleet fail
+    its bounds in 7 of 15 runs against 1 of 11 (alternating; not understood).  A timer is no
+    thread of Python's: the executor's own timer thread queues its tick.
+    """
+
+    def __init__(self, node: Node, period: float) -> None:
+        """
+        Create the timer.
+
+        :param node: a node the executor spins (the timer is its).
+        :param period: the longest a bounded call lasts under traffic [s] (wall time).
+        """
+        from rclpy.clock import Clock, ClockType
+        self.future = None
+        self._node = node
+        self._timer = node.create_timer(period, self._tick,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _tick(self) -> None:
+        future = self.future
+        if future is not None and not future.done():
+            future.set_result(None)
+
+    def destroy(self) -> None:
+        """Remove the timer from its node."""
+        self._node.destroy_timer(self._timer)
 
 
 def run_node(node_factory: Callable[..., Node], args=None,

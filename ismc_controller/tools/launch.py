@@ -486,9 +486,10 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
     :param timeline: where the phases are marked (None: not kept).
     :return: (wall seconds of the run from the first sample, failures).
     """
-    from ismc_controller.ros.node_main import spin_for
+    from ismc_controller.ros.node_main import SpinBound, spin_for
     failures: List[str] = []
     interrupted = False
+    bound = None
     wall_run = 0.0
     timeline = timeline if timeline is not None else Timeline()
     launcher.timeline = timeline
@@ -516,12 +517,15 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             timeline.mark('matched')
             launcher.start_plant()
             timeline.mark('plant_started')
+            # The run loop's chunks return on time however busy the executor (a whole
+            # fleet in one process never lets its queue run empty).
+            bound = SpinBound(executor.get_nodes()[0], RUN_CHUNK)
             started = time.monotonic()
             first = None
             deadline = started + timeout
             progress = Progress(expected_samples(scenario), scenario.name)  # terminal only
             while launcher.plant_running() and time.monotonic() < deadline:
-                spin_for(executor, RUN_CHUNK, bounded=True)
+                spin_for(executor, RUN_CHUNK, bound=bound)
                 progress.update(_received(monitor) // len(contract.METRIC_TOPICS))
                 if first is None and _started(monitor):
                     first = time.monotonic()
@@ -548,7 +552,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
             while time.monotonic() < settle:
                 if lockstep and _complete(monitor, expected):
                     break
-                spin_for(executor, RUN_CHUNK, bounded=True)
+                spin_for(executor, RUN_CHUNK, bound=bound)
                 now_count = _received(monitor) if lockstep else _received(monitor, LOOP_TOPICS)
                 if now_count != count:
                     count, idle_since = now_count, time.monotonic()
@@ -563,6 +567,8 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
         timeline.mark('interrupted')
         failures.append('interrupted')
     finally:
+        if bound is not None:
+            bound.destroy()
         failures += launcher.stop(interrupted)
         timeline.mark('stopped')
     return wall_run, failures
