@@ -137,3 +137,42 @@ def test_controller_tracks_a_foreign_real_time_robot(with_twist):
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
+
+
+@pytest.mark.parametrize('sim_time', [True, False], ids=['sim_time', 'system_time'])
+def test_the_nodes_clock_reader_reads_what_clock_now_reads(sim_time):
+    # The nodes stamp arrivals and receipts with clock_reader (the clock handle's get_now,
+    # not Clock.now's Time object): it must follow /clock as the node's clock does, from the
+    # first override on, and read the system clock off sim time.
+    from builtin_interfaces.msg import Time as TimeMsg
+    from ismc_controller.ros.conversions import clock_reader
+    from rosgraph_msgs.msg import Clock
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('clock_reader_probe', context=context,
+                                 parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
+        publisher = node.create_publisher(Clock, '/clock', 10)
+        read = clock_reader(node.get_clock())
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        for seconds in (3, 7, 2):  # forward, forward, back: a replayed bag restarting
+            stamp = TimeMsg(sec=seconds, nanosec=250)
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:
+                publisher.publish(Clock(clock=stamp))
+                executor.spin_once(timeout_sec=0.05)
+                if not sim_time or node.get_clock().now().nanoseconds == seconds * 10**9 + 250:
+                    break
+            before = node.get_clock().now().nanoseconds
+            value = read()
+            after = node.get_clock().now().nanoseconds
+            if sim_time:
+                assert value == before == seconds * 10**9 + 250
+            else:
+                assert before <= value <= after
+                assert abs(value - time.time_ns()) < 10**9
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        context.try_shutdown()

@@ -90,8 +90,8 @@ from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros import wire
-from ismc_controller.ros.conversions import (diagnostic_array, ERROR, OK, pose_of,
-                                             reference_of, WARN)
+from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ERROR, OK,
+                                             pose_of, reference_of, WARN)
 from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
@@ -118,6 +118,8 @@ class IsmcControllerNode(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, create the law, the topics and the watchdog."""
         super().__init__('ismc_controller', **kwargs)
+        #: This node's clock now [ns] (sim time in lock-step).
+        self._now_ns = clock_reader(self.get_clock())
         self._parameter_tables = ParameterTables(
             self, node_tables('ismc_controller'), on_change=self._on_parameters)
         self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
@@ -212,9 +214,6 @@ class IsmcControllerNode(OwnBagNode, Node):
     def reference_stamp(self) -> Optional[int]:
         """Return the stamp [ns] of the reference held (real time), or None."""
         return self._latest_reference_stamp
-
-    def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
 
     def _on_odom(self, data: bytes) -> None:
         try:

@@ -22,7 +22,7 @@ and log what they refuse.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Tuple
+from typing import Any, Callable, Dict, Tuple
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -36,6 +36,20 @@ from rclpy.node import Node
 
 
 stamp_to_ns = stamp_nanoseconds  # the one conversion, shared with the ROS-free checker
+
+
+def clock_reader(clock) -> Callable[[], int]:
+    """
+    Return a function that reads ``clock`` (an rclpy ``Clock``, sim time or not) in ns.
+
+    ``clock.now().nanoseconds`` builds and validates a ``Time`` each call: 3.6 µs here against
+    0.8 µs for the clock handle's own ``get_now()`` (rclpy 7.1.6, timeit), paid by every
+    message the monitor, the recorder and the controller stamp with their arrival — about 6 %
+    of a lock-step step in one process (py-spy).  The handle is the clock's for its life; a
+    ``/clock`` that arrives later moves the same handle (the time source overrides it).
+    """
+    get_now = clock.handle.get_now
+    return lambda: get_now().nanoseconds
 
 
 def ns_to_stamp(nanoseconds: int) -> TimeMsg:

@@ -25,6 +25,7 @@ from typing import Dict, List
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import clock_reader
 from ismc_controller.ros.qos import recording_qos
 from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
@@ -67,7 +68,7 @@ class RunMonitor(Node):
         self._subscriptions_by_topic = {}
         cmd_type = TwistStamped if stamped_cmd_vel else Twist
 
-        clock = self.get_clock()
+        now_ns = clock_reader(self.get_clock())
         errors = self.data[contract.TRACKING_ERROR]
         # cmd_vel received before the first tracking-error sample (real time: the watchdog's
         # zeros while the controller waited for odometry; they answer no sample).
@@ -90,7 +91,7 @@ class RunMonitor(Node):
                     self.early_commands += 1
                 store.append(value)
                 if arrivals is not None:
-                    arrivals.append(clock.now().nanoseconds)
+                    arrivals.append(now_ns())
             return callback
 
         # Read from the CDR bytes (ros/wire.py): the monitor sees every message of the loop,

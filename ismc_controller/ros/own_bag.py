@@ -52,6 +52,7 @@ from typing import Optional
 
 from ismc_controller.bag.writer import BagWriter
 from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import clock_reader
 from ismc_controller.ros.qos import bag_qos
 from ismc_controller.system import contract
 from rclpy.clock import Clock, ClockType
@@ -80,6 +81,7 @@ class OwnBag:
         self.writer.add_metadata(OWN_BAG_RECORD, {
             'node': node.get_fully_qualified_name(), 'namespace': node.get_namespace()})
         self._node = node
+        self._now_ns = clock_reader(node.get_clock())  # [ns] the node's clock now
         self._sim_time = bool(node.get_parameter('use_sim_time').value)
         self._clock_topic = node.resolve_topic_name(contract.CLOCK)
         self._last: int = 0   # the last log time [ns] (sim time)
@@ -96,7 +98,7 @@ class OwnBag:
             sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
             value = sec * 1_000_000_000 + nanosec
         else:
-            value = max(self._node.get_clock().now().nanoseconds, self._last)
+            value = max(self._now_ns(), self._last)
         self._last = max(self._last, value)
         return value
 

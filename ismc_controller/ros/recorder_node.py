@@ -59,6 +59,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from ismc_controller.bag.writer import bag_directory_paths, BagWriter, write_metadata_file
 from ismc_controller.ros import wire
+from ismc_controller.ros.conversions import clock_reader
 from ismc_controller.ros.node_main import exit_process, run_node
 from ismc_controller.ros.qos import bag_qos, recording_qos, to_rclpy
 from ismc_controller.system import contract
@@ -248,7 +249,7 @@ class Recorder(Node):
         qos = recording_qos(DurabilityPolicy.TRANSIENT_LOCAL if latched
                             else DurabilityPolicy.VOLATILE)
         self.counts[topic] = 0
-        clock = self.get_clock()
+        clock_now = clock_reader(self.get_clock())
         writer = self.writer
         counts = self.counts
         sim_now = self._sim_now
@@ -259,10 +260,10 @@ class Recorder(Node):
         elif self._clock_topic is not None:
             def now_of(data: bytes) -> int:
                 value = sim_now[0]
-                return clock.now().nanoseconds if value is None else value
+                return clock_now() if value is None else value
         elif self._sim_time:
             def now_of(data: bytes) -> int:
-                return clock.now().nanoseconds
+                return clock_now()
         else:
             # The node's clock off sim time is the system clock, CLOCK_REALTIME, as this
             # (without the Time object Clock.now() builds per message).

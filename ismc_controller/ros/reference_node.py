@@ -42,7 +42,7 @@ from ismc_controller.core.node_params import ReferenceNodeParams
 from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros import wire
-from ismc_controller.ros.conversions import ns_to_stamp
+from ismc_controller.ros.conversions import clock_reader, ns_to_stamp
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
@@ -62,6 +62,7 @@ class ReferencePublisher(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the trajectory, start publishing."""
         super().__init__('reference_publisher', **kwargs)
+        self._now_ns = clock_reader(self.get_clock())  # [ns] this node's clock now
         self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
         self.open_own_bag(self._options.own_bag)
@@ -163,7 +164,7 @@ class ReferencePublisher(OwnBagNode, Node):
                     and self._odom_subscription.get_publisher_count() >= 1:
                 self._publish_at(0, 0.0, at_rest=True)
             return
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         if now_ns < self._origin_ns:
             self.get_logger().warning('clock jumped back: reference restarts at that time')
             self._origin_ns = now_ns

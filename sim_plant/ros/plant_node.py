@@ -79,7 +79,8 @@ from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, seconds,
                                          step_count)
 from ismc_controller.ros import wire
-from ismc_controller.ros.conversions import diagnostic_array, ns_to_stamp, OK, WARN
+from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ns_to_stamp, OK,
+                                             WARN)
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
@@ -137,6 +138,7 @@ class SimPlantNode(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, set the initial state, start (or wait to start) the run."""
         super().__init__('sim_plant', **kwargs)
+        self._now_ns = clock_reader(self.get_clock())  # [ns] this node's clock now
         self._parameter_tables = ParameterTables(
             self, node_tables('sim_plant'), on_change=self._on_parameters)
         self.params: PlantParams = self._parameter_tables.get(PlantParams)
@@ -251,7 +253,7 @@ class SimPlantNode(OwnBagNode, Node):
             if self._options.command_latch == 'arrival':
                 # The wheels react when the command arrives: integrate up to now with the old
                 # command first.
-                now = self.get_clock().now().nanoseconds
+                now = self._now_ns()
                 self._advance_real_time(now)
                 self._held = command
                 if self._last_tick_ns is not None:
@@ -260,7 +262,7 @@ class SimPlantNode(OwnBagNode, Node):
                 # Latched at the next tick, as a ros2_control base reads cmd_vel once per
                 # update cycle: the delay is a whole number of periods, not a random one.
                 self._received = command
-            self._last_cmd_receipt = self.get_clock().now().nanoseconds
+            self._last_cmd_receipt = self._now_ns()
             if self._unanswered_odom is not None:
                 self.latency.add(self._last_cmd_receipt - self._unanswered_odom)
                 self._unanswered_odom = None
@@ -427,7 +429,7 @@ class SimPlantNode(OwnBagNode, Node):
 
     # ----------------------------------------------------------------------------- real time
     def _on_realtime_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds
+        now = self._now_ns()
         if self._last_tick_ns is None and not self._peers_ready():
             return
         if self._last_tick_ns is None or now < self._last_tick_ns:
