@@ -176,3 +176,88 @@ def test_the_nodes_clock_reader_reads_what_clock_now_reads(sim_time):
         node.destroy_node()
     finally:
         context.try_shutdown()
+
+
+def _spin_until_clock(executor, node, publisher, message, wanted_ns, timeout=10.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        publisher.publish(message)
+        executor.spin_once(timeout_sec=0.05)
+        if node.get_clock().now().nanoseconds == wanted_ns:
+            break
+    return node.get_clock().now().nanoseconds
+
+
+def test_a_raw_clock_subscription_sets_the_nodes_sim_time_as_rclpys_does():
+    from builtin_interfaces.msg import Time as TimeMsg
+    from ismc_controller.ros.time_source import read_clock_raw
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('raw_clock_probe', context=context,
+                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
+        qos = node._time_source._clock_sub.qos_profile
+        assert read_clock_raw(node)
+        swapped = node._time_source._clock_sub
+        assert swapped.raw and swapped.topic_name == '/clock' and swapped.qos_profile == qos
+        assert [i.topic_type for i in node.get_subscriptions_info_by_topic('/clock')] \
+            == ['rosgraph_msgs/msg/Clock'], 'one /clock reader, rclpy\'s type'
+        publisher = node.create_publisher(Clock, '/clock', 10)
+        raw = node.create_publisher(Clock, '/clock', 10)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        for sec in (3, 9, 1):  # forward, forward, back
+            wanted = sec * 10**9 + 11
+            assert _spin_until_clock(executor, node, publisher,
+                                     Clock(clock=TimeMsg(sec=sec, nanosec=11)), wanted) == wanted
+        # Bytes that are no Clock, and a negative time, change nothing.
+        good = serialize_message(Clock(clock=TimeMsg(sec=1, nanosec=11)))
+        for bad in (good[:6], serialize_message(Clock(clock=TimeMsg(sec=-4, nanosec=0)))):
+            for _ in range(10):
+                raw.publish(bad)
+                executor.spin_once(timeout_sec=0.02)
+            assert node.get_clock().now().nanoseconds == 1 * 10**9 + 11
+        # use_sim_time stays rclpy's: off, the system clock; on again, /clock once more.
+        node.set_parameters([Parameter('use_sim_time', value=False)])
+        assert node._time_source._clock_sub is None
+        assert abs(node.get_clock().now().nanoseconds - time.time_ns()) < 10**9
+        node.set_parameters([Parameter('use_sim_time', value=True)])
+        assert _spin_until_clock(executor, node, publisher,
+                                 Clock(clock=TimeMsg(sec=5, nanosec=0)), 5 * 10**9) == 5 * 10**9
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+def test_a_node_off_sim_time_keeps_no_clock_subscription():
+    from ismc_controller.ros.time_source import read_clock_raw
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('wall_clock_probe', context=context)
+        assert not read_clock_raw(node)
+        assert node.get_subscriptions_info_by_topic('/clock') == []
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+def test_the_nodes_on_sim_time_read_clock_raw():
+    scenario = presets()['paper_b']
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        def params(node):
+            return [Parameter(k, value=v) for k, v in scenario.node_parameters(node).items()
+                    ] + [Parameter('use_sim_time', value=True)]
+        for node in (ReferencePublisher(parameter_overrides=params('reference_publisher'),
+                                        context=context),
+                     IsmcControllerNode(parameter_overrides=params('ismc_controller'),
+                                        context=context)):
+            assert node._time_source._clock_sub.raw, node.get_name()
+            node.destroy_node()
+    finally:
+        context.try_shutdown()

@@ -97,6 +97,7 @@ from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
+from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
@@ -118,6 +119,7 @@ class IsmcControllerNode(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, create the law, the topics and the watchdog."""
         super().__init__('ismc_controller', **kwargs)
+        read_clock_raw(self)  # /clock read from its bytes (ros/time_source.py)
         #: This node's clock now [ns] (sim time in lock-step).
         self._now_ns = clock_reader(self.get_clock())
         self._parameter_tables = ParameterTables(

@@ -27,6 +27,7 @@ from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import clock_reader
 from ismc_controller.ros.qos import recording_qos
+from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.system import contract
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -59,6 +60,7 @@ class RunMonitor(Node):
             the loop from 1000 to ~500 steps/s.
         """
         super().__init__(name, **kwargs)
+        read_clock_raw(self)  # /clock read from its bytes (ros/time_source.py)
         self.topics = tuple(t for t in self.TOPICS if t in topics)
         self.data: Dict[str, List] = {topic: [] for topic in self.TOPICS}
         # Arrival times (node clock, ns) of odom, tracking_error and cmd_vel, for latency

@@ -62,6 +62,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import clock_reader
 from ismc_controller.ros.node_main import exit_process, run_node
 from ismc_controller.ros.qos import bag_qos, recording_qos, to_rclpy
+from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.system import contract
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -117,6 +118,7 @@ class Recorder(Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, open the file, subscribe."""
         super().__init__('ismc_record', **kwargs)
+        read_clock_raw(self)  # /clock read from its bytes (ros/time_source.py)
         for name, (default, description) in OPTIONS.items():
             self.declare_parameter(name, default_output() if name == 'output' else default,
                                    ParameterDescriptor(description=description,

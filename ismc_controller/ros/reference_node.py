@@ -47,6 +47,7 @@ from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
+from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
@@ -62,6 +63,7 @@ class ReferencePublisher(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the trajectory, start publishing."""
         super().__init__('reference_publisher', **kwargs)
+        read_clock_raw(self)  # /clock read from its bytes (ros/time_source.py)
         self._now_ns = clock_reader(self.get_clock())  # [ns] this node's clock now
         self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)

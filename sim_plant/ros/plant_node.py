@@ -85,6 +85,7 @@ from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
+from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
@@ -138,6 +139,7 @@ class SimPlantNode(OwnBagNode, Node):
     def __init__(self, **kwargs) -> None:
         """Declare parameters, set the initial state, start (or wait to start) the run."""
         super().__init__('sim_plant', **kwargs)
+        read_clock_raw(self)  # /clock read from its bytes (ros/time_source.py)
         self._now_ns = clock_reader(self.get_clock())  # [ns] this node's clock now
         self._parameter_tables = ParameterTables(
             self, node_tables('sim_plant'), on_change=self._on_parameters)
