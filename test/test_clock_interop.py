@@ -203,7 +203,7 @@ def test_a_raw_clock_subscription_sets_the_nodes_sim_time_as_rclpys_does():
         swapped = node._time_source._clock_sub
         assert swapped.raw and swapped.topic_name == '/clock' and swapped.qos_profile == qos
         assert [i.topic_type for i in node.get_subscriptions_info_by_topic('/clock')] \
-            == ['rosgraph_msgs/msg/Clock'], 'one /clock reader, rclpy\'s type'
+            == ['rosgraph_msgs/msg/Clock'], "one /clock reader, rclpy's type"
         publisher = node.create_publisher(Clock, '/clock', 10)
         raw = node.create_publisher(Clock, '/clock', 10)
         executor = EventsExecutor(context=context)

@@ -292,6 +292,16 @@ def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypa
         def spin_until_future_complete(self, future, timeout_sec):
             time.sleep(timeout_sec)
 
+        def get_nodes(self):  # the run loop's SpinBound puts its timer on one
+            return [Node()]
+
+    class Node:
+        def create_timer(self, period, callback, clock=None):
+            return None
+
+        def destroy_timer(self, timer):
+            pass
+
     class Launcher(launch._Launcher):
         started = stopped = False
 
