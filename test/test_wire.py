@@ -175,3 +175,38 @@ def test_nan_passes_through_for_the_nodes_to_refuse():
     """The reader does not judge values: the nodes refuse NaN as before, and count it."""
     data = wire.OdometryWriter('odom', 'base_link').pack(1, math.nan, 0.0, 0.0, 0.0, 0.0)
     assert math.isnan(wire.read_odometry(data).x)
+
+
+def _outcome(read, data):
+    try:
+        return read(data)
+    except ValueError:
+        return ValueError
+
+
+_MESSAGES = {
+    'odometry': (wire.read_odometry, wire.OdometryWriter('odom', 'base_link').pack(
+        5_000_000_007, 1.0, -2.0, 0.3, 0.5, -0.25, 0.125)),
+    'vector3_stamped': (wire.read_vector3_stamped,
+                        wire.Vector3StampedWriter('odom').pack(3, 1.5, -2.5, 0.75)),
+    'twist_stamped': (wire.read_twist_stamped,
+                      wire.TwistStampedWriter('base_link').pack(9, 0.5, -1.5)),
+    'twist': (wire.read_twist, wire.twist(0.5, -1.5)),
+    'clock': (wire.read_clock, wire.clock(12_000_000_034)),
+}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(_MESSAGES)), st.integers(0, 400),
+       st.lists(st.tuples(st.integers(0, 399), st.integers(0, 255)), max_size=3))
+def test_the_little_endian_fast_paths_read_what_the_general_reader_reads(kind, cut, flips):
+    # bytes take the fast path; a bytearray of the same bytes the general reader (_read).
+    # Cut short or with bytes flipped (a frame's length, its NUL, the encapsulation), both
+    # must give the same fields or both refuse with ValueError.
+    read, message = _MESSAGES[kind]
+    data = bytearray(message[:cut])
+    for position, value in flips:
+        if position < len(data):
+            data[position] = value
+    fast, general = _outcome(read, bytes(data)), _outcome(read, data)
+    assert repr(fast) == repr(general), (kind, bytes(data))  # repr: NaN equals NaN

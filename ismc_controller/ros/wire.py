@@ -273,9 +273,37 @@ def _deserialize(data: bytes, type_name: str):
 _ODOMETRY_TAIL = 56 + _COVARIANCE + 48 + _COVARIANCE  # pose, covariance, twist, covariance
 
 
+# The hot paths: little-endian XCDR1 (what every ROS 2 writer on this machine sends) read with
+# structs compiled once and no cursor.  In a lock-step step in one process the general reader
+# was 11 % of the samples (py-spy): a bytes copy, a cursor, a lambda and a struct lookup per
+# field group.  Anything else (big endian, another encapsulation, a short or broken message)
+# goes to the general reader, which reads it or says what is wrong.
+_LE = b'\x00\x01'
+_CLOCK_BODY = struct.Struct('<iI')
+_STAMP_AND_LENGTH = struct.Struct('<iII')
+_TWIST_BODY = struct.Struct('<6d')
+_VECTOR_BODY = struct.Struct('<3d')
+_BROKEN = (struct.error, ValueError)
+
+
+def _little_endian(data) -> bool:
+    return type(data) is bytes and data[:2] == _LE
+
+
+def _stamped_le(data: bytes, body: struct.Struct) -> tuple:
+    """Read a header (stamp, frame) and the doubles after it: (stamp, frame, values)."""
+    sec, nanosec, length = _STAMP_AND_LENGTH.unpack_from(data, 4)
+    frame, position = _text(data, 16, length)
+    position += _pad(position - 4, 8)
+    return sec * _NS + nanosec, frame, body.unpack_from(data, position)
+
+
 def _odometry_fast(c: _Cursor) -> OdometryFields:
+    return _odometry_bytes(c.data, c.order)
+
+
+def _odometry_bytes(data: bytes, order: str) -> OdometryFields:
     # The hot path (every step of the controller, twice): one unpack for the numbers.
-    data, order = c.data, c.order
     sec, nanosec, length = _s(order + 'iII').unpack_from(data, 4)
     frame, position = _text(data, 16, length)
     position += _pad(position - 4, 4)
@@ -313,6 +341,11 @@ def read_odometry(data: bytes) -> OdometryFields:
 
     :raises ValueError: when the bytes are not one.
     """
+    if _little_endian(data):
+        try:
+            return _odometry_bytes(data, '<')
+        except _BROKEN:
+            pass  # the general reader says what is wrong
     return _read(data, 'nav_msgs/msg/Odometry', _odometry_fast, _odometry_slow)
 
 
@@ -322,6 +355,8 @@ def _twist_values(m) -> tuple:
 
 def read_twist(data: bytes) -> TwistFields:
     """Read a ``geometry_msgs/Twist`` (stamp 0, frame '')."""
+    if _little_endian(data) and len(data) >= 52:
+        return TwistFields(0, '', *_TWIST_BODY.unpack_from(data, 4))
     return _read(data, 'geometry_msgs/msg/Twist',
                  lambda c: TwistFields(0, '', *c.take('6d', 48, 8)),
                  lambda m: TwistFields(0, '', *_twist_values(m)))
@@ -329,6 +364,12 @@ def read_twist(data: bytes) -> TwistFields:
 
 def read_twist_stamped(data: bytes) -> TwistFields:
     """Read a ``geometry_msgs/TwistStamped``."""
+    if _little_endian(data):
+        try:
+            stamp, frame, values = _stamped_le(data, _TWIST_BODY)
+            return TwistFields(stamp, frame, *values)
+        except _BROKEN:
+            pass  # the general reader says what is wrong
     def fast(c: _Cursor) -> TwistFields:
         stamp = c.stamp()
         return TwistFields(stamp, c.string(), *c.take('6d', 48, 8))
@@ -339,6 +380,12 @@ def read_twist_stamped(data: bytes) -> TwistFields:
 
 def read_vector3_stamped(data: bytes) -> Vector3Fields:
     """Read a ``geometry_msgs/Vector3Stamped``."""
+    if _little_endian(data):
+        try:
+            stamp, frame, values = _stamped_le(data, _VECTOR_BODY)
+            return Vector3Fields(stamp, frame, *values)
+        except _BROKEN:
+            pass  # the general reader says what is wrong
     def fast(c: _Cursor) -> Vector3Fields:
         stamp = c.stamp()
         return Vector3Fields(stamp, c.string(), *c.take('3d', 24, 8))
@@ -349,5 +396,8 @@ def read_vector3_stamped(data: bytes) -> Vector3Fields:
 
 def read_clock(data: bytes) -> int:
     """Read a ``rosgraph_msgs/Clock``: its time [ns]."""
+    if _little_endian(data) and len(data) >= 12:
+        sec, nanosec = _CLOCK_BODY.unpack_from(data, 4)
+        return sec * _NS + nanosec
     return _read(data, 'rosgraph_msgs/msg/Clock', lambda c: c.stamp(),
                  lambda m: m.clock.sec * _NS + m.clock.nanosec)
