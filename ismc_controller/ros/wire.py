@@ -370,6 +370,7 @@ def read_twist_stamped(data: bytes) -> TwistFields:
             return TwistFields(stamp, frame, *values)
         except _BROKEN:
             pass  # the general reader says what is wrong
+
     def fast(c: _Cursor) -> TwistFields:
         stamp = c.stamp()
         return TwistFields(stamp, c.string(), *c.take('6d', 48, 8))
@@ -386,6 +387,7 @@ def read_vector3_stamped(data: bytes) -> Vector3Fields:
             return Vector3Fields(stamp, frame, *values)
         except _BROKEN:
             pass  # the general reader says what is wrong
+
     def fast(c: _Cursor) -> Vector3Fields:
         stamp = c.stamp()
         return Vector3Fields(stamp, c.string(), *c.take('3d', 24, 8))
