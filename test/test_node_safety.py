@@ -1054,3 +1054,34 @@ def test_spin_for_returns_on_time_while_callbacks_never_pause():
         executor.shutdown()
     finally:
         context.try_shutdown()
+
+
+def test_collect_due_runs_the_pass_the_interpreter_would_have_run():
+    # With the collector off (a node process between its safe points), garbage cycles stay
+    # until collect_due finds a pass due: none below the generation-0 threshold, one above.
+    import gc
+    import weakref
+
+    from ismc_controller.ros import node_main
+
+    class Cycle:
+        pass
+    enabled = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    try:
+        freed = []
+        cycle = Cycle()
+        cycle.me = cycle
+        weakref.finalize(cycle, freed.append, 1)
+        del cycle
+        node_main.collect_due()
+        assert not freed and gc.get_count()[0] < node_main._THRESHOLDS[0]
+        keep = [[] for _ in range(node_main._THRESHOLDS[0] + 10)]  # allocations: a pass due
+        node_main.collect_due()
+        assert freed == [1], 'the due generation-0 pass did not run'
+        assert gc.get_count()[0] < 10
+        del keep
+    finally:
+        if enabled:
+            gc.enable()

@@ -93,7 +93,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ERROR, OK,
                                              pose_of, reference_of, WARN)
 from ismc_controller.ros.intruders import IntruderWatch
-from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
@@ -623,6 +623,7 @@ class IsmcControllerNode(OwnBagNode, Node):
     def _send_command(self, data: bytes) -> None:
         self._cmd_pub.publish(data)
         self._taps[contract.CMD_VEL].offer(data)
+        collect_due()   # the step's output is out: a due collection delays nothing of it
 
     def _publish_internals(self, stamp: int, out: ControlOutput) -> None:
         vector, stamped, taps = self._vector_writer.pack, self._stamped_writer.pack, self._taps

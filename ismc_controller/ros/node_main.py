@@ -21,6 +21,7 @@ that was behind (a recorder) still gets the last samples.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import textwrap
@@ -257,6 +258,59 @@ class SpinBound:
         self._node.destroy_timer(self._timer)
 
 
+#: The interpreter's own collection thresholds, kept by :func:`collect_due`.
+_THRESHOLDS = gc.get_threshold()
+
+
+def collect_at_safe_points() -> None:
+    """
+    Hand the cyclic collector's passes to the node's safe points (:func:`collect_due`).
+
+    Automatic, a pass runs at whichever allocation crosses the threshold, often inside a
+    real-time tick: measured in a 1 kHz plant process (gc callbacks, 8 s), 12 generation-0
+    passes a second, median 124-162 µs, and one generation-1 pass a second, median 1.7-3 ms —
+    each a period late by more than 10 % (100 µs), about 1 % of the periods, as many as the
+    bench's late periods in a calm run.  Here the nodes call :func:`collect_due` once their
+    output of a step is published (the plant's odometry, the controller's command, the
+    reference), so a pass delays the slack after it, not the next tick; the run loop calls it
+    between its spins too, so what other callbacks allocate is collected all the same.  A
+    node process only (:func:`run_node`): nodes built in another process (tests, ``ismc_run
+    --in-process``) call :func:`collect_due` with the collector still automatic, which then
+    rarely finds a pass due.
+    """
+    gc.disable()
+
+
+def collect_due() -> None:
+    """Run the collection the interpreter would have run by now, if any (as CPython picks)."""
+    count0, count1, count2 = gc.get_count()
+    threshold0, threshold1, threshold2 = _THRESHOLDS
+    if count0 < threshold0:
+        return
+    if count1 + 1 < threshold1:
+        gc.collect(0)
+    elif count2 + 1 < threshold2:
+        gc.collect(1)
+    else:
+        gc.collect(2)   # after freeze_startup_objects: what the run itself kept alive
+
+
+def freeze_startup_objects() -> None:
+    """
+    Collect once, then keep what start-up built out of the cyclic collector's later passes.
+
+    A node process holds ~50 000 objects after its imports and its node (rclpy, numpy, the
+    message types); CPython's generational collector walks the survivors again in each
+    older-generation pass.  Measured in a lock-step run in one process: generation-1 passes
+    median 1.4 ms, up to 4.5 ms; a full one 32 ms — at 1 kHz real time any of them is a late
+    period.  ``gc.freeze()`` moves everything alive now to a permanent generation (still
+    freed by reference counting; only cycles among them are no longer found), so a pass walks
+    what the loop itself allocated since.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(node_factory: Callable[..., Node], args=None,
              until: Optional[Callable[[Node], bool]] = None,
              help_text: Optional[Callable[[], str]] = None) -> int:
@@ -330,6 +384,8 @@ def run_node(node_factory: Callable[..., Node], args=None,
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
         executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
+        freeze_startup_objects()
+        collect_at_safe_points()
         state['spinning'] = True
         chunked = getattr(node, 'spin_in_chunks', True)
         while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
@@ -337,6 +393,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
                 spin_for(executor, SPIN_CHUNK)
             else:
                 executor.spin_once(timeout_sec=SPIN_CHUNK)
+            collect_due()
         if state['stop']:
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)
@@ -345,6 +402,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        gc.enable()
         state['spinning'] = False
         for sig, handler in previous.items():
             signal.signal(sig, handler)

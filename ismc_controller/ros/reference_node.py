@@ -43,7 +43,7 @@ from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import clock_reader, ns_to_stamp
-from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
@@ -110,6 +110,7 @@ class ReferencePublisher(OwnBagNode, Node):
         self._reference_pub.publish(data)
         self._tap.offer(data)
         self.published += 1
+        collect_due()   # the step's output is out: a due collection delays nothing of it
 
     def _on_clock(self, data: bytes) -> None:
         try:

@@ -81,7 +81,7 @@ from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, s
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ns_to_stamp, OK,
                                              WARN)
-from ismc_controller.ros.node_main import exit_process, node_help, run_node
+from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import reader_qos, topic_qos
@@ -518,6 +518,7 @@ class SimPlantNode(OwnBagNode, Node):
         if self.own_bag is not None or self._disturbance_pub.get_subscription_count() > 0:
             self._disturbance_pub.publish(self._vector_writer.pack(stamp, *p))
         self._taps[contract.DISTURBANCE].offer(lambda: self._vector_writer.pack(stamp, *p))
+        collect_due()   # the tick's output is out: a due collection delays nothing of it
 
     def _publish_applied(self, stamp: int, command: Tuple[float, float]) -> None:
         """Say which command is in force from ``stamp`` on (``sim_plant/applied_cmd``)."""
