@@ -97,3 +97,26 @@ def test_cpu_steal_is_read_from_proc_stat():
     assert bench.cpu_counters('garbage') is None
     live = bench.cpu_counters()
     assert live is None or (0 <= live[0] <= live[1])
+
+
+def test_the_timer_floor_counts_its_periods_in_a_process_of_its_own():
+    from ismc_controller.tools import bench_graph
+    result = bench_graph.timer_loop(200.0, 0.25)
+    assert result.get('error') is None, result
+    assert result['periods'] == 50
+    assert 0.0 <= result['late_percent'] <= 100.0
+    assert result['worst_ms'] >= 0.0
+
+
+def test_the_timer_floor_counts_an_interval_off_by_more_than_a_tenth(monkeypatch):
+    # A clock that falls half a period behind once (from the third tick on): that one
+    # interval is off by more than a tenth, the others are on time after it.
+    from ismc_controller.tools import bench_graph
+    times = iter([0] + [i * 10_000_000 + (5_000_000 if i >= 3 else 0) for i in range(1, 11)
+                        for _ in range(2)])
+    monkeypatch.setattr(bench_graph.time, 'monotonic_ns', lambda: next(times))
+    monkeypatch.setattr(bench_graph.time, 'sleep', lambda seconds: None)
+    result = bench_graph._timer_role(100.0, 0.1)
+    assert result['periods'] == 10
+    assert result['late_percent'] == pytest.approx(10.0)
+    assert result['worst_ms'] == pytest.approx(5.0)

@@ -40,8 +40,9 @@ registered with :func:`figure`; figures share baselines through :meth:`Bench.onc
 * ``run_overhead`` — wall time of ``ismc_run`` minus its stepping time, recorded and not
   (≤ 3 s);
 * ``realtime_latency_1khz`` — real time at 1 kHz, three processes: odometry → command latency
-  p50, p99, max (p99 < 1 ms) and the share of late periods (< 1 %), beside the two-process
-  ping-pong's round trip;
+  p50, p99, max (p99 < 1 ms) beside the two-process ping-pong's round trip, and the share of
+  late periods (< 1 %) beside the machine's own floor, a bare loop sleeping to 1 kHz deadlines
+  at the plant's priority (:func:`~ismc_controller.tools.bench_graph.timer_loop`);
 * ``recorder`` — the recorder's sustained messages/s with zero loss from another process
   against a bare raw subscription writing MCAP (≥ 0.75×), and how much recording slows a
   1 kHz lock-step run (recorded ≥ 0.9× unrecorded), by the recorder and by the nodes
@@ -373,7 +374,11 @@ def realtime_latency_1khz(bench: Bench) -> List[Row]:
                         'pingpong_processes_round_trip', round_trip, target))
     within = figures.get('periods_within_10_percent')
     late = 100.0 * (1.0 - within) if within is not None else None
-    rows.append(row(name, late, '% late periods', 'none', None, ('value', '<', 1.0)))
+    # The machine's own floor, right after, as long and at the plant's priority.
+    floor = graph.timer_loop(1000.0, duration,
+                             scheduling.priority_for('sim_plant', priority))
+    rows.append(row(name, late, '% late periods', 'bare_timer_loop_1khz',
+                    floor.get('late_percent'), ('value', '<', 1.0)))
     return rows
 
 
