@@ -298,6 +298,17 @@ def _stamped_le(data: bytes, body: struct.Struct) -> tuple:
     return sec * _NS + nanosec, frame, body.unpack_from(data, position)
 
 
+def _stamped_fields(data, body: struct.Struct, fields):
+    """Return a stamped message's ``fields`` by the fast path, or None: the general reader's."""
+    if not _little_endian(data):
+        return None
+    try:
+        stamp, frame, values = _stamped_le(data, body)
+    except _BROKEN:
+        return None   # the general reader says what is wrong
+    return fields(stamp, frame, *values)
+
+
 def _odometry_fast(c: _Cursor) -> OdometryFields:
     return _odometry_bytes(c.data, c.order)
 
@@ -364,12 +375,9 @@ def read_twist(data: bytes) -> TwistFields:
 
 def read_twist_stamped(data: bytes) -> TwistFields:
     """Read a ``geometry_msgs/TwistStamped``."""
-    if _little_endian(data):
-        try:
-            stamp, frame, values = _stamped_le(data, _TWIST_BODY)
-            return TwistFields(stamp, frame, *values)
-        except _BROKEN:
-            pass  # the general reader says what is wrong
+    fields = _stamped_fields(data, _TWIST_BODY, TwistFields)
+    if fields is not None:
+        return fields
 
     def fast(c: _Cursor) -> TwistFields:
         stamp = c.stamp()
@@ -381,12 +389,9 @@ def read_twist_stamped(data: bytes) -> TwistFields:
 
 def read_vector3_stamped(data: bytes) -> Vector3Fields:
     """Read a ``geometry_msgs/Vector3Stamped``."""
-    if _little_endian(data):
-        try:
-            stamp, frame, values = _stamped_le(data, _VECTOR_BODY)
-            return Vector3Fields(stamp, frame, *values)
-        except _BROKEN:
-            pass  # the general reader says what is wrong
+    fields = _stamped_fields(data, _VECTOR_BODY, Vector3Fields)
+    if fields is not None:
+        return fields
 
     def fast(c: _Cursor) -> Vector3Fields:
         stamp = c.stamp()
