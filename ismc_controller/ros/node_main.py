@@ -269,8 +269,10 @@ def collect_at_safe_points() -> None:
     Automatic, a pass runs at whichever allocation crosses the threshold, often inside a
     real-time tick: measured in a 1 kHz plant process (gc callbacks, 8 s), 12 generation-0
     passes a second, median 124-162 µs, and one generation-1 pass a second, median 1.7-3 ms —
-    each a period late by more than 10 % (100 µs), about 1 % of the periods, as many as the
-    bench's late periods in a calm run.  Here the nodes call :func:`collect_due` once their
+    each a period late by more than 10 % (100 µs) if it falls in a tick: up to about 1 % of
+    the periods, as many as a calm bench run's late periods.  (That it lowers them was not
+    shown: the VM's own floor was 4-36 % in the hours measured, see
+    ``tools/bench_graph.timer_loop``.)  Here the nodes call :func:`collect_due` once their
     output of a step is published (the plant's odometry, the controller's command, the
     reference), so a pass delays the slack after it, not the next tick; the run loop calls it
     between its spins too, so what other callbacks allocate is collected all the same.  A
