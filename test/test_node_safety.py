@@ -1085,3 +1085,33 @@ def test_collect_due_runs_the_pass_the_interpreter_would_have_run():
     finally:
         if enabled:
             gc.enable()
+
+
+@pytest.mark.parametrize('lockstep', [False, True], ids=['real_time', 'lockstep'])
+def test_a_step_publishes_its_command_first_in_real_time_and_last_in_lockstep(lockstep):
+    # Real time: the robot waits for the command and nothing waits for the internals, so the
+    # command goes out first.  Lock-step: the internals first (once cmd_vel is out the plant
+    # moves on, and a recorder should already have the step's internals).
+    from ismc_controller.ros import wire
+    with ros_harness.ros_session() as session:
+        options = {'lockstep': True, 'use_sim_time': False} if lockstep else {}
+        controller, driver = exact_controller(session, **options)
+        order = []   # (topic, stamp) in publishing order
+
+        def logged(name, publish, read):
+            def publish_and_log(data):
+                order.append((name, read(data).stamp))
+                publish(data)
+            return publish_and_log
+        controller._cmd_pub.publish = logged('cmd_vel', controller._cmd_pub.publish,
+                                             wire.read_twist_stamped)
+        controller._surface_pub.publish = logged('sliding_surface',
+                                                 controller._surface_pub.publish,
+                                                 wire.read_vector3_stamped)
+        start_tracking(session, controller, driver, warm_poses(1)[0])
+        surfaces = [stamp for name, stamp in order if name == 'sliding_surface']
+        assert surfaces, 'no step published its internals'
+        step = [name for name, stamp in order if stamp == surfaces[0]]
+        wanted = ['sliding_surface', 'cmd_vel'] if lockstep \
+            else ['cmd_vel', 'sliding_surface']
+        assert step == wanted, order

@@ -491,10 +491,17 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._intervals.append((law_time, (out.v, out.w), input_gain(out.error)))
         if measured is not None:
             out = out._replace(error=measured)
-        # Internals first: once cmd_vel is out the plant moves on, and a recorder should
-        # already have this step's internals.
-        self._publish_internals(stamp, out)
-        self._publish_command(out.v, out.w, stamp)
+        if self._options.lockstep:
+            # Internals first: once cmd_vel is out the plant moves on, and a recorder should
+            # already have this step's internals.
+            self._publish_internals(stamp, out)
+            self._publish_command(out.v, out.w, stamp)
+        else:
+            # Real time: the command first.  The robot waits for it and nothing waits for the
+            # internals; published before it, their four messages were on the odometry →
+            # command latency of every step.
+            self._publish_command(out.v, out.w, stamp)
+            self._publish_internals(stamp, out)
         if not self._options.lockstep and self._last_odom_receipt is not None:
             spent = seconds(self._now_ns() - self._last_odom_receipt)
             self._compute_time += 0.1 * (spent - self._compute_time)
