@@ -42,8 +42,11 @@ T = TypeVar('T')
 #: A run during which the hypervisor took more than this share of the machine's CPU [%] says
 #: nothing about the code's real time: measured in a fresh-clone CI whose real-time test
 #: failed twice, 35-40 % stolen (load average 17-20) with the 500 Hz loop at 290-320 Hz;
-#: the runs that passed in this session's suites had 3-25 %.
-STARVED_PERCENT = 30.0
+#: the runs that passed in that session's suites had 3-25 %.  Lowered from 30 % after more
+#: double failures between 25 and 30 % with code that passed on a calm machine the same day:
+#: 26 % (200 Hz), 29.2 and 29.6 % (100 Hz, odometry → command p50 13 ms at a 10-ms period),
+#: each beside passing suites and fresh-clone CI runs of the same code.
+STARVED_PERCENT = 25.0
 
 
 class TimingRetryWarning(UserWarning):
