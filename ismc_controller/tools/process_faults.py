@@ -88,6 +88,7 @@ RATE = 100.0             # [Hz] the control rate of every scenario
 MATCH_TIMEOUT = 30.0     # [s] wall: processes start and discover each other on a loaded host
 RUN_TIMEOUT = 90.0       # [s] wall: the longest a scenario may take before it counts as failed
 STOP_MARGIN = 0.1        # [s] scheduling margin of the stop bounds (plus 3 periods)
+DRAIN_LIMIT = 2.0        # [s] wall: the longest the observer is spun for a lagging sample
 CHUNK_SLACK = 10         # messages: the recorder's queue at the kill
 RESUME_WINDOW = 0.5      # [s] the end of the run whose error shows that tracking resumed
 ZERO = (0.0, 0.0)
@@ -442,6 +443,13 @@ def run_controller_restart(work_dir: pathlib.Path, duration: float = 12.0,
             if _tracking_for(loop, kill_after, failures, contract.APPLIED_CMD):
                 marks['killed_ns'] = loop.kill('ismc_controller')
                 loop.spin_for(hold)
+                # What the plant applied meanwhile must reach the observer before it is
+                # renewed: samples still queued in the old one are lost with it.  Under a full
+                # suite's load the window from the kill + the stop bound to the restart held
+                # no tick at the observer (2 of 4 suites, the run alone passing 9 of 9).
+                applied = loop.observer.data[contract.APPLIED_CMD]
+                until = marks['killed_ns'] + int(hold * 1e9)
+                loop.spin_until(lambda: bool(applied) and applied[-1][1] >= until, DRAIN_LIMIT)
                 # A new observer first, then the new controller: the observer is in the graph
                 # when the controller announces itself, and matches its writers as the plant
                 # does.  (Renewed after the start, it lost the race to the first step when
