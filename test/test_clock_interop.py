@@ -253,10 +253,18 @@ def test_the_nodes_on_sim_time_read_clock_raw():
         def params(node):
             return [Parameter(k, value=v) for k, v in scenario.node_parameters(node).items()
                     ] + [Parameter('use_sim_time', value=True)]
-        for node in (ReferencePublisher(parameter_overrides=params('reference_publisher'),
-                                        context=context),
-                     IsmcControllerNode(parameter_overrides=params('ismc_controller'),
-                                        context=context)):
+        from ismc_controller.ros.monitor_node import RunMonitor
+        from sim_plant.ros.plant_node import SimPlantNode
+        for build in (lambda: ReferencePublisher(
+                          parameter_overrides=params('reference_publisher'), context=context),
+                      lambda: IsmcControllerNode(parameter_overrides=params('ismc_controller'),
+                                                 context=context),
+                      lambda: SimPlantNode(parameter_overrides=params('sim_plant'),
+                                           context=context),
+                      lambda: RunMonitor(parameter_overrides=[Parameter('use_sim_time',
+                                                                        value=True)],
+                                         context=context)):
+            node = build()
             assert node._time_source._clock_sub.raw, node.get_name()
             node.destroy_node()
     finally:

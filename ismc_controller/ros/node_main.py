@@ -278,8 +278,10 @@ def collect_at_safe_points() -> None:
     between its spins too, so what other callbacks allocate is collected all the same.  A
     node process only (:func:`run_node`): nodes built in another process (tests, ``ismc_run
     --in-process``) call :func:`collect_due` with the collector still automatic, which then
-    rarely finds a pass due.
+    rarely finds a pass due.  What start-up built is frozen first
+    (:func:`freeze_startup_objects`).
     """
+    freeze_startup_objects()
     gc.disable()
 
 
@@ -386,7 +388,6 @@ def run_node(node_factory: Callable[..., Node], args=None,
         kind = getattr(node, 'executor_kind', os.environ.get('ISMC_EXECUTOR', 'events'))
         executor = EventsExecutor() if kind == 'events' else SingleThreadedExecutor()
         executor.add_node(node)
-        freeze_startup_objects()
         collect_at_safe_points()
         state['spinning'] = True
         chunked = getattr(node, 'spin_in_chunks', True)

@@ -54,8 +54,7 @@ import time
 from typing import Iterable, List, Optional, Sequence
 
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.ros.node_main import (collect_at_safe_points, collect_due,
-                                           freeze_startup_objects, spin_for)
+from ismc_controller.ros.node_main import collect_at_safe_points, collect_due, spin_for
 from ismc_controller.ros.qos import recording_qos, topic_qos
 from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.system import contract
@@ -532,12 +531,6 @@ def _timer_role(rate: float, seconds: float) -> dict:
     return {'periods': count, 'late_percent': 100.0 * late / count, 'worst_ms': worst * 1e-6}
 
 
-def _as_a_node_process() -> None:
-    # The interpreter as a node process of the package runs it (ros/node_main.run_node).
-    freeze_startup_objects()
-    collect_at_safe_points()
-
-
 def _spin_forever(nodes_factory) -> int:
     import signal
     context = _context()
@@ -546,7 +539,7 @@ def _spin_forever(nodes_factory) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     try:
         executor = _executor(context, nodes_factory(context))
-        _as_a_node_process()
+        collect_at_safe_points()  # as a node process runs (node_main.run_node)
         while not stop:
             spin_for(executor, 0.1)
             collect_due()
@@ -575,7 +568,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             driver = Ping(args.steps, context=context) if args.role == 'ping' else \
                 ReplicaPlant(args.steps, args.odom_subscribers, context=context)
             ready = driver.matched if args.role == 'ping' else driver.ready
-            _as_a_node_process()
+            collect_at_safe_points()  # as a node process runs (node_main.run_node)
             result = drive(_executor(context, (driver,)), driver, ready)
         finally:
             context.try_shutdown()
