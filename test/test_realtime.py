@@ -40,11 +40,12 @@ ideal.  What is asserted, and why:
   without it — under SCHED_FIFO the burner cannot take the loop's CPU; without, 4×.
 
 A run that misses a bound fails with its figures: the RMS per second, the largest gap
-between the odometry stamps the monitor saw (a stall of the loop shows there), the CPU time a
-hypervisor took from the machine during the run (``steal_seconds``, /proc/stat), the load and
-the warnings of the nodes' logs.  A run that fails is run once more, and the test fails only
-if that one fails too (``timing_retry.py``: a stall of this virtual machine breaks one run, a
-regression every run); the first failure's report is kept as a warning.
+between the odometry stamps the monitor saw (a stall of the loop shows there), the share of
+the CPU a hypervisor took from the machine during the stepping (``steal_percent``,
+/proc/stat), the load and the warnings of the nodes' logs.  A run that fails is run once
+more, and the test fails only if that one fails too (``timing_retry.py``: a stall of this
+virtual machine breaks one run, a regression every run); the first failure's report is kept
+as a warning.
 """
 
 import multiprocessing
@@ -62,7 +63,7 @@ from ismc_controller.system.simulation import simulate  # noqa: E402
 from ismc_controller.tools import scheduling  # noqa: E402
 from ismc_controller.tools.launch import REAL_TIME_LIMITS, run_processes  # noqa: E402
 from ismc_controller.tools.launch import with_real_time_limits  # noqa: E402
-from timing_retry import retry_once  # noqa: E402
+from timing_retry import report_window_steal, retry_once  # noqa: E402
 
 SURFACE_BOUND = 0.03     # the spec's max|s| (config/specs/paper_b.yaml)
 REPEAT = int(os.environ.get('ISMC_REALTIME_REPEAT', '1'))
@@ -81,24 +82,13 @@ def _baseline(scenario):
     return simulate(with_real_time_limits(scenario)).metrics()
 
 
-def _steal_seconds():
-    """Return the CPU time the hypervisor took from this machine so far [s] (/proc/stat)."""
-    try:
-        fields = pathlib.Path('/proc/stat').read_text().split('\n', 1)[0].split()
-        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
-    except (OSError, IndexError, ValueError):
-        return None
-
-
 def _run(rate, tmp_path):
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate})
     lockstep = _baseline(scenario)
-    steal = _steal_seconds()
     outcome = run_processes(scenario, lockstep=False, work_dir=tmp_path, timeout=120,
                             rt_priority=RT_PRIORITY)
-    after = _steal_seconds()
     # A virtual machine's vCPU taken by its host: no priority inside the guest helps.
-    outcome.wall['steal_seconds'] = None if steal is None or after is None else after - steal
+    report_window_steal(outcome.wall['steal_percent'])
     assert not outcome.failures, outcome.failures
     commands = outcome.monitor_data['cmd_vel']
     assert commands, outcome.failures

@@ -103,6 +103,8 @@ def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
     assert report['scenario'] == 'paper_b' and report['failures'] == []
     assert report['metrics']['samples'] == 201 and report['metrics']['missed_steps'] == 0
     assert 'speed_vs_real_time' in report['wall']
+    steal = report['wall']['steal_percent']   # over the stepping (None off Linux)
+    assert steal is None or 0.0 <= steal <= 100.0, steal
     assert 'faster than real time' in done.stdout
     # where the wall time went, in the order a run passes its phases
     from ismc_controller.tools.launch import Timeline
@@ -271,6 +273,19 @@ def test_timeline_phases_add_up_to_its_marks():
     since_start = Timeline.since_process_start()
     assert since_start.origin <= time.monotonic()
     assert time.monotonic() - since_start.origin < 3600.0   # this process, not the machine
+
+
+def test_timeline_gives_the_cpu_steal_between_two_marks(monkeypatch):
+    from ismc_controller.tools import launch
+    readings = iter([(10, 1000), (30, 1100), (90, 1300)])   # (steal, total) jiffies
+    monkeypatch.setattr(launch.scheduling, 'cpu_counters', lambda: next(readings))
+    timeline = launch.Timeline()
+    for name in ('plant_started', 'first_sample', 'plant_finished'):
+        timeline.mark(name)
+    timeline.mark('first_sample')   # the first mark holds, its counters too
+    assert timeline.steal_percent('first_sample', 'plant_finished') == pytest.approx(30.0)
+    assert timeline.steal_percent('plant_started', 'plant_finished') == pytest.approx(80 / 3)
+    assert timeline.steal_percent('first_sample', 'settled') is None   # not marked
 
 
 def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypatch, capsys):

@@ -61,3 +61,45 @@ def test_a_first_failure_then_a_pass_warns_and_returns(tmp_path):
     with pytest.warns(timing_retry.TimingRetryWarning, match='stalled'):
         assert timing_retry.retry_once(flaky, tmp_path, 'a run') == 'held'
     assert runs == [tmp_path, tmp_path / 'again']
+
+
+def test_the_window_an_attempt_reports_is_judged_not_its_whole_time(tmp_path, monkeypatch):
+    # Over each attempt 20 %, below the threshold; over each one's stepping 30 %: skipped.
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (20, 100), (20, 100), (40, 200)))
+
+    def starved_stepping(directory):
+        timing_retry.report_window_steal(30.0)
+        raise AssertionError('RMS 10.4 mm')
+    with pytest.raises(pytest.skip.Exception,
+                       match='(?s)inconclusive.*30 % and 30 %.*CPU steal over the stepping'):
+        timing_retry.retry_once(starved_stepping, tmp_path, 'a run')
+
+
+def test_a_window_reported_with_the_cpu_there_fails_whatever_the_whole_attempt_had(
+        tmp_path, monkeypatch):
+    # The attempts starved (40 %), but their stepping had the CPU (5 %): a failure.
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (40, 100), (40, 100), (80, 200)))
+
+    def failing_with_the_cpu(directory):
+        timing_retry.report_window_steal(5.0)
+        raise AssertionError('RMS 10.4 mm')
+    with pytest.raises(pytest.fail.Exception,
+                       match='(?s)failed twice.*CPU steal over the stepping: 5.0 %'):
+        timing_retry.retry_once(failing_with_the_cpu, tmp_path, 'a run')
+
+
+def test_a_window_of_an_earlier_attempt_is_not_taken_for_the_next(tmp_path, monkeypatch):
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (40, 100), (40, 100), (41, 200)))
+    reports = iter([30.0])
+
+    def first_reports(directory):
+        percent = next(reports, None)
+        if percent is not None:
+            timing_retry.report_window_steal(percent)
+        raise AssertionError('RMS 10.4 mm')
+    # The second attempt reports nothing: its whole-attempt 1 % stands, not the first's 30 %.
+    with pytest.raises(pytest.fail.Exception, match='(?s)failed twice.*over the run: 1.0 %'):
+        timing_retry.retry_once(first_reports, tmp_path, 'a run')

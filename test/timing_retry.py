@@ -25,13 +25,16 @@ hidden: it is reported as a :class:`TimingRetryWarning` (pytest's warnings summa
 log) with its whole report, and a double failure shows both.
 
 Each run's CPU steal (the hypervisor's, ``/proc/stat``) is measured and reported with its
-failure. Two failed runs during both of which the hypervisor took more than
-:data:`STARVED_PERCENT` of the CPU are skipped as inconclusive, with both reports: neither a
-pass nor a failure of the code. A failed run with the CPU there is a failure.
+failure: over the run's stepping where the run reports it (:func:`report_window_steal`, a
+run's ``wall['steal_percent']``), else over the whole attempt (its start-up too, which a
+stolen CPU slows but cannot make fail). Two failed runs during both of which the hypervisor
+took more than :data:`STARVED_PERCENT` of the CPU are skipped as inconclusive, with both
+reports: neither a pass nor a failure of the code. A failed run with the CPU there is a
+failure.
 """
 
 import pathlib
-from typing import Callable, Optional, TypeVar
+from typing import Callable, List, Optional, TypeVar
 import warnings
 
 from ismc_controller.tools.bench import cpu_counters, steal_percent
@@ -49,6 +52,21 @@ T = TypeVar('T')
 STARVED_PERCENT = 25.0
 
 
+#: What the attempt under way reported of its timed window (:func:`report_window_steal`).
+_window: List[Optional[float]] = []
+
+
+def report_window_steal(percent: Optional[float]) -> None:
+    """
+    Tell :func:`retry_once` the CPU steal over the attempt's timed window [%] (None: unknown).
+
+    An attempt that also starts processes and computes a baseline spends seconds outside the
+    window whose timing its bounds judge; the steal there dilutes the figure (measured in a
+    CI run: 20.4 % over an attempt with 5.46 s stolen in a 10-s run on two cores).
+    """
+    _window.append(percent)
+
+
 class TimingRetryWarning(UserWarning):
     """A real-time test's first run failed a bound, and its second run held."""
 
@@ -63,20 +81,22 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     :param label: what the run is, for the warning and the failure.
     :returns: what the run that held returned.
     """
+    _window.clear()
     before = cpu_counters()
     try:
         return attempt(directory)
     except (AssertionError, pytest.fail.Exception) as failure:
-        first_steal = steal_percent(before, cpu_counters())
-        first = f'{type(failure).__name__}: {failure}\n{_stolen(first_steal)}'
+        first_steal, where = _steal(before)
+        first = f'{type(failure).__name__}: {failure}\n{_stolen(first_steal, where)}'
     again = directory / 'again'
     again.mkdir(exist_ok=True)
+    _window.clear()
     before = cpu_counters()
     try:
         result = attempt(again)
     except (AssertionError, pytest.fail.Exception) as failure:
-        second_steal = steal_percent(before, cpu_counters())
-        second = f'{type(failure).__name__}: {failure}\n{_stolen(second_steal)}'
+        second_steal, where = _steal(before)
+        second = f'{type(failure).__name__}: {failure}\n{_stolen(second_steal, where)}'
         if all(s is not None and s > STARVED_PERCENT for s in (first_steal, second_steal)):
             # Not a pass: the machine gave neither run the CPU real time needs.
             pytest.skip(f'{label}: inconclusive, the hypervisor took {first_steal:.0f} % and '
@@ -90,5 +110,13 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     return result
 
 
-def _stolen(percent: Optional[float]) -> str:
-    return 'CPU steal over the run: ' + ('unknown' if percent is None else f'{percent:.1f} %')
+def _steal(before) -> tuple:
+    """Return the attempt's steal [%] and over what: its window if it reported one."""
+    whole = steal_percent(before, cpu_counters())
+    if _window and _window[-1] is not None:
+        return _window[-1], 'the stepping'
+    return whole, 'the run'
+
+
+def _stolen(percent: Optional[float], where: str) -> str:
+    return f'CPU steal over {where}: ' + ('unknown' if percent is None else f'{percent:.1f} %')

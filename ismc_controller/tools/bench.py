@@ -93,6 +93,8 @@ import tempfile
 import time
 from typing import Callable, Dict, List, Optional, Tuple
 
+from ismc_controller.tools.scheduling import cpu_counters, steal_percent
+
 # ------------------------------------------------------------------------------ the registry
 #: name → figure function; a figure function takes the :class:`Bench` and returns its rows.
 FIGURES: Dict[str, Callable[['Bench'], List['Row']]] = {}
@@ -693,34 +695,6 @@ def viewer_figure(bench: Bench) -> List[Row]:
     return [row('viewer_' + label.replace(' ', '_').replace(',', '').replace('+', 'and'),
                 _median(results[label]), 'steps/s', 'no viewer, same run', base)
             for label in ('bridge, no client', 'bridge + client on every channel')]
-
-
-def cpu_counters(stat: Optional[str] = None) -> Optional[Tuple[int, int]]:
-    """
-    Return (steal, total) jiffies of all CPUs from ``/proc/stat`` (None where unreadable).
-
-    Steal is the time the hypervisor gave this VM's virtual CPUs to someone else: on this
-    machine (a Firecracker VM) 3-25 % while the figures ran, and the slow mode of the
-    cross-process lock-step rate follows it (:func:`lockstep_modes_figure`).
-
-    :param stat: the text of ``/proc/stat`` (None: read it).
-    """
-    try:
-        text = stat if stat is not None else pathlib.Path('/proc/stat').read_text()
-        words = text.splitlines()[0].split()
-        fields = [int(v) for v in words[1:]]
-    except (OSError, ValueError, IndexError):
-        return None
-    if words[0] != 'cpu' or len(fields) < 4:
-        return None
-    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
-
-
-def steal_percent(before, after) -> Optional[float]:
-    """Return the share of CPU time stolen between two :func:`cpu_counters` readings [%]."""
-    if before is None or after is None or after[1] <= before[1]:
-        return None
-    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
 
 
 @figure('lockstep_modes')

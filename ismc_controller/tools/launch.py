@@ -137,6 +137,7 @@ class Timeline:
         """Start at ``origin`` (a ``time.monotonic()`` value; None: now)."""
         self.origin = time.monotonic() if origin is None else origin
         self._marks: Dict[str, float] = {}
+        self._counters: Dict[str, Optional[tuple]] = {}
 
     @classmethod
     def since_process_start(cls) -> 'Timeline':
@@ -151,7 +152,18 @@ class Timeline:
 
     def mark(self, name: str) -> None:
         """Mark that the phase ending with ``name`` ended now (the first mark of a name holds)."""
-        self._marks.setdefault(name, time.monotonic())
+        if name not in self._marks:
+            self._marks[name] = time.monotonic()
+            self._counters[name] = scheduling.cpu_counters()
+
+    def steal_percent(self, start: str, end: str) -> Optional[float]:
+        """
+        Return the hypervisor's share of the CPU between two marks [%] (None: not both made).
+
+        Over ``first_sample`` → ``plant_finished`` it is the share taken from a real-time
+        run's stepping alone, not from its start-up or its stop (``wall['steal_percent']``).
+        """
+        return scheduling.steal_percent(self._counters.get(start), self._counters.get(end))
 
     def marks(self) -> Dict[str, float]:
         """Return each mark's seconds since the origin, in the order they were made."""
@@ -574,6 +586,12 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
     return wall_run, failures
 
 
+def _window_steal(outcome: RunOutcome, timeline: Timeline) -> None:
+    """Keep the timeline with the outcome, and the CPU steal over the stepping in its wall."""
+    outcome.timeline = timeline
+    outcome.wall['steal_percent'] = timeline.steal_percent('first_sample', 'plant_finished')
+
+
 def _started(monitor) -> bool:
     started = getattr(monitor, 'started', None)  # a fleet's monitors
     return started() if started is not None else bool(monitor.data[contract.TRACKING_ERROR])
@@ -846,7 +864,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
                                   executor_kind, list(extra_nodes), reference_rate,
                                   metrics_only, faults, timeline)
     timeline.mark('summarised')
-    outcome.timeline = timeline
+    _window_steal(outcome, timeline)
     return outcome
 
 
@@ -1057,7 +1075,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                                 [namespace])
         outcome.failures += [f'own bag {line}' for line in report.notes()]
         timeline.mark('merged')
-    outcome.timeline = timeline
+    _window_steal(outcome, timeline)
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)

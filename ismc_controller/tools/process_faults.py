@@ -449,7 +449,8 @@ def run_controller_restart(work_dir: pathlib.Path, duration: float = 12.0,
                 # no tick at the observer (2 of 4 suites, the run alone passing 9 of 9).
                 applied = loop.observer.data[contract.APPLIED_CMD]
                 until = marks['killed_ns'] + int(hold * 1e9)
-                loop.spin_until(lambda: bool(applied) and applied[-1][1] >= until, DRAIN_LIMIT)
+                marks['drained'] = loop.spin_until(
+                    lambda: bool(applied) and applied[-1][1] >= until, DRAIN_LIMIT)
                 # A new observer first, then the new controller: the observer is in the graph
                 # when the controller announces itself, and matches its writers as the plant
                 # does.  (Renewed after the start, it lost the race to the first step when
@@ -484,10 +485,16 @@ def controller_restart_rows(observed: Observed) -> List[Row]:
     # Every tick from kill + bound on applies zero (a plant that stalled under the load ticks
     # late, and its first zero with it: the bound is on what its ticks applied, not when).
     held = [value for stamp, value in between if stamp >= killed + int(bound * 1e9)]
+    # What the observer had, for a run with no tick to judge: a plant that stalled, or an
+    # observer that did not hear it, is not a robot that drove on.
+    last = f'{(between[-1][0] - killed) * 1e-9:.3f} s' if between else 'none'
+    seen = '' if held else (f'; observed: {len(between)} ticks after the kill, the last at '
+                            f'+{last}, restart at +{(restarted_ns - killed) * 1e-9:.3f} s, '
+                            f'drained: {observed.marks.get("drained")}')
     rows.append(Row(fault, level, 'stop_delay_s', round(delay, 3),
                     f'first zero; every tick from kill + cmd_timeout {timeout:g} + 3 periods + '
                     f'{STOP_MARGIN:g} = {bound:g} s until the new controller zero '
-                    f'({len(held)} ticks)',
+                    f'({len(held)} ticks{seen})',
                     timeout > 0.0 and bool(held) and all(v == ZERO for v in held)))
     rows += _restart_rows(observed, restarted, restarted_ns)
     rows.append(_limits_row(observed))

@@ -46,8 +46,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import pathlib
 import threading
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, Optional, Tuple
 
 from ismc_controller.system import contract
 
@@ -205,3 +206,35 @@ def resolve(request: str, real_time: bool) -> tuple:
     return base, (f'scheduling: SCHED_FIFO, priority {priority_for("sim_plant", base)} plant '
                   f'and controller, {priority_for("reference_publisher", base)} reference; '
                   f'monitor and recorder normal (nice {BACKGROUND_NICE})')
+
+
+# ---------------------------------------------------------------------- the hypervisor's share
+def cpu_counters(stat: Optional[str] = None) -> Optional[Tuple[int, int]]:
+    """
+    Return (steal, total) jiffies of all CPUs from ``/proc/stat`` (None where unreadable).
+
+    Steal is the time the hypervisor gave this VM's virtual CPUs to someone else; no priority
+    inside the guest gets it back.  On this machine (a Firecracker VM) 0-40 %, changing from
+    minute to minute; the slow mode of the cross-process lock-step rate follows it
+    (:func:`~ismc_controller.tools.bench.lockstep_modes_figure`), and a real-time run's
+    ``steal_percent`` (over its stepping, :class:`~ismc_controller.tools.launch.Timeline`)
+    says whether the machine gave its loop the CPU.
+
+    :param stat: the text of ``/proc/stat`` (None: read it).
+    """
+    try:
+        text = stat if stat is not None else pathlib.Path('/proc/stat').read_text()
+        words = text.splitlines()[0].split()
+        fields = [int(v) for v in words[1:]]
+    except (OSError, ValueError, IndexError):
+        return None
+    if words[0] != 'cpu' or len(fields) < 4:
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_percent(before, after) -> Optional[float]:
+    """Return the share of CPU time stolen between two :func:`cpu_counters` readings [%]."""
+    if before is None or after is None or after[1] <= before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
