@@ -29,6 +29,7 @@ without ROS.
 
 import dataclasses
 import math
+import warnings
 
 from ismc_controller.system import contract
 from ismc_controller.tools import launch
@@ -79,12 +80,19 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
     observed = pf.run_controller_restart(tmp_path)
     rows = pf.controller_restart_rows(observed)
     failed = [row for row in rows if not row.held]
-    if [row.metric for row in failed] == ['surface_at_restart'] \
-            and 'observed: False' in failed[0].bound:
-        # Not a wrong value: the observer (this process, the normal scheduler) matched the
-        # new controller's writer after that controller's first step, so it never saw s(t0).
-        # Seen once under the whole suite's load (surface 0.007, a later step's); the run
-        # alone passed 3 of 3.  One more run; a value the observer did see is never retried.
+    if failed and all(row.metric in ('surface_at_restart', 'stop_delay_s')
+                      and 'observed: False' in row.bound for row in failed):
+        # Not a wrong value: what the bound judges never reached the observer (this process,
+        # the normal scheduler).  surface_at_restart: it matched the new controller's writer
+        # after that controller's first step (once under the whole suite's load; alone 3 of
+        # 3).  stop_delay_s: no tick of the plant from the kill + the stop bound on arrived
+        # before the restart, though the observer is spun up to DRAIN_LIMIT for one (3 of ~8
+        # whole suites, each with 0 ticks; alone 0 of 22, with and without CPU burners).  One
+        # more run, the first's table kept as a warning; a value the observer saw is never
+        # retried.
+        from ismc_controller.tools.robustness import table
+        warnings.warn(UserWarning('controller restart: the first run did not observe what '
+                                  'it judges; run again. First run:\n' + table(rows)))
         (tmp_path / 'again').mkdir()
         observed = pf.run_controller_restart(tmp_path / 'again')
         rows = pf.controller_restart_rows(observed)
@@ -104,6 +112,18 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
     _fails(pf.controller_restart_rows, observed.with_data(
         contract.APPLIED_CMD, _replace_values(applied, lambda x: killed <= x[1] < restarted_ns,
                                               (0.3, 0.0))), 'stop_delay_s')
+    # No tick left to judge from the kill + the stop bound on: it fails, and says it was not
+    # observed (what the retry above keys on); a wrong tick is not "not observed".
+    bound_ns = killed + int((0.5 + 3 / pf.RATE + pf.STOP_MARGIN) * 1e9)
+    unseen = observed.with_data(contract.APPLIED_CMD,
+                                [x for x in applied if not bound_ns <= x[1] < restarted_ns])
+    _fails(pf.controller_restart_rows, unseen, 'stop_delay_s')
+    reasons = {row.metric: row.bound for row in pf.controller_restart_rows(unseen)}
+    assert 'observed: False' in reasons['stop_delay_s'], reasons
+    moving = observed.with_data(contract.APPLIED_CMD, _replace_values(
+        applied, lambda x: x[1] == late[-1], (0.3, 0.0)))
+    reasons = {row.metric: row.bound for row in pf.controller_restart_rows(moving)}
+    assert 'observed: False' not in reasons['stop_delay_s'], reasons
     # The first surface of the new controller not zero, or not its first step (the observer
     # missed it), the error not converging: each fails.
     surfaces = observed.data[contract.SLIDING_SURFACE]

@@ -488,9 +488,9 @@ def controller_restart_rows(observed: Observed) -> List[Row]:
     # What the observer had, for a run with no tick to judge: a plant that stalled, or an
     # observer that did not hear it, is not a robot that drove on.
     last = f'{(between[-1][0] - killed) * 1e-9:.3f} s' if between else 'none'
-    seen = '' if held else (f'; observed: {len(between)} ticks after the kill, the last at '
-                            f'+{last}, restart at +{(restarted_ns - killed) * 1e-9:.3f} s, '
-                            f'drained: {observed.marks.get("drained")}')
+    seen = '' if held else (f'; observed: False: {len(between)} ticks after the kill, the '
+                            f'last at +{last}, restart at +{(restarted_ns - killed) * 1e-9:.3f} '
+                            f's, drained: {observed.marks.get("drained")}')
     rows.append(Row(fault, level, 'stop_delay_s', round(delay, 3),
                     f'first zero; every tick from kill + cmd_timeout {timeout:g} + 3 periods + '
                     f'{STOP_MARGIN:g} = {bound:g} s until the new controller zero '
