@@ -275,6 +275,26 @@ def test_timeline_phases_add_up_to_its_marks():
     assert time.monotonic() - since_start.origin < 3600.0   # this process, not the machine
 
 
+def test_stop_grace_outlasts_a_nodes_bounded_shutdown_and_kills_what_outlives_it():
+    from ismc_controller.system import contract
+    from ismc_controller.tools import launch
+    # A recorder may drain, then wait for its acknowledgements, then write and tear down.
+    assert launch.STOP_GRACE > contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT
+    # A process that takes 0.6 s to stop after SIGINT: kept within the grace, killed past it.
+    slow = ('import signal, sys, time\n'
+            'signal.signal(signal.SIGINT, lambda *a: (time.sleep(0.6), sys.exit(0)))\n'
+            'print("up", flush=True)\n'
+            'time.sleep(30)\n')
+    codes = {}
+    for grace in (3.0, 0.2):
+        process = subprocess.Popen([sys.executable, '-c', slow], stdout=subprocess.PIPE,
+                                   text=True, start_new_session=True)
+        assert process.stdout.readline().strip() == 'up'
+        codes[grace] = launch.stop_processes({'slow': process}, grace=grace)['slow']
+        process.stdout.close()
+    assert codes == {3.0: 0, 0.2: -9}, codes
+
+
 def test_timeline_gives_the_cpu_steal_between_two_marks(monkeypatch):
     from ismc_controller.tools import launch
     readings = iter([(10, 1000), (30, 1100), (90, 1300)])   # (steal, total) jiffies

@@ -445,7 +445,7 @@ def exit_process(code: int) -> None:
 
 def _drain(executor, progress: Callable[[], int],
            writers_left: Optional[Callable[[], int]] = None, quiet: float = 0.3,
-           limit: float = 5.0, poll: float = 0.05) -> None:
+           limit: float = contract.SHUTDOWN_DRAIN_LIMIT, poll: float = 0.05) -> None:
     """
     Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s).
 
@@ -465,7 +465,8 @@ def _drain(executor, progress: Callable[[], int],
             break
 
 
-def wait_for_acknowledgements(node: Node, timeout: float = 5.0) -> bool:
+def wait_for_acknowledgements(node: Node,
+                              timeout: float = contract.SHUTDOWN_ACK_TIMEOUT) -> bool:
     """
     Wait until every reliable publisher of the node has its samples acknowledged.
 

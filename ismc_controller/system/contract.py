@@ -324,6 +324,12 @@ RUN_RECORD = 'ismc_run'
 #: process for SCHED_FIFO at that priority once its node is built
 #: (``ros/node_main.enter_requested_fifo``).
 FIFO_REQUEST = 'ISMC_SCHED_FIFO'
+#: The bounded waits of a node process's shutdown (``ros/node_main.run_node``) [s] wall: a
+#: recorder drains what is still queued for at most this long, then every node waits at most
+#: this long for its reliable samples to be acknowledged.  A launcher's grace before SIGKILL
+#: (``tools/launch.STOP_GRACE``) is their sum and a margin.
+SHUTDOWN_DRAIN_LIMIT = 5.0
+SHUTDOWN_ACK_TIMEOUT = 5.0
 RUN_MODES = ('lockstep', 'real_time')
 #: Name of the metadata record of a fleet bag: ``namespaces`` (comma-separated); each robot's
 #: run record is ``ismc_run<namespace>`` (:func:`run_record_name`).

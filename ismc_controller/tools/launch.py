@@ -61,7 +61,13 @@ DRAIN_IDLE = 0.3         # [s] wall: real time, the monitor is drained after thi
 # [s] wall: the run loop spins this long between its checks (ros/node_main.py: spin_for —
 # one spin_once per callback cost ~80 µs each); also the resolution of the run's start time.
 RUN_CHUNK = 0.02
-STOP_GRACE = 10.0        # [s] wall: SIGINT → SIGKILL
+#: [s] wall: SIGINT → SIGKILL.  A node process may legitimately use both bounded waits of
+#: its shutdown (a recorder's drain, then the acknowledgements), and then write its bag and
+#: tear DDS down: the grace is their sum and 5 s for the rest.  It was 10 s, the two waits
+#: alone; on busy hours fleet stops SIGKILLed a robot's recorder after it had written its bag
+#: (a fresh-clone CI run) and a reference publisher (the bench's 16 robots), where their time
+#: went not recorded.
+STOP_GRACE = contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT + 5.0
 DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 
@@ -1108,15 +1114,20 @@ def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, reco
     return outcome
 
 
-def stop_processes(processes: Dict[str, subprocess.Popen]) -> Dict[str, Optional[int]]:
-    """SIGINT every running process, wait, SIGKILL what is left; return the exit codes."""
+def stop_processes(processes: Dict[str, subprocess.Popen],
+                   grace: Optional[float] = None) -> Dict[str, Optional[int]]:
+    """
+    SIGINT every running process, wait, SIGKILL what is left; return the exit codes.
+
+    :param grace: how long all of them may take together [s] (None: :data:`STOP_GRACE`).
+    """
     for process in processes.values():
         if process.poll() is None:
             try:
                 os.killpg(process.pid, signal.SIGINT)
             except ProcessLookupError:
                 pass
-    deadline = time.monotonic() + STOP_GRACE
+    deadline = time.monotonic() + (STOP_GRACE if grace is None else grace)
     codes = {}
     for name, process in processes.items():
         try:
