@@ -63,31 +63,22 @@ def test_a_first_failure_then_a_pass_warns_and_returns(tmp_path):
     assert runs == [tmp_path, tmp_path / 'again']
 
 
-def test_the_window_an_attempt_reports_is_judged_not_its_whole_time(tmp_path, monkeypatch):
+@pytest.mark.parametrize('whole, window, outcome, message', [
     # Over each attempt 20 %, below the threshold; over each one's stepping 30 %: skipped.
-    monkeypatch.setattr(timing_retry, 'cpu_counters',
-                        _counters((0, 0), (20, 100), (20, 100), (40, 200)))
-
-    def starved_stepping(directory):
-        timing_retry.report_window_steal(30.0)
-        raise AssertionError('RMS 10.4 mm')
-    with pytest.raises(pytest.skip.Exception,
-                       match='(?s)inconclusive.*30 % and 30 %.*CPU steal over the stepping'):
-        timing_retry.retry_once(starved_stepping, tmp_path, 'a run')
-
-
-def test_a_window_reported_with_the_cpu_there_fails_whatever_the_whole_attempt_had(
-        tmp_path, monkeypatch):
+    (20, 30.0, pytest.skip.Exception, '(?s)inconclusive.*30 % and 30 %.*over the stepping'),
     # The attempts starved (40 %), but their stepping had the CPU (5 %): a failure.
+    (40, 5.0, pytest.fail.Exception, '(?s)failed twice.*CPU steal over the stepping: 5.0 %'),
+])
+def test_the_window_an_attempt_reports_is_judged_not_its_whole_time(
+        tmp_path, monkeypatch, whole, window, outcome, message):
     monkeypatch.setattr(timing_retry, 'cpu_counters',
-                        _counters((0, 0), (40, 100), (40, 100), (80, 200)))
+                        _counters((0, 0), (whole, 100), (whole, 100), (2 * whole, 200)))
 
-    def failing_with_the_cpu(directory):
-        timing_retry.report_window_steal(5.0)
+    def failing(directory):
+        timing_retry.report_window_steal(window)
         raise AssertionError('RMS 10.4 mm')
-    with pytest.raises(pytest.fail.Exception,
-                       match='(?s)failed twice.*CPU steal over the stepping: 5.0 %'):
-        timing_retry.retry_once(failing_with_the_cpu, tmp_path, 'a run')
+    with pytest.raises(outcome, match=message):
+        timing_retry.retry_once(failing, tmp_path, 'a run')
 
 
 def test_a_window_of_an_earlier_attempt_is_not_taken_for_the_next(tmp_path, monkeypatch):
