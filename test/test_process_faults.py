@@ -86,10 +86,10 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
         # the normal scheduler).  surface_at_restart: it matched the new controller's writer
         # after that controller's first step (once under the whole suite's load; alone 3 of
         # 3).  stop_delay_s: no tick of the plant from the kill + the stop bound on arrived
-        # before the restart, though the observer is spun up to DRAIN_LIMIT for one (3 of ~8
-        # whole suites, each with 0 ticks; alone 0 of 22, with and without CPU burners).  One
-        # more run, the first's table kept as a warning; a value the observer saw is never
-        # retried.
+        # before the restart, though the observer is spun up to DRAIN_LIMIT for one (3 whole
+        # suites of about 10, each with 0 ticks; alone 17 of 17 held, with and without CPU
+        # burners, and in one run of the test files l* to p*).  One more run, the first's
+        # table kept as a warning; a value the observer saw is never retried.
         from ismc_controller.tools.robustness import table
         warnings.warn(UserWarning('controller restart: the first run did not observe what '
                                   'it judges; run again. First run:\n' + table(rows)))

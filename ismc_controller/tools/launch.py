@@ -592,7 +592,7 @@ def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
     return wall_run, failures
 
 
-def _window_steal(outcome: RunOutcome, timeline: Timeline) -> None:
+def _attach_timeline(outcome: RunOutcome, timeline: Timeline) -> None:
     """Keep the timeline with the outcome, and the CPU steal over the stepping in its wall."""
     outcome.timeline = timeline
     outcome.wall['steal_percent'] = timeline.steal_percent('first_sample', 'plant_finished')
@@ -870,7 +870,7 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
                                   executor_kind, list(extra_nodes), reference_rate,
                                   metrics_only, faults, timeline)
     timeline.mark('summarised')
-    _window_steal(outcome, timeline)
+    _attach_timeline(outcome, timeline)
     return outcome
 
 
@@ -1081,7 +1081,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
                                 [namespace])
         outcome.failures += [f'own bag {line}' for line in report.notes()]
         timeline.mark('merged')
-    _window_steal(outcome, timeline)
+    _attach_timeline(outcome, timeline)
     outcome.work_dir = str(work_dir)
     if record is not None:
         outcome.bag = str(record)
