@@ -42,15 +42,17 @@ ideal.  What is asserted, and why:
 A run that misses a bound fails with its figures: the RMS per second, the largest gap
 between the odometry stamps the monitor saw (a stall of the loop shows there), the share of
 the CPU a hypervisor took from the machine during the stepping (``steal_percent``,
-/proc/stat), the load and the warnings of the nodes' logs.  A run that fails is run once
-more, and the test fails only if that one fails too (``timing_retry.py``: a stall of this
-virtual machine breaks one run, a regression every run); the first failure's report is kept
-as a warning.
+/proc/stat), how many periods a bare loop beside it missed at its rate
+(``floor_late_percent``, one priority above the loop), the load and the warnings of the
+nodes' logs.  A run that fails is run once more, and the test fails only if that one fails
+too (``timing_retry.py``: a stall of this virtual machine breaks one run, a regression every
+run); the first failure's report is kept as a warning.
 """
 
 import multiprocessing
 import os
 import pathlib
+import threading
 import time
 
 import pytest
@@ -61,14 +63,17 @@ rclpy = pytest.importorskip('rclpy')
 from ismc_controller.system.scenarios import presets  # noqa: E402,I100
 from ismc_controller.system.simulation import simulate  # noqa: E402
 from ismc_controller.tools import scheduling  # noqa: E402
+from ismc_controller.tools.bench_graph import timer_loop  # noqa: E402
 from ismc_controller.tools.launch import REAL_TIME_LIMITS, run_processes  # noqa: E402
 from ismc_controller.tools.launch import with_real_time_limits  # noqa: E402
-from timing_retry import report_window_steal, retry_once  # noqa: E402
+from timing_retry import report_window_floor, report_window_steal  # noqa: E402
+from timing_retry import retry_once  # noqa: E402
 
 SURFACE_BOUND = 0.03     # the spec's max|s| (config/specs/paper_b.yaml)
 REPEAT = int(os.environ.get('ISMC_REALTIME_REPEAT', '1'))
 RT_PRIORITY, SCHEDULING = scheduling.resolve('auto', True)
 RUNS = list(range(1, REPEAT + 1))
+FLOOR_START_UP = 4.0     # [s] the floor's loop runs this long before the stepping (start-up)
 
 
 def _burn(stop_at: float) -> None:
@@ -85,10 +90,23 @@ def _baseline(scenario):
 def _run(rate, tmp_path):
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate})
     lockstep = _baseline(scenario)
+    # The machine's floor beside the run: a bare loop at its rate, from the start-up to the
+    # end of the stepping, one priority above the loop so that only the platform delays it.
+    floor = {}
+    if RT_PRIORITY:
+        priority = scheduling.priority_for('sim_plant', RT_PRIORITY) + 1
+        seconds = scenario.plant.duration + FLOOR_START_UP
+        watcher = threading.Thread(
+            target=lambda: floor.update(timer_loop(rate, seconds, priority)))
+        watcher.start()
     outcome = run_processes(scenario, lockstep=False, work_dir=tmp_path, timeout=120,
                             rt_priority=RT_PRIORITY)
+    if RT_PRIORITY:
+        watcher.join()
+    outcome.wall['floor_late_percent'] = floor.get('late_percent')
     # A virtual machine's vCPU taken by its host: no priority inside the guest helps.
     report_window_steal(outcome.wall['steal_percent'])
+    report_window_floor(outcome.wall['floor_late_percent'])
     assert not outcome.failures, outcome.failures
     commands = outcome.monitor_data['cmd_vel']
     assert commands, outcome.failures

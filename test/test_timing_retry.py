@@ -39,7 +39,8 @@ def test_two_failures_with_the_cpu_there_fail(tmp_path, monkeypatch):
 def test_two_failures_on_a_starved_machine_are_skipped_not_passed(tmp_path, monkeypatch):
     monkeypatch.setattr(timing_retry, 'cpu_counters',
                         _counters((0, 0), (40, 100), (40, 100), (80, 200)))
-    with pytest.raises(pytest.skip.Exception, match='(?s)inconclusive.*40 % and 40 %'):
+    with pytest.raises(pytest.skip.Exception,
+                       match='(?s)inconclusive.*over the run: 40.0 %.*over the run: 40.0 %'):
         timing_retry.retry_once(_failing, tmp_path, 'a run')
 
 
@@ -65,7 +66,7 @@ def test_a_first_failure_then_a_pass_warns_and_returns(tmp_path):
 
 @pytest.mark.parametrize('whole, window, outcome, message', [
     # Over each attempt 20 %, below the threshold; over each one's stepping 30 %: skipped.
-    (20, 30.0, pytest.skip.Exception, '(?s)inconclusive.*30 % and 30 %.*over the stepping'),
+    (20, 30.0, pytest.skip.Exception, '(?s)inconclusive.*over the stepping: 30.0 %'),
     # The attempts starved (40 %), but their stepping had the CPU (5 %): a failure.
     (40, 5.0, pytest.fail.Exception, '(?s)failed twice.*CPU steal over the stepping: 5.0 %'),
 ])
@@ -94,3 +95,19 @@ def test_a_window_of_an_earlier_attempt_is_not_taken_for_the_next(tmp_path, monk
     # The second attempt reports nothing: its whole-attempt 1 % stands, not the first's 30 %.
     with pytest.raises(pytest.fail.Exception, match='(?s)failed twice.*over the run: 1.0 %'):
         timing_retry.retry_once(first_reports, tmp_path, 'a run')
+
+
+@pytest.mark.parametrize('floor, outcome', [(12.0, pytest.skip.Exception),
+                                            (1.0, pytest.fail.Exception)])
+def test_a_floor_beside_the_run_that_missed_its_periods_makes_it_inconclusive(
+        tmp_path, monkeypatch, floor, outcome):
+    # 5 % steal in both: starved only if the bare loop beside each run missed > 5 %.
+    monkeypatch.setattr(timing_retry, 'cpu_counters',
+                        _counters((0, 0), (5, 100), (5, 100), (10, 200)))
+
+    def failing(directory):
+        timing_retry.report_window_steal(5.0)
+        timing_retry.report_window_floor(floor)
+        raise AssertionError('max|s| 0.079')
+    with pytest.raises(outcome, match=f'(?s)a bare loop beside it: {floor:.1f} % of its'):
+        timing_retry.retry_once(failing, tmp_path, 'a run')

@@ -27,14 +27,17 @@ log) with its whole report, and a double failure shows both.
 Each run's CPU steal (the hypervisor's, ``/proc/stat``) is measured and reported with its
 failure: over the run's stepping where the run reports it (:func:`report_window_steal`, a
 run's ``wall['steal_percent']``), else over the whole attempt (its start-up too, which a
-stolen CPU slows but cannot make fail). Two failed runs during both of which the hypervisor
-took more than :data:`STARVED_PERCENT` of the CPU are skipped as inconclusive, with both
-reports: neither a pass nor a failure of the code. A failed run with the CPU there is a
+stolen CPU slows but cannot make fail). A run may also report the machine's floor beside it
+(:func:`report_window_floor`): how many periods a bare loop at its rate missed, one priority
+above the loop. A failed run is starved when the hypervisor took more than
+:data:`STARVED_PERCENT` of the CPU or that loop missed more than :data:`FLOOR_LATE_PERCENT`
+of its periods. Two failed runs that were both starved are skipped as inconclusive, with
+both reports: neither a pass nor a failure of the code. A failed run with the CPU there is a
 failure.
 """
 
 import pathlib
-from typing import Callable, List, Optional, TypeVar
+from typing import Callable, Optional, TypeVar
 import warnings
 
 from ismc_controller.tools.bench import cpu_counters, steal_percent
@@ -50,10 +53,17 @@ T = TypeVar('T')
 #: 26 % (200 Hz), 29.2 and 29.6 % (100 Hz, odometry → command p50 13 ms at a 10-ms period),
 #: each beside passing suites and fresh-clone CI runs of the same code.
 STARVED_PERCENT = 25.0
+#: A run beside which a bare loop at the run's rate, one priority above the loop (so that no
+#: thread of the package can delay it), had more than this share of its periods off by more
+#: than 10 % [%] ran on a machine that did not give real time: the platform's own wake-up
+#: latency, whatever the steal says (``bench_graph.timer_loop``; measured at 1 kHz: 0.1-0.5 %
+#: in calm hours, 9 % in an hour with 1 % steal, 36 % in a busy one).  The plant's own
+#: "rate held" mark is 99 % of its periods.
+FLOOR_LATE_PERCENT = 5.0
 
-
-#: What the attempt under way reported of its timed window (:func:`report_window_steal`).
-_window: List[Optional[float]] = []
+#: What the attempt under way reported of its timed window (:func:`report_window_steal`,
+#: :func:`report_window_floor`).
+_window: dict = {}
 
 
 def report_window_steal(percent: Optional[float]) -> None:
@@ -64,7 +74,17 @@ def report_window_steal(percent: Optional[float]) -> None:
     window whose timing its bounds judge; the steal there dilutes the figure (measured in a
     CI run: 20.4 % over an attempt with 5.46 s stolen in a 10-s run on two cores).
     """
-    _window.append(percent)
+    _window['steal'] = percent
+
+
+def report_window_floor(late_percent: Optional[float]) -> None:
+    """
+    Tell :func:`retry_once` the machine's floor during the attempt [%] (None: unknown).
+
+    ``late_percent``: the share of the periods of a bare loop run beside the attempt at its
+    rate (:data:`FLOOR_LATE_PERCENT`) that were off by more than 10 %.
+    """
+    _window['floor'] = late_percent
 
 
 class TimingRetryWarning(UserWarning):
@@ -86,8 +106,8 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     try:
         return attempt(directory)
     except (AssertionError, pytest.fail.Exception) as failure:
-        first_steal, where = _steal(before)
-        first = f'{type(failure).__name__}: {failure}\n{_stolen(first_steal, where)}'
+        first_machine = _machine(before)
+        first = f'{type(failure).__name__}: {failure}\n{first_machine[1]}'
     again = directory / 'again'
     again.mkdir(exist_ok=True)
     _window.clear()
@@ -95,14 +115,14 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     try:
         result = attempt(again)
     except (AssertionError, pytest.fail.Exception) as failure:
-        second_steal, where = _steal(before)
-        second = f'{type(failure).__name__}: {failure}\n{_stolen(second_steal, where)}'
-        if all(s is not None and s > STARVED_PERCENT for s in (first_steal, second_steal)):
+        second_machine = _machine(before)
+        second = f'{type(failure).__name__}: {failure}\n{second_machine[1]}'
+        if first_machine[0] and second_machine[0]:
             # Not a pass: the machine gave neither run the CPU real time needs.
-            pytest.skip(f'{label}: inconclusive, the hypervisor took {first_steal:.0f} % and '
-                        f'{second_steal:.0f} % of the CPU in the two runs (> '
-                        f'{STARVED_PERCENT:g} %).\n--- first run:\n{first}\n--- second run:\n'
-                        f'{second}')
+            pytest.skip(f'{label}: inconclusive, the machine did not give real time in '
+                        f'either run (CPU steal > {STARVED_PERCENT:g} % or a bare loop '
+                        f'> {FLOOR_LATE_PERCENT:g} % late).\n--- first run:\n{first}\n'
+                        f'--- second run:\n{second}')
         pytest.fail(f'{label}: failed twice (a regression, not a stall).\n'
                     f'--- first run:\n{first}\n--- second run:\n{second}')
     warnings.warn(TimingRetryWarning(f'{label}: the first run failed, the second held. '
@@ -110,13 +130,15 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     return result
 
 
-def _steal(before) -> tuple:
-    """Return the attempt's steal [%] and over what: its window if it reported one."""
+def _machine(before) -> tuple:
+    """Return (whether the machine starved the attempt, what it gave it, for the report)."""
     whole = steal_percent(before, cpu_counters())
-    if _window and _window[-1] is not None:
-        return _window[-1], 'the stepping'
-    return whole, 'the run'
-
-
-def _stolen(percent: Optional[float], where: str) -> str:
-    return f'CPU steal over {where}: ' + ('unknown' if percent is None else f'{percent:.1f} %')
+    steal, where = (_window['steal'], 'the stepping') if _window.get('steal') is not None \
+        else (whole, 'the run')
+    floor = _window.get('floor')
+    starved = (steal is not None and steal > STARVED_PERCENT) \
+        or (floor is not None and floor > FLOOR_LATE_PERCENT)
+    text = f'CPU steal over {where}: ' + ('unknown' if steal is None else f'{steal:.1f} %')
+    if floor is not None:
+        text += f'; a bare loop beside it: {floor:.1f} % of its periods late'
+    return starved, text
