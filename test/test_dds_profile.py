@@ -186,8 +186,11 @@ CROWD = (
     'end = time.monotonic() + float(sys.argv[1])\n'
     'while time.monotonic() < end and not (pub.get_subscription_count() '
     'and sub.get_publisher_count()):\n    time.sleep(0.05)\n'
-    'print("matched" if pub.get_subscription_count() and sub.get_publisher_count() '
-    'else "unmatched")\n')
+    'matched = pub.get_subscription_count() and sub.get_publisher_count()\n'
+    'if not matched:  # what the graph held: others on the domain take participant IDs\n'
+    '    names = crowd[0].get_node_names_and_namespaces()\n'
+    '    print(f"{len(names)} nodes seen by crowd_0:", sorted(n for n, _ in names))\n'
+    'print("matched" if matched else "unmatched")\n')
 
 
 @pytest.mark.ros
