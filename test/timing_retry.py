@@ -40,7 +40,7 @@ import pathlib
 from typing import Callable, Optional, TypeVar
 import warnings
 
-from ismc_controller.tools.bench import cpu_counters, steal_percent
+from ismc_controller.tools.scheduling import cpu_counters, steal_percent
 import pytest
 
 T = TypeVar('T')
@@ -106,8 +106,8 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     try:
         return attempt(directory)
     except (AssertionError, pytest.fail.Exception) as failure:
-        first_machine = _machine(before)
-        first = f'{type(failure).__name__}: {failure}\n{first_machine[1]}'
+        first_starved, machine = _machine(before)
+        first = f'{type(failure).__name__}: {failure}\n{machine}'
     again = directory / 'again'
     again.mkdir(exist_ok=True)
     _window.clear()
@@ -115,9 +115,9 @@ def retry_once(attempt: Callable[[pathlib.Path], T], directory: pathlib.Path,
     try:
         result = attempt(again)
     except (AssertionError, pytest.fail.Exception) as failure:
-        second_machine = _machine(before)
-        second = f'{type(failure).__name__}: {failure}\n{second_machine[1]}'
-        if first_machine[0] and second_machine[0]:
+        second_starved, machine = _machine(before)
+        second = f'{type(failure).__name__}: {failure}\n{machine}'
+        if first_starved and second_starved:
             # Not a pass: the machine gave neither run the CPU real time needs.
             pytest.skip(f'{label}: inconclusive, the machine did not give real time in '
                         f'either run (CPU steal > {STARVED_PERCENT:g} % or a bare loop '
