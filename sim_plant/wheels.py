@@ -209,7 +209,7 @@ def _ramp(start: float, target: float, rate: float, elapsed: float) -> float:
     return target if abs(change) <= reach else start + math.copysign(reach, change)
 
 
-def _ramp_angle(start: float, target: float, rate: float, dt: float) -> float:
+def ramp_angle(start: float, target: float, rate: float, dt: float) -> float:
     """∫ of the ramp (W2) over [0, dt]: the wheel's turn [rad], exactly."""
     if rate <= 0.0:
         return target * dt
@@ -328,8 +328,8 @@ def step(params: WheelParams, drive: DriveState, command: Pair, t0: float, dt: f
         y += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
         th += h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
     speeds = (_ramp(start[0], targets[0], rate, dt), _ramp(start[1], targets[1], rate, dt))
-    angles = (drive.wheel_angles[0] + _ramp_angle(start[0], targets[0], rate, dt),
-              drive.wheel_angles[1] + _ramp_angle(start[1], targets[1], rate, dt))
+    angles = (drive.wheel_angles[0] + ramp_angle(start[0], targets[0], rate, dt),
+              drive.wheel_angles[1] + ramp_angle(start[1], targets[1], rate, dt))
     (ticks_left, read_left), (ticks_right, read_right) = (_encoder(params, angles[0]),
                                                           _encoder(params, angles[1]))
     odometry, (ds, dth) = odometry_update(

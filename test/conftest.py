@@ -36,7 +36,7 @@ if not os.environ.get('ROS_DOMAIN_ID'):
 # profile the runs' node processes get, before anything creates one: with Fast DDS's default
 # first announcements a node process found them only 3 s later (tools/launch.adopt_profile).
 try:
-    from ismc_controller.tools.launch import adopt_profile
+    from ismc_controller.launch.environment import adopt_profile
 except ImportError:   # the package is not importable: the tests say so themselves
     pass
 else:

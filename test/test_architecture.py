@@ -21,18 +21,25 @@ The layers, bottom up (docs/architecture.md says what each holds):
 rank  folder                      may import (besides the ranks below it)
 ====  ==========================  ===============================================
 0     ``ismc_controller/core``    standard library, numpy
-1     ``sim_plant``               (the plant's model, disturbances, node options)
+1     ``sim_plant``               (the plant's model, disturbances, stepping, options)
 2     ``ismc_controller/system``  PyYAML (scenarios, registry, simulation, contract)
 3     ``ismc_controller/bag``     mcap, matplotlib (plots only) - still no ROS
 3     ``ismc_controller/viewer``  standard library (the live viewer's ROS-free parts)
-4     ``ismc_controller/ros``     rclpy and messages: the ROS adapters
-5     ``sim_plant/ros``           the plant's node
-6     ``ismc_controller/tools``   everything (run, bench, demo, docs)
+4     ``ismc_controller/sweep``   Dask, pyarrow: sweeps on the batched core, no ROS
+5     ``ismc_controller/ros``     rclpy and messages: the ROS adapters
+6     ``sim_plant/ros``           the plant's node
+7     ``ismc_controller/launch``  the run orchestration library (processes, fleets)
+8     ``ismc_controller/faults``  the fault suite (rows, producers, the suite)
+8     ``ismc_controller/bench``   the benchmarks and their replicas
+9     ``ismc_controller/tools``   the command lines only (run, demo, bench, sweep, ...)
 ====  ==========================  ===============================================
 
 A module may import modules of its own folder and of lower ranks only, so the folder graph is
-acyclic. Everything below rank 4 must run and be tested without ROS (STYLE.md, rule 1). The
-check reads the source with :mod:`ast`; nothing is imported.
+acyclic; and the module graph is acyclic too, within a folder as across (an import inside a
+function counts: it is the same dependency, only later).  No module imports a ``_private``
+name of another (STYLE.md, rule 16): what a neighbour needs has a public name.  Everything
+below rank 5 must run and be tested without ROS (STYLE.md, rule 1).  The check reads the
+source with :mod:`ast`; nothing is imported.
 """
 
 import ast
@@ -53,11 +60,15 @@ LAYERS = {
     'ismc_controller/bag': 3,
     'ismc_controller/bag/check': 3,
     'ismc_controller/viewer': 3,    # the live viewer's ROS-free parts (throttle, front)
-    'ismc_controller/ros': 4,
-    'sim_plant/ros': 5,
-    'ismc_controller/tools': 6,
+    'ismc_controller/sweep': 4,     # ROS-free: the sweep engine runs on the batched core
+    'ismc_controller/ros': 5,
+    'sim_plant/ros': 6,
+    'ismc_controller/launch': 7,
+    'ismc_controller/faults': 8,
+    'ismc_controller/bench': 8,
+    'ismc_controller/tools': 9,
 }
-ROS_RANK = 4  # the first rank allowed to import ROS
+ROS_RANK = 5  # the first rank allowed to import ROS
 
 # The ROS adapters: the only modules allowed to import rclpy and message packages: every
 # module in a folder of rank ROS_RANK or above. Patterns are matched against the
@@ -67,6 +78,9 @@ ROS_RANK = 4  # the first rank allowed to import ROS
 ADAPTER_MODULES = (
     'ismc_controller/ros/*.py',
     'sim_plant/ros/*.py',
+    'ismc_controller/launch/*.py',
+    'ismc_controller/faults/*.py',
+    'ismc_controller/bench/*.py',
     'ismc_controller/tools/*.py',
 )
 
@@ -245,6 +259,10 @@ def test_checker_allows_matplotlib_at_module_level_only_in_the_plotting_module()
     ('ismc_controller/ros/conversions.py', True),
     ('sim_plant/ros/messages.py', True),
     ('ismc_controller/tools/bench.py', True),
+    ('ismc_controller/launch/runner.py', True),
+    ('ismc_controller/faults/process_faults.py', True),
+    ('ismc_controller/bench/graph.py', True),
+    ('ismc_controller/sweep/engine.py', False),
     ('ismc_controller/core/control_law.py', False),
     ('ismc_controller/bag/check/rules.py', False),
     ('ismc_controller/bag/ros_schema.py', False),  # a name is no layer: the folder is
@@ -397,3 +415,158 @@ def test_layer_checker_reports_uphill_and_sideways_imports(source, path):
 ])
 def test_layer_checker_accepts_downhill_imports(source, path):
     assert layer_violations(source, path) == []
+
+
+# --- the module graph: no cycle at all, no private name across modules ------------------------
+
+def module_name(relative_path: str) -> str:
+    """Return the dotted module of a repository-relative path (a package is its ``__init__``)."""
+    parts = list(PurePosixPath(relative_path).with_suffix('').parts)
+    if parts[-1] == '__init__':
+        parts.pop()
+    return '.'.join(parts)
+
+
+def _imported_names(node: ast.AST, importer: str, is_package: bool) -> list:
+    """
+    List what one import statement takes: (dotted module, imported name or None).
+
+    Relative imports are resolved against ``importer``; ``from package import module`` gives
+    the module itself as its own entry, so the caller can tell a submodule from a name.
+    """
+    if isinstance(node, ast.Import):
+        return [(alias.name, None) for alias in node.names]
+    if isinstance(node, ast.ImportFrom):
+        if node.level:
+            base = importer.split('.')
+            base = base if is_package else base[:-1]
+            base = base[:len(base) - (node.level - 1)]
+            module = '.'.join(base + ([node.module] if node.module else []))
+        else:
+            module = node.module or ''
+        return [(module, alias.name) for alias in node.names]
+    return [(module, None) for module in _imported_modules(node)]
+
+
+def module_graph(sources: dict) -> tuple:
+    """
+    Build the import graph of a set of modules: every import, at module level or in a function.
+
+    :param sources: dotted module name → (source, is_package).
+    :return: (edges: module → set of modules it imports, private: list of
+        ``importer:line: imports _name from module`` for each ``_private`` name imported from,
+        or read as an attribute of, another module of the set).
+    """
+    def resolve(dotted):
+        parts = dotted.split('.')
+        for length in range(len(parts), 0, -1):
+            if '.'.join(parts[:length]) in sources:
+                return '.'.join(parts[:length])
+        return None
+
+    edges = {module: set() for module in sources}
+    private = []
+    for module, (source, is_package) in sources.items():
+        tree = ast.parse(source)
+        aliases = {}
+        for node in ast.walk(tree):
+            for target, name in _imported_names(node, module, is_package):
+                full = f'{target}.{name}' if name else target
+                found = resolve(full) if full in sources else resolve(target)
+                if found is None or found == module:
+                    continue
+                edges[module].add(found)
+                alias = next((a.asname or a.name for a in getattr(node, 'names', [])
+                              if a.name == (name or target)), None)
+                if full in sources and alias:
+                    aliases[alias.split('.')[0]] = full
+                if name and name.startswith('_') and not name.startswith('__') \
+                        and full not in sources:
+                    private.append(f'{module}:{node.lineno}: imports {name} from {target}')
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases and node.attr.startswith('_')
+                    and not node.attr.startswith('__')):
+                private.append(f'{module}:{node.lineno}: reads {node.attr} of '
+                               f'{aliases[node.value.id]}')
+    return edges, private
+
+
+def find_cycle(edges: dict):
+    """Return one import cycle as a list of modules (first = last), or None."""
+    done, active = set(), []
+
+    def visit(module):
+        if module in active:
+            return active[active.index(module):] + [module]
+        if module in done:
+            return None
+        active.append(module)
+        for target in sorted(edges[module]):
+            cycle = visit(target)
+            if cycle:
+                return cycle
+        active.pop()
+        done.add(module)
+        return None
+    for module in sorted(edges):
+        cycle = visit(module)
+        if cycle:
+            return cycle
+    return None
+
+
+def repository_sources() -> dict:
+    """Every module of the two packages and of the tests: dotted name → (source, is_package)."""
+    paths = all_modules() + sorted(path.relative_to(REPO_ROOT).as_posix()
+                                   for path in (REPO_ROOT / 'test').glob('*.py'))
+    return {module_name(path): ((REPO_ROOT / path).read_text(encoding='utf-8'),
+                                path.endswith('__init__.py')) for path in paths}
+
+
+PLANTED_CYCLE = {
+    'pkg': ('', True),
+    'pkg.rows': ('import json\n', False),
+    'pkg.launch': ('from pkg.rows import table\n', False),
+    # The cycle that issue 24 found: launch → suite (lazily) → launch.
+    'pkg.suite': ('from pkg import launch\n', False),
+}
+
+
+def test_cycle_finder_reports_a_planted_cycle_through_a_lazy_import():
+    planted = dict(PLANTED_CYCLE)
+    planted['pkg.launch'] = ('from pkg.rows import table\n\n\ndef run():\n'
+                             '    from pkg.suite import with_relay\n', False)
+    edges, _ = module_graph(planted)
+    assert find_cycle(edges) in (['pkg.launch', 'pkg.suite', 'pkg.launch'],
+                                 ['pkg.suite', 'pkg.launch', 'pkg.suite'])
+    assert find_cycle(module_graph(PLANTED_CYCLE)[0]) is None
+
+
+@pytest.mark.parametrize('source', [
+    'from pkg.launch import _Launcher\n',
+    'def f():\n    from pkg.launch import _private_context\n',
+    'from pkg import launch\nlaunch._run_sequence()\n',
+    'import pkg.launch as launch\nx = launch._monitor\n',
+])
+def test_private_checker_reports_a_private_name_taken_from_another_module(source):
+    sources = {'pkg': ('', True), 'pkg.launch': ('', False), 'pkg.fleet': (source, False)}
+    assert module_graph(sources)[1]
+
+
+def test_private_checker_accepts_public_names_dunders_and_own_privates():
+    source = ('from pkg.launch import Launcher\nfrom pkg import launch\n'
+              'launch.run_sequence()\nlaunch.__name__\n_mine = 1\n_mine\n')
+    sources = {'pkg': ('', True), 'pkg.launch': ('', False), 'pkg.fleet': (source, False)}
+    assert module_graph(sources)[1] == []
+
+
+def test_the_module_graph_has_no_import_cycle():
+    edges, _ = module_graph(repository_sources())
+    cycle = find_cycle(edges)
+    assert cycle is None, 'import cycle: ' + ' -> '.join(cycle)
+
+
+def test_no_module_imports_a_private_name_of_another():
+    _, private = module_graph(repository_sources())
+    assert private == [], '\n'.join(private)

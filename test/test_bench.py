@@ -21,7 +21,8 @@ No speed is asserted here: the figures are ratios that the bench prints, never t
 
 import json
 
-from ismc_controller.tools import bench
+from ismc_controller.bench import suite as bench
+from ismc_controller.tools import bench as bench_tool
 import pytest
 
 ISSUE_FIGURES = ['lockstep_in_process', 'lockstep_processes', 'lockstep_processes_recorded',
@@ -49,7 +50,7 @@ def test_a_row_says_whether_its_target_is_met():
 
 def test_the_inlined_baseline_computes_the_ismc_step():
     from ismc_controller.core.control_law import IsmcController
-    scenario, inputs = bench._control_inputs(400)
+    scenario, inputs = bench.control_inputs(400)
     p = scenario.controller
     law, state = IsmcController(p), [False] * 9
     for pose, sample, dt in inputs:
@@ -70,7 +71,7 @@ def test_bench_writes_the_rows_and_exits_zero_when_a_target_is_missed(
     monkeypatch.setattr(bench, 'FIGURES', {'control_step': bench.FIGURES['control_step'],
                                            'missed': missed, 'broken': broken})
     out = tmp_path / 'bench.json'
-    assert bench.main(['--quick', '--json', str(out)]) == 0
+    assert bench_tool.main(['--quick', '--json', str(out)]) == 0
     rows = json.loads(out.read_text())
     assert [r['figure'] for r in rows] == ['control_step', 'missed', 'broken']
     for r in rows:
@@ -100,7 +101,7 @@ def test_cpu_steal_is_read_from_proc_stat():
 
 
 def test_the_timer_floor_counts_its_periods_in_a_process_of_its_own():
-    from ismc_controller.tools import bench_graph
+    from ismc_controller.bench import graph as bench_graph
     result = bench_graph.timer_loop(200.0, 0.25)
     assert result.get('error') is None, result
     assert result['periods'] == 50
@@ -111,12 +112,12 @@ def test_the_timer_floor_counts_its_periods_in_a_process_of_its_own():
 def test_the_timer_floor_counts_an_interval_off_by_more_than_a_tenth(monkeypatch):
     # A clock that falls half a period behind once (from the third tick on): that one
     # interval is off by more than a tenth, the others are on time after it.
-    from ismc_controller.tools import bench_graph
+    from ismc_controller.bench import graph as bench_graph
     times = iter([0] + [i * 10_000_000 + (5_000_000 if i >= 3 else 0) for i in range(1, 11)
                         for _ in range(2)])
     monkeypatch.setattr(bench_graph.time, 'monotonic_ns', lambda: next(times))
     monkeypatch.setattr(bench_graph.time, 'sleep', lambda seconds: None)
-    result = bench_graph._timer_role(100.0, 0.1)
+    result = bench_graph.timer_role(100.0, 0.1)
     assert result['periods'] == 10
     assert result['late_percent'] == pytest.approx(10.0)
     assert result['worst_ms'] == pytest.approx(5.0)

@@ -19,7 +19,7 @@ The bags are written as the nodes and the recorder would write them: the ROS-fre
 of a preset gives the series, rclpy serializes the messages the plant, the reference publisher
 and the controller publish at each step k (stamps and log times k·5 ms), and
 :class:`~ismc_controller.bag.writer.BagWriter` stores them with the recorder's topics, types
-and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.tools.launch.run_context`.
+and QoS and the ``ismc_run`` metadata record of :func:`ismc_controller.launch.runner.run_context`.
 Nothing is read from /tmp or from committed bags.
 """
 
@@ -46,11 +46,11 @@ rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402,I100
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
-from ismc_controller.ros.conversions import fill_odometry  # noqa: E402
-from ismc_controller.ros.conversions import ns_to_stamp, vector3_stamped  # noqa: E402
+from ismc_controller.launch.recording import run_context  # noqa: E402
+from ismc_controller.ros.conversions import fill_odometry, ns_to_stamp  # noqa: E402
+from ismc_controller.ros.conversions import vector3_stamped  # noqa: E402
 from ismc_controller.ros.qos import bag_qos  # noqa: E402
 from ismc_controller.ros.recorder_node import KNOWN_TOPICS  # noqa: E402
-from ismc_controller.tools.launch import run_context  # noqa: E402
 from nav_msgs.msg import Odometry, Path as PathMsg  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402

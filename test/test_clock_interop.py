@@ -34,10 +34,10 @@ rclpy = pytest.importorskip('rclpy')
 from independent_plant import BEST_EFFORT, MiniPlant, RealTimeMiniPlant  # noqa: E402,I100
 from independent_plant import RELIABLE_LATCHED, RELIABLE_VOLATILE  # noqa: E402
 from ismc_controller.core.trajectories import Trajectory  # noqa: E402
+from ismc_controller.launch.runner import REAL_TIME_LIMITS  # noqa: E402
 from ismc_controller.ros.controller_node import IsmcControllerNode  # noqa: E402
 from ismc_controller.ros.reference_node import ReferencePublisher  # noqa: E402
 from ismc_controller.system.scenarios import presets  # noqa: E402
-from ismc_controller.tools.launch import REAL_TIME_LIMITS  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 

@@ -33,7 +33,9 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
-from ismc_controller.tools import launch
+from ismc_controller.launch.environment import (adopt_profile, FASTDDS_LOCALHOST_PROFILES,
+                                                FASTDDS_PROFILES, LOCALHOST_PROFILE_MAX_DOMAIN,
+                                                PROFILE_VARIABLES, ros_environment)
 import pytest
 
 NS = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
@@ -45,35 +47,35 @@ CHILD = ('import rclpy\nfrom rclpy.node import Node\nfrom std_msgs.msg import St
 
 @pytest.fixture
 def clean_env(monkeypatch):
-    for name in launch.PROFILE_VARIABLES + ('RMW_IMPLEMENTATION',):
+    for name in PROFILE_VARIABLES + ('RMW_IMPLEMENTATION',):
         monkeypatch.delenv(name, raising=False)
     return monkeypatch
 
 
-PROFILES = (launch.FASTDDS_PROFILES, launch.FASTDDS_LOCALHOST_PROFILES)
+PROFILES = (FASTDDS_PROFILES, FASTDDS_LOCALHOST_PROFILES)
 
 
 @pytest.mark.parametrize('discovery, domain, profile', [
-    ('LOCALHOST', '0', launch.FASTDDS_LOCALHOST_PROFILES),
-    ('LOCALHOST', '231', launch.FASTDDS_LOCALHOST_PROFILES),
-    ('LOCALHOST', '232', launch.FASTDDS_PROFILES),  # 120 participants' ports pass 65535
-    ('LOCALHOST', 'seven', launch.FASTDDS_PROFILES),
-    ('SUBNET', '0', launch.FASTDDS_PROFILES),
-    ('SYSTEM_DEFAULT', '0', launch.FASTDDS_PROFILES)])
+    ('LOCALHOST', '0', FASTDDS_LOCALHOST_PROFILES),
+    ('LOCALHOST', '231', FASTDDS_LOCALHOST_PROFILES),
+    ('LOCALHOST', '232', FASTDDS_PROFILES),  # 120 participants' ports pass 65535
+    ('LOCALHOST', 'seven', FASTDDS_PROFILES),
+    ('SUBNET', '0', FASTDDS_PROFILES),
+    ('SYSTEM_DEFAULT', '0', FASTDDS_PROFILES)])
 def test_the_launcher_gives_its_processes_the_profile_for_their_discovery(
         clean_env, discovery, domain, profile):
     clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', discovery)
     clean_env.setenv('ROS_DOMAIN_ID', domain)
-    env = launch.ros_environment()
+    env = ros_environment()
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(profile)
     assert profile.is_file()
 
 
 def test_the_launcher_sets_localhost_discovery_and_its_profile_when_unset(clean_env):
     clean_env.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
-    env = launch.ros_environment(domain_id=17)
+    env = ros_environment(domain_id=17)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(launch.FASTDDS_LOCALHOST_PROFILES)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(FASTDDS_LOCALHOST_PROFILES)
 
 
 @pytest.mark.parametrize('variable, value', [
@@ -82,9 +84,9 @@ def test_the_launcher_sets_localhost_discovery_and_its_profile_when_unset(clean_
     ('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')])
 def test_a_callers_own_dds_choice_is_left_alone(clean_env, variable, value):
     clean_env.setenv(variable, value)
-    env = launch.ros_environment()
+    env = ros_environment()
     assert env.get(variable) == value
-    others = [name for name in launch.PROFILE_VARIABLES if name != variable]
+    others = [name for name in PROFILE_VARIABLES if name != variable]
     assert not any(env.get(name) for name in others), env
 
 
@@ -99,7 +101,7 @@ def test_each_profile_sets_a_100_ms_heartbeat_as_the_default_writer(path):
 
 
 def test_the_general_profile_sets_writers_and_discovery_only():
-    root = ET.parse(launch.FASTDDS_PROFILES).getroot()
+    root = ET.parse(FASTDDS_PROFILES).getroot()
     assert [child.tag.split('}')[1] for child in root] == ['participant', 'data_writer']
     (participant,) = root.findall('p:participant', NS)
     # no transports: those stay rmw_fastrtps's own (the discovery range's)
@@ -109,7 +111,7 @@ def test_the_general_profile_sets_writers_and_discovery_only():
 @pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
 def test_each_profile_sends_10_first_announcements_200_ms_apart(path):
     # Fast DDS's 5 × 100 ms let a participant that became ready later find this one only at
-    # its periodic announcement, 3 s on (launch.adopt_profile has the figures).
+    # its periodic announcement, 3 s on (adopt_profile has the figures).
     root = ET.parse(path).getroot()
     (participant,) = root.findall('p:participant', NS)
     assert participant.get('is_default_profile') == 'true'
@@ -121,20 +123,20 @@ def test_each_profile_sends_10_first_announcements_200_ms_apart(path):
 
 
 def test_adopt_profile_gives_this_process_the_runs_profile_and_keeps_a_chosen_one(monkeypatch):
-    for name in launch.PROFILE_VARIABLES:
+    for name in PROFILE_VARIABLES:
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', '7')
-    assert launch.adopt_profile() == str(launch.FASTDDS_LOCALHOST_PROFILES)
-    assert os.environ[launch.PROFILE_VARIABLES[0]] == str(launch.FASTDDS_LOCALHOST_PROFILES)
-    monkeypatch.delenv(launch.PROFILE_VARIABLES[0])
-    monkeypatch.setenv(launch.PROFILE_VARIABLES[1], '/somewhere/mine.xml')
-    assert launch.adopt_profile() == '/somewhere/mine.xml'
-    assert not os.environ.get(launch.PROFILE_VARIABLES[0])
+    assert adopt_profile() == str(FASTDDS_LOCALHOST_PROFILES)
+    assert os.environ[PROFILE_VARIABLES[0]] == str(FASTDDS_LOCALHOST_PROFILES)
+    monkeypatch.delenv(PROFILE_VARIABLES[0])
+    monkeypatch.setenv(PROFILE_VARIABLES[1], '/somewhere/mine.xml')
+    assert adopt_profile() == '/somewhere/mine.xml'
+    assert not os.environ.get(PROFILE_VARIABLES[0])
 
 
 def test_the_localhost_profile_adds_one_udp_transport_of_120_initial_peers():
-    root = ET.parse(launch.FASTDDS_LOCALHOST_PROFILES).getroot()
+    root = ET.parse(FASTDDS_LOCALHOST_PROFILES).getroot()
     assert sorted(child.tag.split('}')[1] for child in root) == [
         'data_writer', 'participant', 'transport_descriptors']
     (transport,) = root.findall('p:transport_descriptors/p:transport_descriptor', NS)
@@ -142,8 +144,8 @@ def test_the_localhost_profile_adds_one_udp_transport_of_120_initial_peers():
     peers = int(transport.find('p:maxInitialPeersRange', NS).text)
     assert peers == 120
     # The highest participant's discovery port (RTPS 9.6.1.1: 7400 + 250 d + 10 + 2 i) fits.
-    assert 7400 + 250 * launch.LOCALHOST_PROFILE_MAX_DOMAIN + 10 + 2 * (peers - 1) <= 65535
-    assert 7400 + 250 * (launch.LOCALHOST_PROFILE_MAX_DOMAIN + 1) + 10 + 2 * (peers - 1) > 65535
+    assert 7400 + 250 * LOCALHOST_PROFILE_MAX_DOMAIN + 10 + 2 * (peers - 1) <= 65535
+    assert 7400 + 250 * (LOCALHOST_PROFILE_MAX_DOMAIN + 1) + 10 + 2 * (peers - 1) > 65535
     (participant,) = root.findall('p:participant', NS)
     assert participant.get('is_default_profile') == 'true'
     used = [t.text for t in participant.findall('p:rtps/p:userTransports/p:transport_id', NS)]
@@ -164,12 +166,12 @@ def _child_output(env) -> str:
 def test_fast_dds_loads_the_profile_and_reports_a_broken_one(clean_env, tmp_path, path):
     pytest.importorskip('rclpy')
     clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(path))
-    output = _child_output(launch.ros_environment())
+    output = _child_output(ros_environment())
     assert 'XMLPARSER' not in output and 'Error' not in output, output
     broken = tmp_path / 'broken.xml'
     broken.write_text(path.read_text().replace('<sec>0</sec>', '<sec>zero</sec>'))
     clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(broken))
-    assert 'XMLPARSER' in _child_output(launch.ros_environment())
+    assert 'XMLPARSER' in _child_output(ros_environment())
 
 
 # 33 participants first (one rclpy context each, in one process), then a publisher and a
@@ -201,8 +203,8 @@ def test_two_participants_after_33_others_discover_each_other_with_the_localhost
     # failure, not a timing: a pass returns as soon as they match.
     pytest.importorskip('rclpy')
     clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env = launch.ros_environment()
-    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(launch.FASTDDS_LOCALHOST_PROFILES)
+    env = ros_environment()
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(FASTDDS_LOCALHOST_PROFILES)
     done = subprocess.run([sys.executable, '-c', CROWD, '20'], env=env, capture_output=True,
                           text=True, timeout=120)
     assert done.stdout.strip().splitlines()[-1:] == ['matched'], done.stdout + done.stderr

@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
-from ismc_controller.tools.launch import run_in_process  # noqa: E402,I100
-from ismc_controller.tools.robustness import with_relay  # noqa: E402
+from ismc_controller.launch.relays import with_relay  # noqa: E402,I100
+from ismc_controller.launch.runner import run_in_process  # noqa: E402
 
 LIMITS = {'v_max': 4.0, 'w_max': 6.0}
 
@@ -73,9 +73,9 @@ def test_what_the_relay_injected_is_in_the_bag(tmp_path):
     from rclpy.parameter import Parameter
 
     from ismc_controller.bag.reader import read_topics
+    from ismc_controller.launch.recording import recorder_parameters
     from ismc_controller.ros.recorder_node import DEFAULT_TOPICS, Recorder
     from ismc_controller.system import contract
-    from ismc_controller.tools.launch import recorder_parameters
     scenario = with_relay(presets()['paper_b'].replace(plant={'duration': 1.0}))
     output = tmp_path / 'faults.mcap'
     faults = FaultParams(odom_drop_probability=0.1)

@@ -262,7 +262,8 @@ def test_after_frozen_odometry_or_a_stuck_actuator_tracking_resumes(faults):
 def test_the_robustness_rows_have_the_report_keys_and_hold():
     # `make robustness` writes these rows to robustness.json; the corruption and actuator
     # rows are the representative subset run here (the sweeps are the tests above).
-    from ismc_controller.tools.robustness import corruption_rows, table
+    from ismc_controller.faults.rows import table
+    from ismc_controller.faults.suite import corruption_rows
     rows = corruption_rows()
     assert [list(row.to_json()) for row in rows[:1]] == [
         ['fault', 'level', 'metric', 'value', 'bound', 'held']]
@@ -275,7 +276,7 @@ def test_a_row_with_numpy_values_is_written_as_plain_json():
     """A full `make robustness` run was once lost at its last step: numpy.bool_ in a row."""
     import json
 
-    from ismc_controller.tools.robustness import Row
+    from ismc_controller.faults.rows import Row
     row = Row('link', np.float64(5.0), 'rms_error_mm', np.float64(31.3), '<= 2x',
               np.bool_(True))
     loaded = json.loads(json.dumps([row.to_json()]))[0]

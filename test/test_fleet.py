@@ -161,11 +161,12 @@ rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402,I100
 from geometry_msgs.msg import Twist  # noqa: E402
+from ismc_controller.launch.fleet import concurrent_rate, run_fleet  # noqa: E402
+from ismc_controller.launch.recording import run_context  # noqa: E402
+from ismc_controller.launch.runner import run_in_process  # noqa: E402
 from ismc_controller.ros.conversions import ns_to_stamp, vector3_stamped  # noqa: E402
 from ismc_controller.ros.qos import bag_qos  # noqa: E402
 from ismc_controller.ros.recorder_node import KNOWN_TOPICS  # noqa: E402
-from ismc_controller.tools.fleet import concurrent_rate, run_fleet  # noqa: E402
-from ismc_controller.tools.launch import run_context, run_in_process  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402

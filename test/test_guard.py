@@ -27,8 +27,9 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip('rclpy')
 
 from ismc_controller.bag.check import check_bag  # noqa: E402,I100
+from ismc_controller.launch.recording import in_process_recorder  # noqa: E402
+from ismc_controller.launch.runner import run_in_process  # noqa: E402
 from ismc_controller.system.scenarios import presets  # noqa: E402
-from ismc_controller.tools.launch import in_process_recorder, run_in_process  # noqa: E402
 
 
 @pytest.mark.parametrize('case', ['paper_a', 'paper_b', 'paper_c'])

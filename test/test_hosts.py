@@ -27,10 +27,10 @@ import socket
 import struct
 import subprocess
 
+from ismc_controller.launch.hosts import (classify, discovery_environment, Link, netns_unavailable,
+                                          run_across)
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
-from ismc_controller.tools.hosts import (classify, discovery_environment, Link,
-                                         netns_unavailable, run_across)
 import numpy as np
 import pytest
 

@@ -21,8 +21,8 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import Twist  # noqa: E402,I100
+from ismc_controller.launch.runner import run_in_process  # noqa: E402
 from ismc_controller.ros.qos import COMMAND_QOS, STATE_QOS  # noqa: E402
-from ismc_controller.tools.launch import run_in_process  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 

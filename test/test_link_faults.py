@@ -19,7 +19,7 @@ Unit tier (:mod:`ismc_controller.core.link`): a message leaves exactly d after i
 in order, and is lost by the line's own seeded Bernoulli draw — so the schedule is a pure
 function of (seed, line, message index), whatever the timing.
 
-Process tier (real time, :mod:`ismc_controller.tools.link_faults`, case (b) at 100 Hz, 6 s,
+Process tier (real time, :mod:`ismc_controller.faults.link_faults`, case (b) at 100 Hz, 6 s,
 the scheduling ``ismc_run`` uses): the direct run and the run through the link relay at
 5 ms one way and 1 % loss, in the same test (so both see the same machine load).  Bounds:
 
@@ -209,11 +209,11 @@ def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
 def test_over_a_5_ms_lossy_link_the_loop_stays_within_the_one_period_delay_model(tmp_path):
     pytest.importorskip('rclpy')
     from ismc_controller.core.faults import FaultParams
+    from ismc_controller.faults.link_faults import run_link, scenario
+    from ismc_controller.launch import scheduling
+    from ismc_controller.launch.runner import REAL_TIME_LIMITS, with_real_time_limits
     from ismc_controller.system.fault_simulation import simulate_faults
     from ismc_controller.system.simulation import simulate
-    from ismc_controller.tools import scheduling
-    from ismc_controller.tools.launch import REAL_TIME_LIMITS, with_real_time_limits
-    from ismc_controller.tools.link_faults import run_link, scenario
     ideal = with_real_time_limits(scenario(6.0))
     model = simulate_faults(ideal, FaultParams(odom_delay=1, odom_drop_probability=0.01,
                                                cmd_drop_probability=0.01)).rms_error
@@ -246,8 +246,8 @@ def test_over_a_5_ms_lossy_link_the_loop_stays_within_the_one_period_delay_model
 @pytest.mark.ros
 def test_beyond_max_odom_age_the_controller_holds_the_robot(tmp_path):
     pytest.importorskip('rclpy')
-    from ismc_controller.tools import scheduling
-    from ismc_controller.tools.link_faults import run_link
+    from ismc_controller.faults.link_faults import run_link
+    from ismc_controller.launch import scheduling
     priority, _ = scheduling.resolve('auto', True)
     run = run_link(0.1, duration=3.0, rt_priority=priority, work_dir=tmp_path)
     assert run.failures == [], run.failures

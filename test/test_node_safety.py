@@ -1076,8 +1076,8 @@ def test_collect_due_runs_the_pass_the_interpreter_would_have_run():
         weakref.finalize(cycle, freed.append, 1)
         del cycle
         node_main.collect_due()
-        assert not freed and gc.get_count()[0] < node_main._THRESHOLDS[0]
-        keep = [[] for _ in range(node_main._THRESHOLDS[0] + 10)]  # allocations: a pass due
+        assert not freed and gc.get_count()[0] < node_main.GC_THRESHOLDS[0]
+        keep = [[] for _ in range(node_main.GC_THRESHOLDS[0] + 10)]  # allocations: a pass due
         node_main.collect_due()
         assert freed == [1], 'the due generation-0 pass did not run'
         assert gc.get_count()[0] < 10

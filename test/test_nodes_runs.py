@@ -19,9 +19,9 @@ The lock-step promise: a run is a pure function of its parameters — bit-identi
 repeated runs and equal (≤ 1e-9) to the ROS-free simulation of the same scenario.
 """
 
+from ismc_controller.launch.runner import run_in_process, run_processes
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
-from ismc_controller.tools.launch import run_in_process, run_processes
 import numpy as np
 import pytest
 from timing_retry import retry_once
@@ -117,7 +117,7 @@ def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
     lockstep = run_in_process(short)
     # With the scheduling ismc_run uses (SCHED_FIFO where permitted; tools/scheduling.py).
-    from ismc_controller.tools.scheduling import resolve
+    from ismc_controller.launch.scheduling import resolve
     priority = resolve('auto', True)[0]
 
     def attempt(_directory):

@@ -114,7 +114,7 @@ ros = pytest.mark.ros
 def two_recordings(tmp_path_factory):
     """Run the same 2-s lock-step run of case (b) recorded by a recorder and in its nodes."""
     pytest.importorskip('rclpy')
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
     runs = {}
     for in_nodes in (False, True):
@@ -228,7 +228,7 @@ def _kill_when_writing(work_dir: pathlib.Path, module: str, size: int, done: dic
 @ros
 def test_a_killed_node_loses_at_most_its_last_chunk_and_nothing_else_is_lost(tmp_path):
     pytest.importorskip('rclpy')
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': 4.0, 'odom_rate': 100.0})
     work_dir = tmp_path / 'logs'
     done: dict = {}
@@ -261,7 +261,8 @@ def test_a_killed_node_loses_at_most_its_last_chunk_and_nothing_else_is_lost(tmp
 @ros
 def test_a_real_time_run_recorded_in_its_nodes_keeps_every_message_published(tmp_path):
     pytest.importorskip('rclpy')
-    from ismc_controller.tools.launch import plant_report, run_processes
+    from ismc_controller.launch.outcome import plant_report
+    from ismc_controller.launch.runner import run_processes
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0, 'odom_rate': 100.0})
     outcome = run_processes(scenario, lockstep=False, work_dir=tmp_path / 'logs',
                             timeout=120, record=tmp_path / 'run.mcap', record_in_nodes=True)

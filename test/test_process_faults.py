@@ -15,7 +15,7 @@
 """
 Process tier: process faults (issue 9) — nodes killed, restarted, stopped mid-run over DDS.
 
-The scenarios and their bounds are :mod:`ismc_controller.tools.process_faults`'s.  Each test
+The scenarios and their bounds are :mod:`ismc_controller.faults.process_faults`'s.  Each test
 runs one scenario once and asserts that every row held; then it damages the observed data
 the way a wrong node would have left it (a robot still moving after the stop, a surface that
 did not start at zero, a command beyond the limits, a lost chunk, a traceback) and asserts
@@ -31,9 +31,9 @@ import dataclasses
 import math
 import warnings
 
+from ismc_controller.faults import process_faults as pf
+from ismc_controller.launch import runner as launch
 from ismc_controller.system import contract
-from ismc_controller.tools import launch
-from ismc_controller.tools import process_faults as pf
 import pytest
 
 
@@ -42,7 +42,7 @@ def _held(rows):
 
 
 def _assert_all_held(rows):
-    from ismc_controller.tools.robustness import table
+    from ismc_controller.faults.rows import table
     assert rows and all(row.held for row in rows), '\n' + table(rows)
 
 
@@ -90,7 +90,7 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
         # suites of about 10, each with 0 ticks; alone 17 of 17 held, with and without CPU
         # burners, and in one run of the test files l* to p*).  One more run, the first's
         # table kept as a warning; a value the observer saw is never retried.
-        from ismc_controller.tools.robustness import table
+        from ismc_controller.faults.rows import table
         warnings.warn(UserWarning('controller restart: the first run did not observe what '
                                   'it judges; run again. First run:\n' + table(rows)))
         (tmp_path / 'again').mkdir()

@@ -19,9 +19,9 @@ Bounds on errors, never on time.  Each rate (100, 200, 500, 1000 Hz) runs once h
 three times under ``make test-realtime`` (``ISMC_REALTIME_REPEAT=3``; ``make realtime``
 prints the same matrix as a table), with the scheduling ``ismc_run`` uses by default
 (``--rt-priority auto``: SCHED_FIFO when the machine permits it,
-:mod:`ismc_controller.tools.scheduling`).  The baseline is the lock-step RMS of the ROS-free
+:mod:`ismc_controller.launch.scheduling`).  The baseline is the lock-step RMS of the ROS-free
 simulation of the scenario the real-time run commands — at the same rate, with the same
-command limits (:func:`~ismc_controller.tools.launch.with_real_time_limits`): the loop's
+command limits (:func:`~ismc_controller.launch.runner.with_real_time_limits`): the loop's
 ideal.  What is asserted, and why:
 
 * never a command beyond the limits ``ismc_run`` ships for real time (4 m/s, 6 rad/s);
@@ -60,12 +60,12 @@ import pytest
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 rclpy = pytest.importorskip('rclpy')
 
+from ismc_controller.bench.graph import timer_loop  # noqa: E402,I100
+from ismc_controller.launch import scheduling  # noqa: E402
+from ismc_controller.launch.runner import REAL_TIME_LIMITS, run_processes  # noqa: E402
+from ismc_controller.launch.runner import with_real_time_limits  # noqa: E402
 from ismc_controller.system.scenarios import presets  # noqa: E402,I100
 from ismc_controller.system.simulation import simulate  # noqa: E402
-from ismc_controller.tools import scheduling  # noqa: E402
-from ismc_controller.tools.bench_graph import timer_loop  # noqa: E402
-from ismc_controller.tools.launch import REAL_TIME_LIMITS, run_processes  # noqa: E402
-from ismc_controller.tools.launch import with_real_time_limits  # noqa: E402
 from timing_retry import report_window_floor, report_window_steal  # noqa: E402
 from timing_retry import retry_once  # noqa: E402
 
@@ -234,8 +234,8 @@ def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_
     # trajectory started late (the start handshake: reference_node, controller_node).  Since
     # both: 12 of 13 runs beside a burner passed, each robot 5.5-7.8 mm (the failure: a stall
     # of the whole machine, both robots at once).
+    from ismc_controller.launch.fleet import run_fleet
     from ismc_controller.system.fleet import fleet_of
-    from ismc_controller.tools.fleet import run_fleet
     scenario = presets()['paper_b'].replace(plant={'duration': 6.0})
     lockstep = _baseline(scenario)
 

@@ -46,7 +46,7 @@ def stamps(path, topic):
 @pytest.fixture(scope='module')
 def recorded_run(tmp_path_factory):
     """Record a 2 s lock-step run of case (b), three processes plus a recorder."""
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     directory = tmp_path_factory.mktemp('recorded')
     scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
     bag = directory / 'run.mcap'
@@ -194,7 +194,7 @@ def stamp_of(cdr: bytes, topic: str):
 
 def test_killed_recorder_file_is_recoverable(tmp_path):
     """SIGKILL mid-run: every chunk written before the kill comes back."""
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     bag = tmp_path / 'killed.mcap'
     scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
     # Started by run_processes as an extra process, so the plant waits for its subscription
@@ -390,15 +390,15 @@ class _Executor:
 
 
 def test_drain_ends_once_no_writer_is_left_and_a_spin_brought_nothing():
-    from ismc_controller.ros.node_main import _drain
+    from ismc_controller.ros.node_main import drain_until_quiet
     idle = _Executor()
-    _drain(idle, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.01)
+    drain_until_quiet(idle, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.01)
     assert idle.calls == 1
     # with writers left it waits for quiet, as before (a live robot's topics on Ctrl-C)
     waiting = _Executor()
-    _drain(waiting, lambda: 0, writers_left=lambda: 1, quiet=0.2, poll=0.01)
+    drain_until_quiet(waiting, lambda: 0, writers_left=lambda: 1, quiet=0.2, poll=0.01)
     assert waiting.calls >= 2
     # a spin that dispatched something (returned before its timeout) does not end it
     busy = _Executor(delivering=3)
-    _drain(busy, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.05)
+    drain_until_quiet(busy, lambda: 0, writers_left=lambda: 0, quiet=10.0, poll=0.05)
     assert busy.calls == 4

@@ -16,7 +16,7 @@
 Bag corruption fuzz: every damaged copy gives exit 2 and one line, or the intact verdict.
 
 Damage is drawn by hypothesis (derandomized: the same examples every run) from
-:mod:`ismc_controller.tools.bag_fuzz`; ``make robustness`` runs 200 seeded copies.
+:mod:`ismc_controller.faults.bag_fuzz`; ``make robustness`` runs 200 seeded copies.
 """
 
 import pathlib
@@ -25,7 +25,7 @@ import sys
 
 from ismc_controller.bag.reader import BagError, MCAP_MAGIC
 from ismc_controller.bag.recover import recover
-from ismc_controller.tools import bag_fuzz
+from ismc_controller.faults import bag_fuzz
 import pytest
 
 hypothesis = pytest.importorskip('hypothesis')

@@ -107,7 +107,7 @@ def test_ismc_run_writes_metrics_and_exits_zero(tmp_path):
     assert steal is None or 0.0 <= steal <= 100.0, steal
     assert 'faster than real time' in done.stdout
     # where the wall time went, in the order a run passes its phases
-    from ismc_controller.tools.launch import Timeline
+    from ismc_controller.launch.outcome import Timeline
     marks = report['timeline']
     assert list(marks) == [m for m in Timeline.PHASES if m in marks]
     for name in ('peers_started', 'matched', 'plant_started', 'first_sample', 'plant_finished',
@@ -229,8 +229,8 @@ def test_ismc_run_prints_the_verdict_and_exits_non_zero_when_the_run_fails_its_s
 def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(tmp_path):
     # The plant's figures (its process, its scheduling) come from its log; the monitor's are
     # labelled as the monitor's.  No plant line in lock-step, nor without a log.
+    from ismc_controller.launch.outcome import plant_report, RunOutcome
     from ismc_controller.system.scenarios import presets
-    from ismc_controller.tools.launch import plant_report, RunOutcome
     from ismc_controller.tools.run import format_metrics
     (tmp_path / 'sim_plant.log').write_text(
         '[INFO] [1.0] [sim_plant]: plant at (2 m, 0.5 m, 0.349066 rad), real time at 1000 Hz\n'
@@ -262,7 +262,7 @@ def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(t
 
 
 def test_timeline_phases_add_up_to_its_marks():
-    from ismc_controller.tools.launch import Timeline
+    from ismc_controller.launch.outcome import Timeline
     timeline = Timeline(origin=100.0)
     timeline._marks.update({'peers_started': 100.5, 'matched': 101.75, 'plant_finished': 104.0})
     timeline.mark('matched')   # the first mark of a name holds
@@ -276,10 +276,10 @@ def test_timeline_phases_add_up_to_its_marks():
 
 
 def test_stop_grace_outlasts_a_nodes_bounded_shutdown_and_kills_what_outlives_it():
+    from ismc_controller.launch.processes import STOP_GRACE, stop_processes
     from ismc_controller.system import contract
-    from ismc_controller.tools import launch
     # A recorder may drain, then wait for its acknowledgements, then write and tear down.
-    assert launch.STOP_GRACE > contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT
+    assert STOP_GRACE > contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT
     # A process that takes 0.6 s to stop after SIGINT: kept within the grace, killed past it.
     slow = ('import signal, sys, time\n'
             'signal.signal(signal.SIGINT, lambda *a: (time.sleep(0.6), sys.exit(0)))\n'
@@ -290,16 +290,17 @@ def test_stop_grace_outlasts_a_nodes_bounded_shutdown_and_kills_what_outlives_it
         process = subprocess.Popen([sys.executable, '-c', slow], stdout=subprocess.PIPE,
                                    text=True, start_new_session=True)
         assert process.stdout.readline().strip() == 'up'
-        codes[grace] = launch.stop_processes({'slow': process}, grace=grace)['slow']
+        codes[grace] = stop_processes({'slow': process}, grace=grace)['slow']
         process.stdout.close()
     assert codes == {3.0: 0, 0.2: -9}, codes
 
 
 def test_timeline_gives_the_cpu_steal_between_two_marks(monkeypatch):
-    from ismc_controller.tools import launch
+    from ismc_controller.launch import runner as launch
+    from ismc_controller.launch.outcome import Timeline
     readings = iter([(10, 1000), (30, 1100), (90, 1300)])   # (steal, total) jiffies
     monkeypatch.setattr(launch.scheduling, 'cpu_counters', lambda: next(readings))
-    timeline = launch.Timeline()
+    timeline = Timeline()
     for name in ('plant_started', 'first_sample', 'plant_finished'):
         timeline.mark(name)
     timeline.mark('first_sample')   # the first mark holds, its counters too
@@ -310,9 +311,9 @@ def test_timeline_gives_the_cpu_steal_between_two_marks(monkeypatch):
 
 def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypatch, capsys):
     """After MATCH_TIMEOUT the plant starts (it waits for its peers itself), with a line."""
+    from ismc_controller.launch import runner as launch
     from ismc_controller.system import contract
     from ismc_controller.system.scenarios import presets
-    from ismc_controller.tools import launch
 
     class Monitor:
         data = {topic: [] for topic in contract.METRIC_TOPICS}
@@ -337,7 +338,7 @@ def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypa
         def destroy_timer(self, timer):
             pass
 
-    class Launcher(launch._Launcher):
+    class Launcher(launch.Launcher):
         started = stopped = False
 
         def start_peers(self):
@@ -357,8 +358,8 @@ def test_a_run_whose_monitor_never_matched_says_so_and_starts_the_plant(monkeypa
             return []
     monkeypatch.setattr(launch, 'MATCH_TIMEOUT', 0.2)
     launcher = Launcher()
-    _, failures = launch._run_sequence(presets()['paper_b'], Monitor(), Executor(), launcher,
-                                       lockstep=False, timeout=5.0)
+    _, failures = launch.run_sequence(presets()['paper_b'], Monitor(), Executor(), launcher,
+                                      lockstep=False, timeout=5.0)
     assert launcher.started and launcher.stopped and failures == []
     said = capsys.readouterr().err
     assert "after 0.2 s the run's monitor had not matched its peers and a recorder was not " \

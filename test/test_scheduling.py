@@ -18,7 +18,7 @@ import os
 import subprocess
 import sys
 
-from ismc_controller.tools import scheduling
+from ismc_controller.launch import scheduling
 import pytest
 
 

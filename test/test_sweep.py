@@ -25,12 +25,12 @@ import math
 from pathlib import Path
 
 from ismc_controller.bag.check.spec import load_spec
+from ismc_controller.sweep import engine as sweep
+from ismc_controller.sweep.spec import (load_sweep_spec, parse_sweep_spec, scenario_columns,
+                                        sweep_directories, SweepSpecError)
 from ismc_controller.system.batch import scenario_from_row
 from ismc_controller.system.simulation import simulate
-from ismc_controller.tools import sweep
-from ismc_controller.tools.sweep_spec import (load_sweep_spec, parse_sweep_spec,
-                                              scenario_columns, sweep_directories,
-                                              SweepSpecError)
+from ismc_controller.tools import sweep as sweep_tool
 import numpy as np
 import pytest
 import yaml
@@ -167,17 +167,17 @@ plots:
   heatmaps: [{x: controller.m1, y: plant.odom_rate, metric: max_abs_s1, boundary: true}]
 """, encoding='utf-8')
     out = tmp_path / 'out'
-    assert sweep.main([str(spec_file), '--out', str(out), '--scheduler', 'synchronous',
-                       '--no-progress']) == 0
+    assert sweep_tool.main([str(spec_file), '--out', str(out), '--scheduler', 'synchronous',
+                            '--no-progress']) == 0
     summary = json.loads((out / sweep.SUMMARY).read_text(encoding='utf-8'))
     assert summary['scenarios'] == 4 and 0.0 <= summary['pass_fraction'] <= 1.0
     assert summary['metrics']['rms_position_error']['count'] == 4
     for plot in summary['plots']:
         assert (out / plot).stat().st_size > 1000
     assert 'pass fraction' in capsys.readouterr().out
-    assert sweep.main([str(spec_file), '--out', str(out), '--scheduler', 'synchronous',
-                       '--set', 'controller.gain=3']) == 2
-    assert sweep.main([str(tmp_path / 'missing.yaml'), '--out', str(out)]) == 2
+    assert sweep_tool.main([str(spec_file), '--out', str(out), '--scheduler', 'synchronous',
+                            '--set', 'controller.gain=3']) == 2
+    assert sweep_tool.main([str(tmp_path / 'missing.yaml'), '--out', str(out)]) == 2
 
 
 def test_matched_boundary_lies_between_the_static_and_the_lagged_bound(tmp_path):
@@ -191,8 +191,8 @@ def test_matched_boundary_lies_between_the_static_and_the_lagged_bound(tmp_path)
     A ≈ 1 the disturbance is too small to push |s| past the verdict's 0.05 even with M ≈ 0
     (the nominal law takes part of it), so the lower side is asserted from A = 1 on.
     """
-    spec = sweep._apply_overrides(load_sweep_spec('matched_boundary'),
-                                  ['plant.duration=4'], 8, None)
+    spec = sweep_tool.apply_overrides(load_sweep_spec('matched_boundary'),
+                                      ['plant.duration=4'], 8, None)
     summary = sweep.run_sweep(spec, tmp_path, scheduler='synchronous', progress=False)
     table = _table(tmp_path)
     for item, lag in zip(summary['heatmaps'], (1.0 + 0.02 * 20.0, 1.0 + 0.02 * 8.0)):

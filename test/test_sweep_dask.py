@@ -27,8 +27,9 @@ import subprocess
 import sys
 import time
 
-from ismc_controller.tools import sweep
-from ismc_controller.tools.sweep_spec import parse_sweep_spec
+from ismc_controller.sweep import engine as sweep
+from ismc_controller.sweep.spec import parse_sweep_spec
+from ismc_controller.tools import sweep as sweep_tool
 import pytest
 import yaml
 
@@ -112,7 +113,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys, monkeypatch
     monkeypatch.setattr(sweep, 'SCHEDULER_TIMEOUT', 1.0)   # 10 s of the suite's time, else
     spec_file = tmp_path / 'engines.yaml'
     spec_file.write_text(SPEC, encoding='utf-8')
-    status = sweep.main([str(spec_file), '--out', str(tmp_path / 'out'), '--scheduler',
-                         'tcp://127.0.0.1:9', '--no-progress'])
+    status = sweep_tool.main([str(spec_file), '--out', str(tmp_path / 'out'), '--scheduler',
+                              'tcp://127.0.0.1:9', '--no-progress'])
     assert status == 2
     assert 'cannot reach the Dask scheduler at tcp://127.0.0.1:9' in capsys.readouterr().err

@@ -24,8 +24,9 @@ the row's.  (Rows of the pure relay φ = 0 agree in the metrics only, see test_b
 import json
 from pathlib import Path
 
-from ismc_controller.tools import sweep
-from ismc_controller.tools.sweep_spec import parse_sweep_spec
+from ismc_controller.sweep import engine as sweep
+from ismc_controller.sweep.spec import parse_sweep_spec
+from ismc_controller.tools import sweep as sweep_tool
 import pytest
 import yaml
 
@@ -54,8 +55,8 @@ def test_replayed_rows_have_the_rows_metrics(tmp_path):
     assert [r['controller.mode'] for r in rows] == ['ismc', 'nominal']
     for row in rows:
         run_dir = tmp_path / f'row{row["index"]}'
-        assert sweep.main(['--replay', str(out), str(row['index']), '--out', str(run_dir),
-                           '--no-record']) == 0
+        assert sweep_tool.main(['--replay', str(out), str(row['index']), '--out', str(run_dir),
+                                '--no-record']) == 0
         measured = json.loads((run_dir / 'metrics.json').read_text(encoding='utf-8'))
         metrics = measured['metrics']
         assert metrics['samples'] == row['samples']
@@ -72,6 +73,6 @@ def test_replayed_rows_have_the_rows_metrics(tmp_path):
 def test_replay_of_a_missing_row_is_a_clear_error(tmp_path, capsys):
     spec = parse_sweep_spec(yaml.safe_load(SPEC), None, SPEC)
     sweep.run_sweep(spec, tmp_path, scheduler='synchronous', plots=False, progress=False)
-    assert sweep.main(['--replay', str(tmp_path), '7']) == 2
+    assert sweep_tool.main(['--replay', str(tmp_path), '7']) == 2
     assert 'no row with index 7' in capsys.readouterr().err
-    assert sweep.main(['--replay', str(Path(tmp_path) / 'nowhere'), '0']) == 2
+    assert sweep_tool.main(['--replay', str(Path(tmp_path) / 'nowhere'), '0']) == 2

@@ -134,8 +134,8 @@ def test_acceleration_limit_ramps_and_the_angle_is_its_exact_integral():
     fine = 100_000
     h = dt / fine
     numeric = sum(min(start + rate * (i + 0.5) * h, target) for i in range(fine)) * h
-    assert wheels._ramp_angle(start, target, rate, dt) == pytest.approx(numeric, abs=1e-12)
-    assert wheels._ramp_angle(start, -target, rate, dt) == pytest.approx(
+    assert wheels.ramp_angle(start, target, rate, dt) == pytest.approx(numeric, abs=1e-12)
+    assert wheels.ramp_angle(start, -target, rate, dt) == pytest.approx(
         sum(max(start - rate * (i + 0.5) * h, -target) for i in range(fine)) * h, abs=1e-12)
 
 

@@ -40,7 +40,7 @@ import pathlib
 from typing import Callable, Optional, TypeVar
 import warnings
 
-from ismc_controller.tools.scheduling import cpu_counters, steal_percent
+from ismc_controller.launch.scheduling import cpu_counters, steal_percent
 import pytest
 
 T = TypeVar('T')

@@ -28,7 +28,7 @@ Deliveries: with ``delay`` 0 a message is published from its callback; otherwise
 thread sleeps until the next message is due (a condition variable, no polling), so a message
 leaves within the wake-up latency of the thread (under ``SCHED_FIFO``, tens of µs) of its
 due time.  The relay is part of the loop: it runs at the loop's priority
-(:mod:`ismc_controller.tools.scheduling`).
+(:mod:`ismc_controller.launch.scheduling`).
 
 It reads every line **best effort** (each source's depth), for the reason the controller reads
 ``odom`` best effort in real time (:data:`ismc_controller.system.contract.REAL_TIME_BEST_EFFORT`):

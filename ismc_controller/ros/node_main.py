@@ -259,7 +259,7 @@ class SpinBound:
 
 
 #: The interpreter's own collection thresholds, kept by :func:`collect_due`.
-_THRESHOLDS = gc.get_threshold()
+GC_THRESHOLDS = gc.get_threshold()
 
 
 def collect_at_safe_points() -> None:
@@ -288,7 +288,7 @@ def collect_at_safe_points() -> None:
 def collect_due() -> None:
     """Run the collection the interpreter would have run by now, if any (as CPython picks)."""
     count0, count1, count2 = gc.get_count()
-    threshold0, threshold1, threshold2 = _THRESHOLDS
+    threshold0, threshold1, threshold2 = GC_THRESHOLDS
     if count0 < threshold0:
         return
     if count1 + 1 < threshold1:
@@ -401,7 +401,7 @@ def run_node(node_factory: Callable[..., Node], args=None,
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)
             if drain is not None and rclpy.ok():
-                _drain(executor, drain, getattr(node, 'publishers_left', None))
+                drain_until_quiet(executor, drain, getattr(node, 'publishers_left', None))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -443,9 +443,9 @@ def exit_process(code: int) -> None:
     os._exit(code)
 
 
-def _drain(executor, progress: Callable[[], int],
-           writers_left: Optional[Callable[[], int]] = None, quiet: float = 0.3,
-           limit: float = contract.SHUTDOWN_DRAIN_LIMIT, poll: float = 0.05) -> None:
+def drain_until_quiet(executor, progress: Callable[[], int],
+                      writers_left: Optional[Callable[[], int]] = None, quiet: float = 0.3,
+                      limit: float = contract.SHUTDOWN_DRAIN_LIMIT, poll: float = 0.05) -> None:
     """
     Spin until ``progress()`` stops changing for ``quiet`` s (at most ``limit`` s).
 

@@ -40,6 +40,7 @@ from typing import List, Optional
 
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
+from ismc_controller.system.tables import text_table
 
 SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched',
                    'diff_drive_b', 'diff_drive_slip')
@@ -56,7 +57,6 @@ COLUMNS = (('rms_position_error', 'RMS err [m]', '{:.4f}'),
 def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
     """Format (case, description, metrics[, extra columns…]) rows as a text table."""
     header = ['case'] + [title for _, title, _ in COLUMNS] + (extra or [])
-    lines = []
     body = []
     for case, _, metrics, *more in rows:
         cells = [case]
@@ -65,12 +65,7 @@ def format_table(rows: List[tuple], extra: Optional[List[str]] = None) -> str:
             cells.append('never' if value is None and key == 'settling_time'
                          else ('-' if value is None else fmt.format(value)))
         body.append(cells + [str(m) for m in more])
-    widths = [max(len(str(r[i])) for r in [header] + body) for i in range(len(header))]
-    lines.append('  '.join(h.ljust(w) for h, w in zip(header, widths)))
-    lines.append('  '.join('-' * w for w in widths))
-    for cells in body:
-        lines.append('  '.join(c.ljust(w) for c, w in zip(cells, widths)))
-    return '\n'.join(lines)
+    return text_table(header, body)
 
 
 def _figure(value: Optional[float]) -> str:
@@ -117,7 +112,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ismc_controller.bag import plots
     from ismc_controller.bag.check import check_bag
     from ismc_controller.bag.check.html import write_index, write_report
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     from ismc_controller.tools.run import format_metrics
     failed = False
     rows = []

@@ -40,9 +40,9 @@ import tempfile
 import time
 from typing import List, Optional
 
+from ismc_controller.launch import scheduling
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
-from ismc_controller.tools import scheduling
 
 
 def _burn(stop_at: float) -> None:
@@ -54,8 +54,8 @@ def _burn(stop_at: float) -> None:
 def run_rate(rate: float, repeat: int, duration: float, stress: bool,
              reference_rate: Optional[float] = None, rt_priority: int = 0) -> List[dict]:
     """Run case (b) in real time at one rate ``repeat`` times; return one row per run."""
-    from ismc_controller.tools.launch import (plant_report, run_processes,
-                                              with_real_time_limits)
+    from ismc_controller.launch.outcome import plant_report
+    from ismc_controller.launch.runner import run_processes, with_real_time_limits
     scenario = presets()['paper_b'].replace(plant={'odom_rate': rate, 'duration': duration})
     # The baseline: the scenario as the real-time run commands it (the real-time limits).
     lockstep_rms = simulate(with_real_time_limits(scenario)).metrics()['rms_position_error']

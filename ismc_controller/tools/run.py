@@ -15,11 +15,11 @@
 """
 ``ismc_run``: start the reference publisher, the controller and the plant, run, report.
 
-The command line of :mod:`ismc_controller.tools.launch` (the ``ros2 launch`` of this package,
+The command line of :mod:`ismc_controller.launch.runner` (the ``ros2 launch`` of this package,
 which is not available here): it loads the scenario, runs it as three processes (or
 ``--in-process``), records it to MCAP unless ``--no-record``, prints the metrics and writes
 them as JSON.  ``--robots N`` (or ``--fleet FILE``) runs a fleet instead: N robots, each in
-its own namespace and on its own clock, together (:mod:`ismc_controller.tools.fleet`),
+its own namespace and on its own clock, together (:mod:`ismc_controller.launch.fleet`),
 recorded into one bag or ``--bag-per-robot``, with one verdict table; the exit code is the
 fleet's.  Every child process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the
 caller set it.
@@ -36,12 +36,14 @@ import signal
 import sys
 from typing import List, Optional
 
+from ismc_controller.launch import scheduling
+from ismc_controller.launch.environment import DISCOVERY_VARIABLE
+from ismc_controller.launch.outcome import plant_report, RunOutcome, Timeline
+from ismc_controller.launch.recording import in_process_recorder
+from ismc_controller.launch.runner import run_in_process, run_processes
 from ismc_controller.system.contract import qualify_namespace
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
-from ismc_controller.tools import scheduling
-from ismc_controller.tools.launch import (DISCOVERY_VARIABLE, in_process_recorder,
-                                          plant_report, run_in_process, run_processes,
-                                          RunOutcome, Timeline)
+from ismc_controller.system.tables import text_table
 
 
 def format_metrics(outcome: RunOutcome) -> str:
@@ -178,7 +180,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     viewer = None
     try:
         if args.foxglove is not None:
-            from ismc_controller.tools.viewer import start_viewer
+            from ismc_controller.bench.viewer import start_viewer
             viewer = start_viewer(args.foxglove, args.host, scenario, lockstep, args.namespace,
                                   out / 'logs')
             print(f'Foxglove: {viewer.url} (Open connection → Foxglove WebSocket; layout '
@@ -244,9 +246,8 @@ def verdict(outcome: RunOutcome, use_spec: bool = True, why_not: str = '',
     it fails as expected.  ``namespace``: the robot's run in a fleet bag.
     """
     from ismc_controller.bag.check import check_bag
-    from ismc_controller.bag.check.spec import find_spec, load_spec, SpecError
+    from ismc_controller.bag.check.spec import find_spec, load_spec, Spec, SpecError
     from ismc_controller.bag.reader import BagError
-    from ismc_controller.bag.check.spec import Spec
     skipped = [f'  ({why_not})'] if not use_spec else []
     if outcome.bag is not None:
         try:
@@ -305,8 +306,8 @@ def records_in_nodes(args) -> bool:
 
 def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     """``ismc_run SCENARIO --robots N`` / ``ismc_run --fleet FILE``: run a fleet, one table."""
+    from ismc_controller.launch.fleet import run_fleet
     from ismc_controller.system.fleet import fleet_of, load_fleet
-    from ismc_controller.tools.fleet import run_fleet
     timeline = timeline if timeline is not None else Timeline()
     try:
         if args.fleet:
@@ -388,8 +389,8 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     timing = 'lock-step, each robot on its own clock' if lockstep else 'real time'
     print(f'fleet of {len(robots)} robots ({timing})')
     pace_header = ('missed',) if lockstep else ('rate [Hz]', 'periods ±10 % [%]')
-    print(_text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|',
-                       *pace_header, 'verdict'), rows))
+    print(text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|',
+                      *pace_header, 'verdict'), rows))
     for line in details:
         print(line)
     for failure in outcome.failures:
@@ -417,14 +418,6 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
 
 def _figure(value) -> str:
     return f'{value:.4f}' if isinstance(value, float) else str(value)
-
-
-def _text_table(header, rows) -> str:
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    lines = ['  '.join(str(h).ljust(w) for h, w in zip(header, widths)).rstrip(),
-             '  '.join('-' * w for w in widths)]
-    lines += ['  '.join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
-    return '\n'.join(lines)
 
 
 def cli() -> None:

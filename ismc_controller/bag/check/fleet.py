@@ -29,11 +29,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Dict, List, Optional, Union
 
-from ismc_controller.bag.check.report import _json_safe, _table, check_bag, CheckReport
+from ismc_controller.bag.check.report import check_bag, CheckReport
 from ismc_controller.bag.check.rules import format_value
 from ismc_controller.bag.check.spec import load_spec, PathLike, Spec
 from ismc_controller.bag.reader import open_bag
 from ismc_controller.system import contract
+from ismc_controller.system.tables import json_safe, text_table
 
 #: The table's metric columns: (heading, metric key).
 COLUMNS = (('RMS err [m]', 'rms_position_error'), ('max err [m]', 'max_position_error'),
@@ -70,9 +71,9 @@ class FleetReport:
         """Return the fleet verdict and each robot's report (keyed by namespace)."""
         failed = [r.namespace for r in self.reports if not r.passed]
         robots = {r.namespace: r.to_json() for r in self.reports}
-        return _json_safe({'bag': self.path, 'robots': robots,
-                           'verdict': {'result': 'fail' if failed else 'pass',
-                                       'failed': failed}})
+        return json_safe({'bag': self.path, 'robots': robots,
+                          'verdict': {'result': 'fail' if failed else 'pass',
+                                      'failed': failed}})
 
     def to_text(self) -> str:
         """Return the table robot × metrics × verdict, the reasons, and the fleet's verdict."""
@@ -90,7 +91,7 @@ class FleetReport:
                          format_value(missed), verdict))
         header = ('robot', 'scenario', 'spec', *(h for h, _ in COLUMNS), 'missed', 'verdict')
         lines = [f'ismc_check {self.path}: a fleet of {len(self.reports)} robots', '']
-        lines += _table(header, rows)
+        lines += text_table(header, rows).splitlines()
         for report in self.reports:
             for reason in report.verdict.get('reasons', []):
                 lines.append(f'  {report.namespace}: {reason}')

@@ -27,10 +27,9 @@ unfinished bag (:mod:`ismc_controller.bag.recover`) and checks the repaired copy
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 from ismc_controller.bag.check import extract, rules
 from ismc_controller.bag.check.extract import RunSeries
@@ -38,7 +37,7 @@ from ismc_controller.bag.check.rules import Check, format_value
 from ismc_controller.bag.check.spec import choose_spec, load_spec, PathLike, Spec
 from ismc_controller.core.metrics import METRIC_KEYS
 from ismc_controller.system.scenarios import Scenario
-import numpy as np
+from ismc_controller.system.tables import json_safe, text_table
 
 
 @dataclasses.dataclass
@@ -137,7 +136,7 @@ class CheckReport:
             'recovery': None if self.recovery is None else _recovery_json(self.recovery),
             'verdict': dict(self.verdict),
         })
-        return _json_safe(data)
+        return json_safe(data)
 
     def to_text(self) -> str:
         """
@@ -163,7 +162,7 @@ class CheckReport:
         lines.append('')
         rows = [(c.name if c.kind == 'metric' else f'[inv] {c.name}', format_value(c.value),
                  c.bound, {True: 'ok', False: 'FAIL', None: 'skip'}[c.ok]) for c in self.checks]
-        lines.extend(_table(('check', 'value', 'bound', 'ok'), rows))
+        lines.extend(text_table(('check', 'value', 'bound', 'ok'), rows).splitlines())
         bounded = {c.name for c in self.checks}
         others = [(k, format_value(self.metrics.get(k))) for k in METRIC_KEYS
                   if k not in bounded]
@@ -187,8 +186,8 @@ class CheckReport:
             topic_rows.append((topic, str(count),
                                '-' if rate_value is None else f'{rate_value:.1f}', stamp_text,
                                str(self.non_finite.get(topic, '-'))))
-        lines.extend(_table(('topic', 'messages', 'rate [Hz]', 'stamps', 'NaN/Inf'),
-                            topic_rows))
+        lines.extend(text_table(('topic', 'messages', 'rate [Hz]', 'stamps', 'NaN/Inf'),
+                                topic_rows).splitlines())
         lines.append('')
         result = self.verdict.get('result', '?').upper()
         expected_verdict = self.verdict.get('expected')
@@ -201,27 +200,6 @@ class CheckReport:
         for reason in self.verdict.get('reasons', []):
             lines.append(f'  - {reason}')
         return '\n'.join(lines)
-
-
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> List[str]:
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-    lines = ['  '.join(str(h).ljust(w) for h, w in zip(header, widths)).rstrip(),
-             '  '.join('-' * w for w in widths)]
-    for row in rows:
-        lines.append('  '.join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip())
-    return lines
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else str(value)
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
 
 
 def _recovery_json(recovery: Any) -> Dict[str, Any]:

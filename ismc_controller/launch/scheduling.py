@@ -216,8 +216,8 @@ def cpu_counters(stat: Optional[str] = None) -> Optional[Tuple[int, int]]:
     Steal is the time the hypervisor gave this VM's virtual CPUs to someone else; no priority
     inside the guest gets it back.  On this machine (a Firecracker VM) 0-40 %, changing from
     minute to minute; the slow mode of the cross-process lock-step rate follows it
-    (:func:`~ismc_controller.tools.bench.lockstep_modes_figure`), and a real-time run's
-    ``steal_percent`` (over its stepping, :class:`~ismc_controller.tools.launch.Timeline`)
+    (:func:`~ismc_controller.bench.suite.lockstep_modes_figure`), and a real-time run's
+    ``steal_percent`` (over its stepping, :class:`~ismc_controller.launch.runner.Timeline`)
     says whether the machine gave its loop the CPU.
 
     :param stat: the text of ``/proc/stat`` (None: read it).

@@ -15,7 +15,7 @@
 """
 Plant and controller on different hosts, emulated on one machine with network namespaces.
 
-``python -m ismc_controller.tools.hosts SCENARIO`` (root, ``ip netns``) creates two network
+``python -m ismc_controller.launch.hosts SCENARIO`` (root, ``ip netns``) creates two network
 namespaces — the "robot side" with the plant and the "operator side" with the reference
 publisher, the controller, the monitor and the recorder — joined by a veth pair with addresses
 of their own (10.213.0.1/24 and 10.213.0.2/24 by default), runs the scenario across them with
@@ -59,7 +59,7 @@ import threading
 import time
 from typing import Dict, List, Optional
 
-MODULE = 'ismc_controller.tools.hosts'
+MODULE = 'ismc_controller.launch.hosts'
 RTPS_MAGIC = b'RTPS'
 _ETH_P_ALL = 0x0003
 
@@ -290,8 +290,8 @@ def _capture_main(interfaces: List[str], out: str) -> int:
 # ---------------------------------------------------------------------------------- a run
 def _inside_main(args) -> int:
     """Run the operator side: the scenario, with the plant started on the robot side."""
+    from ismc_controller.launch.runner import run_processes
     from ismc_controller.system.scenarios import load_scenario
-    from ismc_controller.tools.launch import run_processes
     scenario = load_scenario(args.scenario_file)
     plant_env = json.loads(args.plant_env)
     outcome = run_processes(scenario, lockstep=not args.real_time, work_dir=args.work_dir,
@@ -383,7 +383,7 @@ def run_across(scenario, link: Link, *, discovery: str = 'subnet', lockstep: boo
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``python -m ismc_controller.tools.hosts SCENARIO [--discovery subnet|static]``."""
+    """``python -m ismc_controller.launch.hosts SCENARIO [--discovery subnet|static]``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['_capture']:
         parser = argparse.ArgumentParser(prog='hosts _capture')
@@ -399,7 +399,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.add_argument('--timeout', type=float, default=300.0)
         parser.add_argument('--real-time', action='store_true')
         return _inside_main(parser.parse_args(argv[1:]))
-    parser = argparse.ArgumentParser(prog='python -m ismc_controller.tools.hosts',
+    parser = argparse.ArgumentParser(prog='python -m ismc_controller.launch.hosts',
                                      description=__doc__.strip().split('\n')[0])
     parser.add_argument('scenario', help='a preset or a parameters file')
     parser.add_argument('--discovery', choices=('subnet', 'static'), default='subnet')

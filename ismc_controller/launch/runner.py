@@ -17,7 +17,7 @@
 
 The ``ros2 launch`` of this package (not available here).  By default the three nodes run as
 **separate processes** talking over DDS; ``--in-process`` spins them in one executor instead.
-Both follow one sequence (:func:`_run_sequence`): a monitor node in this process, then any
+Both follow one sequence (:func:`run_sequence`): a monitor node in this process, then any
 extra participants (a recorder) and the reference publisher and controller, a bounded wait
 until the monitor sees them, then the plant, which owns the run; when it has finished, the
 last messages are awaited (bounded), the others are stopped (SIGINT, then SIGKILL after a
@@ -33,208 +33,33 @@ set it.
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import os
 import pathlib
-import signal
 import subprocess
 import sys
 import tempfile
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional
 
 from ismc_controller.core.progress import Progress
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
+from ismc_controller.launch import scheduling
+from ismc_controller.launch.environment import (private_context, require_discovery_range,
+                                                ros_environment)
+from ismc_controller.launch.outcome import RunOutcome, Timeline
+from ismc_controller.launch.processes import (clock_cli_args, node_command, NODES, spawn_node,
+                                              stop_processes, write_params_file)
+from ismc_controller.launch.recording import (merge_own_bags, recorder_command, run_context,
+                                              with_own_bags)
+from ismc_controller.launch.relays import link_relay_command, RELAY_REMAPS
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
-from ismc_controller.tools import scheduling
 
-NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
-         'ismc_controller': 'ismc_controller.ros.controller_node',
-         'sim_plant': 'sim_plant.ros.plant_node'}
-RECORDER_MODULE = 'ismc_controller.ros.recorder_node'
-LINK_RELAY_MODULE = 'ismc_controller.ros.link_relay'
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
 DRAIN_IDLE = 0.3         # [s] wall: real time, the monitor is drained after this long idle
 # [s] wall: the run loop spins this long between its checks (ros/node_main.py: spin_for —
 # one spin_once per callback cost ~80 µs each); also the resolution of the run's start time.
 RUN_CHUNK = 0.02
-#: [s] wall: SIGINT → SIGKILL.  A node process may legitimately use both bounded waits of
-#: its shutdown (a recorder's drain, then the acknowledgements), and then write its bag and
-#: tear DDS down: the grace is their sum and 5 s for the rest.  It was 10 s, the two waits
-#: alone; on busy hours fleet stops SIGKILLed a robot's recorder after it had written its bag
-#: (a fresh-clone CI run) and a reference publisher (the bench's 16 robots), where their time
-#: went not recorded.
-STOP_GRACE = contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT + 5.0
-DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-
-
-@dataclasses.dataclass
-class RunOutcome:
-    """
-    What a run produced.
-
-    :ivar scenario: the scenario as run (run-mode parameters set).
-    :ivar metrics: the run's metrics (comparable between runs).
-    :ivar wall: wall-clock figures only (run seconds, speed, steps/s).
-    :ivar monitor_data: the series the monitor kept, topic → list (and ``arrivals``).
-    :ivar failures: what went wrong, one line each.
-    :ivar plant_counters: the plant's counters (in-process runs).
-    :ivar controller_counters: the controller's counters (in-process runs).
-    :ivar work_dir: where logs and the parameters file went (process runs).
-    :ivar bag: the recorded bag, if any.
-    """
-
-    scenario: Scenario
-    metrics: dict
-    wall: dict
-    monitor_data: dict
-    failures: List[str]
-    plant_counters: dict = dataclasses.field(default_factory=dict)
-    controller_counters: dict = dataclasses.field(default_factory=dict)
-    work_dir: Optional[str] = None
-    bag: Optional[str] = None
-    timeline: Optional['Timeline'] = None
-
-    def to_json(self) -> dict:
-        """Return the JSON report: the scenario, metrics, failures, and wall figures apart."""
-        report = {'scenario': self.scenario.name, 'metrics': self.metrics,
-                  'failures': self.failures, 'wall': self.wall}
-        if self.bag is not None:
-            report['bag'] = self.bag
-        if self.timeline is not None:
-            report['timeline'] = self.timeline.marks()
-        return report
-
-
-class Timeline:
-    """
-    When each phase of a run ended, on the monotonic clock: where a run's wall time goes.
-
-    ``ismc_run`` starts it at its own process's start (:meth:`since_process_start`: the
-    interpreter's start-up and imports count), :func:`_run_sequence` marks the run's phases,
-    and ``ismc_run`` the check.  :meth:`marks` gives each mark's seconds since the origin (in
-    ``metrics.json`` as ``timeline``), :meth:`phases` the seconds between consecutive marks.
-    """
-
-    #: The marks, in the order a run passes them: mark → (short name of the phase that ends
-    #: there, what it holds).
-    PHASES = {'peers_started': ('start-up', "imports, this process's participant, the peers "
-                                'spawned'),
-              'matched': ('peers', 'the peers up and discovered'),
-              'plant_started': ('plant start', "the plant node created, or its process's "
-                                'start gate opened'),
-              'first_sample': ('first step', "the plant's peers found, its first step"),
-              'plant_finished': ('stepping', 'the run'),
-              # Ctrl-C/SIGTERM: the phase it cut short ends here (else the run's whole time
-              # up to it read as the next marked phase, "node stop").
-              'interrupted': ('until interrupted', 'the phase a Ctrl-C or SIGTERM ended'),
-              'settled': ('last samples', "the monitor's last samples"),
-              'nodes_stopped': ('node stop', 'the nodes stopped, their last command '
-                                'acknowledged'),
-              'stopped': ('recorder stop', 'the recorder and extras stopped, the bag written'),
-              'summarised': ('metrics', "metrics; this process's participant closed"),
-              'merged': ('bag merge', "the nodes' own bags merged into the run's bag"),
-              'checked': ('check', 'the bag checked, the report written')}
-
-    def __init__(self, origin: Optional[float] = None):
-        """Start at ``origin`` (a ``time.monotonic()`` value; None: now)."""
-        self.origin = time.monotonic() if origin is None else origin
-        self._marks: Dict[str, float] = {}
-        self._counters: Dict[str, Optional[tuple]] = {}
-
-    @classmethod
-    def since_process_start(cls) -> 'Timeline':
-        """Start at this process's start (``/proc/self/stat``; now where that is unknown)."""
-        try:
-            fields = pathlib.Path('/proc/self/stat').read_text().rsplit(')', 1)[1].split()
-            started = int(fields[19]) / os.sysconf('SC_CLK_TCK')  # since boot [s]
-            age = time.clock_gettime(time.CLOCK_BOOTTIME) - started
-            return cls(time.monotonic() - max(0.0, age))
-        except (OSError, ValueError, IndexError, AttributeError):
-            return cls()
-
-    def mark(self, name: str) -> None:
-        """Mark that the phase ending with ``name`` ended now (the first mark of a name holds)."""
-        if name not in self._marks:
-            self._marks[name] = time.monotonic()
-            self._counters[name] = scheduling.cpu_counters()
-
-    def steal_percent(self, start: str, end: str) -> Optional[float]:
-        """
-        Return the hypervisor's share of the CPU between two marks [%] (None: not both made).
-
-        Over ``first_sample`` → ``plant_finished`` it is the share taken from a real-time
-        run's stepping alone, not from its start-up or its stop (``wall['steal_percent']``).
-        """
-        return scheduling.steal_percent(self._counters.get(start), self._counters.get(end))
-
-    def marks(self) -> Dict[str, float]:
-        """Return each mark's seconds since the origin, in the order they were made."""
-        return {name: at - self.origin for name, at in self._marks.items()}
-
-    def phases(self) -> Dict[str, float]:
-        """Return the seconds of each phase that was marked (from the previous mark)."""
-        out, last = {}, 0.0
-        for name, at in self.marks().items():   # in the order made: in time order
-            out[name] = at - last
-            last = at
-        return out
-
-    def summary(self) -> str:
-        """Return one line: the total and each phase's seconds, by its short name."""
-        marks = self.marks()
-        total = max(marks.values(), default=0.0)
-        parts = [f'{self.PHASES.get(name, (name,))[0]} {seconds:.2f}'
-                 for name, seconds in self.phases().items()]
-        return f'wall time {total:.2f} s: ' + ', '.join(parts)
-
-
-#: The Fast DDS profile of the processes started here (a 100-ms heartbeat: the file says why).
-FASTDDS_PROFILES = pathlib.Path(__file__).resolve().parents[1] / 'ros' / 'fastdds_profiles.xml'
-#: The same with LOCALHOST discovery, and first announcements to 120 participants of this host
-#: instead of rmw_fastrtps's 32, so that a fleet of more than ~10 robots discovers itself.
-FASTDDS_LOCALHOST_PROFILES = FASTDDS_PROFILES.with_name('fastdds_localhost.xml')
-PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-#: The highest domain whose 120 participants' discovery ports stay below 65536 (7410 + 250 d
-#: + 2 × 119); Fast DDS exits on a higher port, so above it the 32-participant default stays.
-LOCALHOST_PROFILE_MAX_DOMAIN = 231
-
-
-def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
-    """
-    Return a copy of os.environ for the processes of a run.
-
-    LOCALHOST discovery unless set, the domain if given, and the package's Fast DDS profile
-    when the RMW is Fast DDS and the caller chose no profiles file of their own:
-    :data:`FASTDDS_LOCALHOST_PROFILES` with LOCALHOST discovery on a domain up to
-    :data:`LOCALHOST_PROFILE_MAX_DOMAIN`, else :data:`FASTDDS_PROFILES`.
-    """
-    env = dict(os.environ)
-    env.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
-    fast_dds = env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith('rmw_fastrtps')
-    if fast_dds and not any(env.get(name) for name in PROFILE_VARIABLES):
-        profile = FASTDDS_PROFILES
-        try:
-            domain = int(env.get('ROS_DOMAIN_ID') or 0)
-        except ValueError:
-            domain = LOCALHOST_PROFILE_MAX_DOMAIN + 1  # rcl will say what is wrong with it
-        if env[DISCOVERY_VARIABLE] == 'LOCALHOST' and domain <= LOCALHOST_PROFILE_MAX_DOMAIN:
-            profile = FASTDDS_LOCALHOST_PROFILES
-        if profile.is_file():
-            env[PROFILE_VARIABLES[0]] = str(profile)
-    return env
-
-
-def _require_discovery_range() -> None:
-    if not os.environ.get(DISCOVERY_VARIABLE):
-        raise RuntimeError(f'{DISCOVERY_VARIABLE} is not set: DDS would discover beyond this '
-                           'machine; set it (LOCALHOST on one machine; `ismc_run` and `make` '
-                           'do)')
 
 
 def expected_samples(scenario: Scenario) -> int:
@@ -296,175 +121,11 @@ def prepare(scenario: Scenario, lockstep: bool, odom_subscribers: int,
         controller_node=controller, reference_node=reference)
 
 
-def run_context(scenario: Scenario, lockstep: bool) -> Dict[str, str]:
-    """Return the run's ``ismc_run`` metadata record (all strings)."""
-    from ismc_controller import __version__
-    commit = ''
-    try:
-        commit = subprocess.run(['git', 'rev-parse', 'HEAD'], capture_output=True, text=True,
-                                cwd=pathlib.Path(__file__).resolve().parent,
-                                timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return contract.RunRecord.for_run(scenario, lockstep, version=__version__,
-                                      commit=commit).encode()
-
-
-def recorder_parameters(output: pathlib.Path, scenario: Scenario, lockstep: bool,
-                        compression: str = 'zstd',
-                        ready_file: Optional[pathlib.Path] = None) -> Dict[str, object]:
-    """
-    Return the recorder's parameters for this run (one place, both run paths).
-
-    :param ready_file: the recorder creates it once it has matched a writer on every topic
-        the run publishes from its first step (:func:`contract.start_topics`).
-    """
-    parameters = {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
-                  'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
-                  'metadata_json': json.dumps(run_context(scenario, lockstep))}
-    return {**parameters, **ready_parameters(ready_file, lockstep, scenario.wheels.enabled)}
-
-
-def ready_parameters(ready_file: Optional[pathlib.Path], lockstep: bool,
-                     wheels: bool) -> Dict[str, str]:
-    """Return a recorder's ``ready_file``/``ready_topics`` (none without a ready file)."""
-    if ready_file is None:
-        return {}
-    return {'ready_file': str(ready_file),
-            'ready_topics': ','.join(contract.start_topics(lockstep, wheels))}
-
-
-def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
-                     namespace: str = '', compression: str = 'zstd',
-                     ready_file: Optional[pathlib.Path] = None) -> List[str]:
-    """Return the command line of an ``ismc_record`` process for this run."""
-    import yaml
-    command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
-    for name, value in recorder_parameters(output, scenario, lockstep, compression,
-                                           ready_file).items():
-        if isinstance(value, bool):
-            text = 'true' if value else 'false'
-        elif name == 'metadata_json':
-            text = yaml.safe_dump(value, default_style="'").strip()
-        else:
-            text = str(value)
-        command += ['-p', f'{name}:={text}']
-    if namespace:
-        command += namespace_arguments(namespace)
-    return command
-
-
-def with_own_bags(scenario: Scenario, directory: pathlib.Path) -> Scenario:
-    """
-    Return the scenario with each of its nodes writing its own bag into ``directory``.
-
-    ``<directory>/<node>.mcap`` (:mod:`ismc_controller.ros.own_bag`); old ones are removed, so
-    a missing file after the run is a node that never wrote.
-    """
-    directory.mkdir(parents=True, exist_ok=True)
-    files = own_bag_files(directory)
-    for path in files.values():
-        path.unlink(missing_ok=True)
-    return scenario.replace(**{f'{role}_node': {'own_bag': str(files[name])}
-                               for name, role in (('ismc_controller', 'controller'),
-                                                  ('reference_publisher', 'reference'),
-                                                  ('sim_plant', 'plant'))})
-
-
-def own_bag_files(directory: pathlib.Path) -> Dict[str, pathlib.Path]:
-    """Return node name → its own bag in ``directory``."""
-    return {name: pathlib.Path(directory) / f'{name}.mcap' for name in NODES}
-
-
-def recorded_order(namespaces: Sequence[str] = ('',)) -> List[str]:
-    """Return the full names of the recorder's default topics in its channel order."""
-    names: List[str] = []
-    for topic in contract.TOPICS:
-        for namespace in namespaces:
-            namespace = contract.qualify_namespace(namespace)
-            if topic == contract.CLOCK:
-                name = contract.clock_topic(namespace)
-            elif topic.startswith('/'):
-                name = topic
-            else:
-                name = f'{namespace}/{topic}'
-            if name not in names:
-                names.append(name)
-    return names
-
-
-def merge_own_bags(directories: Sequence[pathlib.Path], output: pathlib.Path,
-                   records: Sequence[tuple], namespaces: Sequence[str] = ('',)):
-    """
-    Merge the nodes' own bags of ``directories`` into the run's bag ``output``.
-
-    :param records: the bag's metadata records, (name, string pairs): what a recorder of
-        the run writes (``ismc_run``; a fleet's ``ismc_fleet`` and one per robot).
-    :return: the :class:`ismc_controller.bag.merge.MergeReport`.
-    """
-    from ismc_controller.bag.merge import merge_bags
-    sources = [path for directory in directories
-               for path in own_bag_files(directory).values()]
-    pathlib.Path(output).parent.mkdir(parents=True, exist_ok=True)
-    return merge_bags(sources, output, metadata=records,
-                      topic_order=recorded_order(namespaces), overwrite=True)
-
-
-def namespace_arguments(namespace: str) -> List[str]:
-    """
-    Return the ROS arguments that put a node into a robot's namespace and onto its clock.
-
-    ``-r __ns:=/robot_0 -r /clock:=/robot_0/clock``: the namespace qualified (rcl refuses a
-    relative one), and the robot's own clock topic for every node of it, rclpy's time source
-    included (:func:`contract.clock_remap`); '' gives nothing (the root, ``/clock``).
-    """
-    namespace = contract.qualify_namespace(namespace)
-    if not namespace:
-        return []
-    return ['-r', f'__ns:={namespace}', *contract.clock_remap(namespace)]
-
-
-def _clock_cli_args(namespace: str) -> Optional[List[str]]:
-    """``cli_args`` of an in-process node of the robot in ``namespace`` (its clock remap)."""
-    remap = contract.clock_remap(namespace)
-    return ['--ros-args', *remap] if remap else None
-
-
-def in_process_recorder(output: pathlib.Path, scenario: Scenario, lockstep: bool):
-    """Return a factory (context, namespace) → recorder node, for :func:`run_in_process`."""
-    def factory(context, namespace):
-        from rclpy.parameter import Parameter
-
-        from ismc_controller.ros.recorder_node import Recorder
-        overrides = [Parameter(name, value=value) for name, value
-                     in recorder_parameters(output, scenario, lockstep).items()]
-        return Recorder(context=context, namespace=namespace,
-                        cli_args=_clock_cli_args(namespace), parameter_overrides=overrides)
-    return factory
-
-
-def node_command(module: str, params_file: pathlib.Path, lockstep: bool,
-                 namespace: str = '') -> List[str]:
-    """Return the command line of one node process."""
-    command = [sys.executable, '-m', module, '--ros-args', '--params-file', str(params_file),
-               '-p', f'use_sim_time:={"true" if lockstep else "false"}']
-    return command + namespace_arguments(namespace)
-
-
-def write_params_file(scenario: Scenario, path: pathlib.Path) -> pathlib.Path:
-    """Write the scenario as a parameters file whose keys match any namespace."""
-    import yaml
-    data = {f'/**/{node}': entry for node, entry in scenario.to_ros_parameters().items()}
-    path.write_text(f'# {scenario.description or scenario.name}\n'
-                    + yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
-    return path
-
-
 # ------------------------------------------------------------------------------ the sequence
-class _Launcher:
+class Launcher:
     """How the participants of a run are started, watched and stopped (one per layout)."""
 
-    #: Set by :func:`_run_sequence`: where ``stop`` marks ``nodes_stopped``.
+    #: Set by :func:`run_sequence`: where ``stop`` marks ``nodes_stopped``.
     timeline: Optional['Timeline'] = None
 
     def start_peers(self) -> None:
@@ -496,15 +157,15 @@ class _Launcher:
         return []
 
 
-def _run_sequence(scenario: Scenario, monitor, executor, launcher: _Launcher,
-                  lockstep: bool, timeout: float, timeline: Optional[Timeline] = None) -> tuple:
+def run_sequence(scenario: Scenario, monitor, executor, launcher: Launcher,
+                 lockstep: bool, timeout: float, timeline: Optional[Timeline] = None) -> tuple:
     """
     Run the one sequence both layouts share.
 
     :param timeline: where the phases are marked (None: not kept).
     :return: (wall seconds of the run from the first sample, failures).
     """
-    from ismc_controller.ros.node_main import SpinBound, spin_for
+    from ismc_controller.ros.node_main import spin_for, SpinBound
     failures: List[str] = []
     interrupted = False
     bound = None
@@ -622,8 +283,8 @@ def _complete(monitor, expected: int) -> bool:
     return min(len(data[topic]) for topic in contract.METRIC_TOPICS) >= expected
 
 
-def _summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
-               failures: List[str]) -> RunOutcome:
+def summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
+              failures: List[str]) -> RunOutcome:
     from ismc_controller.core.run_series import series_metrics
     data = monitor.data
     metrics = {}
@@ -673,7 +334,7 @@ def real_time_figures(scenario: Scenario, monitor) -> dict:
                    monitor.arrivals.get(contract.CMD_VEL) or [])
 
 
-def _executor(kind: str, context):
+def make_executor(kind: str, context):
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
@@ -681,8 +342,8 @@ def _executor(kind: str, context):
     return SingleThreadedExecutor(context=context)
 
 
-def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
-             lockstep: bool = True):
+def make_monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
+                 lockstep: bool = True):
     """
     Return the run's monitor.
 
@@ -699,78 +360,26 @@ def _monitor(scenario: Scenario, context, namespace: str, metrics_only: bool,
                       best_effort=not lockstep)
 
 
-def _odom_subscribers(monitor, extra: int) -> int:
+def odom_subscriber_count(monitor, extra: int) -> int:
     """Count the controller, the monitor if it reads ``odom``, and every extra participant."""
     return 1 + (1 if contract.ODOM in monitor.topics else 0) + extra
 
 
-def _cmd_subscribers(monitor, extra: int, link=None) -> int:
+def cmd_subscriber_count(monitor, extra: int, link=None) -> int:
     """Count the plant, the monitor if it reads ``cmd_vel``, and every extra participant."""
     if link is not None:
         return 1
     return 1 + (1 if contract.CMD_VEL in monitor.topics else 0) + extra
 
 
-def adopt_profile() -> Optional[str]:
-    """
-    Give this process the Fast DDS profile its run's processes get (:func:`ros_environment`).
-
-    The run's own participant (its monitor, the in-process nodes) is one of the run's
-    participants: with Fast DDS's default of 5 first announcements 100 ms apart, a node
-    process that became ready after them found this one only at its periodic announcement,
-    3 s later — ``ismc_run`` waited 3 s for its monitor to match the peers and ~3 s more for
-    the plant (a 10-s lock-step run: 9.9–10.8 s of wall time; 4.8–5.6 s with the profile here
-    too, measured in the same hour).  Fast DDS reads the variable when the process creates its
-    first participant, so call this before that; a profile the caller chose is left alone.
-
-    :return: the profiles file now in force through the environment, or None.
-    """
-    if not any(os.environ.get(name) for name in PROFILE_VARIABLES):
-        chosen = ros_environment().get(PROFILE_VARIABLES[0])
-        if chosen:
-            os.environ[PROFILE_VARIABLES[0]] = chosen
-    return next((os.environ[name] for name in PROFILE_VARIABLES if os.environ.get(name)), None)
-
-
-def plant_report(work_dir) -> dict:
-    """
-    Return the figures of the plant's last ``run finished`` line in a run's logs.
-
-    Steps and wall time; in real time what the plant measures in its own process (its
-    periods, odometry → command at the robot): :func:`sim_plant.ros.plant_node.run_report`;
-    {} without a log or such a line.
-    """
-    log = pathlib.Path(work_dir or '.') / 'sim_plant.log'
-    try:
-        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
-    except OSError:
-        return {}
-    finished = [line for line in lines if 'run finished' in line]
-    if not finished:
-        return {}
-    from sim_plant.ros.plant_node import run_report
-    return run_report(finished[-1])
-
-
-def _private_context(domain_id: Optional[int] = None):
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    adopt_profile()
-    context = rclpy.Context()
-    init_kwargs = {'domain_id': domain_id} if domain_id is not None else {}
-    # Ctrl-C must reach the caller as KeyboardInterrupt, with the context still valid.
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO, **init_kwargs)
-    return context
-
-
 # ------------------------------------------------------------------------- one process
-class _InProcess(_Launcher):
+class InProcessLauncher(Launcher):
     def __init__(self, scenario, lockstep, context, namespace, executor, nodes, extra,
                  faults=None):
         self._scenario, self._lockstep, self._faults = scenario, lockstep, faults
         self.relay = None
         self._common = {'context': context, 'namespace': namespace,
-                        'cli_args': _clock_cli_args(namespace)}
+                        'cli_args': clock_cli_args(namespace)}
         self._executor, self._nodes, self._extra = executor, nodes, extra
         self.plant = None
         self.controller = None
@@ -795,7 +404,7 @@ class _InProcess(_Launcher):
                                      **self._common))
         common = dict(self._common)
         if self._faults is not None:
-            from ismc_controller.tools.robustness import relay_node
+            from ismc_controller.launch.relays import relay_node
             self.relay = self._add(relay_node(self._scenario, self._faults, **self._common))
             common['cli_args'] = (common['cli_args'] or ['--ros-args']) + [
                 '-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
@@ -848,21 +457,21 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
         counts as one more ``odom`` subscriber the plant waits for.
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :param rt_priority: real time: run under SCHED_FIFO at this priority (0: normal;
-        :mod:`ismc_controller.tools.scheduling`).
+        :mod:`ismc_controller.launch.scheduling`).
     :param metrics_only: the monitor keeps only what the metrics need (``ismc_run``: every
         subscriber costs the loop, and the publishers skip what nobody reads); default: all.
     :param faults: a :class:`~ismc_controller.core.faults.FaultParams`: insert the fault relay
-        between plant and controller (lock-step; :mod:`ismc_controller.tools.robustness`).
+        between plant and controller (lock-step; :mod:`ismc_controller.faults.suite`).
     :param timeline: where the run's phases are marked (the outcome's ``timeline``; None: a
         new one from now).
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
-    _require_discovery_range()
+    require_discovery_range()
     namespace = contract.qualify_namespace(namespace)
     timeline = timeline if timeline is not None else Timeline()
     if faults is not None:
-        from ismc_controller.tools.robustness import with_relay
+        from ismc_controller.launch.relays import with_relay
         scenario = with_relay(scenario)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
@@ -877,23 +486,23 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
 def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
                     reference_rate, metrics_only=False, faults=None,
                     timeline=None) -> RunOutcome:
-    context = _private_context(domain_id)
+    context = private_context(domain_id)
     nodes: list = []
     try:
-        monitor = _monitor(scenario, context, namespace, metrics_only=metrics_only,
-                           lockstep=lockstep)
-        executor = _executor(executor_kind, context)
+        monitor = make_monitor(scenario, context, namespace, metrics_only=metrics_only,
+                               lockstep=lockstep)
+        executor = make_executor(executor_kind, context)
         executor.add_node(monitor)
         nodes.append(monitor)
-        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
+        scenario = prepare(scenario, lockstep, odom_subscriber_count(monitor, len(extra)),
                            reference_rate)
-        launcher = _InProcess(scenario, lockstep, context, namespace, executor, nodes, extra,
-                              faults)
-        wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                           timeout, timeline)
+        launcher = InProcessLauncher(scenario, lockstep, context, namespace, executor, nodes,
+                                     extra, faults)
+        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, lockstep,
+                                          timeout, timeline)
         plant = launcher.plant
         wall_run = (plant.wall_time or 0.0) if plant is not None else wall_run
-        outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
+        outcome = summarise(scenario, monitor, lockstep, wall_run, failures)
         if launcher.controller is not None:
             outcome.controller_counters = dict(launcher.controller.counters)
         if plant is not None:
@@ -908,23 +517,9 @@ def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_
 
 
 # --------------------------------------------------------------------------- processes
-def link_relay_command(link, namespace: str = '') -> List[str]:
-    """Return the command line of a link relay process (:mod:`ismc_controller.ros.link_relay`)."""
-    from ismc_controller.core.parameters import to_ros_mapping
-    command = [sys.executable, '-m', LINK_RELAY_MODULE, '--ros-args']
-    for name, value in to_ros_mapping(link).items():
-        text = f'{value:.9f}' if isinstance(value, float) else str(value)  # 1e-05: a string
-        command += ['-p', f'{name}:={text}']
-    return command + namespace_arguments(namespace)
 
 
-#: The controller's remaps behind a relay: it talks to the relay, the relay to the plant.
-RELAY_REMAPS = ('-r', f'{contract.ODOM}:={contract.FAULTY_ODOM}',
-                '-r', f'{contract.CMD_VEL}:={contract.CONTROLLER_CMD_VEL}',
-                '-r', f'{contract.APPLIED_CMD}:={contract.FAULTY_APPLIED_CMD}')
-
-
-class _Processes(_Launcher):
+class ProcessLauncher(Launcher):
     def __init__(self, scenario, lockstep, namespace, work_dir, extra, env, priorities=None,
                  prefixes=None, link=None, ready_files=(), early_plant=True):
         self._scenario, self._lockstep, self._namespace = scenario, lockstep, namespace
@@ -952,10 +547,8 @@ class _Processes(_Launcher):
     def _start(self, name, command):
         self._logs[name] = open(self._work_dir / f'{name.replace("/", "_")}.log', 'w',
                                 encoding='utf-8')
-        env, preexec = scheduling.node_start(self._env, self._priorities.get(name, 0))
-        self.processes[name] = subprocess.Popen(
-            command, env=env, stdout=self._logs[name], stderr=subprocess.STDOUT,
-            start_new_session=True, preexec_fn=preexec)
+        self.processes[name] = spawn_node(command, self._logs[name], self._env,
+                                          self._priorities.get(name, 0))
 
     def _node(self, name):
         command = list(self._prefixes.get(name, ())) + node_command(
@@ -1030,7 +623,7 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         monitor then keeps only what the metrics need (the bag has the rest).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
     :param rt_priority: real time: the base SCHED_FIFO priority of the nodes, the recorder
-        and this process's monitor (0: normal; :mod:`ismc_controller.tools.scheduling`);
+        and this process's monitor (0: normal; :mod:`ismc_controller.launch.scheduling`);
         the extra processes keep the normal scheduler.
     :param node_prefixes: node name → a command prefix it is started with (e.g.
         ``['ip', 'netns', 'exec', 'plant_host']``: another host, :mod:`.hosts`).
@@ -1045,13 +638,13 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     :return: the outcome.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     """
-    _require_discovery_range()
+    require_discovery_range()
     timeline = timeline if timeline is not None else Timeline()
     namespace = contract.qualify_namespace(namespace)
     base = 0 if lockstep else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     if link is not None:
-        from ismc_controller.tools.robustness import with_relay
+        from ismc_controller.launch.relays import with_relay
         scenario = with_relay(scenario)
         priorities['link_relay'] = scheduling.priority_for('link_relay', base)
     extra = [list(c) for c in extra_processes]
@@ -1091,48 +684,24 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
 def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
                    reference_rate, priorities, node_prefixes=None, link=None,
                    timeline=None, ready_files=()) -> RunOutcome:
-    context = _private_context()
+    context = private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
         # subscriber costs a lock-step run on two cores (the bag has the rest).
-        monitor = _monitor(scenario, context, namespace, metrics_only=record is not None,
-                           lockstep=lockstep)
-        executor = _executor('events', context)
+        monitor = make_monitor(scenario, context, namespace, metrics_only=record is not None,
+                               lockstep=lockstep)
+        executor = make_executor('events', context)
         executor.add_node(monitor)
         # The controller's first command waits for the plant, the monitor and the extras
         # (through a link relay: the relay alone reads the controller's commands).
-        scenario = prepare(scenario, lockstep, _odom_subscribers(monitor, len(extra)),
-                           reference_rate, _cmd_subscribers(monitor, len(extra), link))
-        launcher = _Processes(scenario, lockstep, namespace, work_dir, extra,
-                              ros_environment(), priorities, node_prefixes, link, ready_files)
-        wall_run, failures = _run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                           timeout, timeline)
-        outcome = _summarise(scenario, monitor, lockstep, wall_run, failures)
+        scenario = prepare(scenario, lockstep, odom_subscriber_count(monitor, len(extra)),
+                           reference_rate, cmd_subscriber_count(monitor, len(extra), link))
+        launcher = ProcessLauncher(scenario, lockstep, namespace, work_dir, extra,
+                                   ros_environment(), priorities, node_prefixes, link, ready_files)
+        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, lockstep,
+                                          timeout, timeline)
+        outcome = summarise(scenario, monitor, lockstep, wall_run, failures)
         monitor.destroy_node()
     finally:
         context.try_shutdown()
     return outcome
-
-
-def stop_processes(processes: Dict[str, subprocess.Popen],
-                   grace: Optional[float] = None) -> Dict[str, Optional[int]]:
-    """
-    SIGINT every running process, wait, SIGKILL what is left; return the exit codes.
-
-    :param grace: how long all of them may take together [s] (None: :data:`STOP_GRACE`).
-    """
-    for process in processes.values():
-        if process.poll() is None:
-            try:
-                os.killpg(process.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-    deadline = time.monotonic() + (STOP_GRACE if grace is None else grace)
-    codes = {}
-    for name, process in processes.items():
-        try:
-            codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, signal.SIGKILL)
-            codes[name] = process.wait()
-    return codes

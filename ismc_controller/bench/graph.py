@@ -15,7 +15,7 @@
 """
 The benchmark's baselines over DDS: a bare ping-pong and a bare replica of the run's graph.
 
-Both are what :mod:`ismc_controller.tools.bench` divides the package's figures by, measured in
+Both are what :mod:`ismc_controller.bench.suite` divides the package's figures by, measured in
 the same run on the same machine.
 
 * **Ping-pong** (the transport's floor): node ``ping`` publishes ``odom`` (nav_msgs/Odometry),
@@ -40,7 +40,7 @@ per-callback spin would no longer be the limit of the graph as the package runs 
 here uses the EventsExecutor (the package's default), and a process of it runs the interpreter
 as a node process does (start-up objects frozen, the collector's passes between spins:
 :func:`ismc_controller.ros.node_main.collect_at_safe_points`).  A process of the replica
-is ``python -m ismc_controller.tools.bench_graph ROLE``; the driving side (``ping``, the
+is ``python -m ismc_controller.bench.graph ROLE``; the driving side (``ping``, the
 replica's plant) prints one JSON line ``{"steps": N, "seconds": S}`` when it is done.
 """
 
@@ -314,7 +314,7 @@ def _context():
     return context
 
 
-def _executor(context, nodes: Iterable[Node]):
+def make_executor(context, nodes: Iterable[Node]):
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor(context=context)
     for node in nodes:
@@ -378,7 +378,7 @@ def pingpong_in_process(steps: int) -> dict:
     executor = None
     try:
         nodes = [Ping(steps, context=context), Pong(context=context)]
-        executor = _executor(context, nodes)
+        executor = make_executor(context, nodes)
         return drive(executor, nodes[0], nodes[0].matched)
     finally:
         _close(executor, nodes, context)
@@ -405,21 +405,22 @@ def replica_in_process(steps: int, listener_topics: Sequence[str] = (),
         subscribers = 1 + int(contract.ODOM in listener_topics)
         plant = ReplicaPlant(steps, subscribers, context=context)
         nodes.append(plant)
-        executor = _executor(context, nodes)
+        executor = make_executor(context, nodes)
         return drive(executor, plant, plant.ready)
     finally:
         _close(executor, nodes, context)
 
 
 def _role_command(role: str, *args: str) -> List[str]:
-    return [sys.executable, '-m', 'ismc_controller.tools.bench_graph', role, *args]
+    return [sys.executable, '-m', 'ismc_controller.bench.graph', role, *args]
 
 
 def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[str]],
                         listener: Optional[Node], context, timeout: float) -> dict:
     """Start the peers, then the driver; spin the in-process listener until the driver ends."""
     import subprocess
-    from ismc_controller.tools.launch import ros_environment, stop_processes
+    from ismc_controller.launch.environment import ros_environment
+    from ismc_controller.launch.processes import stop_processes
     env = ros_environment()
     peers = {f'peer_{i}': subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
                                            stderr=subprocess.DEVNULL, start_new_session=True)
@@ -428,7 +429,7 @@ def _run_with_processes(driver_command: List[str], peer_commands: Sequence[List[
                               stderr=subprocess.DEVNULL, start_new_session=True, text=True)
     executor = None
     try:
-        executor = _executor(context, [listener] if listener is not None else [])
+        executor = make_executor(context, [listener] if listener is not None else [])
         deadline = time.monotonic() + timeout
         while driver.poll() is None and time.monotonic() < deadline:
             spin_for(executor, 0.05)
@@ -503,7 +504,7 @@ def timer_loop(rate: float, seconds: float, priority: int = 0) -> dict:
     """
     import subprocess
 
-    from ismc_controller.tools import scheduling
+    from ismc_controller.launch import scheduling
     command = _role_command('timer', '--rate', repr(rate), '--seconds', repr(seconds))
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=seconds + 60.0,
@@ -513,7 +514,7 @@ def timer_loop(rate: float, seconds: float, priority: int = 0) -> dict:
         return {'periods': 0, 'late_percent': None, 'error': str(exc)}
 
 
-def _timer_role(rate: float, seconds: float) -> dict:
+def timer_role(rate: float, seconds: float) -> dict:
     period = round(1e9 / rate)
     count = max(1, round(seconds * rate))
     start = previous = time.monotonic_ns()
@@ -538,7 +539,7 @@ def _spin_forever(nodes_factory) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     try:
-        executor = _executor(context, nodes_factory(context))
+        executor = make_executor(context, nodes_factory(context))
         collect_at_safe_points()  # as a node process runs (node_main.run_node)
         while not stop:
             spin_for(executor, 0.1)
@@ -560,7 +561,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--seconds', type=float, default=10.0)
     args = parser.parse_args(argv)
     if args.role == 'timer':
-        print(json.dumps(_timer_role(args.rate, args.seconds)), flush=True)
+        print(json.dumps(timer_role(args.rate, args.seconds)), flush=True)
         return 0
     if args.role in ('ping', 'plant'):
         context = _context()
@@ -569,7 +570,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                 ReplicaPlant(args.steps, args.odom_subscribers, context=context)
             ready = driver.matched if args.role == 'ping' else driver.ready
             collect_at_safe_points()  # as a node process runs (node_main.run_node)
-            result = drive(_executor(context, (driver,)), driver, ready)
+            result = drive(make_executor(context, (driver,)), driver, ready)
         finally:
             context.try_shutdown()
         print(json.dumps(result), flush=True)

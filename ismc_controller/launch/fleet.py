@@ -15,9 +15,9 @@
 """
 Fleets on one DDS graph: N robots, each the three nodes in its own namespace, run together.
 
-:func:`run_fleet` is :func:`ismc_controller.tools.launch.run_processes` (or
+:func:`run_fleet` is :func:`ismc_controller.launch.runner.run_processes` (or
 ``run_in_process``) for several robots at once, on the one run sequence
-(:func:`launch._run_sequence`): one monitor per robot in this process, every robot's reference
+(:func:`launch.run_sequence`): one monitor per robot in this process, every robot's reference
 publisher and controller, a bounded wait until every monitor sees its robot, then every
 plant; the run ends when the last plant has finished.
 
@@ -43,9 +43,16 @@ import sys
 import tempfile
 from typing import Dict, List, Optional, Sequence
 
+from ismc_controller.launch import runner as launch, scheduling
+from ismc_controller.launch.environment import (private_context, require_discovery_range,
+                                                ros_environment)
+from ismc_controller.launch.outcome import Timeline
+from ismc_controller.launch.processes import NODES, spawn_node, stop_processes
+from ismc_controller.launch.recording import (in_process_recorder, merge_own_bags,
+                                              ready_parameters, recorder_command, RECORDER_MODULE,
+                                              run_context, with_own_bags)
 from ismc_controller.system import contract
 from ismc_controller.system.fleet import Robot
-from ismc_controller.tools import launch, scheduling
 
 
 #: [s] wall per robot the plants of a fleet wait for their peers at most (30 s solo).
@@ -101,7 +108,7 @@ class _FleetMonitors:
                    for m, n in zip(self.monitors, self._expected))
 
 
-class _Fleet(launch._Launcher):
+class _Fleet(launch.Launcher):
     """Every robot's launcher, and the fleet's own processes (the fleet recorder)."""
 
     def __init__(self, robots: Sequence[Robot], launchers, fleet_commands, work_dir, env,
@@ -127,10 +134,7 @@ class _Fleet(launch._Launcher):
         for index, command in enumerate(self._commands):
             log = open(self._work_dir / f'fleet_{index}.log', 'w', encoding='utf-8')
             self._logs.append(log)
-            env, preexec = scheduling.node_start(self._env, priority)
-            self._processes[f'fleet_{index}'] = subprocess.Popen(
-                command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                start_new_session=True, preexec_fn=preexec)
+            self._processes[f'fleet_{index}'] = spawn_node(command, log, self._env, priority)
         for launcher in self.launchers:
             launcher.start_peers()
 
@@ -158,7 +162,7 @@ class _Fleet(launch._Launcher):
 
     def stop(self, interrupted):
         failures = []
-        if all(isinstance(launcher, launch._Processes) for launcher in self.launchers):
+        if all(isinstance(launcher, launch.ProcessLauncher) for launcher in self.launchers):
             # All robots at once: one after the other, N grace periods would add up.
             from concurrent.futures import ThreadPoolExecutor
             with ThreadPoolExecutor(max_workers=len(self.launchers)) as pool:
@@ -169,7 +173,7 @@ class _Fleet(launch._Launcher):
             failures += [f'{name}: {f}' for f in result]
         if self.timeline is not None:
             self.timeline.mark('nodes_stopped')
-        codes = launch.stop_processes(self._processes)
+        codes = stop_processes(self._processes)
         for log in self._logs:
             log.close()
         if not interrupted:
@@ -188,7 +192,7 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
     once it has matched a writer on every robot's start topics (:func:`contract.start_topics`).
     """
     import yaml
-    records = {r.namespace: launch.run_context(r.scenario, lockstep) for r in robots}
+    records = {r.namespace: run_context(r.scenario, lockstep) for r in robots}
     stamped = {r.scenario.controller_node.use_stamped_cmd_vel for r in robots}
     if len(stamped) > 1:
         raise ValueError('one fleet bag needs one cmd_vel type: all robots Twist or all '
@@ -199,8 +203,8 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
                   'metadata_json': yaml.safe_dump(json.dumps(records),
                                                   default_style="'").strip()}
     wheels = all(r.scenario.wheels.enabled for r in robots)  # only if every robot has them
-    parameters.update(launch.ready_parameters(ready_file, lockstep, wheels))
-    command = [sys.executable, '-m', launch.RECORDER_MODULE, '--ros-args']
+    parameters.update(ready_parameters(ready_file, lockstep, wheels))
+    command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
     for name, text in parameters.items():
         command += ['-p', f'{name}:={text}']
     return command
@@ -210,20 +214,20 @@ def _fleet_records(robots: Sequence[Robot], lockstep: bool) -> List[tuple]:
     """Return the metadata records of a fleet bag: ``ismc_fleet``, one run record per robot."""
     records = [(contract.FLEET_RECORD, {'namespaces': ','.join(r.namespace for r in robots)})]
     return records + [(contract.run_record_name(r.namespace),
-                       launch.run_context(r.scenario, lockstep)) for r in robots]
+                       run_context(r.scenario, lockstep)) for r in robots]
 
 
 def _merge_fleet(robots, own_dirs, record, bags, outcomes, lockstep, fleet_records):
     """Merge the nodes' own bags: into the fleet's bag, or each robot's; return the notes."""
     if fleet_records is not None:
-        report = launch.merge_own_bags([own_dirs[r.namespace] for r in robots],
-                                       pathlib.Path(record), fleet_records,
-                                       [r.namespace for r in robots])
+        report = merge_own_bags([own_dirs[r.namespace] for r in robots],
+                                pathlib.Path(record), fleet_records,
+                                [r.namespace for r in robots])
         return [f'own bag {line}' for line in report.notes()]
     for robot, (_, outcome) in zip(robots, outcomes):
-        report = launch.merge_own_bags(
+        report = merge_own_bags(
             [own_dirs[robot.namespace]], bags[robot.namespace],
-            [(contract.RUN_RECORD, launch.run_context(robot.scenario, lockstep))],
+            [(contract.RUN_RECORD, run_context(robot.scenario, lockstep))],
             [robot.namespace])
         outcome.failures += [f'own bag {line}' for line in report.notes()]
     return []
@@ -260,58 +264,12 @@ def concurrent_rate(arrivals: Sequence[Sequence[int]]) -> Optional[float]:
     return inside / ((end - start) * 1e-9)
 
 
-def bench_fleet_scale(duration: float = 5.0, sizes: Sequence[int] = (1, 2, 4, 8, 16),
-                      scenario_name: str = 'paper_b', timeout: float = 300.0) -> List[str]:
-    """
-    ``make bench``'s scale figure: lock-step steps/s of a fleet against its size N.
-
-    Each fleet runs as processes (three per robot, one monitor per robot in this process, no
-    recorder), every robot ``scenario_name`` for ``duration`` s.  The figure is the fleet's
-    rate from its first command to its last (:func:`active_rate`; the plants start one
-    process after the other, so at large N the robots overlap only partly — "all running" is
-    the rate while every robot ran, :func:`concurrent_rate`, when there was such a time), and
-    its ratio to N times the single robot's rate measured in the same call: 1 would be
-    perfect scaling; on a machine with C cores it cannot stay near 1 beyond the N whose 3N
-    processes keep C cores busy.
-
-    :param timeout: the wall-clock limit of each fleet's run [s] (a fleet whose robots do not
-        all finish is a row with its failure, not a bench that hangs).
-    :return: the printed lines (a table).
-    """
-    from ismc_controller.system.fleet import fleet_of
-    from ismc_controller.system.scenarios import presets
-    scenario = presets()[scenario_name].replace(plant={'duration': duration})
-    rows, single = [], None
-    with tempfile.TemporaryDirectory() as directory:
-        for count in sizes:
-            outcome = run_fleet(fleet_of(scenario, count), work_dir=f'{directory}/n{count}',
-                                timeout=timeout)
-            failed = outcome.failures + [f for _, o in outcome.robots for f in o.failures]
-            missed = sum(o.metrics.get('missed_steps', 0) for _, o in outcome.robots)
-            rate = outcome.wall.get('active_steps_per_second')
-            if count == 1:
-                single = rate
-            ratio = rate / (count * single) if rate and single else None
-            rows.append((count, rate, outcome.wall.get('concurrent_steps_per_second'), ratio,
-                         outcome.wall['run_seconds'], missed, '; '.join(failed)[:70]))
-    lines = [f'fleet scale: {scenario_name}, {duration:g} s per robot, lock-step, 3 processes '
-             'per robot, each robot on its own clock',
-             '  robots  fleet steps/s  per robot  all running  of N x single  wall [s]  '
-             'missed  failures']
-    nan = float('nan')
-    for count, rate, together, ratio, wall, missed, failed in rows:
-        lines.append(f'  {count:6d}  {rate or nan:13.0f}  {(rate or nan) / count:9.0f}  '
-                     f'{together or nan:11.0f}  {ratio if ratio is not None else nan:13.2f}  '
-                     f'{wall:8.1f}  {missed:6d}  {failed or "-"}')
-    return lines
-
-
 def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float = 1800.0,
               work_dir: Optional[pathlib.Path] = None, record: Optional[pathlib.Path] = None,
               bag_per_robot: bool = False, in_process: bool = False,
               reference_rate: Optional[float] = None,
               domain_id: Optional[int] = None, rt_priority: int = 0,
-              timeline: Optional[launch.Timeline] = None,
+              timeline: Optional[Timeline] = None,
               record_in_nodes: bool = False) -> FleetOutcome:
     """
     Run a fleet: every robot's three nodes, in its namespace, together.
@@ -326,19 +284,19 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
     :param in_process: every node in this process, in one executor (else 3 processes per
         robot).
     :param reference_rate: real time: the reference's rate [Hz] (None: the control rate).
-    :param timeline: where the run's phases are marked (:class:`launch.Timeline`).
+    :param timeline: where the run's phases are marked (:class:`Timeline`).
     :param record_in_nodes: with ``record``, as processes: no recorder; every node writes
         what it publishes to its own bag (``<work_dir>/<robot>/own_bags/``), merged after the
         run into the fleet's bag (or each robot's): the loops carry no recorder's readers.
     :param domain_id: in-process only: the ROS domain (None: ROS_DOMAIN_ID).
     :param rt_priority: real time, as processes: every robot's nodes (and its recorder with
         ``bag_per_robot``) at the SCHED_FIFO priorities of a solo run on this base, the
-        monitors at theirs (0: normal; :func:`ismc_controller.tools.scheduling.resolve`).
+        monitors at theirs (0: normal; :func:`ismc_controller.launch.scheduling.resolve`).
     :return: the outcome; each robot's :class:`RunOutcome` is what a solo run returns.
     :raises RuntimeError: when ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is unset.
     :raises ValueError: on an empty fleet or one bag for mixed cmd_vel types.
     """
-    launch._require_discovery_range()
+    require_discovery_range()
     robots = list(robots)
     if not robots:
         raise ValueError('a fleet needs at least one robot')
@@ -366,26 +324,26 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                                                      fleet_ready[-1]))
     recorders = 1 if record is not None and not record_in_nodes else 0
     base = 0 if lockstep or in_process else rt_priority
-    priorities = {name: scheduling.priority_for(name, base) for name in launch.NODES}
+    priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     if bags and not record_in_nodes:
         priorities['extra_0'] = scheduling.priority_for('recorder', base)
-    context = launch._private_context(domain_id if in_process else None)
-    env = launch.ros_environment()
+    context = private_context(domain_id if in_process else None)
+    env = ros_environment()
     try:
-        executor = launch._executor('events', context)
+        executor = launch.make_executor('events', context)
         monitors, launchers, scenarios = [], [], []
         for robot in robots:
             # What the metrics need only: N monitors share this process (the bag, if any,
             # has the rest); with all topics they fell behind a 4-robot run and lost samples.
-            monitor = launch._monitor(robot.scenario, context, robot.namespace,
-                                      metrics_only=True, lockstep=lockstep)
+            monitor = launch.make_monitor(robot.scenario, context, robot.namespace,
+                                          metrics_only=True, lockstep=lockstep)
             executor.add_node(monitor)
             monitors.append(monitor)
             scenario = launch.prepare(robot.scenario, lockstep,
-                                      launch._odom_subscribers(monitor, recorders),
+                                      launch.odom_subscriber_count(monitor, recorders),
                                       reference_rate,
                                       None if in_process
-                                      else launch._cmd_subscribers(monitor, recorders))
+                                      else launch.cmd_subscriber_count(monitor, recorders))
             # Discovery among 3N + 2 participants on two cores takes longer than a solo
             # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
             wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT
@@ -399,31 +357,31 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             robot_dir.mkdir(parents=True, exist_ok=True)
             bag = None if record_in_nodes else bags.get(robot.namespace)
             if record_in_nodes:
-                scenario = launch.with_own_bags(scenario, own_dirs[robot.namespace])
+                scenario = with_own_bags(scenario, own_dirs[robot.namespace])
             if in_process:
-                extra = [] if bag is None else [launch.in_process_recorder(bag, scenario,
-                                                                           lockstep)]
-                launchers.append(launch._InProcess(scenario, lockstep, context, robot.namespace,
-                                                   executor, [], extra))
+                extra = [] if bag is None else [in_process_recorder(bag, scenario,
+                                                                    lockstep)]
+                launchers.append(launch.InProcessLauncher(
+                    scenario, lockstep, context, robot.namespace, executor, [], extra))
             else:
                 ready = [] if bag is None else [robot_dir / 'recorder_ready']
-                extra = [] if bag is None else [launch.recorder_command(
+                extra = [] if bag is None else [recorder_command(
                     bag, scenario, lockstep, robot.namespace, ready_file=ready[0])]
-                launchers.append(launch._Processes(scenario, lockstep, robot.namespace,
-                                                   robot_dir, extra, env, priorities,
-                                                   ready_files=ready, early_plant=False))
+                launchers.append(launch.ProcessLauncher(scenario, lockstep, robot.namespace,
+                                                        robot_dir, extra, env, priorities,
+                                                        ready_files=ready, early_plant=False))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
         fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep, fleet_ready)
         with scheduling.this_thread(scheduling.priority_for('monitor', base)):
-            wall_run, failures = launch._run_sequence(scenarios[0], combined, executor, fleet,
-                                                      lockstep, timeout, timeline)
+            wall_run, failures = launch.run_sequence(scenarios[0], combined, executor, fleet,
+                                                     lockstep, timeout, timeline)
         outcomes = []
         prefixes = tuple(f'{r.namespace}: ' for r in robots)
         shared = [f for f in failures if not f.startswith(prefixes)]
         for robot, scenario, monitor, launcher in zip(robots, scenarios, monitors, launchers):
             own = [f[len(robot.namespace) + 2:] for f in failures
                    if f.startswith(f'{robot.namespace}: ')]
-            outcome = launch._summarise(scenario, monitor, lockstep, wall_run, shared + own)
+            outcome = launch.summarise(scenario, monitor, lockstep, wall_run, shared + own)
             if in_process and launcher.plant is not None:
                 outcome.plant_counters = dict(launcher.plant.counters)
                 outcome.controller_counters = dict(launcher.controller.counters)

@@ -231,7 +231,7 @@ def fuzz_rows(bag: pathlib.Path, cases: int = 200, seed: int = 0) -> list:
     import numpy as np
 
     from ismc_controller.bag.recover import recover
-    from ismc_controller.tools.robustness import Row
+    from ismc_controller.faults.rows import Row
     rng = np.random.default_rng(seed)
     data = bag.read_bytes()
     failures: Dict[str, List[str]] = {kind: [] for kind in KINDS}

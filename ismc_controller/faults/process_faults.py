@@ -16,7 +16,7 @@
 Process faults (issue 9): a node of the loop killed, restarted or stopped mid-run.
 
 Each scenario runs the nodes as **processes** over DDS (as ``ismc_run`` does, the command
-lines of :mod:`ismc_controller.tools.launch`), case (b) at 100 Hz with stamped commands and
+lines of :mod:`ismc_controller.launch.runner`), case (b) at 100 Hz with stamped commands and
 the real-time command limits (4 m/s, 6 rad/s), an observer node in this process; a run
 (``run_<scenario>``) returns an :class:`Observed` — the observer's series, the instants of
 the faults, the logs' figures — and ``<scenario>_rows`` turns it into rows of
@@ -58,7 +58,7 @@ Timing figures vary with the load on the machine; the bounds are on states and c
 margins, never on how fast anything ran (the ``resumed_after_s`` rows, from the restart to
 the first tracking step — mostly DDS discovery — are reported, not bounded).  Usage:
 :func:`process_fault_rows` (the rows of all four, for ``make robustness``) or
-``python -m ismc_controller.tools.process_faults [--out DIR] [SCENARIO ...]``.
+``python -m ismc_controller.faults.process_faults [--out DIR] [SCENARIO ...]``.
 """
 
 from __future__ import annotations
@@ -78,11 +78,16 @@ import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.core.faults import FaultParams
+from ismc_controller.faults.rows import Row
+from ismc_controller.launch import runner as launch
+from ismc_controller.launch.environment import (DISCOVERY_VARIABLE, require_discovery_range,
+                                                ros_environment)
+from ismc_controller.launch.processes import (node_command, NODES, spawn_node, stop_processes,
+                                              write_params_file)
+from ismc_controller.launch.recording import recorder_command
 from ismc_controller.system import contract
 from ismc_controller.system.fault_simulation import simulate_faults
 from ismc_controller.system.scenarios import presets, Scenario
-from ismc_controller.tools import launch
-from ismc_controller.tools.robustness import Row
 
 RATE = 100.0             # [Hz] the control rate of every scenario
 MATCH_TIMEOUT = 30.0     # [s] wall: processes start and discover each other on a loaded host
@@ -186,36 +191,36 @@ class _Loop:
 
     def __init__(self, scenario_: Scenario, lockstep: bool, work_dir: pathlib.Path,
                  recorder: Optional[pathlib.Path] = None) -> None:
-        from ismc_controller.tools.launch import _executor, _private_context
+        from ismc_controller.launch.environment import private_context
+        from ismc_controller.launch.runner import make_executor
         self.lockstep = lockstep
         self.work_dir = work_dir
-        self.context = _private_context()
+        self.context = private_context()
         self.observer = _observer(self.context)
-        self.executor = _executor('events', self.context)
+        self.executor = make_executor('events', self.context)
         self.executor.add_node(self.observer)
         # The controller, the observer (and the recorder) read odom: the plant waits for them.
         self.scenario = launch.prepare(scenario_, lockstep, 2 + (recorder is not None))
-        self.params_file = launch.write_params_file(self.scenario,
-                                                    work_dir / 'parameters.yaml')
+        self.params_file = write_params_file(self.scenario,
+                                             work_dir / 'parameters.yaml')
         self.recorder = recorder
         self.processes: Dict[str, subprocess.Popen] = {}
         self.logs: Dict[str, pathlib.Path] = {}
         self._handles: list = []
 
     def start(self, name: str, log_name: Optional[str] = None) -> None:
-        """Start one node (``recorder`` or a name of :data:`launch.NODES`) as a process."""
+        """Start one node (``recorder`` or a name of :data:`NODES`) as a process."""
         if name == 'recorder':
-            command = launch.recorder_command(self.recorder, self.scenario, self.lockstep)
+            command = recorder_command(self.recorder, self.scenario, self.lockstep)
         else:
-            command = launch.node_command(launch.NODES[name], self.params_file, self.lockstep)
+            command = node_command(NODES[name], self.params_file, self.lockstep)
         log = self.work_dir / f'{log_name or name}.log'
         handle = open(log, 'w', encoding='utf-8')
         self._handles.append(handle)
         self.logs[log_name or name] = log
-        env = launch.ros_environment()
+        env = ros_environment()
         env.setdefault(*TRANSPORTS)
-        self.processes[name] = subprocess.Popen(
-            command, env=env, stdout=handle, stderr=subprocess.STDOUT, start_new_session=True)
+        self.processes[name] = spawn_node(command, handle, env)
 
     def kill(self, name: str) -> int:
         """SIGKILL one node's process group; return the system time of the kill [ns]."""
@@ -255,19 +260,20 @@ class _Loop:
         (both announce themselves at start-up); the old observer learnt of a restarted
         controller 1-3 s after the plant did (measured), and missed its first steps.
         """
-        from ismc_controller.tools.launch import _executor, _private_context
+        from ismc_controller.launch.environment import private_context
+        from ismc_controller.launch.runner import make_executor
         data = self.observer.data
         self.observer.destroy_node()
         self.context.try_shutdown()
-        self.context = _private_context()
+        self.context = private_context()
         self.observer = _observer(self.context, data)
-        self.executor = _executor('events', self.context)
+        self.executor = make_executor('events', self.context)
         self.executor.add_node(self.observer)
 
     def close(self) -> Dict[str, Optional[int]]:
         """Stop what is left (SIGINT, then SIGKILL), close the logs; return the exit codes."""
-        codes = launch.stop_processes({n: p for n, p in self.processes.items()
-                                       if p.poll() is None})
+        codes = stop_processes({n: p for n, p in self.processes.items()
+                                if p.poll() is None})
         for handle in self._handles:
             handle.close()
         self.observer.destroy_node()
@@ -716,7 +722,7 @@ def plain(rows: Sequence[Row]) -> List[Row]:
 def process_fault_rows(work_dir: Optional[pathlib.Path] = None,
                        names: Sequence[str] = tuple(SCENARIOS)) -> List[Row]:
     """Return the rows of the process-fault scenarios (``make robustness``'s)."""
-    launch._require_discovery_range()
+    require_discovery_range()
     root = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_process_faults_'))
     rows: List[Row] = []
     for name in names:
@@ -729,7 +735,7 @@ def process_fault_rows(work_dir: Optional[pathlib.Path] = None,
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the scenarios, print the rows, write them as JSON; 1 if a bound failed."""
-    from ismc_controller.tools.robustness import table
+    from ismc_controller.faults.rows import table
     parser = argparse.ArgumentParser(prog='process_faults', description=__doc__.split('\n')[1])
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/process_faults'))
     parser.add_argument('scenarios', nargs='*', metavar='SCENARIO',
@@ -739,7 +745,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if unknown:
         parser.error(f'unknown scenario(s) {", ".join(unknown)}: choose from '
                      f'{", ".join(SCENARIOS)}')
-    os.environ.setdefault(launch.DISCOVERY_VARIABLE, 'LOCALHOST')
+    os.environ.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
     rows = process_fault_rows(args.out, args.scenarios or tuple(SCENARIOS))
     (args.out / 'process_faults.json').write_text(
         json.dumps([row.to_json() for row in rows], indent=1) + '\n', encoding='utf-8')

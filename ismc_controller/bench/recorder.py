@@ -25,7 +25,7 @@ own writer (zstd chunks).  Afterwards the bag is read and each stage counted; th
 the highest rate the sender reached in a stage such that it and every slower one arrived
 complete.
 
-``python -m ismc_controller.tools.bench_recorder send TOPIC --rates R ... --seconds S`` and
+``python -m ismc_controller.bench.recorder send TOPIC --rates R ... --seconds S`` and
 ``... bare OUTPUT TOPIC`` are the two processes; :func:`sustained` runs one measurement.
 """
 
@@ -153,7 +153,8 @@ def sustained(work: pathlib.Path, receiver: str, rates: List[int],
     :param seconds: the length of each stage.
     :return: the highest rate reached with nothing lost up to it, or None (nothing complete).
     """
-    from ismc_controller.tools.launch import ros_environment, stop_processes
+    from ismc_controller.launch.environment import ros_environment
+    from ismc_controller.launch.processes import stop_processes
     work.mkdir(parents=True, exist_ok=True)
     bag = work / 'recorded.mcap'
     if receiver == 'package':
@@ -161,7 +162,7 @@ def sustained(work: pathlib.Path, receiver: str, rates: List[int],
                    '-p', f'output:={bag}', '-p', f'topics:=[{TOPIC}]', '-p',
                    'compression:=zstd']
     else:
-        command = [sys.executable, '-m', 'ismc_controller.tools.bench_recorder', 'bare',
+        command = [sys.executable, '-m', 'ismc_controller.bench.recorder', 'bare',
                    str(bag), TOPIC]
     env = ros_environment()
     with open(work / 'receiver.log', 'w', encoding='utf-8') as log:
@@ -169,7 +170,7 @@ def sustained(work: pathlib.Path, receiver: str, rates: List[int],
                                    start_new_session=True)
         try:
             sender = subprocess.run(
-                [sys.executable, '-m', 'ismc_controller.tools.bench_recorder', 'send', TOPIC,
+                [sys.executable, '-m', 'ismc_controller.bench.recorder', 'send', TOPIC,
                  '--rates', *map(str, rates), '--seconds', str(seconds)],
                 env=env, capture_output=True, text=True, timeout=600)
         finally:

@@ -63,7 +63,7 @@ class Viewer:
 
     def stop(self) -> Optional[int]:
         """Stop it (SIGINT, then SIGKILL); return its exit code."""
-        from ismc_controller.tools.launch import stop_processes
+        from ismc_controller.launch.processes import stop_processes
         return stop_processes({'ismc_foxglove': self.process})['ismc_foxglove']
 
 
@@ -91,7 +91,7 @@ def start_viewer(port: int, host: str, scenario: Scenario, lockstep: bool,
     :raises RuntimeError: if it exits or does not listen within :data:`START_TIMEOUT` (the
         message quotes the end of its log: a port in use, most often).
     """
-    from ismc_controller.tools.launch import ros_environment
+    from ismc_controller.launch.environment import ros_environment
     log_dir.mkdir(parents=True, exist_ok=True)
     log = log_dir / 'ismc_foxglove.log'
     if port == 0:
@@ -150,7 +150,7 @@ def bench_viewer(scenario: Scenario, repeat: int, directory: pathlib.Path) -> Di
     :return: {layout: [steps/s per run]}, and under ``'received'`` the messages per second
         the client got in each run with it.
     """
-    from ismc_controller.tools.launch import run_processes
+    from ismc_controller.launch.runner import run_processes
     results: Dict[str, list] = {'no viewer': [], 'bridge, no client': [],
                                 'bridge + client on every channel': [], 'received': []}
     for index in range(repeat):

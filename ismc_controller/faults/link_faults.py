@@ -24,7 +24,7 @@ so the relay stands in for the network between two hosts.  The grid: d ∈ {0, 1
 p ∈ {0, 1, 5} %, the direct run without relay (the baseline of the same session), and
 further delays (10, 50, 100 ms, no loss) to find where the loop stops being useful.
 
-What each run yields (rows of :class:`~ismc_controller.tools.robustness.Row`, fault
+What each run yields (rows of :class:`~ismc_controller.faults.suite.Row`, fault
 ``link``): RMS of the position error over [3, 10] s [mm], max|s1|, max|s2|, the controller's
 guard trips (the ERROR line it logs at each trip, unthrottled: an exact count), the share of
 the odometry the controller answered (``ismc/tracking_error`` samples / odometry delivered by
@@ -45,7 +45,7 @@ every level; with d ≤ 1 ms and p ≤ 1 %: RMS within 2× the direct run (a lin
 not cost tracking); above ``max_odom_age``: the controller answers no odometry (it holds
 rather than tracking on stale data).  The other figures are reported.
 
-Usage: ``python -m ismc_controller.tools.link_faults [--out DIR] [--quick]`` (``--quick``:
+Usage: ``python -m ismc_controller.faults.link_faults [--out DIR] [--quick]`` (``--quick``:
 the direct run, 0/0 through the relay, 5 ms × 1 % and 100 ms; real time takes its 10 s per
 run, about 15 s each with start-up).
 """
@@ -64,8 +64,8 @@ import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.core.link import LinkParams
+from ismc_controller.faults.rows import Row, table
 from ismc_controller.system.scenarios import presets, Scenario
-from ismc_controller.tools.robustness import Row, table
 
 RATE = 100.0                                  # [Hz] the loop's rate here
 DELAYS = (0.0, 0.001, 0.005, 0.020)           # [s] one way
@@ -161,8 +161,8 @@ def run_link(delay: Optional[float], loss: float = 0.0, *, told: bool = False,
     :param timeout: wall-clock limit [s].
     :return: the run's figures.
     """
-    from ismc_controller.tools.launch import run_processes
-    from ismc_controller.tools.robustness import with_relay
+    from ismc_controller.launch.relays import with_relay
+    from ismc_controller.launch.runner import run_processes
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_link_'))
     link = None if delay is None else LinkParams(delay=delay, loss_probability=loss, seed=seed)
     # Stamped commands in the direct run too: the runs differ by the link only.
@@ -220,7 +220,7 @@ def rows(runs: Sequence[LinkRun], max_odom_age: float = 0.05) -> List[Row]:
     :param runs: the runs, the direct one among them.
     :param max_odom_age: the controller's ``max_odom_age`` [s] (its default).
     """
-    from ismc_controller.tools.launch import REAL_TIME_LIMITS
+    from ismc_controller.launch.runner import REAL_TIME_LIMITS
     bounds = spec_bounds()
     direct = next((run for run in runs if run.delay is None), None)
     base = _rms(direct)
@@ -366,7 +366,7 @@ def summary_table(runs: Sequence[LinkRun]) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the grid; write link_faults.json and the tables; 1 if a bound failed."""
-    from ismc_controller.tools import scheduling
+    from ismc_controller.launch import scheduling
     parser = argparse.ArgumentParser(prog='link_faults', description=__doc__.split('\n')[1])
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/link_faults'))
     parser.add_argument('--quick', action='store_true', help='four runs instead of 18')

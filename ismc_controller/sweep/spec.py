@@ -199,7 +199,7 @@ def column_name(name: str, where: str = 'spec') -> str:
                          f'controller.m1, or one of {", ".join(ALIASES)})')
 
 
-def _coerce(column: str, value: Any, where: str) -> Any:
+def coerce_value(column: str, value: Any, where: str) -> Any:
     field_spec = parameter_columns()[column]
     if field_spec.value_type is str:
         if not isinstance(value, str) or value not in (field_spec.choices or (value,)):
@@ -233,7 +233,7 @@ def _parse_axis(where: str, name: str, entry: Any) -> Axis:
     if kind == 'values':
         if not isinstance(arguments, list) or not arguments:
             raise SweepSpecError(f'{here}: expected a non-empty list')
-        return Axis(column, kind, tuple(_coerce(column, v, here) for v in arguments))
+        return Axis(column, kind, tuple(coerce_value(column, v, here) for v in arguments))
     if kind not in ('linspace',) + RANDOM_KINDS:
         raise SweepSpecError(f'{where}: {name}: unknown kind {kind!r} (known: '
                              f'{", ".join(GRID_KINDS + RANDOM_KINDS)})')
@@ -249,7 +249,7 @@ def _parse_axis(where: str, name: str, entry: Any) -> Axis:
         if int(count) != count or count < 1:
             raise SweepSpecError(f'{here}: the count must be a positive integer, got {count!r}')
         values = np.linspace(low, high, int(count)).tolist()
-        return Axis(column, kind, tuple(_coerce(column, v, here) for v in values))
+        return Axis(column, kind, tuple(coerce_value(column, v, here) for v in values))
     a, b = (float(v) for v in arguments)
     if kind == 'normal' and b < 0:
         raise SweepSpecError(f'{here}: the standard deviation must be >= 0, got {b}')
@@ -259,7 +259,7 @@ def _parse_axis(where: str, name: str, entry: Any) -> Axis:
         raise SweepSpecError(f'{here}: log-uniform needs low > 0, got {a}')
     if kind != 'normal':
         for bound in (a, b):
-            _coerce(column, bound, here)
+            coerce_value(column, bound, here)
     return Axis(column, kind, arguments=(a, b))
 
 
@@ -271,7 +271,7 @@ def _parse_set(where: str, entry: Any) -> Dict[str, Any]:
     out = {}
     for name, value in entry.items():
         column = column_name(str(name), f'{where}: set')
-        out[column] = _coerce(column, value, f'{where}: set')
+        out[column] = coerce_value(column, value, f'{where}: set')
     return out
 
 

@@ -54,12 +54,13 @@ def generate(path: pathlib.Path, duration: float, rate: float) -> pathlib.Path:
     from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
     from ismc_controller.bag.columns import pack_columns
     from ismc_controller.bag.writer import BagWriter
+    from ismc_controller.launch.recording import run_context
+    from ismc_controller.launch.runner import prepare
     from ismc_controller.ros.qos import bag_qos
     from ismc_controller.ros.recorder_node import KNOWN_TOPICS
     from ismc_controller.system import contract
     from ismc_controller.system.scenarios import presets
     from ismc_controller.system.simulation import simulate
-    from ismc_controller.tools.launch import prepare, run_context
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
