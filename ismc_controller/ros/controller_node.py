@@ -52,7 +52,12 @@ over (:mod:`ismc_controller.core.latency`, with its error bound and the ROS-free
 3.6 mm at 200 Hz with one period of delay, against 3.5 mm lock-step and 16.1 mm
 unpredicted).  ``prediction_twist: command`` predicts from the commands alone, for odometry
 without a twist.
-``ismc/tracking_error`` stays the error at tk (what the metrics compare).
+``ismc/tracking_error`` stays the error at tk (what the metrics compare).  With
+``use_applied_command`` the integral is corrected by what the robot reports it applied
+(``sim_plant/applied_cmd``, (P2)).  The estimates and their bookkeeping (T̂, the compute time, the
+commands sent, the law time, the applied reports) are ROS-free:
+:class:`~ismc_controller.core.command_timing.LatencyPredictor` and
+:class:`~ismc_controller.core.command_timing.IntegralCorrector`; this node feeds them.
 
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
 controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
@@ -74,18 +79,15 @@ resets the law (logged).  On shutdown a zero command is published.
 
 from __future__ import annotations
 
-import collections
-import itertools
-import math
 import time
 from typing import Dict, Optional, Set, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from ismc_controller.core.command_timing import (IntegralCorrector, LatencyPredictor,
+                                                 law_interval)
 from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
                                               tracking_error)
-from ismc_controller.core.latency import (input_gain, integral_correction, latch_periods,
-                                          predict_pose)
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -108,9 +110,6 @@ from rclpy.node import Node
 # References (and odometry waiting for its reference) kept for lock-step matching; older
 # stamps are pruned as steps are computed, and the buffers never exceed this many entries.
 _MAX_BUFFERED = 200
-# Real time: the longest delay, in robot ticks, the predictor models (a longer one is held at
-# it; odometry older than max_odom_age is skipped anyway).
-_MAX_LATCH_PERIODS = 8
 
 
 class IsmcControllerNode(OwnBagNode, Node):
@@ -178,14 +177,10 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._fault: Optional[str] = None          # why the guard tripped, while it holds
         self._fault_since: Optional[int] = None    # odometry stamp from which it may clear
         self._last_law_time: Optional[int] = None  # the instant the last step was for [ns]
-        self._compute_time = 0.0                   # running mean, odometry receipt → command
-        self._sent = collections.deque(maxlen=_MAX_LATCH_PERIODS)  # real time: commands sent
-        self._last_odom_stamp: Optional[int] = None
-        self._period_estimate: Optional[float] = None  # the robot's tick period [s]
-        # Real time: what the robot reports it applied, (tick ns, (v, w)), and the law's
-        # intervals not yet corrected by it, (law time ns, command, Hg) (core/latency.py, P2).
-        self._applied: collections.deque = collections.deque(maxlen=256)
-        self._intervals: collections.deque = collections.deque(maxlen=256)
+        # Real time (core/command_timing.py): the commands sent, the tick period and compute
+        # time (when a command takes effect), and what the robot reports it applied (P2).
+        self._predictor = LatencyPredictor()
+        self._corrector = IntegralCorrector()
         self._cmd_matched = False                  # cmd_vel has had a matched subscriber
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
@@ -218,6 +213,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         return self._latest_reference_stamp
 
     def _on_odom(self, data: bytes) -> None:
+        """Decode the odometry, refuse what is unusable, and answer it in the run's time mode."""
         try:
             odom = wire.read_odometry(data)
         except ValueError as exc:
@@ -239,33 +235,43 @@ class IsmcControllerNode(OwnBagNode, Node):
             return
         self._last_odom_receipt = self._now_ns()
         if self._options.lockstep:
-            self._last_usable_odom = self._last_odom_receipt
-            reference = self._references.get(stamp)
-            if stamp in self._refused_references:
-                # Its reference was refused: answer the step with the last safe command.
-                self._refused_references.discard(stamp)
-                self._publish_command(*self._safe_command, stamp)
-                return
-            if reference is None:
-                self._pending[stamp] = pose
-                if len(self._pending) > _MAX_BUFFERED:  # the reference publisher is gone
-                    del self._pending[min(self._pending)]
-                return
-            self._compute(stamp, pose, reference)
+            self._step_lockstep(stamp, pose)
+        else:
+            self._step_real_time(odom, pose)
+
+    def _step_lockstep(self, stamp: int, pose) -> None:
+        """
+        Answer the odometry at ``stamp`` with the reference of the same stamp.
+
+        If that reference has not come yet the pose waits for it (:meth:`_on_reference`
+        answers then); if it was refused, the last safe command answers the step.
+        """
+        self._last_usable_odom = self._last_odom_receipt
+        reference = self._references.get(stamp)
+        if stamp in self._refused_references:
+            # Its reference was refused: answer the step with the last safe command.
+            self._refused_references.discard(stamp)
+            self._publish_command(*self._safe_command, stamp)
             return
+        if reference is None:
+            self._pending[stamp] = pose
+            if len(self._pending) > _MAX_BUFFERED:  # the reference publisher is gone
+                del self._pending[min(self._pending)]
+            return
+        self._compute(stamp, pose, reference)
+
+    def _step_real_time(self, odom: wire.OdometryFields, pose) -> None:
+        """
+        Answer the odometry now, with the newest reference moved to its stamp.
+
+        Skipped when too old or on another clock; the robot is held while no cmd_vel reader is
+        matched, while the tick period is unknown (prediction) or without a fresh reference.
+        With ``latency_compensation: predict`` the law runs for the tick its command takes
+        effect at (:meth:`_step_predicted`).
+        """
+        stamp = odom.stamp
         age = seconds(self._last_odom_receipt - stamp)
-        if abs(age) > self._options.odom_timeout:
-            # Stamped on another clock (or very late): the stale check holds the robot.
-            self.counters['rejected_odom'] += 1
-            self.get_logger().warning(
-                f'odometry stamp is {age:+.3f} s from the clock of this node (more than '
-                f'odom_timeout {self._options.odom_timeout} s): not used; are the plant and '
-                'the controller on one clock (use_sim_time, NTP)?', throttle_duration_sec=1.0)
-            return
-        if age > self._options.max_odom_age:
-            self.counters['late_odom'] += 1
-            self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
-                                      f'max_odom_age): skipped', throttle_duration_sec=1.0)
+        if not self._odometry_timely(age):
             return
         self._last_usable_odom = self._last_odom_receipt
         if not self._cmd_matched and self._cmd_pub.get_subscription_count() < 1:
@@ -277,7 +283,7 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._stop_tracking()
             return
         self._cmd_matched = True  # asked once per run, not on every odometry message
-        period = self._tick_period(stamp)
+        period = self._predictor.observe_stamp(stamp)
         predict = self._options.latency_compensation == 'predict'
         if predict and period is None:
             # The first odometry: the robot's tick period is not known yet, so when this
@@ -285,48 +291,88 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._stop_tracking()
             self._publish_command(0.0, 0.0, stamp)
             return
-        reference = self._latest_reference
-        offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
-        misaligned = offset is not None and abs(offset) > self._options.reference_timeout
-        if reference is None or misaligned or self._reference_stale(self._last_odom_receipt):
-            if misaligned:
-                self.counters['reference_misaligned'] += 1
-            if not self._reference_missing and reference is not None:
-                # A reference had come and gone (not the start-up wait): counted once per
-                # outage, and diagnostics WARN until tracking restarts.
-                self._reference_missing = True
-                self.counters['reference_stale_events'] += 1
-                self._publish_diagnostics()
-            self.get_logger().warning(
-                'no fresh reference' + ('' if offset is None else
-                                        f' (its stamp is {offset:+.3f} s from the odometry)')
-                + ': zero command, integral reset', throttle_duration_sec=1.0)
-            # As for stale odometry: the robot stops, and the integral must not later cover
-            # the gap with a uc that was never applied.
-            self._stop_tracking()
-            self._publish_command(0.0, 0.0, stamp)
+        offset = self._reference_offset(stamp)
+        if offset is None:
             return
+        reference = self._latest_reference
         aligned = propagate(reference, offset)
         if not predict:
             self._compute(stamp, pose, aligned)
             return
-        latency = max(age, 0.0) + self._compute_time + self._options.command_transport
-        periods = latch_periods(latency, period, _MAX_LATCH_PERIODS)
-        sent = list(self._sent)
-        in_force = sent[-periods] if len(sent) >= periods else (0.0, 0.0)
-        pending = sent[len(sent) - periods + 1:] if periods > 1 else []
-        twist = (odom.vx, odom.vy, odom.wz)
-        if self._options.prediction_twist == 'command' or not all(map(math.isfinite, twist)) \
-                or (twist == (0.0, 0.0, 0.0) and in_force != (0.0, 0.0)):
-            # No usable twist (an odometry that leaves it empty reads exactly zero while the
-            # robot is commanded to move): predict from the commands alone.
-            twist = (in_force[0], 0.0, in_force[1])
-        lead = periods * period
-        moved = predict_pose(pose, twist, pending, in_force, period)
-        law_time = stamp + int(round(lead * 1e9))
-        self._correct_integral(law_time)
-        self._compute(stamp, moved, propagate(reference, offset + lead), law_time=law_time,
-                      measured=tracking_error(pose, aligned))
+        self._step_predicted(odom, pose, age, reference, offset, aligned)
+
+    def _odometry_timely(self, age: float) -> bool:
+        """
+        Return whether odometry ``age`` s old on arrival may be used (real time); log if not.
+
+        Stamped on another clock (or very late, beyond ``odom_timeout``): refused, and the
+        stale check holds the robot.  Older than ``max_odom_age``: skipped, the robot holds
+        the last command.
+        """
+        if abs(age) > self._options.odom_timeout:
+            self.counters['rejected_odom'] += 1
+            self.get_logger().warning(
+                f'odometry stamp is {age:+.3f} s from the clock of this node (more than '
+                f'odom_timeout {self._options.odom_timeout} s): not used; are the plant and '
+                'the controller on one clock (use_sim_time, NTP)?', throttle_duration_sec=1.0)
+            return False
+        if age > self._options.max_odom_age:
+            self.counters['late_odom'] += 1
+            self.get_logger().warning(f'odometry {age * 1e3:.1f} ms old on arrival (> '
+                                      f'max_odom_age): skipped', throttle_duration_sec=1.0)
+            return False
+        return True
+
+    def _reference_offset(self, stamp: int) -> Optional[float]:
+        """
+        Return tk − tr [s] of the reference held for the odometry at ``stamp`` (real time).
+
+        None when there is no fresh reference within ``reference_timeout`` of the stamp:
+        then the robot has been stopped here (zero command, integral reset), the outage
+        counted once and logged.
+        """
+        reference = self._latest_reference
+        offset = None if reference is None else seconds(stamp - self._latest_reference_stamp)
+        misaligned = offset is not None and abs(offset) > self._options.reference_timeout
+        if not (reference is None or misaligned
+                or self._reference_stale(self._last_odom_receipt)):
+            return offset
+        if misaligned:
+            self.counters['reference_misaligned'] += 1
+        if not self._reference_missing and reference is not None:
+            # A reference had come and gone (not the start-up wait): counted once per
+            # outage, and diagnostics WARN until tracking restarts.
+            self._reference_missing = True
+            self.counters['reference_stale_events'] += 1
+            self._publish_diagnostics()
+        self.get_logger().warning(
+            'no fresh reference' + ('' if offset is None else
+                                    f' (its stamp is {offset:+.3f} s from the odometry)')
+            + ': zero command, integral reset', throttle_duration_sec=1.0)
+        # As for stale odometry: the robot stops, and the integral must not later cover
+        # the gap with a uc that was never applied.
+        self._stop_tracking()
+        self._publish_command(0.0, 0.0, stamp)
+        return None
+
+    def _step_predicted(self, odom: wire.OdometryFields, pose, age: float,
+                        reference: ReferenceSample, offset: float, aligned) -> None:
+        """
+        Run the law for the tick the command will take effect at (core/command_timing.py).
+
+        :param odom: the odometry (its stamp tk and body twist).
+        :param pose: its pose.
+        :param age: its age on arrival [s].
+        :param reference: the reference held, stamped tr.
+        :param offset: tk − tr [s].
+        :param aligned: the reference moved to tk (for the tracking error published).
+        """
+        prediction = self._predictor.predict(
+            odom.stamp, pose, (odom.vx, odom.vy, odom.wz), age, self._options.command_transport,
+            use_measured_twist=self._options.prediction_twist != 'command')
+        self._correct_integral(prediction.law_time)
+        self._compute(odom.stamp, prediction.pose, propagate(reference, offset + prediction.lead),
+                      law_time=prediction.law_time, measured=tracking_error(pose, aligned))
 
     def _refuse_odometry(self, exc: ValueError, stamp: int) -> None:
         self.counters['rejected_odom'] += 1
@@ -334,52 +380,20 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._publish_command(*self._safe_command, stamp)
 
     def _on_applied(self, data: bytes) -> None:
+        """Record what the robot reports it applied (real time; sim_plant/applied_cmd)."""
         try:
             applied = wire.read_twist_stamped(data)
         except ValueError:
             return  # what it says was applied is unknown: the integral stays uncorrected
-        command = (applied.vx, applied.wz)
-        if not all(map(math.isfinite, command)):
-            return
-        stamp = applied.stamp
-        if self._applied and stamp < self._applied[-1][0]:
-            self._applied.clear()  # the plant restarted
-        self._applied.append((stamp, command))
+        self._corrector.record_applied(applied.stamp, (applied.vx, applied.wz))
 
     def _correct_integral(self, law_time: int) -> None:
-        """
-        Correct the integral for the intervals the robot's reports now cover (P2).
-
-        An interval [L_j, L_{j+1}) is corrected once a reported tick has reached L_j: the
-        command latched then is held to L_{j+1}, as the prediction assumes.
-        """
-        if not self._options.use_applied_command or not self._applied or not self.law.started:
+        """Correct the integral for the intervals the robot's reports now cover (P2)."""
+        if not self._options.use_applied_command or not self.law.started:
             return
-        applied = self._applied
-        while self._intervals and self._intervals[0][0] <= applied[-1][0]:
-            start, command, gain = self._intervals.popleft()
-            end = self._intervals[0][0] if self._intervals else law_time
-            # Reports from the last tick at or before start on (few: usually one or two).
-            while len(applied) > 1 and applied[1][0] <= start:
-                applied.popleft()
-            delta = integral_correction(start, end, command, gain,
-                                        list(itertools.islice(applied, 0, 8)))
-            if delta != (0.0, 0.0):
-                self.counters['integral_corrections'] += 1
-                self.law.adjust_integral(delta)
-
-    def _tick_period(self, stamp: int) -> Optional[float]:
-        """Update and return the estimate of the robot's tick period from odometry stamps."""
-        last, self._last_odom_stamp = self._last_odom_stamp, stamp
-        if last is None:
-            return self._period_estimate
-        interval = seconds(stamp - last)
-        if 0.0 < interval <= 0.2:
-            if self._period_estimate is None:
-                self._period_estimate = interval
-            else:
-                self._period_estimate += 0.05 * (interval - self._period_estimate)
-        return self._period_estimate
+        for delta in self._corrector.due(law_time):
+            self.counters['integral_corrections'] += 1
+            self.law.adjust_integral(delta)
 
     def _on_reference(self, data: bytes) -> None:
         try:
@@ -439,7 +453,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         :param pose: the pose the law sees.
         :param reference: the reference the law sees.
         :param law_time: the instant the law is evaluated for (real time with prediction:
-            stamp + L̂); None: the stamp.
+            stamp + n·T̂, (C4) of core/command_timing.py); None: the stamp.
         :param measured: the tracking error at the stamp, published instead of the law's
             (with prediction); None: the law's.
         """
@@ -462,12 +476,10 @@ class IsmcControllerNode(OwnBagNode, Node):
             if not self._fault_cleared(stamp):
                 self._publish_command(0.0, 0.0, stamp)
                 return
-        dt = 0.0 if (self._last_stamp is None or not self.law.started) \
-            else seconds(law_time - self._last_law_time)
-        if dt < 0.0:  # a shorter lead than last time cannot move the law back in time
-            dt = 0.0
+        new_start = self._last_stamp is None or not self.law.started
+        dt = law_interval(None if new_start else self._last_law_time, law_time)
         if not self.law.started:
-            self._intervals.clear()  # a new t0: nothing before it is corrected
+            self._corrector.restart()  # a new t0: nothing before it is corrected
         try:
             out = self.law.step(pose, reference, dt)
         except ValueError as exc:
@@ -487,10 +499,17 @@ class IsmcControllerNode(OwnBagNode, Node):
         for old in [k for k in self._pending if k < stamp]:
             del self._pending[old]
         self._safe_command = (out.v, out.w)
-        if not self._options.lockstep and (dt > 0.0 or not self._intervals):
-            self._intervals.append((law_time, (out.v, out.w), input_gain(out.error)))
+        if not self._options.lockstep:
+            self._corrector.record_step(law_time, (out.v, out.w), out.error, dt)
         if measured is not None:
             out = out._replace(error=measured)
+        self._publish_step(stamp, out)
+        if not self._options.lockstep and self._last_odom_receipt is not None:
+            self._predictor.record_compute_time(
+                seconds(self._now_ns() - self._last_odom_receipt))
+
+    def _publish_step(self, stamp: int, out: ControlOutput) -> None:
+        """Publish a step's command and internals, in the order its time mode wants."""
         if self._options.lockstep:
             # Internals first: once cmd_vel is out the plant moves on, and a recorder should
             # already have this step's internals.
@@ -502,9 +521,6 @@ class IsmcControllerNode(OwnBagNode, Node):
             # command latency of every step.
             self._publish_command(out.v, out.w, stamp)
             self._publish_internals(stamp, out)
-        if not self._options.lockstep and self._last_odom_receipt is not None:
-            spent = seconds(self._now_ns() - self._last_odom_receipt)
-            self._compute_time += 0.1 * (spent - self._compute_time)
 
     def _guard_trips(self, stamp: int, out: ControlOutput) -> bool:
         bound = self._options.surface_guard
@@ -539,7 +555,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         self.law.reset()
         self._last_stamp = None
         self._safe_command = (0.0, 0.0)
-        self._intervals.clear()
+        self._corrector.restart()
 
     def _on_watchdog(self) -> None:
         if self._last_usable_odom is None:
@@ -581,7 +597,7 @@ class IsmcControllerNode(OwnBagNode, Node):
             return
         self._send_command(data)
         if not self._options.lockstep:
-            self._sent.append((float(v), float(w)))
+            self._predictor.record_sent((v, w))
 
     def _flush_unsent(self) -> None:
         """
