@@ -27,7 +27,7 @@ setup(
     # Two import packages in one distribution: ismc_controller (with ismc_controller.bag)
     # and sim_plant.
     packages=find_packages(exclude=['test']),
-    # The Fast DDS profile the run launcher gives its processes (tools/launch.py).
+    # The Fast DDS profile the run launcher gives its processes (launch/).
     package_data={'ismc_controller.ros': ['fastdds_profiles.xml', 'fastdds_localhost.xml']},
     data_files=[
         # The ament index marker: lets ament_index_python find share/ismc_controller.

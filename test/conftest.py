@@ -34,7 +34,7 @@ if not os.environ.get('ROS_DOMAIN_ID'):
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
 # The test process's own participants (in-process nodes, the runs' monitors) get the Fast DDS
 # profile the runs' node processes get, before anything creates one: with Fast DDS's default
-# first announcements a node process found them only 3 s later (tools/launch.adopt_profile).
+# first announcements a node process found them only 3 s later (launch/environment.adopt_profile).
 try:
     from ismc_controller.launch.environment import adopt_profile
 except ImportError:   # the package is not importable: the tests say so themselves

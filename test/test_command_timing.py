@@ -60,7 +60,7 @@ def test_tick_period_follows_the_intervals_with_a_running_mean():
 
 
 @pytest.mark.parametrize('interval_ns', [0, -3 * MS, 201 * MS], ids=['repeated', 'backwards',
-                                                                      'gap'])
+                                                                     'gap'])
 def test_tick_period_ignores_what_is_no_period(interval_ns):
     predictor = predictor_with(sent=[])
     assert predictor.observe_stamp(5 * MS + interval_ns) == pytest.approx(0.005, abs=1e-15)
@@ -160,7 +160,7 @@ def test_the_predictor_refuses_to_model_no_delay():
     (None, 7 * MS, 0.0), (5 * MS, 10 * MS, 0.005), (10 * MS, 10 * MS, 0.0),
     (15 * MS, 10 * MS, 0.0)], ids=['t0', 'forwards', 'same', 'backwards'])
 def test_the_law_integrates_between_its_instants_never_backwards(previous, law_time,
-                                                                  expected):
+                                                                 expected):
     assert law_interval(previous, law_time) == expected
 
 

@@ -116,7 +116,7 @@ def test_diff_drive_lockstep_is_bit_identical_to_the_simulation(name):
 def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs, tmp_path):
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
     lockstep = run_in_process(short)
-    # With the scheduling ismc_run uses (SCHED_FIFO where permitted; tools/scheduling.py).
+    # With the scheduling ismc_run uses (SCHED_FIFO where permitted; launch/scheduling.py).
     from ismc_controller.launch.scheduling import resolve
     priority = resolve('auto', True)[0]
 

@@ -65,6 +65,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.core.link import LinkParams
 from ismc_controller.faults.rows import Row, table
+from ismc_controller.system import contract
 from ismc_controller.system.scenarios import presets, Scenario
 
 RATE = 100.0                                  # [Hz] the loop's rate here
@@ -373,7 +374,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--rt-priority', default='auto',
                         help='auto (default), off or 1-98, as ismc_run')
     args = parser.parse_args(argv)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    contract.localhost_discovery_by_default()
     base, message = scheduling.resolve(args.rt_priority, True)
     print(message, file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -26,8 +26,10 @@ import os
 import pathlib
 from typing import Dict, Optional
 
+from ismc_controller.system import contract
 
-DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+
+DISCOVERY_VARIABLE = contract.DISCOVERY_VARIABLE
 
 
 #: The Fast DDS profile of the processes started here (a 100-ms heartbeat: the file says why).

@@ -59,6 +59,8 @@ import threading
 import time
 from typing import Dict, List, Optional
 
+from ismc_controller.system import contract
+
 MODULE = 'ismc_controller.launch.hosts'
 RTPS_MAGIC = b'RTPS'
 _ETH_P_ALL = 0x0003
@@ -190,9 +192,9 @@ def discovery_environment(discovery: str, peer: str) -> Dict[str, str]:
     :param peer: the other side's address (static peers).
     """
     if discovery == 'subnet':
-        return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': ''}
+        return {contract.DISCOVERY_VARIABLE: 'SUBNET', 'ROS_STATIC_PEERS': ''}
     if discovery == 'static':
-        return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'ROS_STATIC_PEERS': peer}
+        return {contract.DISCOVERY_VARIABLE: 'LOCALHOST', 'ROS_STATIC_PEERS': peer}
     raise ValueError(f'discovery {discovery!r}: subnet or static')
 
 

@@ -322,7 +322,6 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``ismc_foxglove`` (``ros2 run ismc_controller ismc_foxglove``)."""
-    import os
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: List[str] = []
     if '--ros-args' in argv:
@@ -334,7 +333,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                  for field in specs(ViewerParams) if getattr(args, field.name) is not None]
     if args.use_sim_time:
         overrides.append(Parameter('use_sim_time', value=True))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    contract.localhost_discovery_by_default()
     namespace = args.namespace
 
     def factory():

@@ -95,7 +95,7 @@ def demote_retry_threads(prefixes: Sequence[str] = RETRY_THREADS) -> list:
     """
     Move DDS's retrying threads to the normal scheduler when this thread runs under SCHED_FIFO.
 
-    A real-time run starts each node under ``SCHED_FIFO`` (``tools/scheduling.py``) and DDS's
+    A real-time run starts each node under ``SCHED_FIFO`` (``launch/scheduling.py``) and DDS's
     threads inherit it.  Measured with 8 real-time robots on 2 cores (24 node processes):
     the reference publishers' ``dds.asyn.0.0`` threads took 77–91 % of a core each for
     minutes (``perf``: ``FlowControllerImpl<SyncPublishMode>::run`` around a failing
@@ -272,7 +272,7 @@ def collect_at_safe_points() -> None:
     each a period late by more than 10 % (100 µs) if it falls in a tick: up to about 1 % of
     the periods, as many as a calm bench run's late periods.  (That it lowers them was not
     shown: the VM's own floor was 4-36 % in the hours measured, see
-    ``tools/bench_graph.timer_loop``.)  Here the nodes call :func:`collect_due` once their
+    ``bench/graph.timer_loop``.)  Here the nodes call :func:`collect_due` once their
     output of a step is published (the plant's odometry, the controller's command, the
     reference), so a pass delays the slack after it, not the next tick; the run loop calls it
     between its spins too, so what other callbacks allocate is collected all the same.  A

@@ -42,13 +42,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.core.progress import Progress
+from ismc_controller.system import contract
 from ismc_controller.system.contract import RUN_RECORD, RunRecord
 
 
@@ -130,9 +130,9 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
     import rclpy
     from rosgraph_msgs.msg import Clock
 
-    from ismc_controller.ros.recorder_node import message_class
     from ismc_controller.ros.conversions import ns_to_stamp
     from ismc_controller.ros.qos import CLOCK_QOS
+    from ismc_controller.ros.recorder_node import message_class
 
     if not rate > 0.0:
         raise ValueError(f'--rate must be > 0, got {rate!r}')
@@ -142,7 +142,7 @@ def play(path: str, *, rate: float = 1.0, loop: bool = False, clock_rate: float 
         messages = [m for m in messages if m[0] != '/clock']
     own_context = context is None
     if own_context:
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        contract.localhost_discovery_by_default()
         context = rclpy.Context()
         rclpy.init(context=context)
     node = rclpy.create_node('ismc_play', context=context)
@@ -241,9 +241,9 @@ def replay_through_controller(path: str, *, params_file: Optional[str] = None,
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from ismc_controller.ros.recorder_node import message_class
     from ismc_controller.ros.controller_node import IsmcControllerNode
     from ismc_controller.ros.qos import COMMAND_QOS, REFERENCE_QOS, STATE_QOS
+    from ismc_controller.ros.recorder_node import message_class
 
     scenario = _recorded_scenario(path, params_file)
     bag = open_bag(path)
@@ -263,7 +263,7 @@ def replay_through_controller(path: str, *, params_file: Optional[str] = None,
     steps = min(len(raw['/odom']), len(raw['/reference']), len(commands))
     own_context = context is None
     if own_context:
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        contract.localhost_discovery_by_default()
         context = rclpy.Context()
         rclpy.init(context=context)
     nodes = []

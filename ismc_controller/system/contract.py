@@ -320,14 +320,34 @@ def cmd_vel_type(stamped: bool) -> str:
 # ------------------------------------------------------------------------------ run record
 #: Name of the MCAP metadata record holding the run's context.
 RUN_RECORD = 'ismc_run'
-#: The environment variable by which a launcher (``tools/scheduling.node_start``) asks a node
+#: The environment variable that keeps DDS discovery on this machine (``LOCALHOST``): the one
+#: spelling of its name in the package.  Every command that starts DDS participants sets it to
+#: ``LOCALHOST`` unless the caller chose (:func:`localhost_discovery_by_default`), and the
+#: launch library refuses to start without it.
+DISCOVERY_VARIABLE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+
+
+def localhost_discovery_by_default(environ=None) -> str:
+    """
+    Set :data:`DISCOVERY_VARIABLE` to ``LOCALHOST`` unless it is set; return its value.
+
+    :param environ: the environment to change (None: ``os.environ``).
+    """
+    import os
+    environ = os.environ if environ is None else environ
+    if not environ.get(DISCOVERY_VARIABLE):
+        environ[DISCOVERY_VARIABLE] = 'LOCALHOST'
+    return environ[DISCOVERY_VARIABLE]
+
+
+#: The environment variable by which a launcher (``launch/scheduling.node_start``) asks a node
 #: process for SCHED_FIFO at that priority once its node is built
 #: (``ros/node_main.enter_requested_fifo``).
 FIFO_REQUEST = 'ISMC_SCHED_FIFO'
 #: The bounded waits of a node process's shutdown (``ros/node_main.run_node``) [s] wall: a
 #: recorder drains what is still queued for at most this long, then every node waits at most
 #: this long for its reliable samples to be acknowledged.  A launcher's grace before SIGKILL
-#: (``tools/launch.STOP_GRACE``) is their sum and a margin.
+#: (``launch/processes.STOP_GRACE``) is their sum and a margin.
 SHUTDOWN_DRAIN_LIMIT = 5.0
 SHUTDOWN_ACK_TIMEOUT = 5.0
 RUN_MODES = ('lockstep', 'real_time')

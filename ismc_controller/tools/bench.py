@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import pathlib
 import sys
 import tempfile
@@ -34,6 +33,7 @@ from typing import List, Optional
 from ismc_controller.bench import suite
 from ismc_controller.bench.suite import Bench, machine, Row, row, table
 from ismc_controller.launch.scheduling import cpu_counters, steal_percent
+from ismc_controller.system import contract
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -51,8 +51,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help='length of the 1 kHz bag of the checker figures [min] (default 2, '
                         '1 with --quick; the issue asks for 10)')
     args = parser.parse_args(argv)
-    if not os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    contract.localhost_discovery_by_default()
     repeat = args.repeat or (1 if args.quick else 3)
     info = machine()
     counters = cpu_counters()

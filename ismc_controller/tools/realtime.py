@@ -41,6 +41,7 @@ import time
 from typing import List, Optional
 
 from ismc_controller.launch import scheduling
+from ismc_controller.system import contract
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
 
@@ -142,7 +143,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                         '1-98)')
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('realtime.json'))
     args = parser.parse_args(argv)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    contract.localhost_discovery_by_default()
     try:
         rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, True)
     except ValueError as exc:
