@@ -46,7 +46,7 @@ from typing import Dict, List, Optional, Sequence
 from ismc_controller.launch import runner as launch, scheduling
 from ismc_controller.launch.environment import (private_context, require_discovery_range,
                                                 ros_environment)
-from ismc_controller.launch.outcome import Timeline
+from ismc_controller.launch.outcome import RunOutcome, Timeline
 from ismc_controller.launch.processes import NODES, spawn_node, stop_processes
 from ismc_controller.launch.recording import (in_process_recorder, merge_own_bags,
                                               ready_parameters, recorder_command, RECORDER_MODULE,
@@ -302,27 +302,14 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
         raise ValueError('a fleet needs at least one robot')
     work_dir = pathlib.Path(work_dir or tempfile.mkdtemp(prefix='ismc_fleet_'))
     work_dir.mkdir(parents=True, exist_ok=True)
-    bags: Dict[str, pathlib.Path] = {}
-    fleet_commands: List[List[str]] = []
-    fleet_ready: List[pathlib.Path] = []
     if record_in_nodes and (record is None or in_process):
         raise ValueError('record_in_nodes: a recorded fleet of node processes only')
-    own_dirs = {r.namespace: work_dir / r.name / 'own_bags' for r in robots} \
-        if record_in_nodes else {}
-    fleet_records = None   # one fleet bag merged from the nodes' own bags: its records
-    if record is not None and bag_per_robot:
-        bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap' for r in robots}
-    elif record is not None and record_in_nodes:
-        fleet_records = _fleet_records(robots, lockstep)
-    elif record is not None:
-        if in_process:
-            raise ValueError('one fleet bag is recorded by a recorder process; in one process '
-                             'use bag_per_robot')
-        fleet_ready.append(work_dir / 'recorder_ready')
-        fleet_ready[-1].unlink(missing_ok=True)
-        fleet_commands.append(fleet_recorder_command(pathlib.Path(record), robots, lockstep,
-                                                     fleet_ready[-1]))
-    recorders = 1 if record is not None and not record_in_nodes else 0
+    if record is not None and not bag_per_robot and not record_in_nodes and in_process:
+        raise ValueError('one fleet bag is recorded by a recorder process; in one process '
+                         'use bag_per_robot')
+    plan = _FleetRecording.plan(robots, work_dir, record, bag_per_robot, record_in_nodes,
+                                lockstep)
+    bags, own_dirs = plan.bags, plan.own_dirs
     base = 0 if lockstep or in_process else rt_priority
     priorities = {name: scheduling.priority_for(name, base) for name in NODES}
     if bags and not record_in_nodes:
@@ -339,19 +326,8 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                                           metrics_only=True, lockstep=lockstep)
             executor.add_node(monitor)
             monitors.append(monitor)
-            scenario = launch.prepare(robot.scenario, lockstep,
-                                      launch.odom_subscriber_count(monitor, recorders),
-                                      reference_rate,
-                                      None if in_process
-                                      else launch.cmd_subscriber_count(monitor, recorders))
-            # Discovery among 3N + 2 participants on two cores takes longer than a solo
-            # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
-            wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT
-                       * len(robots))
-            step_wait = max(scenario.plant_node.lockstep_timeout,
-                            FLEET_STEP_TIMEOUT_PER_ROBOT * len(robots))
-            scenario = scenario.replace(plant_node={'start_timeout': min(wait, 600.0),
-                                                    'lockstep_timeout': min(step_wait, 60.0)})
+            scenario = _robot_scenario(robot, monitor, len(robots), plan.recorders, lockstep,
+                                       reference_rate, in_process)
             scenarios.append(scenario)
             robot_dir = work_dir / robot.name
             robot_dir.mkdir(parents=True, exist_ok=True)
@@ -371,39 +347,105 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
                                                         robot_dir, extra, env, priorities,
                                                         ready_files=ready, early_plant=False))
         combined = _FleetMonitors(monitors, [launch.expected_samples(s) for s in scenarios])
-        fleet = _Fleet(robots, launchers, fleet_commands, work_dir, env, lockstep, fleet_ready)
+        fleet = _Fleet(robots, launchers, plan.commands, work_dir, env, lockstep, plan.ready)
         with scheduling.this_thread(scheduling.priority_for('monitor', base)):
             wall_run, failures = launch.run_sequence(scenarios[0], combined, executor, fleet,
                                                      lockstep, timeout, timeline)
-        outcomes = []
         prefixes = tuple(f'{r.namespace}: ' for r in robots)
         shared = [f for f in failures if not f.startswith(prefixes)]
-        for robot, scenario, monitor, launcher in zip(robots, scenarios, monitors, launchers):
-            own = [f[len(robot.namespace) + 2:] for f in failures
-                   if f.startswith(f'{robot.namespace}: ')]
-            outcome = launch.summarise(scenario, monitor, lockstep, wall_run, shared + own)
-            if in_process and launcher.plant is not None:
-                outcome.plant_counters = dict(launcher.plant.counters)
-                outcome.controller_counters = dict(launcher.controller.counters)
-            outcome.work_dir = str(work_dir / robot.name)
-            if robot.namespace in bags:
-                outcome.bag = str(bags[robot.namespace])
-            outcomes.append((robot, outcome))
+        outcomes = [(robot, _robot_outcome(robot, scenario, monitor, launcher, lockstep,
+                                           wall_run, shared, failures, work_dir, bags,
+                                           in_process))
+                    for robot, scenario, monitor, launcher
+                    in zip(robots, scenarios, monitors, launchers)]
         for monitor in monitors:
             monitor.destroy_node()
     finally:
         context.try_shutdown()
     if record_in_nodes:
         shared += _merge_fleet(robots, own_dirs, record, bags, outcomes, lockstep,
-                               fleet_records)
+                               plan.records)
         if timeline is not None:
             timeline.mark('merged')
+    return FleetOutcome(outcomes, fleet_wall(outcomes, wall_run), shared,
+                        str(record) if record is not None and not bag_per_robot else None)
+
+
+@dataclasses.dataclass
+class _FleetRecording:
+    """How a fleet run is recorded: per-robot bags, the fleet's recorder, or the nodes' bags."""
+
+    bags: Dict[str, pathlib.Path]           # namespace -> its own bag (bag_per_robot)
+    own_dirs: Dict[str, pathlib.Path]       # namespace -> the nodes' own bags (in the nodes)
+    commands: List[List[str]]               # the fleet recorder's command, if one records
+    ready: List[pathlib.Path]               # the file it creates once it has matched
+    records: Optional[List[tuple]]          # the fleet bag's records, merged from own bags
+    recorders: int                          # recorders each robot's plant waits for
+
+    @classmethod
+    def plan(cls, robots, work_dir, record, bag_per_robot, record_in_nodes, lockstep):
+        """Return the recording of a fleet run (nothing recorded when ``record`` is None)."""
+        own_dirs = {r.namespace: work_dir / r.name / 'own_bags' for r in robots} \
+            if record_in_nodes else {}
+        plan = cls({}, own_dirs, [], [], None,
+                   1 if record is not None and not record_in_nodes else 0)
+        if record is not None and bag_per_robot:
+            plan.bags = {r.namespace: pathlib.Path(record) / r.name / f'{r.name}.mcap'
+                         for r in robots}
+        elif record is not None and record_in_nodes:
+            plan.records = _fleet_records(robots, lockstep)
+        elif record is not None:
+            plan.ready.append(work_dir / 'recorder_ready')
+            plan.ready[-1].unlink(missing_ok=True)
+            plan.commands.append(fleet_recorder_command(pathlib.Path(record), robots,
+                                                        lockstep, plan.ready[-1]))
+        return plan
+
+
+def _robot_scenario(robot: Robot, monitor, fleet_size: int, recorders: int, lockstep: bool,
+                    reference_rate: Optional[float], in_process: bool):
+    """Return a robot's scenario as its run in a fleet of ``fleet_size`` needs it."""
+    scenario = launch.prepare(robot.scenario, lockstep,
+                              launch.odom_subscriber_count(monitor, recorders), reference_rate,
+                              None if in_process
+                              else launch.cmd_subscriber_count(monitor, recorders))
+    # Discovery among 3N + 2 participants on two cores takes longer than a solo
+    # run's (measured: beyond 30 s at 16 robots): the plants wait accordingly.
+    wait = max(scenario.plant_node.start_timeout, FLEET_START_TIMEOUT_PER_ROBOT * fleet_size)
+    step_wait = max(scenario.plant_node.lockstep_timeout,
+                    FLEET_STEP_TIMEOUT_PER_ROBOT * fleet_size)
+    return scenario.replace(plant_node={'start_timeout': min(wait, 600.0),
+                                        'lockstep_timeout': min(step_wait, 60.0)})
+
+
+def _robot_outcome(robot, scenario, monitor, launcher, lockstep, wall_run, shared, failures,
+                   work_dir, bags, in_process) -> RunOutcome:
+    """Return one robot's outcome: its own failures (prefixed by its namespace) and shared."""
+    own = [f[len(robot.namespace) + 2:] for f in failures
+           if f.startswith(f'{robot.namespace}: ')]
+    outcome = launch.summarise(scenario, monitor, lockstep, wall_run, shared + own)
+    if in_process and launcher.plant is not None:
+        outcome.plant_counters = dict(launcher.plant.counters)
+        outcome.controller_counters = dict(launcher.controller.counters)
+    outcome.work_dir = str(work_dir / robot.name)
+    if robot.namespace in bags:
+        outcome.bag = str(bags[robot.namespace])
+    return outcome
+
+
+def fleet_wall(outcomes, wall_run: float) -> dict:
+    """
+    Return a fleet run's wall-clock figures.
+
+    :param outcomes: (robot, :class:`RunOutcome`) pairs.
+    :param wall_run: the run's wall time [s].
+    :return: run seconds, robots, distinct samples, steps/s overall, while active
+        (:func:`active_rate`) and while all robots ran (:func:`concurrent_rate`).
+    """
     samples = sum(len({s for s, _ in o.monitor_data[contract.TRACKING_ERROR]})
                   for _, o in outcomes)
     arrivals = [o.monitor_data['arrivals'].get(contract.CMD_VEL) or [] for _, o in outcomes]
-    wall = {'run_seconds': wall_run, 'robots': len(robots), 'samples': samples,
+    return {'run_seconds': wall_run, 'robots': len(outcomes), 'samples': samples,
             'steps_per_second': samples / wall_run if wall_run > 0 else None,
             'active_steps_per_second': active_rate(arrivals),
             'concurrent_steps_per_second': concurrent_rate(arrivals)}
-    return FleetOutcome(outcomes, wall, shared,
-                        str(record) if record is not None and not bag_per_robot else None)

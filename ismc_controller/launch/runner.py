@@ -33,6 +33,7 @@ set it.
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import subprocess
 import sys
@@ -473,36 +474,50 @@ def run_in_process(scenario: Scenario, *, lockstep: bool = True, namespace: str 
     if faults is not None:
         from ismc_controller.launch.relays import with_relay
         scenario = with_relay(scenario)
+    plan = InProcessPlan(lockstep, namespace, timeout, timeline, reference_rate, domain_id,
+                         executor_kind, list(extra_nodes), metrics_only, faults)
     with scheduling.this_thread(0 if lockstep else
                                 scheduling.priority_for('sim_plant', rt_priority)):
-        outcome = _run_in_process(scenario, lockstep, namespace, timeout, domain_id,
-                                  executor_kind, list(extra_nodes), reference_rate,
-                                  metrics_only, faults, timeline)
+        outcome = _run_in_process(scenario, plan)
     timeline.mark('summarised')
     _attach_timeline(outcome, timeline)
     return outcome
 
 
-def _run_in_process(scenario, lockstep, namespace, timeout, domain_id, executor_kind, extra,
-                    reference_rate, metrics_only=False, faults=None,
-                    timeline=None) -> RunOutcome:
-    context = private_context(domain_id)
+@dataclasses.dataclass(frozen=True)
+class InProcessPlan:
+    """What :func:`run_in_process` resolved from its arguments, for the run itself."""
+
+    lockstep: bool
+    namespace: str              # qualified
+    timeout: float              # [s] wall
+    timeline: Timeline
+    reference_rate: Optional[float]
+    domain_id: Optional[int]
+    executor_kind: str
+    extra: list                 # factories (context, namespace) -> node
+    metrics_only: bool
+    faults: object              # FaultParams or None
+
+
+def _run_in_process(scenario: Scenario, plan: InProcessPlan) -> RunOutcome:
+    context = private_context(plan.domain_id)
     nodes: list = []
     try:
-        monitor = make_monitor(scenario, context, namespace, metrics_only=metrics_only,
-                               lockstep=lockstep)
-        executor = make_executor(executor_kind, context)
+        monitor = make_monitor(scenario, context, plan.namespace,
+                               metrics_only=plan.metrics_only, lockstep=plan.lockstep)
+        executor = make_executor(plan.executor_kind, context)
         executor.add_node(monitor)
         nodes.append(monitor)
-        scenario = prepare(scenario, lockstep, odom_subscriber_count(monitor, len(extra)),
-                           reference_rate)
-        launcher = InProcessLauncher(scenario, lockstep, context, namespace, executor, nodes,
-                                     extra, faults)
-        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                          timeout, timeline)
+        scenario = prepare(scenario, plan.lockstep,
+                           odom_subscriber_count(monitor, len(plan.extra)), plan.reference_rate)
+        launcher = InProcessLauncher(scenario, plan.lockstep, context, plan.namespace,
+                                     executor, nodes, plan.extra, plan.faults)
+        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, plan.lockstep,
+                                          plan.timeout, plan.timeline)
         plant = launcher.plant
         wall_run = (plant.wall_time or 0.0) if plant is not None else wall_run
-        outcome = summarise(scenario, monitor, lockstep, wall_run, failures)
+        outcome = summarise(scenario, monitor, plan.lockstep, wall_run, failures)
         if launcher.controller is not None:
             outcome.controller_counters = dict(launcher.controller.counters)
         if plant is not None:
@@ -663,10 +678,10 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
         ready_files.append(work_dir / 'recorder_ready')
         extra.append(recorder_command(pathlib.Path(record), scenario, lockstep, namespace,
                                       ready_file=ready_files[-1]))
+    plan = ProcessPlan(lockstep, namespace, timeout, timeline, reference_rate, work_dir, extra,
+                       record is not None, priorities, node_prefixes, link, ready_files)
     with scheduling.this_thread(scheduling.priority_for('monitor', base)):
-        outcome = _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra,
-                                 record, reference_rate, priorities, node_prefixes, link,
-                                 timeline, ready_files)
+        outcome = _run_processes(scenario, plan)
     timeline.mark('summarised')
     if own_dir is not None:
         report = merge_own_bags([own_dir], pathlib.Path(record),
@@ -681,26 +696,44 @@ def run_processes(scenario: Scenario, *, lockstep: bool = True, namespace: str =
     return outcome
 
 
-def _run_processes(scenario, lockstep, namespace, timeout, work_dir, extra, record,
-                   reference_rate, priorities, node_prefixes=None, link=None,
-                   timeline=None, ready_files=()) -> RunOutcome:
+@dataclasses.dataclass(frozen=True)
+class ProcessPlan:
+    """What :func:`run_processes` resolved from its arguments, for the run itself."""
+
+    lockstep: bool
+    namespace: str              # qualified
+    timeout: float              # [s] wall
+    timeline: Timeline
+    reference_rate: Optional[float]
+    work_dir: pathlib.Path
+    extra: List[List[str]]      # further commands, the recorder's last if it records
+    recorded: bool              # a bag is written (by a recorder or by the nodes)
+    priorities: Dict[str, int]  # process name -> SCHED_FIFO priority (0: normal)
+    node_prefixes: Optional[Dict[str, List[str]]]
+    link: object                # LinkParams or None
+    ready_files: List[pathlib.Path]
+
+
+def _run_processes(scenario: Scenario, plan: ProcessPlan) -> RunOutcome:
     context = private_context()
     try:
         # With a recorder, the monitor keeps only what the metrics need: every extra
         # subscriber costs a lock-step run on two cores (the bag has the rest).
-        monitor = make_monitor(scenario, context, namespace, metrics_only=record is not None,
-                               lockstep=lockstep)
+        monitor = make_monitor(scenario, context, plan.namespace, metrics_only=plan.recorded,
+                               lockstep=plan.lockstep)
         executor = make_executor('events', context)
         executor.add_node(monitor)
         # The controller's first command waits for the plant, the monitor and the extras
         # (through a link relay: the relay alone reads the controller's commands).
-        scenario = prepare(scenario, lockstep, odom_subscriber_count(monitor, len(extra)),
-                           reference_rate, cmd_subscriber_count(monitor, len(extra), link))
-        launcher = ProcessLauncher(scenario, lockstep, namespace, work_dir, extra,
-                                   ros_environment(), priorities, node_prefixes, link, ready_files)
-        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, lockstep,
-                                          timeout, timeline)
-        outcome = summarise(scenario, monitor, lockstep, wall_run, failures)
+        extras = len(plan.extra)
+        scenario = prepare(scenario, plan.lockstep, odom_subscriber_count(monitor, extras),
+                           plan.reference_rate, cmd_subscriber_count(monitor, extras, plan.link))
+        launcher = ProcessLauncher(scenario, plan.lockstep, plan.namespace, plan.work_dir,
+                                   plan.extra, ros_environment(), plan.priorities,
+                                   plan.node_prefixes, plan.link, plan.ready_files)
+        wall_run, failures = run_sequence(scenario, monitor, executor, launcher, plan.lockstep,
+                                          plan.timeout, plan.timeline)
+        outcome = summarise(scenario, monitor, plan.lockstep, wall_run, failures)
         monitor.destroy_node()
     finally:
         context.try_shutdown()
