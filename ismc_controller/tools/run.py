@@ -30,17 +30,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import pathlib
 import signal
 import sys
 from typing import List, Optional
 
 from ismc_controller.launch import scheduling
-from ismc_controller.launch.environment import DISCOVERY_VARIABLE
 from ismc_controller.launch.outcome import plant_report, RunOutcome, Timeline
 from ismc_controller.launch.recording import in_process_recorder
 from ismc_controller.launch.runner import run_in_process, run_processes
+from ismc_controller.system import contract
 from ismc_controller.system.contract import qualify_namespace
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
 from ismc_controller.system.tables import text_table
@@ -86,9 +85,8 @@ def format_metrics(outcome: RunOutcome) -> str:
     return '\n'.join(lines)
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
-    timeline = Timeline.since_process_start()
+def build_parser() -> argparse.ArgumentParser:
+    """Return ``ismc_run``'s argument parser."""
     parser = argparse.ArgumentParser(
         prog='ismc_run', description=__doc__.strip().split('\n')[0],
         epilog='exit status: 0 the run passes (ismc_check on its bag, or its live metrics); '
@@ -134,14 +132,21 @@ def main(argv: Optional[List[str]] = None) -> int:
                         '(default 8765; 0: any free port); the run is never slowed by it')
     parser.add_argument('--host', default='127.0.0.1', help='--foxglove: address to listen '
                         'on (default 127.0.0.1, this machine only; 0.0.0.0 opens it)')
+    return parser
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``ismc_run SCENARIO [--control-rate HZ] [--out DIR] [--in-process] [--real-time]``."""
+    timeline = Timeline.since_process_start()
+    parser = build_parser()
     args = parser.parse_args(argv)
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-
     # SIGTERM (a supervisor, `timeout`) stops the run like Ctrl-C: children are stopped too.
-    signal.signal(signal.SIGTERM, interrupt)
-    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     if args.record_in_nodes and (args.no_record or args.in_process):
         parser.error('--record-in-nodes records node processes: not with --no-record or '
                      '--in-process')
@@ -155,27 +160,51 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.error('--bag-per-robot needs --robots N or --fleet FILE')
     try:
         args.namespace = qualify_namespace(args.namespace)
-        scenario = load_scenario(args.scenario)
+        scenario, changed = scenario_of(args)
         rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, args.real_time)
-        specified = scenario.plant
-        plant = {}
-        if args.control_rate:
-            plant['odom_rate'] = args.control_rate
-        if args.duration:
-            plant['duration'] = args.duration
-        if plant:
-            scenario = scenario.replace(plant=plant)
-        changed = [f'{flag} {value:g}' for flag, value, default in
-                   (('--control-rate', args.control_rate, specified.odom_rate),
-                    ('--duration', args.duration, specified.duration))
-                   if value and value != default]
     except ValueError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
-    os.environ.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')  # this process and its children
+    contract.localhost_discovery_by_default()  # this process and its children
     out = args.out or pathlib.Path('runs') / scenario.name
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scenario, out / 'scenario.yaml')
+    try:
+        outcome = _run_solo(args, scenario, out, rt_priority, timeline)
+    except RuntimeError as exc:
+        print(f'ismc_run: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('ismc_run: interrupted', file=sys.stderr)
+        return 130
+    return _report_solo(outcome, scenario, out, changed, not args.real_time, scheduling_line,
+                        timeline)
+
+
+def scenario_of(args) -> tuple:
+    """
+    Return the scenario ``ismc_run``'s arguments ask for, and what its flags changed in it.
+
+    :param args: the parsed arguments (``scenario``, ``--control-rate``, ``--duration``).
+    :return: (scenario, the changed flags as ``'--flag value'`` strings: with any, the run is
+        no longer the scenario as its spec describes it and is checked by invariants only).
+    :raises ValueError: a scenario that does not load, or a value out of range.
+    """
+    scenario = load_scenario(args.scenario)
+    specified = scenario.plant
+    plant = _scenario_changes(args)
+    if plant:
+        scenario = scenario.replace(plant=plant)
+    changed = [f'{flag} {value:g}' for flag, value, default in
+               (('--control-rate', args.control_rate, specified.odom_rate),
+                ('--duration', args.duration, specified.duration))
+               if value and value != default]
+    return scenario, changed
+
+
+def _run_solo(args, scenario, out: pathlib.Path, rt_priority: int,
+              timeline: Timeline) -> RunOutcome:
+    """Run one robot as ``args`` say (viewer, recording, in one process or as processes)."""
     lockstep = not args.real_time
     viewer = None
     try:
@@ -202,15 +231,15 @@ def main(argv: Optional[List[str]] = None) -> int:
                                     reference_rate=args.reference_rate,
                                     rt_priority=rt_priority, timeline=timeline,
                                     record_in_nodes=records_in_nodes(args))
-    except RuntimeError as exc:
-        print(f'ismc_run: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print('ismc_run: interrupted', file=sys.stderr)
-        return 130
     finally:
         if viewer is not None and viewer.stop() not in (0, None):
             print(f'ismc_run: ismc_foxglove failed (log: {viewer.log})', file=sys.stderr)
+    return outcome
+
+
+def _report_solo(outcome: RunOutcome, scenario, out: pathlib.Path, changed: List[str],
+                 lockstep: bool, scheduling_line: str, timeline: Timeline) -> int:
+    """Check the run, write ``metrics.json``, print the summary; return the exit status."""
     interrupted = 'interrupted' in outcome.failures
     passed, lines = (False, []) if interrupted else verdict(
         outcome, use_spec=not changed,
@@ -307,31 +336,14 @@ def records_in_nodes(args) -> bool:
 def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     """``ismc_run SCENARIO --robots N`` / ``ismc_run --fleet FILE``: run a fleet, one table."""
     from ismc_controller.launch.fleet import run_fleet
-    from ismc_controller.system.fleet import fleet_of, load_fleet
     timeline = timeline if timeline is not None else Timeline()
     try:
-        if args.fleet:
-            robots = load_fleet(args.fleet, args.scenario)
-            if args.robots is not None and args.robots != len(robots):
-                raise ValueError(f'--robots {args.robots}, but the fleet file lists '
-                                 f'{len(robots)} robots')
-            name = pathlib.Path(args.fleet).stem
-        else:
-            if not args.scenario:
-                raise ValueError('a scenario is needed with --robots N')
-            names = [n for n in args.namespace.split(',') if n.strip()] or None
-            base = load_scenario(args.scenario)
-            robots = fleet_of(base, args.robots, names)
-            name = f'{base.name}_fleet'
+        robots, name = fleet_of_args(args)
         rt_priority, scheduling_line = scheduling.resolve(args.rt_priority, args.real_time)
-        plant = _scenario_changes(args)
-        if plant:
-            robots = [dataclasses.replace(r, scenario=r.scenario.replace(plant=plant))
-                      for r in robots]
     except ValueError as exc:
         print(f'ismc_run: {exc}', file=sys.stderr)
         return 2
-    os.environ.setdefault(DISCOVERY_VARIABLE, 'LOCALHOST')
+    contract.localhost_discovery_by_default()
     out = args.out or pathlib.Path('runs') / name
     out.mkdir(parents=True, exist_ok=True)
     for robot in robots:
@@ -357,6 +369,70 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
     changed = ', '.join(f'{flag} {value:g}' for flag, value in
                         (('--control-rate', args.control_rate), ('--duration', args.duration))
                         if value)
+    rows, failed, details = _fleet_rows(outcome, lockstep, changed)
+    timing = 'lock-step, each robot on its own clock' if lockstep else 'real time'
+    print(f'fleet of {len(robots)} robots ({timing})')
+    pace_header = ('missed',) if lockstep else ('rate [Hz]', 'periods ±10 % [%]')
+    print(text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|',
+                      *pace_header, 'verdict'), rows))
+    for line in details:
+        print(line)
+    for failure in outcome.failures:
+        print(f'  FAILURE: {failure}')
+    rate = outcome.wall.get('steps_per_second')
+    if rate:
+        print(f'  {outcome.wall["samples"]} steps in {outcome.wall["run_seconds"]:.1f} s wall: '
+              f'{rate:.0f} steps/s for the fleet')
+    if not lockstep:
+        print(f'  {scheduling_line}' + (' (in one process: normal)' if args.in_process
+                                        and rt_priority else ''))
+    print(f'  metrics written to {out / "metrics.json"}')
+    if record is not None:
+        where = outcome.bag or f'{out}/<robot>/<robot>.mcap'
+        print(f'  recorded to {where} (check it: ismc_check {outcome.bag or where})')
+    timeline.mark('checked')
+    print(f'  {timeline.summary()}')
+    ok = not failed and not outcome.failures
+    print(f'  fleet verdict: {"PASS" if ok else "FAIL"} ({len(robots) - len(failed)} of '
+          f'{len(robots)} robots pass)')
+    if any('interrupted' in f for f in outcome.failures):
+        return 130
+    return 0 if ok else 1
+
+
+def fleet_of_args(args) -> tuple:
+    """
+    Return the robots ``ismc_run --robots N`` / ``--fleet FILE`` asks for, and the run's name.
+
+    :param args: the parsed arguments.
+    :return: (robots, name): ``--fleet``: the file's robots, named after the file; else N
+        robots of the scenario (in ``--namespace``'s namespaces, if given), ``<name>_fleet``.
+        ``--control-rate``/``--duration`` apply to every robot.
+    :raises ValueError: a bad fleet file or scenario, or ``--robots`` against the file.
+    """
+    from ismc_controller.system.fleet import fleet_of, load_fleet
+    if args.fleet:
+        robots = load_fleet(args.fleet, args.scenario)
+        if args.robots is not None and args.robots != len(robots):
+            raise ValueError(f'--robots {args.robots}, but the fleet file lists '
+                             f'{len(robots)} robots')
+        name = pathlib.Path(args.fleet).stem
+    else:
+        if not args.scenario:
+            raise ValueError('a scenario is needed with --robots N')
+        names = [n for n in args.namespace.split(',') if n.strip()] or None
+        base = load_scenario(args.scenario)
+        robots = fleet_of(base, args.robots, names)
+        name = f'{base.name}_fleet'
+    plant = _scenario_changes(args)
+    if plant:
+        robots = [dataclasses.replace(r, scenario=r.scenario.replace(plant=plant))
+                  for r in robots]
+    return robots, name
+
+
+def _fleet_rows(outcome, lockstep: bool, changed: str) -> tuple:
+    """Return the fleet table's rows, the failed robots and the lines that say why."""
     rows, failed, details = [], [], []
     for robot, run in outcome.robots:
         if outcome.bag is not None:
@@ -386,34 +462,7 @@ def fleet_main(args, timeline: Optional[Timeline] = None) -> int:
                      'FAIL ✗' if run.failures else
                      lines[0].split('(')[0].replace('verdict:', '').strip()
                      + ('' if passed else ' ✗')))
-    timing = 'lock-step, each robot on its own clock' if lockstep else 'real time'
-    print(f'fleet of {len(robots)} robots ({timing})')
-    pace_header = ('missed',) if lockstep else ('rate [Hz]', 'periods ±10 % [%]')
-    print(text_table(('robot', 'scenario', 'RMS err [m]', 'max|s1|', 'max|s2|',
-                      *pace_header, 'verdict'), rows))
-    for line in details:
-        print(line)
-    for failure in outcome.failures:
-        print(f'  FAILURE: {failure}')
-    rate = outcome.wall.get('steps_per_second')
-    if rate:
-        print(f'  {outcome.wall["samples"]} steps in {outcome.wall["run_seconds"]:.1f} s wall: '
-              f'{rate:.0f} steps/s for the fleet')
-    if not lockstep:
-        print(f'  {scheduling_line}' + (' (in one process: normal)' if args.in_process
-                                        and rt_priority else ''))
-    print(f'  metrics written to {out / "metrics.json"}')
-    if record is not None:
-        where = outcome.bag or f'{out}/<robot>/<robot>.mcap'
-        print(f'  recorded to {where} (check it: ismc_check {outcome.bag or where})')
-    timeline.mark('checked')
-    print(f'  {timeline.summary()}')
-    ok = not failed and not outcome.failures
-    print(f'  fleet verdict: {"PASS" if ok else "FAIL"} ({len(robots) - len(failed)} of '
-          f'{len(robots)} robots pass)')
-    if any('interrupted' in f for f in outcome.failures):
-        return 130
-    return 0 if ok else 1
+    return rows, failed, details
 
 
 def _figure(value) -> str:
