@@ -67,6 +67,7 @@ from ismc_controller.core.link import LinkParams
 from ismc_controller.faults.rows import Row, table
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import presets, Scenario
+from ismc_controller.system.tables import markdown_table
 
 RATE = 100.0                                  # [Hz] the loop's rate here
 DELAYS = (0.0, 0.001, 0.005, 0.020)           # [s] one way
@@ -351,18 +352,18 @@ def summary_table(runs: Sequence[LinkRun]) -> str:
     No latency column: the monitor's (odometry stamp → the next command it sees) is not the
     round trip over the link (the error sample comes from the controller's side).
     """
-    lines = ['| one-way delay, loss | RMS [mm] | max\\|s1\\| | max\\|s2\\| | guard trips | '
-             'odometry answered | max\\|v\\| | answered [Hz] | load |',
-             '|---|---|---|---|---|---|---|---|---|']
+    header = ('one-way delay, loss', 'RMS [mm]', 'max\\|s1\\|', 'max\\|s2\\|', 'guard trips',
+              'odometry answered', 'max\\|v\\|', 'answered [Hz]', 'load')
+    rows = []
     for run in runs:
         m, w = run.metrics, run.wall
         answered = '-' if run.answered is None else f'{100 * run.answered:.1f} %'
-        lines.append(f'| {run.level} | {_figure(m.get("rms_position_error"), 1e3)} | '
-                     f'{_figure(m.get("max_abs_s1"), digits=3)} | '
-                     f'{_figure(m.get("max_abs_s2"), digits=3)} | {run.guard_trips} | '
-                     f'{answered} | {run.max_command[0]:.2f} | '
-                     f'{_figure(w.get("rate_reached"))} | {run.load:g} |')
-    return '\n'.join(lines)
+        rows.append((run.level, _figure(m.get('rms_position_error'), 1e3),
+                     _figure(m.get('max_abs_s1'), digits=3),
+                     _figure(m.get('max_abs_s2'), digits=3), run.guard_trips, answered,
+                     f'{run.max_command[0]:.2f}', _figure(w.get('rate_reached')),
+                     f'{run.load:g}'))
+    return markdown_table(header, rows)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

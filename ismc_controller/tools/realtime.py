@@ -44,6 +44,7 @@ from ismc_controller.launch import scheduling
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import presets
 from ismc_controller.system.simulation import simulate
+from ismc_controller.system.tables import markdown_table
 
 
 def _burn(stop_at: float) -> None:
@@ -108,24 +109,20 @@ def format_table(rows: List[dict]) -> str:
     """Return the rows as a Markdown table."""
     def f(value, scale=1.0, digits=1):
         return '-' if value is None else f'{value * scale:.{digits}f}'
-    lines = ['| rate | run | RMS [mm] | lock-step [mm] | ratio | max\\|s1\\| | max\\|s2\\| | '
-             'max\\|v\\| | rate reached [Hz] | periods ±10 % | latency p50 / p99 [ms] | '
-             'plant: periods ±10 % | plant: latency p50 / p99 / max [ms] | monitor kept | '
-             'load |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
-    for r in rows:
-        lines.append(
-            f'| {r["rate"]:g} Hz | {r["run"]} | {f(r["rms_position_error"], 1e3)} | '
-            f'{f(r["lockstep_rms"], 1e3)} | {f(r["ratio_to_lockstep"], 1, 2)} | '
-            f'{f(r["max_abs_s1"], 1, 3)} | {f(r["max_abs_s2"], 1, 3)} | '
-            f'{f(r["max_abs_v"], 1, 2)} | {f(r["rate_reached"])} | '
-            f'{f(r["periods_within_10_percent"], 100)} % | '
-            f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)} | '
-            f'{f(r.get("plant_periods_within_10_percent"), 100)} % | '
-            f'{f(r.get("plant_latency_p50"), 1e3, 2)} / {f(r.get("plant_latency_p99"), 1e3, 2)}'
-            f' / {f(r.get("plant_latency_max"), 1e3, 2)} | '
-            f'{f(r.get("monitor_kept"), 100, 0)} % | {f(r.get("load_average"), 1, 1)} |')
-    return '\n'.join(lines)
+    header = ('rate', 'run', 'RMS [mm]', 'lock-step [mm]', 'ratio', 'max\\|s1\\|', 'max\\|s2\\|',
+              'max\\|v\\|', 'rate reached [Hz]', 'periods ±10 %', 'latency p50 / p99 [ms]',
+              'plant: periods ±10 %', 'plant: latency p50 / p99 / max [ms]', 'monitor kept',
+              'load')
+    return markdown_table(header, [(
+        f'{r["rate"]:g} Hz', r['run'], f(r['rms_position_error'], 1e3), f(r['lockstep_rms'], 1e3),
+        f(r['ratio_to_lockstep'], 1, 2), f(r['max_abs_s1'], 1, 3), f(r['max_abs_s2'], 1, 3),
+        f(r['max_abs_v'], 1, 2), f(r['rate_reached']),
+        f'{f(r["periods_within_10_percent"], 100)} %',
+        f'{f(r["latency_p50"], 1e3, 2)} / {f(r["latency_p99"], 1e3, 2)}',
+        f'{f(r.get("plant_periods_within_10_percent"), 100)} %',
+        f'{f(r.get("plant_latency_p50"), 1e3, 2)} / {f(r.get("plant_latency_p99"), 1e3, 2)}'
+        f' / {f(r.get("plant_latency_max"), 1e3, 2)}',
+        f'{f(r.get("monitor_kept"), 100, 0)} %', f(r.get('load_average'), 1, 1)) for r in rows])
 
 
 def main(argv: Optional[List[str]] = None) -> int:
