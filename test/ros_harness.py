@@ -30,7 +30,7 @@ default ``prepend`` import mode puts the directory of the test file (``test/``) 
   ``cmd_vel`` (Twist or TwistStamped), collects ``odom``, and can answer every odometry
   message by itself (a fake lock-step controller).
 
-The topics use the package's own QoS profiles (:mod:`ismc_controller.ros.common`), so a QoS
+The topics use the package's own QoS profiles (:mod:`ismc_controller.ros.qos`), so a QoS
 mismatch in a node shows up here as a matching timeout.
 """
 

@@ -53,8 +53,8 @@ def existing_lint_paths() -> list:
 def test_flake8(in_repo_root):
     # flake8 checks files in a multiprocessing pool, which forks. Forked from this pytest
     # process, which earlier tests have left with DDS and executor threads, a child can inherit
-    # a lock held by one of them and hang forever: the CI run at 0b49864 lost its 300-s
-    # timeout here (14 s when run alone). A fresh interpreter has no such threads.
+    # a lock held by one of them and hang forever (a CI run lost its 300-s timeout here; 14 s
+    # alone). A fresh interpreter has no such threads.
     pytest.importorskip('ament_flake8.main')
     script = ('import sys\n'
               'from ament_flake8.main import main_with_errors\n'

@@ -97,14 +97,10 @@ DRAIN_LIMIT = 2.0        # [s] wall: the longest the observer is spun for a lagg
 CHUNK_SLACK = 10         # messages: the recorder's queue at the kill
 RESUME_WINDOW = 0.5      # [s] the end of the run whose error shows that tracking resumed
 ZERO = (0.0, 0.0)
-#: The nodes' Fast DDS builtin transports (set unless the caller set it): UDP only.  Chosen
-#: when a first measurement saw the plant and the reference publisher publish nothing for
-#: 2.0 s after the controller was SIGKILLed over shared memory.  But under LOCALHOST discovery
-#: (what these runs use) rmw_fastrtps turns the builtin transports off and installs its own,
-#: shared memory and UDPv4, so this has no effect there: measured, a node process maps the
-#: same /dev/shm segments with it as without.  Nor did a later probe see a stall either way
-#: (a 100 Hz publisher of three reliable topics whose subscriber process was SIGKILLed: worst
-#: publish 6.4 ms, worst timer gap 15 ms).  It applies with the other discovery ranges.
+#: The nodes' Fast DDS builtin transports (set unless the caller set it): UDP only, against a
+#: publisher stall once seen after a SIGKILL over shared memory (docs/history).  Under
+#: LOCALHOST discovery, what these runs use, rmw_fastrtps installs its own transports (shared
+#: memory and UDPv4) and this has no effect; it applies with the other discovery ranges.
 TRANSPORTS = ('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 

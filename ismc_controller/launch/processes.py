@@ -37,10 +37,8 @@ NODES = {'reference_publisher': 'ismc_controller.ros.reference_node',
 
 #: [s] wall: SIGINT → SIGKILL.  A node process may legitimately use both bounded waits of
 #: its shutdown (a recorder's drain, then the acknowledgements), and then write its bag and
-#: tear DDS down: the grace is their sum and 5 s for the rest.  It was 10 s, the two waits
-#: alone; on busy hours fleet stops SIGKILLed a robot's recorder after it had written its bag
-#: (a fresh-clone CI run) and a reference publisher (the bench's 16 robots), where their time
-#: went not recorded.
+#: tear DDS down: the grace is their sum and 5 s for the rest (the two waits alone were too
+#: short on a loaded machine: docs/history).
 STOP_GRACE = contract.SHUTDOWN_DRAIN_LIMIT + contract.SHUTDOWN_ACK_TIMEOUT + 5.0
 
 
