@@ -53,6 +53,10 @@ class PlantNodeParams:
                            "begins once the run's monitor and recorder have matched them); "
                            'empty: no gate.')
     own_bag: str = spec('', OWN_BAG_HELP)
+    report_file: str = spec('', "Write the run's figures (steps, wall time; in real time the "
+                            'rate held and odometry → command at the plant) to this JSON file '
+                            'when the run ends, atomically (ismc_run sets '
+                            '<work_dir>/sim_plant_report.json); empty: none.')
     cmd_timeout: float = spec(0.5, 'Real time: a command older than this brings the robot '
                               'to rest, as the cmd_vel timeout of a base does '
                               '(diff_drive_controller: 0.5 s); 0 = off: the last command is '

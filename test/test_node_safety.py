@@ -904,7 +904,7 @@ def test_lockstep_plant_does_not_count_its_own_clock_reader_as_a_peer():
         reader = session.add(lambda **kwargs: Node('clock_reader', **kwargs),
                              parameter_overrides=ON_SIM_TIME)
         assert session.spin_until(
-            lambda: plant._peer_clock_readers() == 1, MATCH_TIMEOUT), 'the reader never counted'
+            lambda: plant.peer_clock_readers() == 1, MATCH_TIMEOUT), 'the reader never counted'
         assert reader.get_clock().ros_time_is_active
 
 

@@ -199,8 +199,8 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
     # command after it), ordered.  Not a share of the steps: an odometry the controller skips
     # (it came late, a newer one was there) has no command after it before the next one;
     # measured under 15-25 % CPU steal, 7599 figures for 8852 steps, the run tracking.
-    from sim_plant.ros.plant_node import run_report
-    report = run_report(finished[-1])
+    from ismc_controller.launch.outcome import plant_report
+    report = plant_report(outcome.work_dir)
     assert 0 < report.get('latency_count', 0) <= report['steps'], finished[-1]
     assert 0.0 < report['latency_p50'] <= report['latency_p99'] <= report['latency_max'], report
     if outcome.wall['rate_reached'] < 900.0:   # the monitor saw the rate missed by > 10 %

@@ -227,22 +227,17 @@ def test_ismc_run_prints_the_verdict_and_exits_non_zero_when_the_run_fails_its_s
 
 
 def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(tmp_path):
-    # The plant's figures (its process, its scheduling) come from its log; the monitor's are
-    # labelled as the monitor's.  No plant line in lock-step, nor without a log.
+    # The plant's figures (its process, its scheduling) come from its report file; the
+    # monitor's are labelled as the monitor's.  No plant line in lock-step, nor without a file.
     from ismc_controller.launch.outcome import plant_report, RunOutcome
     from ismc_controller.system.scenarios import presets
     from ismc_controller.tools.run import format_metrics
-    (tmp_path / 'sim_plant.log').write_text(
-        '[INFO] [1.0] [sim_plant]: plant at (2 m, 0.5 m, 0.349066 rad), real time at 1000 Hz\n'
-        '[INFO] [9.0] [sim_plant]: run finished: 9990 steps, 10 s simulated in 10.00 s wall '
-        '(1.0× real time), 0 missed; 98.7 % of the odometry periods within 10 % of 1 ms — '
-        'the rate was NOT held; odometry → command at the plant p50 0.57 ms, p99 0.90 ms, '
-        'max 1.29 ms (9988 commands)\n', encoding='utf-8')
-    assert plant_report(tmp_path) == {
-        'steps': 9990, 'wall_seconds': pytest.approx(10.0),
-        'periods_within_10_percent': pytest.approx(0.987), 'latency_p50': pytest.approx(57e-5),
-        'latency_p99': pytest.approx(9e-4), 'latency_max': pytest.approx(1.29e-3),
-        'latency_count': 9988}
+    from sim_plant.report import REPORT_FILE, write_report
+    figures = {'steps': 9990, 'wall_seconds': 10.0, 'periods_within_10_percent': 0.987,
+               'latency_p50': 57e-5, 'latency_p99': 9e-4, 'latency_max': 1.29e-3,
+               'latency_count': 9988}
+    write_report(tmp_path / REPORT_FILE, figures)
+    assert plant_report(tmp_path) == figures
     wall = {'rate_reached': 999.0, 'periods_within_10_percent': 0.95, 'latency_p50': 0.0011,
             'latency_p99': 0.004, 'latency_max': 0.02}
     outcome = RunOutcome(presets()['paper_b'], {}, wall, {}, [], work_dir=str(tmp_path))
@@ -251,11 +246,9 @@ def test_a_real_time_summary_prints_the_plants_own_figures_beside_the_monitors(t
     assert ('at the plant: 98.7 % of the odometry periods within 10 %; odometry → command '
             'p50 0.57 ms, p99 0.90 ms, max 1.29 ms') in text
     assert plant_report(tmp_path / 'nowhere') == {}
-    # a lock-step line: steps and wall time only
-    (tmp_path / 'sim_plant.log').write_text(
-        '[INFO] [9.0] [sim_plant]: run finished: 2000 steps, 10 s simulated in 1.90 s wall '
-        '(5.3× real time), 0 missed\n', encoding='utf-8')
-    assert plant_report(tmp_path) == {'steps': 2000, 'wall_seconds': pytest.approx(1.9)}
+    # a lock-step report: steps and wall time only
+    write_report(tmp_path / REPORT_FILE, {'steps': 2000, 'wall_seconds': 1.9})
+    assert plant_report(tmp_path) == {'steps': 2000, 'wall_seconds': 1.9}
     lockstep = RunOutcome(presets()['paper_b'], {}, {'speed_vs_real_time': 5.0,
                                                      'steps_per_second': 1000.0}, {}, [])
     assert 'at the plant' not in format_metrics(lockstep)

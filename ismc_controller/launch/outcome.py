@@ -24,6 +24,7 @@ from typing import Dict, List, Optional
 
 from ismc_controller.launch import scheduling
 from ismc_controller.system.scenarios import Scenario
+from sim_plant.report import read_report, REPORT_FILE
 
 
 @dataclasses.dataclass
@@ -149,19 +150,14 @@ class Timeline:
 
 def plant_report(work_dir) -> dict:
     """
-    Return the figures of the plant's last ``run finished`` line in a run's logs.
+    Return the figures of the plant's report file in a run's work directory.
 
     Steps and wall time; in real time what the plant measures in its own process (its
-    periods, odometry → command at the robot): :func:`sim_plant.ros.plant_node.run_report`;
-    {} without a log or such a line.
+    periods, odometry → command at the robot): the keys of :data:`sim_plant.report.FIGURE_TYPES`,
+    read from ``<work_dir>/`` :data:`~sim_plant.report.REPORT_FILE`, which the plant writes
+    when its run ends.
+
+    :return: the figures; {} without such a file (no process run, or one that did not end).
+    :raises ValueError: if the file is there but is not a plant report.
     """
-    log = pathlib.Path(work_dir or '.') / 'sim_plant.log'
-    try:
-        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
-    except OSError:
-        return {}
-    finished = [line for line in lines if 'run finished' in line]
-    if not finished:
-        return {}
-    from sim_plant.ros.plant_node import run_report
-    return run_report(finished[-1])
+    return read_report(pathlib.Path(work_dir or '.') / REPORT_FILE)

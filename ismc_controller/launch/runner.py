@@ -53,6 +53,7 @@ from ismc_controller.launch.recording import (merge_own_bags, recorder_command, 
 from ismc_controller.launch.relays import link_relay_command, RELAY_REMAPS
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
+from sim_plant.report import REPORT_FILE
 
 MATCH_TIMEOUT = 20.0     # [s] wall: DDS discovery of a late joiner takes seconds here
 SETTLE_TIMEOUT = 5.0     # [s] wall: the last messages after the plant finished
@@ -540,6 +541,10 @@ class ProcessLauncher(Launcher):
             ready.unlink(missing_ok=True)
         if early_plant:
             scenario = scenario.replace(plant_node={'start_gate': str(self._gate)})
+        # The plant's figures as data (plant_report reads them); none left from a run before.
+        report = work_dir / REPORT_FILE
+        report.unlink(missing_ok=True)
+        scenario = scenario.replace(plant_node={'report_file': str(report)})
         self._params_file = write_params_file(scenario, work_dir / 'parameters.yaml')
         self.processes: Dict[str, subprocess.Popen] = {}
         self._logs: Dict[str, object] = {}

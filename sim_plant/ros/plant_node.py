@@ -15,7 +15,9 @@
 """
 The simulated unicycle node: integrates eq. (33) and publishes odometry (and /clock).
 
-Thin adapter over :mod:`sim_plant.model` and :mod:`sim_plant.disturbances`.
+Thin adapter over :mod:`sim_plant.model`, :mod:`sim_plant.disturbances`,
+:mod:`sim_plant.wheels` and :mod:`sim_plant.stepping` (when to step: the lock-step machine and
+the real-time latch, whose transitions are described there).
 
 Subscribes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``use_stamped_cmd_vel``).
 Publishes ``odom`` (nav_msgs/Odometry: pose in ``odom_frame_id``, true body twist
@@ -57,11 +59,15 @@ brings the robot to rest: a controller that died without a last zero command (SI
 crash) does not leave the robot driving on its last command.
 
 The loop's latency, seen from the robot: in real time the plant counts, for each odometry it
-publishes, the time until the first command that arrives after it (:class:`LatencyHistogram`,
-10-µs bins, constant memory) and reports p50 / p99 / max in its ``run finished`` line and in
-``/diagnostics`` at shutdown.  Measured here, in the plant's own process under ``SCHED_FIFO``,
-it is free of an observer's scheduling (the run monitor, on the normal scheduler, sees the
-same pairs later).
+publishes, the time until the first command that arrives after it
+(:class:`~ismc_controller.core.timing.LatencyHistogram`, 10-µs bins, constant memory) and
+reports p50 / p99 / max.  Measured here, in the plant's own process under ``SCHED_FIFO``, it
+is free of an observer's scheduling (the run monitor, on the normal scheduler, sees the same
+pairs later).
+
+When the run ends the plant logs its figures in the ``run finished`` line (for people) and,
+if ``report_file`` names a file, writes them there as JSON, atomically (:mod:`sim_plant.report`
+defines the keys), for programs; its last ``/diagnostics`` status carries them too.
 
 A command with NaN/Inf is refused and counted; the held command stays in force.
 """
@@ -70,14 +76,12 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import time
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
-from ismc_controller.core.timing import (LatencyHistogram, period_nanoseconds, seconds,
-                                         step_count)
+from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ns_to_stamp, OK,
                                              WARN)
@@ -94,43 +98,12 @@ from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from sim_plant import wheels
+from sim_plant import stepping, wheels
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import PlantParams
 from sim_plant.params import PlantNodeParams
+from sim_plant.report import RATE_HELD_SHARE, RunSummary, write_report
 from sim_plant.wheels import WheelParams
-
-
-#: The figures of the plant's ``run finished`` line (:func:`run_report`, its one reader).
-_FINISHED = re.compile(r'run finished: (?P<steps>\d+) steps, .*? in (?P<wall>[\d.]+) s wall')
-_PERIODS = re.compile(r'(?P<within>[\d.]+) % of the odometry periods within 10 %')
-_LATENCY = re.compile(r'odometry → command at the plant p50 (?P<p50>[\d.]+) ms, '
-                      r'p99 (?P<p99>[\d.]+) ms, max (?P<max>[\d.]+) ms '
-                      r'\((?P<count>\d+) commands\)')
-
-
-def run_report(line: str) -> dict:
-    """
-    Return the figures of a plant's ``run finished`` log line.
-
-    :return: ``steps`` and ``wall_seconds`` (from step 0 to the last); in real time also
-        ``periods_within_10_percent`` (share) and, once a command came, ``latency_p50`` /
-        ``latency_p99`` / ``latency_max`` [s] and ``latency_count``; {} if the line is not one.
-    """
-    finished = _FINISHED.search(line)
-    if finished is None:
-        return {}
-    figures = {'steps': int(finished['steps']), 'wall_seconds': float(finished['wall'])}
-    periods = _PERIODS.search(line)
-    if periods is not None:
-        figures['periods_within_10_percent'] = float(periods['within']) / 100.0
-    latency = _LATENCY.search(line)
-    if latency is not None:
-        figures.update(latency_p50=float(latency['p50']) * 1e-3,
-                       latency_p99=float(latency['p99']) * 1e-3,
-                       latency_max=float(latency['max']) * 1e-3,
-                       latency_count=int(latency['count']))
-    return figures
 
 
 class SimPlantNode(OwnBagNode, Node):
@@ -152,25 +125,21 @@ class SimPlantNode(OwnBagNode, Node):
         self._period_ns = period_nanoseconds(self.params.odom_rate)
         self._wheels: WheelParams = self._parameter_tables.get(WheelParams)
         self._drive = wheels.initial_state(self.state)
-        self._steps = step_count(self.params.duration, self._period_ns) \
+        steps = step_count(self.params.duration, self._period_ns) \
             if self.params.duration > 0.0 else None
-        self._step = 0
-        self._held = (0.0, 0.0)
-        self._received = (0.0, 0.0)    # real time, command_latch tick: latched at the next tick
-        self._last_cmd_receipt: Optional[int] = None
-        # Real time: odometry → the first command after it, at the plant.
-        self.latency = LatencyHistogram()
-        self._unanswered_odom: Optional[int] = None
-        self._resting = False
-        self._awaiting = False
-        self._waiting_since = 0.0
-        self.finished = False
-        self.started = False
-        self.counters = {'steps': 0, 'missed_steps': 0, 'rejected_commands': 0,
-                         'ignored_commands': 0, 'off_rate_periods': 0}
+        # When to step (sim_plant/stepping.py); this node converts, publishes and logs.
+        self._stepping = stepping.LockStep(
+            self._period_ns, steps, self._integrate,
+            stamped=self._options.use_stamped_cmd_vel,
+            lockstep_timeout=self._options.lockstep_timeout,
+            start_timeout=self._options.start_timeout,
+            missed_command_policy=self._options.missed_command_policy) \
+            if self._options.lockstep else stepping.RealTime(
+                self._period_ns, self.params.duration if steps is not None else None,
+                self._integrate, command_latch=self._options.command_latch,
+                cmd_timeout=self._options.cmd_timeout)
+        self._summary: Optional[RunSummary] = None
         self.exit_code = 0
-        self._wall_start: Optional[float] = None
-        self.wall_time: Optional[float] = None
 
         self._created = time.monotonic()
         stamped = self._options.use_stamped_cmd_vel
@@ -216,8 +185,6 @@ class SimPlantNode(OwnBagNode, Node):
                                                       topic_qos(contract.APPLIED_CMD))
             self._taps[contract.APPLIED_CMD] = ViewerTap(self, TwistStamped,
                                                          contract.APPLIED_CMD)
-            self._last_tick_ns: Optional[int] = None
-            self._origin_ns: Optional[int] = None
             self.create_timer(1.0 / self.params.odom_rate, self._on_realtime_timer)
             self.create_timer(1.0, self._publish_diagnostics)
         mode = 'lock-step' if self._options.lockstep else 'real time'
@@ -225,63 +192,73 @@ class SimPlantNode(OwnBagNode, Node):
             f'plant at ({self.state[0]:g} m, {self.state[1]:g} m, {self.state[2]:g} rad), '
             f'{mode} at {self.params.odom_rate:g} Hz, disturbance '
             f'{self._disturbance.params.mode}, duration '
-            f'{self.params.duration:g} s' + (' (until shut down)' if self._steps is None else ''))
+            f'{self.params.duration:g} s' + (' (until shut down)' if steps is None else ''))
 
     def _on_parameters(self, changed) -> None:
         if DisturbanceParams in changed:
             self._disturbance = DisturbanceModel(changed[DisturbanceParams])
 
+    # -------------------------------------------------------------------------- run state
+    @property
+    def counters(self) -> Dict[str, int]:
+        """Return the run's counters by name (:data:`sim_plant.stepping.COUNTER_NAMES`)."""
+        return self._stepping.counters
+
+    @property
+    def started(self) -> bool:
+        """Whether step 0 (lock-step) or the first tick (real time) has been published."""
+        return self._stepping.started
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run has ended (or was refused before it started)."""
+        return self._stepping.finished
+
+    @property
+    def step(self) -> int:
+        """Return the current step k (real time: the steps, once finished)."""
+        return self._stepping.step
+
+    @property
+    def wall_time(self) -> Optional[float]:
+        """Return the wall time [s] from step 0 to the end, once finished."""
+        return self._stepping.wall_time
+
     # ------------------------------------------------------------------------------ commands
     def _on_cmd(self, data: bytes) -> None:
+        lockstep = self._options.lockstep
         try:
             msg = self._read_cmd(data)
         except ValueError as exc:
-            self.counters['rejected_commands'] += 1
             self.get_logger().warning(f'command refused: {exc}', throttle_duration_sec=1.0)
-            if self._options.lockstep and self._awaiting and self._cmd_type is Twist:
-                self._advance(self._held)  # as for a NaN: the step was answered, unusably
-            # (A TwistStamped without a readable stamp answers no known step: the step's
-            # timeout decides.)
+            # As for a NaN: the step was answered, unusably (a TwistStamped without a
+            # readable stamp answers no known step: the step's timeout decides).
+            if lockstep:
+                self._take(self._stepping.refused(None, time.monotonic()))
+            else:
+                self._stepping.refused()
             return
         command = (msg.vx, msg.wz)
+        stamp = msg.stamp if self._cmd_type is TwistStamped else None
         if not all(math.isfinite(c) for c in command):
-            self.counters['rejected_commands'] += 1
             self.get_logger().warning(f'command refused (not finite): {command!r}',
                                       throttle_duration_sec=1.0)
-            if self._options.lockstep and self._awaiting and self._answers_step(msg):
-                self._advance(self._held)  # the step was answered, with an unusable value
-            return
-        if not self._options.lockstep:
-            if self._options.command_latch == 'arrival':
-                # The wheels react when the command arrives: integrate up to now with the old
-                # command first.
-                now = self._now_ns()
-                self._advance_real_time(now)
-                self._held = command
-                if self._last_tick_ns is not None:
-                    self._publish_applied(now, command)
+            if lockstep:
+                self._take(self._stepping.refused(stamp, time.monotonic()))
             else:
-                # Latched at the next tick, as a ros2_control base reads cmd_vel once per
-                # update cycle: the delay is a whole number of periods, not a random one.
-                self._received = command
-            self._last_cmd_receipt = self._now_ns()
-            if self._unanswered_odom is not None:
-                self.latency.add(self._last_cmd_receipt - self._unanswered_odom)
-                self._unanswered_odom = None
-            if self._resting:
-                self._resting = False
-                self.get_logger().info('commands are back')
+                self._stepping.refused()
             return
-        if not self._awaiting or not self._answers_step(msg):
-            self.counters['ignored_commands'] += 1
+        if lockstep:
+            self._take(self._stepping.command(command, stamp, time.monotonic()))
             return
-        self._held = command
-        self._advance(command)
-
-    def _answers_step(self, msg: wire.TwistFields) -> bool:
-        if self._cmd_type is TwistStamped:
-            return msg.stamp == self._step * self._period_ns
-        return True
+        now = self._now_ns()
+        arrival = self._stepping.command(command, now)
+        if arrival.came_to_rest:
+            self._log_rest()
+        if arrival.applied:
+            self._publish_applied(now, command)
+        if arrival.back:
+            self.get_logger().info('commands are back')
 
     # ----------------------------------------------------------------------------- lock-step
     def _on_lockstep_timer(self) -> None:
@@ -290,39 +267,40 @@ class SimPlantNode(OwnBagNode, Node):
         if not self.started:
             if not self._peers_ready():
                 return
-            self.started = True
-            self._wall_start = time.monotonic()
+            wall = time.monotonic()
+            stamp = self._stepping.start(wall)
             self.get_logger().info(f'lock-step run starts: its peers were there after '
-                                   f'{self._wall_start - self._created:.1f} s')
-            self._publish_step()
+                                   f'{wall - self._created:.1f} s')
+            self._publish_step(stamp)
             return
-        if self._awaiting:
-            limit = self._options.start_timeout if self._step == 0 \
-                else self._options.lockstep_timeout
-            if time.monotonic() - self._waiting_since > limit:
-                self.counters['missed_steps'] += 1
-                command = self._held if self._options.missed_command_policy == 'hold' \
-                    else (0.0, 0.0)
-                self.get_logger().warning(
-                    f'no command for step {self._step} within {limit:g} s: proceeding with '
-                    f'the {self._options.missed_command_policy} command '
-                    f'({self.counters["missed_steps"]} missed)', throttle_duration_sec=1.0)
-                self._held = command
-                self._advance(command)
+        self._take(self._stepping.poll(time.monotonic()))
 
-    def _integrate(self, command: Tuple[float, float], t0: float, dt: float) -> None:
+    def _take(self, advance: Optional[stepping.Advance]) -> None:
+        """Publish what a lock-step advance asks for: the next step, or the end of the run."""
+        if advance is None:
+            return
+        if advance.missed_after is not None:
+            self.get_logger().warning(
+                f'no command for step {advance.step} within {advance.missed_after:g} s: '
+                f'proceeding with the {self._options.missed_command_policy} command '
+                f'({self.counters["missed_steps"]} missed)', throttle_duration_sec=1.0)
+        if advance.finished:
+            self._finish()
+        else:
+            self._publish_step(advance.stamp)
+
+    def _integrate(self, command: Tuple[float, float], t0: float, dt: float) -> bool:
         """Advance the state; a command so large that the state would overflow is refused."""
-        drive = wheels.step(self._wheels, self._drive, command, t0, dt, self._disturbance,
-                            self.params.integration_step)
-        if all(math.isfinite(v) for v in (*drive.pose, *drive.odometry, *drive.wheel_speeds)):
+        drive = stepping.advance_drive(self._wheels, self._drive, command, t0, dt,
+                                       self._disturbance, self.params.integration_step)
+        if drive is not None:
             self._drive = drive
             self.state = drive.pose
-            return
-        self.counters['rejected_commands'] += 1
+            return True
         self.get_logger().warning(f'command {command!r} would take the state out of range: '
                                   'refused, the robot stays where it was',
                                   throttle_duration_sec=1.0)
-        self._held = (0.0, 0.0)
+        return False
 
     def _peers_ready(self) -> bool:
         """Return True once the run may start: its peers are there, or start_timeout passed."""
@@ -337,7 +315,7 @@ class SimPlantNode(OwnBagNode, Node):
         # the controller's integral took them as applied — s2 = 1.9 after 55 ms).
         if self._cmd_subscription.get_publisher_count() < 1:
             missing.append('a cmd_vel publisher (the controller)')
-        elif not self._options.lockstep and self._last_cmd_receipt is None:
+        elif not self._options.lockstep and not self._stepping.has_commands:
             # Matching is per side: this reader may see the controller's writer before the
             # writer sees this reader, and commands sent meanwhile never arrive (measured: the
             # robot drifting with the disturbance under v = w = 0 while the controller's
@@ -347,7 +325,7 @@ class SimPlantNode(OwnBagNode, Node):
             missing.append('a first command on cmd_vel (the controller holds with zeros before '
                            'odometry)')
         clock_wanted = max(1, self._options.min_clock_subscribers)
-        clock_subscribers = self._peer_clock_readers() if self._options.lockstep \
+        clock_subscribers = self.peer_clock_readers() if self._options.lockstep \
             else clock_wanted
         if clock_subscribers < clock_wanted:
             # The controller's time source alone counts as one: measured with 16 robots on
@@ -359,23 +337,25 @@ class SimPlantNode(OwnBagNode, Node):
         if self._options.start_gate and not os.path.exists(self._options.start_gate):
             missing.append(f'the start gate {self._options.start_gate} (opened by ismc_run once '
                            'its monitor has matched the peers and its recorder is ready)')
-        if not missing:
-            return True
         waited = time.monotonic() - self._created
-        if waited < self._options.start_timeout:
+        verdict = stepping.start_verdict(bool(missing), waited, self._options.start_timeout,
+                                         self._options.lockstep)
+        if verdict == stepping.START:
+            return True
+        if verdict == stepping.WAIT:
             return False
-        if self._options.lockstep:
+        if verdict == stepping.REFUSE:
             # A lock-step run without its peers would only count missed steps: refuse it.
             self.get_logger().error(f'after {waited:.1f} s still missing '
                                     f'{"; ".join(missing)}: the lock-step run does not start')
             self.exit_code = 1
-            self.finished = True
+            self._stepping.refuse_start()
             return False
         self.get_logger().warning(f'after {waited:.1f} s still missing {"; ".join(missing)}: '
                                   'starting anyway (real time)')
         return True
 
-    def _peer_clock_readers(self) -> int:
+    def peer_clock_readers(self) -> int:
         """
         Return how many matched ``/clock`` readers belong to other nodes.
 
@@ -389,105 +369,48 @@ class SimPlantNode(OwnBagNode, Node):
                   and info.node_namespace == self.get_namespace())
         return self._clock_pub.get_subscription_count() - own
 
-    def _advance(self, command: Tuple[float, float]) -> None:
-        self._awaiting = False
-        if self._steps is not None and self._step >= self._steps:
-            self._finish()
-            return
-        t0 = seconds(self._step * self._period_ns)
-        self._integrate(command, t0, seconds(self._period_ns))
-        self._step += 1
-        self.counters['steps'] += 1
-        self._publish_step()
-
-    def _publish_step(self) -> None:
-        stamp = self._step * self._period_ns
+    def _publish_step(self, stamp: int) -> None:
         self._clock_pub.publish(wire.clock(stamp))
         self._publish_odometry(stamp, seconds(stamp))
-        self._awaiting = True
-        self._waiting_since = time.monotonic()
+        self._stepping.published(time.monotonic())
 
     def _finish(self) -> None:
-        self.finished = True
-        self.wall_time = time.monotonic() - (self._wall_start or time.monotonic())
-        simulated = seconds(self._step * self._period_ns)
-        held = ''
-        steps = self.counters['steps']
-        if not self._options.lockstep and self._last_tick_ns is not None:
-            # Real time integrates the time that elapsed, ticks skipped in a stall included.
-            simulated = seconds(self._last_tick_ns - self._origin_ns)
-        speed = simulated / self.wall_time if self.wall_time > 0 else float('inf')
-        if not self._options.lockstep and steps:
-            # Real time: whether the rate was held, in the log as in /diagnostics.
-            within = 1.0 - self.counters['off_rate_periods'] / steps
-            held = (f'; {100 * within:.1f} % of the odometry periods within 10 % of '
-                    f'{seconds(self._period_ns) * 1e3:g} ms'
-                    + ('' if within >= 0.99 else ' — the rate was NOT held'))
-            held += self.latency_text()
-        self.get_logger().info(
-            f'run finished: {self._step} steps, {simulated:g} s simulated in '
-            f'{self.wall_time:.2f} s wall ({speed:.1f}× real time), '
-            f'{self.counters["missed_steps"]} missed{held}')
+        """Say the run's figures: the INFO line for people, the report file for programs."""
+        self._summary = self._stepping.summary()
+        self.get_logger().info(self._summary.line())
+        if self._options.report_file:
+            try:
+                write_report(self._options.report_file, self._summary.figures())
+            except OSError as exc:
+                self.get_logger().error(f'could not write the report file '
+                                        f'{self._options.report_file}: {exc}')
 
     # ----------------------------------------------------------------------------- real time
     def _on_realtime_timer(self) -> None:
         now = self._now_ns()
-        if self._last_tick_ns is None and not self._peers_ready():
+        if not self.started and not self._peers_ready():
             return
-        if self._last_tick_ns is None or now < self._last_tick_ns:
-            if self._last_tick_ns is not None:
-                self.get_logger().warning('clock jumped back: plant time restarts')
-            self._origin_ns = now
-            self._last_tick_ns = now
-            self.started = True
-            self._wall_start = time.monotonic()
-            if self._options.command_latch == 'tick':
-                self._held = self._received
-            self._publish_applied(now, self._held)
-            self._publish_odometry(now, 0.0)
+        tick = self._stepping.tick(now, time.monotonic())
+        if tick.kind == stepping.RealTime.IDLE:
             return
-        if self.finished:
-            return
-        interval = now - self._last_tick_ns
-        if abs(interval - self._period_ns) > 0.1 * self._period_ns:
-            self.counters['off_rate_periods'] += 1
-        command = self._advance_real_time(now)
-        if self._options.command_latch == 'tick' and not self._resting:
-            # The newest command takes effect now; the odometry reports the twist in force
-            # from its stamp on (REP 105: the body velocity at the stamp).
-            self._held = command = self._received
-        self.counters['steps'] += 1
-        t = seconds(now - self._origin_ns)
-        if self._options.command_latch == 'tick':
-            self._publish_applied(now, command)
-        self._publish_odometry(now, t, command)
-        if self._steps is not None and t >= self.params.duration:
-            self._step = self.counters['steps']
+        if tick.jumped_back:
+            self.get_logger().warning('clock jumped back: plant time restarts')
+        if tick.came_to_rest:
+            self._log_rest()
+        if tick.kind == stepping.RealTime.RESTART or self._options.command_latch == 'tick':
+            self._publish_applied(now, tick.command)
+        self._publish_odometry(now, tick.t, tick.command)
+        if tick.finished:
             self._finish()
 
-    def _advance_real_time(self, now: int) -> Tuple[float, float]:
-        """Integrate from the last integration time to ``now`` with the command in force."""
-        command = self._held
-        if self._last_tick_ns is None or self.finished or now <= self._last_tick_ns:
-            return command
-        timeout = self._options.cmd_timeout
-        if timeout > 0.0 and (self._last_cmd_receipt is None
-                              or seconds(now - self._last_cmd_receipt) > timeout):
-            if not self._resting and self._last_cmd_receipt is not None:
-                self.get_logger().warning(f'no command for {timeout:g} s: coming to rest')
-            self._resting = self._last_cmd_receipt is not None
-            # At rest the zero command is the one in force: a command that arrives later
-            # takes over from zero, never from the stale one.
-            command = self._held = (0.0, 0.0)
-        t0 = seconds(self._last_tick_ns - self._origin_ns)
-        self._integrate(command, t0, seconds(now - self._last_tick_ns))
-        self._last_tick_ns = now
-        return command
+    def _log_rest(self) -> None:
+        self.get_logger().warning(f'no command for {self._options.cmd_timeout:g} s: coming '
+                                  'to rest')
 
     # ---------------------------------------------------------------------------- publishing
     def _publish_odometry(self, stamp: int, t: float,
                           command: Optional[Tuple[float, float]] = None) -> None:
-        command = self._held if command is None else command
+        command = self._stepping.held if command is None else command
         profile = self._disturbance(t)
         p = wheels.slip_disturbance(self._wheels, self._drive.wheel_speeds, profile)
         x, y, theta = self.state
@@ -503,8 +426,6 @@ class SimPlantNode(OwnBagNode, Node):
                 lateral = 0.0
         data = pack(stamp, x, y, theta, forward, yaw_rate, lateral)
         self._odom_pub.publish(data)
-        if not self._options.lockstep:
-            self._unanswered_odom = stamp
         self._taps[contract.ODOM].offer(data)
         if ground_truth is not None:
             self._ground_truth_pub.publish(ground_truth)
@@ -526,34 +447,30 @@ class SimPlantNode(OwnBagNode, Node):
         self._applied_pub.publish(data)
         self._taps[contract.APPLIED_CMD].offer(data)
 
-    def latency_text(self) -> str:
-        """Return '; odometry → command at the plant p50 … ms, …' (empty before a command)."""
-        h = self.latency
-        if not h.count:
-            return ''
-        return (f'; odometry → command at the plant p50 {h.percentile(0.5) * 1e-6:.2f} ms, '
-                f'p99 {h.percentile(0.99) * 1e-6:.2f} ms, max {h.max_ns * 1e-6:.2f} ms '
-                f'({h.count} commands)')
-
     def _publish_diagnostics(self, final: bool = False) -> None:
         missed = self.counters['missed_steps']
         level = WARN if missed or self.counters['rejected_commands'] else OK
         message = f'{missed} missed steps' if missed else 'running'
-        steps = self.counters['steps']
-        if not self._options.lockstep and steps:
-            within = 1.0 - self.counters['off_rate_periods'] / steps
-            if within < 0.99:
+        values = dict(self.counters, step=self.step, finished=self.finished,
+                      x=self.state[0], y=self.state[1], theta=self.state[2])
+        if not self._options.lockstep:
+            within = self._stepping.periods_within()
+            if within is not None and within < RATE_HELD_SHARE:
                 level = WARN
                 message = (f'rate not held: {100 * within:.1f} % of the odometry periods '
                            f'within 10 % of {seconds(self._period_ns) * 1e3:g} ms')
-        values = dict(self.counters, step=self._step, finished=self.finished,
-                      x=self.state[0], y=self.state[1], theta=self.state[2])
-        if not self._options.lockstep and self.latency.count:
-            values.update(latency_count=self.latency.count,
-                          latency_max_ms=self.latency.max_ns * 1e-6)
-            if final:   # the percentiles walk the bins: not once a second beside the loop
-                values.update(latency_p50_ms=self.latency.percentile(0.5) * 1e-6,
-                              latency_p99_ms=self.latency.percentile(0.99) * 1e-6)
+            latency = self._stepping.latency
+            if latency.count:
+                values.update(latency_count=latency.count,
+                              latency_max_ms=latency.max_ns * 1e-6)
+                if final:   # the percentiles walk the bins: not once a second beside the loop
+                    values.update(latency_p50_ms=latency.percentile(0.5) * 1e-6,
+                                  latency_p99_ms=latency.percentile(0.99) * 1e-6)
+        if final and self._summary is not None:
+            # The run's figures as data, as in the report file (sim_plant/report.py), beside
+            # the counters they would repeat.
+            values.update((key, value) for key, value in self._summary.figures().items()
+                          if key not in values)
         self._diagnostics_pub.publish(diagnostic_array(self, 'plant', level, message, values))
 
     def on_shutdown(self) -> None:
