@@ -41,6 +41,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from ismc_controller.core.control_law import ControllerParams, IsmcController, tracking_error
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -48,7 +49,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.controller_node import IsmcControllerNode
 from ismc_controller.ros.conversions import (pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns)
-from ismc_controller.ros.qos import REFERENCE_QOS, STATE_QOS
+from ismc_controller.ros.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, STATE_QOS
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -59,6 +60,7 @@ import ros_harness
 from ros_harness import command_of, ControllerDriver, is_zero_command, odometry, PlantDriver
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import integrate, PlantParams
+from sim_plant.report import read_report, REPORT_FILE
 from sim_plant.ros.plant_node import SimPlantNode
 
 pytestmark = pytest.mark.ros
@@ -574,6 +576,42 @@ def test_lockstep_plant_starts_only_once_its_start_gate_exists(tmp_path):
         assert session.spin_until(lambda: plant.finished, 2 * MATCH_TIMEOUT)
         assert plant.exit_code == 0 and plant.counters['missed_steps'] == 0
         assert len(driver.odometry) == 6   # steps 0 … 5
+
+
+class DiagnosticsListener(Node):
+    """Collects every ``/diagnostics`` status (and reads nothing else of the loop)."""
+
+    def __init__(self, **kwargs) -> None:
+        """Subscribe ``/diagnostics``."""
+        super().__init__('diagnostics_listener', **kwargs)
+        self.statuses: list = []
+        self._subscription = self.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda m: self.statuses.extend(m.status),
+            DIAGNOSTICS_QOS)
+
+
+def test_a_finished_plant_reports_its_figures_in_its_file_and_last_diagnostics(tmp_path):
+    report_file = tmp_path / REPORT_FILE
+
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        return [(*lockstep_command(stamp // PERIOD_NS), stamp)]
+
+    with ros_harness.ros_session() as session:
+        listener = session.add(DiagnosticsListener)
+        _, plant = lockstep_plant(session, answer, report_file=str(report_file))
+        figures = read_report(report_file)
+        assert figures == {'steps': 5, 'wall_seconds': pytest.approx(plant.wall_time)}
+        assert plant.wall_time > 0.0
+        plant.on_shutdown()
+
+        def final():
+            return [s for s in listener.statuses
+                    if any(v.key == 'wall_seconds' for v in s.values)]
+        assert session.spin_until(final, WAIT), 'no final diagnostics'
+        values = {v.key: v.value for v in final()[-1].values}
+        assert values['steps'] == '5' and values['finished'] == 'True'
+        assert float(values['wall_seconds']) == pytest.approx(figures['wall_seconds'])
 
 
 @pytest.mark.parametrize('policy', ['hold', 'zero'])
