@@ -41,6 +41,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from ismc_controller.core.control_law import ControllerParams, IsmcController, tracking_error
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -48,7 +49,7 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.controller_node import IsmcControllerNode
 from ismc_controller.ros.conversions import (pose_from_odometry, reference_from_odometry,
                                              stamp_to_ns)
-from ismc_controller.ros.qos import REFERENCE_QOS, STATE_QOS
+from ismc_controller.ros.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, STATE_QOS
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -59,6 +60,7 @@ import ros_harness
 from ros_harness import command_of, ControllerDriver, is_zero_command, odometry, PlantDriver
 from sim_plant.disturbances import DisturbanceModel, DisturbanceParams
 from sim_plant.model import integrate, PlantParams
+from sim_plant.report import read_report, REPORT_FILE
 from sim_plant.ros.plant_node import SimPlantNode
 
 pytestmark = pytest.mark.ros
@@ -576,6 +578,42 @@ def test_lockstep_plant_starts_only_once_its_start_gate_exists(tmp_path):
         assert len(driver.odometry) == 6   # steps 0 … 5
 
 
+class DiagnosticsListener(Node):
+    """Collects every ``/diagnostics`` status (and reads nothing else of the loop)."""
+
+    def __init__(self, **kwargs) -> None:
+        """Subscribe ``/diagnostics``."""
+        super().__init__('diagnostics_listener', **kwargs)
+        self.statuses: list = []
+        self._subscription = self.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda m: self.statuses.extend(m.status),
+            DIAGNOSTICS_QOS)
+
+
+def test_a_finished_plant_reports_its_figures_in_its_file_and_last_diagnostics(tmp_path):
+    report_file = tmp_path / REPORT_FILE
+
+    def answer(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        return [(*lockstep_command(stamp // PERIOD_NS), stamp)]
+
+    with ros_harness.ros_session() as session:
+        listener = session.add(DiagnosticsListener)
+        _, plant = lockstep_plant(session, answer, report_file=str(report_file))
+        figures = read_report(report_file)
+        assert figures == {'steps': 5, 'wall_seconds': pytest.approx(plant.wall_time)}
+        assert plant.wall_time > 0.0
+        plant.on_shutdown()
+
+        def final():
+            return [s for s in listener.statuses
+                    if any(v.key == 'wall_seconds' for v in s.values)]
+        assert session.spin_until(final, WAIT), 'no final diagnostics'
+        values = {v.key: v.value for v in final()[-1].values}
+        assert values['steps'] == '5' and values['finished'] == 'True'
+        assert float(values['wall_seconds']) == pytest.approx(figures['wall_seconds'])
+
+
 @pytest.mark.parametrize('policy', ['hold', 'zero'])
 def test_lockstep_missed_step_proceeds_with_the_policy_command(policy):
     missed = 2
@@ -904,7 +942,7 @@ def test_lockstep_plant_does_not_count_its_own_clock_reader_as_a_peer():
         reader = session.add(lambda **kwargs: Node('clock_reader', **kwargs),
                              parameter_overrides=ON_SIM_TIME)
         assert session.spin_until(
-            lambda: plant._peer_clock_readers() == 1, MATCH_TIMEOUT), 'the reader never counted'
+            lambda: plant.peer_clock_readers() == 1, MATCH_TIMEOUT), 'the reader never counted'
         assert reader.get_clock().ros_time_is_active
 
 
