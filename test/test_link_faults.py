@@ -138,7 +138,7 @@ def test_link_parameters_have_units_and_ranges():
 
 # ------------------------------------------------------------------ the relay, in process
 @pytest.mark.ros
-def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
+def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp(tmp_path):
     rclpy = pytest.importorskip('rclpy')
     import time
 
@@ -154,8 +154,10 @@ def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
+        report = tmp_path / 'link_relay_report.json'
         relay = LinkRelay(context=context, parameter_overrides=[
-            Parameter('delay', value=delay), Parameter('loss_probability', value=0.0)])
+            Parameter('delay', value=delay), Parameter('loss_probability', value=0.0),
+            Parameter('report_file', value=str(report))])
         node = rclpy.create_node('link_probe', context=context)
         publisher = node.create_publisher(Odometry, contract.ODOM, topic_qos(contract.ODOM))
         received = []
@@ -199,8 +201,26 @@ def test_the_relay_delivers_each_message_the_delay_later_with_its_stamp():
         assert np.median(late) < delay + 0.005, late
         assert relay.counters()['odom'] == {'sent': 20, 'lost': 0, 'delivered': 20,
                                             'in_flight': 0}
+        # What the link tool reads: the counters as data, not a log line.
+        from ismc_controller.faults.link_faults import relay_counters
+        assert relay_counters(tmp_path) == relay.counters()
     finally:
         context.try_shutdown()
+
+
+def test_the_link_tool_reads_the_relays_report_and_refuses_a_damaged_one(tmp_path):
+    from ismc_controller.faults.link_faults import relay_counters
+    from ismc_controller.launch.relays import link_relay_command, LINK_RELAY_REPORT
+    assert relay_counters(tmp_path) == {}   # no relay ran, or it was killed before its end
+    (tmp_path / LINK_RELAY_REPORT).write_text('{"odom": {"sent": 3')
+    with pytest.raises(ValueError, match=LINK_RELAY_REPORT):
+        relay_counters(tmp_path)
+    (tmp_path / LINK_RELAY_REPORT).write_text('[1, 2]')
+    with pytest.raises(ValueError, match='object'):
+        relay_counters(tmp_path)
+    command = link_relay_command(LinkParams(delay=0.005), report_file=tmp_path / 'r.json')
+    assert f'report_file:={tmp_path / "r.json"}' in command
+    assert not any('report_file' in part for part in link_relay_command(LinkParams()))
 
 
 # ------------------------------------------------------------- the loop, in real time

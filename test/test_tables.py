@@ -53,3 +53,22 @@ def test_json_safe_turns_nested_numpy_reports_into_strict_json():
     report = {'rows': [{'value': np.float64(math.inf), 'held': np.bool_(False)}]}
     text = json.dumps(json_safe(report), allow_nan=False)
     assert json.loads(text) == {'rows': [{'value': 'inf', 'held': False}]}
+
+
+def test_a_report_written_atomically_is_whole_and_leaves_no_temporary_file(tmp_path):
+    from ismc_controller.system.tables import write_json_atomically
+    path = tmp_path / 'report.json'
+    write_json_atomically(path, {'odom': {'sent': np.int64(3), 'lost': 0}})
+    write_json_atomically(path, {'odom': {'sent': 4, 'lost': 1}})   # replaces, never appends
+    assert json.loads(path.read_text()) == {'odom': {'sent': 4, 'lost': 1}}
+    assert [p.name for p in tmp_path.iterdir()] == ['report.json']
+
+
+def test_a_report_that_cannot_be_serialised_leaves_the_old_file_and_no_temporary(tmp_path):
+    from ismc_controller.system.tables import write_json_atomically
+    path = tmp_path / 'report.json'
+    write_json_atomically(path, {'steps': 1})
+    with pytest.raises(TypeError):
+        write_json_atomically(path, {'steps': object()})
+    assert json.loads(path.read_text()) == {'steps': 1}
+    assert [p.name for p in tmp_path.iterdir()] == ['report.json']

@@ -342,7 +342,7 @@ def realtime_latency_1khz(bench: Bench) -> List[Row]:
     Real time at 1 kHz over three processes: latency and late periods, as the robot sees them.
 
     Run as ``ismc_run --real-time`` runs by default (``--rt-priority auto``: ``SCHED_FIFO``
-    where permitted).  The figures are the plant's own (its ``run finished`` line: odometry →
+    where permitted).  The figures are the plant's own (its report file: odometry →
     the first command after it, and its odometry periods), measured in its process; the run
     monitor's (normal scheduler, best effort) add its own wake-ups and lost samples, and are
     used only if the plant reported none.

@@ -67,6 +67,15 @@ class LinkParams:
                      minimum=0, maximum=2 ** 63 - 1)
 
 
+@dataclasses.dataclass(frozen=True)
+class LinkRelayNodeParams:
+    """ROS-side options of the link relay node."""
+
+    report_file: str = spec('', "Write the lines' counters (sent, lost, delivered, in flight) "
+                            'to this JSON file on shutdown, atomically (the link runs set '
+                            '<work_dir>/link_relay_report.json); empty: none.')
+
+
 class DelayLine:
     """
     One direction of the link for one topic: a time-ordered queue with seeded loss.

@@ -58,13 +58,13 @@ import json
 import math
 import os
 import pathlib
-import re
 import sys
 import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.core.link import LinkParams
 from ismc_controller.faults.rows import Row, table
+from ismc_controller.launch.relays import LINK_RELAY_REPORT
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import presets, Scenario
 from ismc_controller.system.tables import markdown_table
@@ -81,7 +81,6 @@ USEFUL_FACTOR = 2.0
 DIVERGED = 0.1
 #: The guard's ERROR line (ismc_controller/ros/controller_node.py), one per trip.
 GUARD_LINE = 'sliding lost at t ='
-COUNTERS_LINE = re.compile(r'link relay counters: (\{.*\})')
 
 
 @dataclasses.dataclass
@@ -140,9 +139,21 @@ def _log(work_dir: pathlib.Path, name: str) -> str:
 
 
 def relay_counters(work_dir: pathlib.Path) -> dict:
-    """Return the counters the link relay logged on shutdown ({} if none)."""
-    found = COUNTERS_LINE.findall(_log(work_dir, 'link_relay'))
-    return json.loads(found[-1]) if found else {}
+    """
+    Return the counters the link relay wrote on shutdown ({} if it wrote none).
+
+    :raises ValueError: naming the file, if it is not a JSON object.
+    """
+    path = pathlib.Path(work_dir) / LINK_RELAY_REPORT
+    try:
+        counters = json.loads(path.read_text(encoding='utf-8'))
+    except FileNotFoundError:
+        return {}
+    except json.JSONDecodeError as exc:
+        raise ValueError(f'{path}: not a link relay report ({exc})') from exc
+    if not isinstance(counters, dict):
+        raise ValueError(f'{path}: not a link relay report (a JSON object is expected)')
+    return counters
 
 
 def run_link(delay: Optional[float], loss: float = 0.0, *, told: bool = False,

@@ -32,13 +32,25 @@ from ismc_controller.system.scenarios import Scenario
 LINK_RELAY_MODULE = 'ismc_controller.ros.link_relay'
 
 
-def link_relay_command(link, namespace: str = '') -> List[str]:
-    """Return the command line of a link relay process (:mod:`ismc_controller.ros.link_relay`)."""
+#: The file a link relay of a process run writes its counters to, in the run's work dir.
+LINK_RELAY_REPORT = 'link_relay_report.json'
+
+
+def link_relay_command(link, namespace: str = '', report_file=None) -> List[str]:
+    """
+    Return the command line of a link relay process (:mod:`ismc_controller.ros.link_relay`).
+
+    :param link: the :class:`~ismc_controller.core.link.LinkParams`.
+    :param namespace: the robot's namespace.
+    :param report_file: where the relay writes its counters on shutdown (None: nowhere).
+    """
     from ismc_controller.core.parameters import to_ros_mapping
     command = [sys.executable, '-m', LINK_RELAY_MODULE, '--ros-args']
     for name, value in to_ros_mapping(link).items():
         text = f'{value:.9f}' if isinstance(value, float) else str(value)  # 1e-05: a string
         command += ['-p', f'{name}:={text}']
+    if report_file is not None:
+        command += ['-p', f'report_file:={report_file}']
     return command + namespace_arguments(namespace)
 
 

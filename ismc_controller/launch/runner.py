@@ -51,7 +51,7 @@ from ismc_controller.launch.processes import (clock_cli_args, node_command, NODE
                                               stop_processes, write_params_file)
 from ismc_controller.launch.recording import (merge_own_bags, recorder_command, run_context,
                                               with_own_bags)
-from ismc_controller.launch.relays import link_relay_command, RELAY_REMAPS
+from ismc_controller.launch.relays import link_relay_command, LINK_RELAY_REPORT, RELAY_REMAPS
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
 from sim_plant.report import REPORT_FILE
@@ -581,7 +581,9 @@ class ProcessLauncher(Launcher):
         for index, command in enumerate(self._extra):
             self._start(f'extra_{index}', command)
         if self._link is not None:
-            self._start('link_relay', link_relay_command(self._link, self._namespace))
+            report = self._work_dir / LINK_RELAY_REPORT
+            report.unlink(missing_ok=True)
+            self._start('link_relay', link_relay_command(self._link, self._namespace, report))
         for name in ('reference_publisher', 'ismc_controller') \
                 + (('sim_plant',) if self._early else ()):
             self._node(name)

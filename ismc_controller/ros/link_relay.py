@@ -36,8 +36,8 @@ a reliable reader that misses one sample holds every later one until the writer'
 on this machine that came as odometry 341 ms old on arrival, then the guard tripping (the
 5-ms link test's first run failed so in 3 of 5 full-suite runs while its relay read reliably).  The
 relay stands for a network: it loses what its seeded draw says, and must not add a stall of
-its own on the local hop in front of it.  On shutdown the relay logs its counters as one
-JSON line (``link relay counters: {...}``).
+its own on the local hop in front of it.  On shutdown the relay logs its counters (for
+people) and writes them to ``report_file`` (JSON, for the link tool), if one is set.
 """
 
 from __future__ import annotations
@@ -48,12 +48,13 @@ import time
 from typing import Dict, List, Tuple
 
 from geometry_msgs.msg import TwistStamped
-from ismc_controller.core.link import DelayLine, link_lines, LinkParams
+from ismc_controller.core.link import DelayLine, link_lines, LinkParams, LinkRelayNodeParams
 from ismc_controller.ros.node_main import exit_process, node_help, run_node
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.qos import to_rclpy, topic_qos
 from ismc_controller.system import contract
 from ismc_controller.system.registry import node_tables
+from ismc_controller.system.tables import write_json_atomically
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -88,6 +89,7 @@ class LinkRelay(Node):
         super().__init__('link_relay', **kwargs)
         tables = ParameterTables(self, node_tables('link_relay'))
         self.link: LinkParams = tables.get(LinkParams)
+        self._options: LinkRelayNodeParams = tables.get(LinkRelayNodeParams)
         self.lines: Dict[str, DelayLine] = link_lines(self.link)
         self._outputs = {}
         for line, (message_type, source, target) in ROUTES.items():
@@ -136,13 +138,16 @@ class LinkRelay(Node):
             return {line: queue.counters() for line, queue in self.lines.items()}
 
     def on_shutdown(self) -> None:
-        """Stop the sender; log the counters (one JSON line, read by the link tool)."""
+        """Stop the sender; log the counters and write them to ``report_file``."""
         with self._condition:
             self._running = False
             self._condition.notify()
         if self._sender is not None:
             self._sender.join(timeout=1.0)
-        self.get_logger().info(COUNTERS_LOG + json.dumps(self.counters(), sort_keys=True))
+        counters = self.counters()
+        self.get_logger().info(COUNTERS_LOG + json.dumps(counters, sort_keys=True))
+        if self._options.report_file:
+            write_json_atomically(self._options.report_file, counters)
 
 
 def main(args=None) -> int:

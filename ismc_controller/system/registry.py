@@ -41,7 +41,7 @@ from typing import Any, Collection, Dict, Optional, Tuple, Union
 
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.faults import FaultParams, RelayNodeParams
-from ismc_controller.core.link import LinkParams
+from ismc_controller.core.link import LinkParams, LinkRelayNodeParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
 from ismc_controller.core.trajectories import TrajectoryParams
@@ -100,7 +100,8 @@ NODES: Dict[str, Tuple[TableRole, ...]] = {
 AUXILIARY_NODES: Dict[str, Tuple[TableRole, ...]] = {
     'fault_relay': (TableRole(FaultParams, 'faults'),
                     TableRole(RelayNodeParams, 'relay_node')),
-    'link_relay': (TableRole(LinkParams, 'link'),),
+    'link_relay': (TableRole(LinkParams, 'link'),
+                   TableRole(LinkRelayNodeParams, 'link_relay_node')),
 }
 
 

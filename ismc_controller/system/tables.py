@@ -20,13 +20,18 @@ Tables and JSON for people and programs: one helper each, used by every report o
 * :func:`markdown_table` — a GitHub-flavoured Markdown table (the README's and the docs'
   generated tables: the fault suite, the bench, the real-time figures);
 * :func:`json_safe` — a value made of numpy scalars, tuples and non-finite floats turned
-  into what :func:`json.dumps` writes as strict JSON (``inf``/``nan`` as strings).
+  into what :func:`json.dumps` writes as strict JSON (``inf``/``nan`` as strings);
+* :func:`write_json_atomically` — a report file another process reads: whole or not at all.
 """
 
 from __future__ import annotations
 
+import json
 import math
-from typing import Any, Mapping, Sequence
+import os
+import pathlib
+import tempfile
+from typing import Any, Mapping, Sequence, Union
 
 import numpy as np
 
@@ -81,3 +86,29 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [json_safe(item) for item in value]
     return value
+
+
+def write_json_atomically(path: Union[str, os.PathLike], data: Any) -> None:
+    """
+    Write ``data`` (made :func:`json_safe`) to ``path`` as JSON: a temporary file, then a rename.
+
+    A process killed while writing leaves the old file or none, never half of one, so the
+    reader (another process, after this one ended) finds a whole report or none.
+
+    :param path: the file; its folder must exist.
+    :param data: what :func:`json_safe` accepts.
+    :raises OSError: if it cannot be written (no temporary file is left behind).
+    """
+    target = pathlib.Path(path)
+    descriptor, temporary = tempfile.mkstemp(prefix=f'.{target.name}.', suffix='.tmp',
+                                             dir=target.parent)
+    try:
+        with os.fdopen(descriptor, 'w', encoding='utf-8') as handle:
+            json.dump(json_safe(data), handle, sort_keys=True, allow_nan=False)
+            handle.write('\n')
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, target)
+    except BaseException:
+        pathlib.Path(temporary).unlink(missing_ok=True)
+        raise
