@@ -37,6 +37,8 @@ setup(
         ('share/' + package_name + '/specs', glob('config/specs/*.yaml')),
         ('share/' + package_name + '/sweeps', glob('config/sweeps/*.yaml')),
         ('share/' + package_name + '/config/fleets', glob('config/fleets/*.yaml')),
+        ('share/' + package_name + '/config/paths', glob('config/paths/*.csv')
+         + glob('config/paths/*.yaml')),
     ],
     # Runtime dependencies are declared in package.xml (rosdep) and pinned in
     # requirements.txt (pip); rclpy and the message packages have no PyPI name to put here.

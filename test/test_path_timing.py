@@ -23,7 +23,6 @@ a plain-loop forward/backward pass, and every limit measured on the samples them
 
 import math
 from pathlib import Path
-import time
 
 from hypothesis import given, settings, strategies as st
 from ismc_controller.core.parameters import ParameterError
@@ -208,21 +207,6 @@ def test_curvature_is_continuous_through_a_rounded_corner():
     # between samples 0.1 mm apart it changes by a small part of 1/ρ.
     assert np.max(np.abs(np.diff(curvature))) < 0.05 / LIMITS.corner_radius
     assert ds <= LIMITS.resample_step
-
-
-def test_sampling_costs_logarithmic_time():
-    def cost(length):
-        trajectory = time_path(check_points([0.0, length], [0.0, 0.0]), LIMITS)
-        times = np.linspace(0.0, trajectory.duration, 200)
-        best = math.inf
-        for _ in range(3):
-            start = time.perf_counter()
-            for t in times:
-                trajectory.sample(float(t))
-            best = min(best, time.perf_counter() - start)
-        return best
-    # 100 times the knots (400 → 40 000): an O(n) sample would cost 100 times as much.
-    assert cost(2000.0) < 5.0 * cost(20.0)
 
 
 def test_splice_starts_at_the_current_reference_state():

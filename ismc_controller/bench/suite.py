@@ -553,6 +553,36 @@ def control_step(bench: Bench) -> List[Row]:
                 min(bare_times), ('ratio', '<=', 2.0))]
 
 
+@figure('path_sampling')
+def path_sampling(bench: Bench) -> List[Row]:
+    """
+    µs per sample of a timed path of 100x the knots against one of 400 knots: O(log n).
+
+    A straight 2 km path and a 20 m one, the same limits (:mod:`ismc_controller.core.path_timing`):
+    the sample locates its piece by a binary search, so 100 times the knots should cost a
+    little more, not 100 times as much.
+    """
+    from ismc_controller.core.path_input import check_points
+    from ismc_controller.core.path_timing import PathTimingParams, time_path
+    import numpy as np
+    limits = PathTimingParams()
+    count = 200 if bench.quick else 1000
+
+    def cost(length):
+        trajectory = time_path(check_points([0.0, length], [0.0, 0.0]), limits)
+        times = [float(t) for t in np.linspace(0.0, trajectory.duration, count)]
+        best = math.inf
+        for _ in range(3 if bench.quick else 5):
+            start = time.perf_counter()
+            for t in times:
+                trajectory.sample(t)
+            best = min(best, (time.perf_counter() - start) / count * 1e6)
+        return best
+    short, long = cost(20.0), cost(2000.0)
+    return [row('path_sampling', long, 'us/sample (40 000 knots)', 'path_sampling_400_knots',
+                short, ('ratio', '<=', 2.0))]
+
+
 # --------------------------------------------------------------------------------- memory
 def _children_rss() -> Dict[str, int]:
     """RSS [bytes] of this process's node children, by node module name."""
