@@ -37,12 +37,14 @@ class PlantNodeParams:
                                    minimum=1e-3, maximum=60.0)
     missed_command_policy: str = spec('hold', 'What a missed lock-step command is replaced '
                                       'with.', choices=('hold', 'zero'))
-    start_timeout: float = spec(30.0, 'Wall-clock wait for the controller and reference to '
-                                'appear before a lock-step run starts.', 's',
+    start_timeout: float = spec(30.0, 'Wall-clock wait for the peers (and the start gate) '
+                                'before the run starts: lock-step refuses to start after it, '
+                                'real time starts anyway, with a warning.', 's',
                                 minimum=0.0, maximum=600.0)
-    min_odom_subscribers: int = spec(1, 'Lock-step waits for this many `odom` subscribers '
-                                     '(controller, monitors, recorders) before step 0.',
-                                     minimum=0, maximum=100)
+    min_odom_subscribers: int = spec(1, 'The run waits for this many matched `odom` '
+                                     'subscribers (controller, monitors, recorders) before '
+                                     'step 0 (lock-step) or its first tick (real time, which '
+                                     'waits for no command).', minimum=0, maximum=100)
     min_clock_subscribers: int = spec(1, 'Lock-step waits for this many `/clock` subscribers '
                                       'of other nodes (the reference publisher, and the '
                                       'time source of each other node on sim time; the '

@@ -374,11 +374,6 @@ class RealTime(Stepping):
         self.unanswered_odometry: Optional[int] = None   # [ns] stamp of the last odometry
         self.latency = LatencyHistogram()
 
-    @property
-    def has_commands(self) -> bool:
-        """Whether a command has arrived (one proves the path from the controller)."""
-        return self.last_receipt is not None
-
     def tick(self, now: int, wall: float) -> Tick:
         """
         Take the timer's tick at node-clock time ``now`` [ns], wall time ``wall`` [s].

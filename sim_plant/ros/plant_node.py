@@ -46,9 +46,14 @@ starts the plant's process beside its peers, so that its start-up and discovery 
 theirs, and opens the gate once its monitor and recorder have matched them).  The run ends
 after step N = duration·odom_rate has been answered.
 
-Real time (``lockstep: false``): once the same peers are there (or ``start_timeout`` passed),
-a timer at ``odom_rate`` on the node clock integrates over the elapsed time and publishes
-odometry stamped now.  ``command_latch: tick`` (default): the newest command received takes
+Real time (``lockstep: false``): the run waits for no controller.  Once ``min_odom_subscribers``
+readers of ``odom`` are matched and the ``start_gate`` (if any) exists — the launcher's asks;
+standalone, the defaults wait for one ``odom`` reader and no gate — or ``start_timeout``
+passed, a timer at ``odom_rate`` on the node clock integrates over the elapsed time and
+publishes odometry stamped now, from its first tick, the robot at rest until commands come
+(as Gazebo's diff-drive or ros2_control's diff_drive_controller publish odometry whoever
+commands them: a controller that answers odometry, or publishes only while it follows a path,
+gets it).  ``command_latch: tick`` (default): the newest command received takes
 effect at the next tick and is held until the one after, as a ros2_control base samples
 ``cmd_vel`` once per update cycle (the delay is then a whole number of periods, which the
 controller predicts, :mod:`ismc_controller.core.latency`); the odometry's twist is the one in
@@ -309,21 +314,14 @@ class SimPlantNode(OwnBagNode, Node):
         if subscribers < self._options.min_odom_subscribers:
             missing.append(f'{self._options.min_odom_subscribers - subscribers} of '
                            f'{self._options.min_odom_subscribers} odom subscribers')
-        # The controller's cmd_vel writer must be *matched* with this reader, not only seen
-        # in the graph: else its first commands wait in DDS until it matches (measured in real
-        # time: the first 16 commands of a 200 Hz run applied 80 ms late, all at once, while
-        # the controller's integral took them as applied — s2 = 1.9 after 55 ms).
-        if self._cmd_subscription.get_publisher_count() < 1:
+        # Lock-step: the controller's cmd_vel writer must be *matched* with this reader, not
+        # only seen in the graph, since step 0 waits for its answer.  Real time waits for no
+        # controller: odometry flows from the first tick, the robot at rest until commands
+        # come, as a Gazebo or ros2_control base does for whoever commands it.  That a command
+        # sent before the writer matched is lost is the controller's to handle (ours does not
+        # track until its writer has matched: ismc_controller/ros/controller_node.py).
+        if self._options.lockstep and self._cmd_subscription.get_publisher_count() < 1:
             missing.append('a cmd_vel publisher (the controller)')
-        elif not self._options.lockstep and not self._stepping.has_commands:
-            # Matching is per side: this reader may see the controller's writer before the
-            # writer sees this reader, and commands sent meanwhile never arrive (measured: the
-            # robot drifting with the disturbance under v = w = 0 while the controller's
-            # integral counted its −4 m/s, −6 rad/s as applied; the guard tripped at 50 ms).
-            # The controller holds the robot with zero commands until odometry comes: one of
-            # them arriving proves the path.
-            missing.append('a first command on cmd_vel (the controller holds with zeros before '
-                           'odometry)')
         clock_wanted = max(1, self._options.min_clock_subscribers)
         clock_subscribers = self.peer_clock_readers() if self._options.lockstep \
             else clock_wanted
