@@ -855,11 +855,17 @@ def test_lockstep_first_command_goes_out_after_its_timeout_without_its_subscribe
 
 
 def test_real_time_commands_are_never_held():
+    # Real time queues no command for later: until min_cmd_subscribers readers are matched
+    # (test_any_controller.py) each odometry is answered at once with zero and no step; the
+    # first step then answers the odometry it came with.
     with ros_harness.ros_session() as session:
         controller, driver = exact_controller(session, min_cmd_subscribers=5,
-                                              first_command_timeout=60.0)
-        start_tracking(session, controller, driver, warm_poses(1)[0])
-        assert controller.counters['first_command_hold_ms'] == 0
+                                              first_command_timeout=0.2)
+        t0 = start_tracking(session, controller, driver, warm_poses(1)[0])
+        assert controller.counters['first_command_hold_ms'] >= 200
+        expected = ExpectedLaw()
+        expected.step(t0)
+        track(session, driver, expected, warm_poses(2, start=1))
 
 
 def test_stale_reference_in_real_time_resets_the_law():

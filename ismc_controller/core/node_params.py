@@ -94,15 +94,17 @@ class ControllerNodeParams:
     guard_clear_time: float = spec(0.5, 'How long odometry and reference must flow after a '
                                    'guard trip before tracking restarts.', 's',
                                    minimum=0.0, maximum=1e3)
-    min_cmd_subscribers: int = spec(1, 'Lock-step: the first command waits until this many '
-                                    '`cmd_vel` subscribers are matched with this node’s '
-                                    'writer (matching is per side: a command sent before the '
-                                    'plant’s reader matched never arrives); ismc_run sets its '
-                                    'plant and observers; 0 = do not wait.',
-                                    minimum=0, maximum=1000)
-    first_command_timeout: float = spec(10.0, 'Lock-step: the longest wait for '
-                                        'min_cmd_subscribers; then the first command is sent '
-                                        'anyway, with a warning naming what was missing.', 's',
+    min_cmd_subscribers: int = spec(1, 'The first command waits until this many `cmd_vel` '
+                                    'subscribers are matched with this node’s writer '
+                                    '(matching is per side: a command sent before the '
+                                    'plant’s reader matched never arrives); lock-step holds '
+                                    'it, real time starts tracking only then (at least one); '
+                                    'ismc_run sets its plant and observers; 0 = do not wait '
+                                    '(lock-step).', minimum=0, maximum=1000)
+    first_command_timeout: float = spec(10.0, 'The longest wait for min_cmd_subscribers; then '
+                                        'the first command is sent anyway (real time: '
+                                        'tracking starts with one matched), with a warning '
+                                        'naming what was missing.', 's',
                                         minimum=0.0, maximum=600.0)
     own_bag: str = spec('', OWN_BAG_HELP)
 

@@ -59,6 +59,25 @@ commands sent, the law time, the applied reports) are ROS-free:
 :class:`~ismc_controller.core.command_timing.LatencyPredictor` and
 :class:`~ismc_controller.core.command_timing.IntegralCorrector`; this node feeds them.
 
+The first command in real time: tracking starts (s(t0) = 0, the integral from zero) only once
+this node's ``cmd_vel`` writer has matched max(1, ``min_cmd_subscribers``) subscriptions (or
+one, after ``first_command_timeout``), logged once when it waits and once when it starts; until
+then odometry is answered with a zero command, counted nowhere, and the robot stays at rest. Why
+here and on this side: DDS matching is per side, and a reliable writer sends only to the readers
+it has matched, so a plant's reader may see this writer (and the plant run) while this writer
+does not see it yet; a command sent meanwhile never arrives, while the integral counts it as
+applied (measured: the first 16 commands of a 200 Hz run applied 80 ms late, all at once, s2 =
+1.9 after 55 ms; or lost, the robot drifting with the disturbance under v = w = 0 while the
+integral counted −4 m/s, −6 rad/s, the guard tripping at 50 ms). The plant waited for a first
+command to cover this, which only this controller sends before odometry: a robot publishes
+odometry whoever its controller is (Gazebo, ros2_control), so the controller that counts on
+delivery checks it. Correcting the integral by ``sim_plant/applied_cmd`` instead
+(:class:`~ismc_controller.core.command_timing.IntegralCorrector`) would need a robot that
+reports it (a real base does not), and would still run the law on commands never applied;
+waiting costs at most the matching time at the start, with the robot at rest. ``ismc_run`` sets
+``min_cmd_subscribers`` to the plant and its observers, so that the run monitor's reader,
+matched first, does not stand in for the plant's.
+
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
 controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
 and restarts tracking with s(t0) = 0 only after odometry and reference have flowed for
@@ -181,7 +200,8 @@ class IsmcControllerNode(OwnBagNode, Node):
         # time (when a command takes effect), and what the robot reports it applied (P2).
         self._predictor = LatencyPredictor()
         self._corrector = IntegralCorrector()
-        self._cmd_matched = False                  # cmd_vel has had a matched subscriber
+        self._cmd_matched = False                  # cmd_vel's readers were matched (real time)
+        self._match_wait_since: Optional[float] = None  # [s] monotonic: first usable odometry
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
         # The receipt of the last odometry that could be used (not refused, not too old): the
@@ -274,15 +294,10 @@ class IsmcControllerNode(OwnBagNode, Node):
         if not self._odometry_timely(age):
             return
         self._last_usable_odom = self._last_odom_receipt
-        if not self._cmd_matched and self._cmd_pub.get_subscription_count() < 1:
-            # DDS matching is per side: the plant may see this writer before this writer sees
-            # it, and a command sent meanwhile is lost while the integral counts it as applied
-            # (measured: s1 growing at the command's 6 rad/s for 50 ms, then the guard).
-            self.get_logger().warning('no cmd_vel subscriber matched yet: not tracking',
-                                      throttle_duration_sec=1.0)
+        if not self._cmd_path_matched():
             self._stop_tracking()
+            self._publish_command(0.0, 0.0, stamp)   # at rest: lost or not, nothing counted
             return
-        self._cmd_matched = True  # asked once per run, not on every odometry message
         period = self._predictor.observe_stamp(stamp)
         predict = self._options.latency_compensation == 'predict'
         if predict and period is None:
@@ -300,6 +315,40 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._compute(stamp, pose, aligned)
             return
         self._step_predicted(odom, pose, age, reference, offset, aligned)
+
+    def _cmd_path_matched(self) -> bool:
+        """
+        Return whether tracking may start: this node's ``cmd_vel`` writer has its readers.
+
+        Real time (module docstring, "The first command in real time"): at least
+        max(1, ``min_cmd_subscribers``) subscriptions matched on this writer's side; after
+        ``first_command_timeout`` one is enough (with a warning).  Once true it stays true
+        for the run: asked once, not on every odometry message.
+        """
+        if self._cmd_matched:
+            return True
+        matched = self._cmd_pub.get_subscription_count()
+        wanted = max(1, self._options.min_cmd_subscribers)
+        now = time.monotonic()
+        if self._match_wait_since is None:
+            self._match_wait_since = now
+            if matched < wanted:
+                self.get_logger().info(f'odometry came; waiting for {wanted} matched cmd_vel '
+                                       f'subscriber(s) ({matched} now) before tracking')
+        waited = now - self._match_wait_since
+        timed_out = waited >= self._options.first_command_timeout
+        if matched < wanted and not (timed_out and matched >= 1):
+            return False
+        if matched < wanted:
+            self.get_logger().warning(
+                f'{matched} of {wanted} cmd_vel subscribers matched after {waited:.1f} s: '
+                'tracking starts anyway')
+        elif waited > 0.0:
+            self.get_logger().info(f'cmd_vel matched {matched} subscriber(s) after '
+                                   f'{waited * 1e3:.0f} ms: tracking starts, s(t0) = 0')
+        self.counters['first_command_hold_ms'] = round(waited * 1e3)
+        self._cmd_matched = True
+        return True
 
     def _odometry_timely(self, age: float) -> bool:
         """
@@ -560,13 +609,12 @@ class IsmcControllerNode(OwnBagNode, Node):
     def _on_watchdog(self) -> None:
         if self._last_usable_odom is None:
             if not self._options.lockstep:
-                # Real time, nothing yet: hold the robot — once a reference has come, since a
-                # simulated plant starts on our first command, and tracking must be able to
-                # start with it.  A reference received, not only a publisher matched: the
-                # reference publisher sends one only once its own odometry reader is matched,
-                # so the plant's first odometry (the trajectory's t = 0) reaches it too.
-                # (In lock-step the plant waits for us, so a command now would be taken as the
-                # answer to its first step.)
+                # Real time, nothing yet: hold the robot with zero — once a reference has
+                # come (the reference publisher sends one once its own odometry reader is
+                # matched; a plant that waits for a first command, as this package's did,
+                # starts on it, and the plant's first odometry then reaches the reference
+                # publisher too).  (In lock-step the plant waits for us, so a command now
+                # would be taken as the answer to its first step.)
                 if self._reference_ready:
                     self._publish_command(0.0, 0.0, self._now_ns())
                 else:
