@@ -160,7 +160,7 @@ class IndependentController(Node):
         self.surfaces = []             # (stamp [ns], (s1, s2, 0))
         self.commands = []             # (v, w) per step
         self.odometry_count = 0
-        self.first_odometry = None     # (monotonic [s], stamp [ns], pose)
+        self.first_odometry = None     # (monotonic [s], stamp [ns], pose, twist (vx, vy, wz))
         self.odometry_matched_at = None  # [s] monotonic: this reader first saw a writer
         kind = TwistStamped if style == 'stamped' else Twist
         self._cmd_pub = self.create_publisher(kind, 'cmd_vel', COMMANDS)
@@ -188,7 +188,9 @@ class IndependentController(Node):
         self.odometry = (stamp, (pose.position.x, pose.position.y, yaw(pose.orientation)))
         self.odometry_count += 1
         if self.first_odometry is None:
-            self.first_odometry = (time.monotonic(), stamp, self.odometry[1])
+            twist = msg.twist.twist
+            self.first_odometry = (time.monotonic(), stamp, self.odometry[1],
+                                   (twist.linear.x, twist.linear.y, twist.angular.z))
         if self.style != 'timer':
             self._step(self.odometry)
 

@@ -229,8 +229,10 @@ def _independent_run(style: str, rate: float, directory: pathlib.Path) -> dict:
                 executor.spin_once(timeout_sec=0.01)
         report = read_report(directory / REPORT_FILE)
         metrics = series_metrics(controller.errors, controller.surfaces, controller.commands)
-        return {'controller': controller, 'metrics': metrics, 'report': report,
-                'initial': (scenario.plant.initial_x, scenario.plant.initial_y)}
+        p1 = (scenario.disturbance.p1_sine_amplitude, scenario.disturbance.p1_sine_frequency)
+        plant = scenario.plant
+        return {'controller': controller, 'metrics': metrics, 'report': report, 'p1': p1,
+                'initial': (plant.initial_x, plant.initial_y, plant.initial_theta)}
     finally:
         stop_processes(processes)
         for log in logs:
@@ -266,20 +268,28 @@ def _assert_serves_and_tracks(style: str, rate: float, directory: pathlib.Path) 
     ours = _ours(rate, directory, again)
     report_window_steal(None)
     controller = theirs['controller']
-    # Odometry from the plant's first period: the pose at the first tick is the initial one
-    # exactly (the disturbance moves the robot at rest from the second tick on).
-    assert controller.first_odometry is not None, 'no odometry at all'
-    first_wall, _, first_pose = controller.first_odometry
-    assert first_pose[:2] == theirs['initial'], \
-        f"the first odometry it got was not the plant's first: {first_pose}"
+    # Odometry from the plant's first periods.  Which tick it was, from how far the robot at
+    # rest has drifted forward (no command is in force before the first odometry it got):
+    # p1 = a·sin(ω t) moves it (a/ω)·(1 − cos ω t) along its heading (which p3 turns by
+    # < 0.01 rad here), 0 at the first tick, monotonic up to t = π/ω (157 ms, three 20-Hz
+    # ticks).  Not the first tick always: a reader whose own side has not matched the plant's
+    # writer yet drops what comes (DDS matching is per side; the plant counts its writer's
+    # side): measured once in four runs at 200 Hz, the second tick.
+    first_wall, _, first_pose, _ = controller.first_odometry
+    (amplitude, frequency), (x0, y0, theta0) = theirs['p1'], theirs['initial']
+    forward = (first_pose[0] - x0) * math.cos(theta0) + (first_pose[1] - y0) * math.sin(theta0)
+    cosine = max(-1.0, min(1.0, 1.0 - forward * frequency / amplitude))
+    first_t = math.acos(cosine) / frequency   # [s] plant time of its first odometry
+    assert first_t <= 2.5 / rate, \
+        f'its first odometry was at plant time {first_t * 1e3:.1f} ms: {first_pose}'
     assert controller.odometry_count >= 0.95 * theirs['report']['steps']
     waited = first_wall - controller.odometry_matched_at
     rms_theirs = theirs['metrics']['rms_position_error']
     rms_ours = ours['rms_position_error']
     line = (f'{style} at {rate:g} Hz: RMS {rms_theirs * 1e3:.2f} mm against ours '
-            f'{rms_ours * 1e3:.2f} mm ({rms_theirs / rms_ours:.3f}x); first odometry '
-            f'{waited * 1e3:.0f} ms after its reader matched; {theirs_wall:.1f} s wall; '
-            f'{SCHEDULING}')
+            f'{rms_ours * 1e3:.2f} mm ({rms_theirs / rms_ours:.3f}x); first odometry at plant '
+            f'time {first_t * 1e3:.1f} ms, {waited * 1e3:.0f} ms after its reader matched; '
+            f'{theirs_wall:.1f} s wall; {SCHEDULING}')
     print(line)
     assert waited < 1.0, line
     assert all(abs(v) <= REAL_TIME_LIMITS['v_max'] and abs(w) <= REAL_TIME_LIMITS['w_max']
