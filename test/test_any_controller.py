@@ -22,13 +22,14 @@ first command (which only this package's controller sends before odometry) and s
 "anyway" after ``start_timeout``: a controller that answers odometry got none for 30 s.
 
 That a command sent before a writer has matched is lost is handled where it matters: this
-package's controller starts tracking (s(t0) = 0) only once its ``cmd_vel`` writer has matched
-``min_cmd_subscribers`` readers.
+package's controller reads odometry, and so starts tracking (s(t0) = 0), only once its
+``cmd_vel`` writer has matched ``min_cmd_subscribers`` readers.
 
 Node tier (in-process, fast): the plant's first odometry without any command; the
-controller's first step after its writer's match.  Process tier (``slow``): controllers
-written from the public interface only (test/independent_controllers.py: one that answers
-odometry, one on its own 20 Hz timer, one with TwistStamped) against a ``sim_plant`` process
+controller's odometry reader and first step only after its writer's match.  Process tier
+(``slow``): controllers written from the public interface only
+(test/independent_controllers.py: one that answers odometry, one on its own 20 Hz timer, one
+with TwistStamped) against a ``sim_plant`` process
 in real time, case (c), each compared with this package's controller commanding at the same
 rate: the same plant rate, the same command rate (the plant's at 200 Hz, where both answer
 each odometry; at 20 Hz for the timer, whose rate the plant then has too, so that ours,
@@ -116,13 +117,16 @@ def test_real_time_plant_publishes_odometry_from_its_start_without_any_command()
         assert received[0].twist.twist.linear.x == 0.0
 
 
-def _controller(session, **values):
+def _overrides(**values):
     options = {'lockstep': False, 'use_sim_time': False, 'use_stamped_cmd_vel': True,
                'odom_timeout': 5.0, 'reference_timeout': 5.0, 'surface_guard': 0.0,
                'latency_compensation': 'none', 'max_odom_age': 10.0}
     options.update(values)
-    controller = session.add(IsmcControllerNode, parameter_overrides=[
-        Parameter(name, value=value) for name, value in options.items()])
+    return [Parameter(name, value=value) for name, value in options.items()]
+
+
+def _controller(session, **values):
+    controller = session.add(IsmcControllerNode, parameter_overrides=_overrides(**values))
     driver = session.add(ControllerDriver, stamped_cmd_vel=True)
     assert session.spin_until(driver.matched, MATCH_TIMEOUT)
     return controller, driver
@@ -146,25 +150,31 @@ def _feed(session, driver, pose=(0.3, -0.2, 0.2)):
     return stamp
 
 
-def test_real_time_controller_tracks_only_once_its_cmd_vel_writer_has_its_subscribers():
+def _reads_odometry(controller) -> bool:
+    return any(info.node_name == controller.get_name()
+               for info in controller.get_subscriptions_info_by_topic('/odom'))
+
+
+def test_real_time_controller_reads_odometry_only_once_its_cmd_vel_writer_has_its_readers():
     # min_cmd_subscribers = 2 (ismc_run: the plant and the monitor); the driver's reader alone
     # is matched: the run monitor's reader may well match before the plant's, and a command
-    # the plant never gets must not be counted in the integral.  Before, one matched reader
-    # of any kind started tracking.
+    # the plant never gets must not be counted in the integral.  Before, odometry was read
+    # from the start and one matched reader of any kind started tracking.
     with ros_harness.ros_session() as session:
-        controller, driver = _controller(session, min_cmd_subscribers=2,
-                                         first_command_timeout=60.0)
-        for _ in range(3):
-            stamp = _feed(session, driver)
-            assert driver.commands_stamped(stamp)[0].twist.linear.x == 0.0
-        assert controller.counters['steps'] == 0 and not controller.law.started
-        assert driver.surfaces == []
+        controller = session.add(IsmcControllerNode, parameter_overrides=_overrides(
+            min_cmd_subscribers=2, first_command_timeout=60.0))
+        driver = session.add(ControllerDriver, stamped_cmd_vel=True)
+        assert session.spin_until(lambda: controller.count_subscribers('/cmd_vel') >= 1,
+                                  MATCH_TIMEOUT)
+        session.spin_for(0.3)   # time for the one reader to match
+        assert not _reads_odometry(controller), 'odometry read before its 2 cmd_vel readers'
+        assert controller.counters['steps'] == 0
         session.add(_second_cmd_reader)
+        assert session.spin_until(driver.matched, MATCH_TIMEOUT), 'odometry never read'
         deadline = time.monotonic() + WAIT
         while controller.counters['steps'] == 0 and time.monotonic() < deadline:
             stamp = _feed(session, driver)
         assert controller.counters['steps'] == 1, 'tracking never started'
-        assert controller._cmd_pub.get_subscription_count() >= 2
         assert session.spin_until(lambda: driver.surfaces_stamped(stamp), WAIT)
         surface = driver.surfaces_stamped(stamp)[0].vector
         assert (surface.x, surface.y) == (0.0, 0.0), 's(t0) = 0 at the first tracking step'

@@ -59,24 +59,28 @@ commands sent, the law time, the applied reports) are ROS-free:
 :class:`~ismc_controller.core.command_timing.LatencyPredictor` and
 :class:`~ismc_controller.core.command_timing.IntegralCorrector`; this node feeds them.
 
-The first command in real time: tracking starts (s(t0) = 0, the integral from zero) only once
-this node's ``cmd_vel`` writer has matched max(1, ``min_cmd_subscribers``) subscriptions (or
-one, after ``first_command_timeout``), logged once when it waits and once when it starts; until
-then odometry is answered with a zero command, counted nowhere, and the robot stays at rest. Why
-here and on this side: DDS matching is per side, and a reliable writer sends only to the readers
-it has matched, so a plant's reader may see this writer (and the plant run) while this writer
-does not see it yet; a command sent meanwhile never arrives, while the integral counts it as
-applied (measured: the first 16 commands of a 200 Hz run applied 80 ms late, all at once, s2 =
-1.9 after 55 ms; or lost, the robot drifting with the disturbance under v = w = 0 while the
-integral counted −4 m/s, −6 rad/s, the guard tripping at 50 ms). The plant waited for a first
-command to cover this, which only this controller sends before odometry: a robot publishes
-odometry whoever its controller is (Gazebo, ros2_control), so the controller that counts on
-delivery checks it. Correcting the integral by ``sim_plant/applied_cmd`` instead
+The first command in real time: this node reads ``odom`` (creates its subscription) only once
+its ``cmd_vel`` writer has matched max(1, ``min_cmd_subscribers``) subscriptions, or one after
+``first_command_timeout``, logged once when it waits and once when the wait ends; tracking then
+starts with s(t0) = 0 at the first odometry. A plant that waits for its ``odom`` readers
+(``sim_plant``'s ``min_odom_subscribers``, which ``ismc_run`` sets) therefore starts only once
+the path of the commands is proven, and tracking starts with the plant's first odometry, as in
+lock-step; a plant that publishes anyway is at rest meanwhile. Why here and on this side: DDS
+matching is per side, and a writer sends only to the readers it has matched, so a plant's
+reader may see this writer (and the plant run) while this writer does not see it yet; a command
+sent meanwhile never arrives, while the integral counts it as applied (measured: the first 16
+commands of a 200 Hz run applied 80 ms late, all at once, s2 = 1.9 after 55 ms; or lost, the
+robot drifting with the disturbance under v = w = 0 while the integral counted −4 m/s, −6
+rad/s, the guard tripping at 50 ms). The plant used to wait for a first command to cover this,
+which only this controller sends before odometry: a robot publishes odometry whoever its
+controller is (Gazebo, ros2_control), so the controller that counts on delivery checks it.
+Correcting the integral by ``sim_plant/applied_cmd`` instead
 (:class:`~ismc_controller.core.command_timing.IntegralCorrector`) would need a robot that
 reports it (a real base does not), and would still run the law on commands never applied;
 waiting costs at most the matching time at the start, with the robot at rest. ``ismc_run`` sets
 ``min_cmd_subscribers`` to the plant and its observers, so that the run monitor's reader,
-matched first, does not stand in for the plant's.
+matched first, does not stand in for the plant's (measured at 100 Hz: 1 of 2 matched at the
+first odometry, the second 30–80 ms later).
 
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
 controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
@@ -176,8 +180,14 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                       topic_qos(contract.DIAGNOSTICS))
         lockstep = self._options.lockstep
-        self.create_subscription(Odometry, contract.ODOM, self._on_odom,
-                                 reader_qos(contract.ODOM, lockstep), raw=True)
+        self._odom_subscription = None
+        if lockstep:
+            self._subscribe_odometry()
+        else:
+            # Real time: odometry is read once cmd_vel has its readers (module docstring, "The
+            # first command in real time").
+            self._match_timer = self.create_timer(
+                0.005, self._await_cmd_path, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._reference_sub = self.create_subscription(
             Odometry, contract.REFERENCE, self._on_reference,
             reader_qos(contract.REFERENCE, lockstep), raw=True)
@@ -201,7 +211,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._predictor = LatencyPredictor()
         self._corrector = IntegralCorrector()
         self._cmd_matched = False                  # cmd_vel's readers were matched (real time)
-        self._match_wait_since: Optional[float] = None  # [s] monotonic: first usable odometry
+        self._match_wait_since: Optional[float] = None  # [s] monotonic: the wait's start
         self._last_stamp: Optional[int] = None
         self._last_odom_receipt: Optional[int] = None
         # The receipt of the last odometry that could be used (not refused, not too old): the
@@ -284,8 +294,9 @@ class IsmcControllerNode(OwnBagNode, Node):
         """
         Answer the odometry now, with the newest reference moved to its stamp.
 
-        Skipped when too old or on another clock; the robot is held while no cmd_vel reader is
-        matched, while the tick period is unknown (prediction) or without a fresh reference.
+        Skipped when too old or on another clock (odometry is read only once cmd_vel has its
+        readers, :meth:`_await_cmd_path`); the robot is held while the tick period is unknown
+        (prediction) or without a fresh reference.
         With ``latency_compensation: predict`` the law runs for the tick its command takes
         effect at (:meth:`_step_predicted`).
         """
@@ -316,6 +327,19 @@ class IsmcControllerNode(OwnBagNode, Node):
             return
         self._step_predicted(odom, pose, age, reference, offset, aligned)
 
+    def _subscribe_odometry(self) -> None:
+        self._odom_subscription = self.create_subscription(
+            Odometry, contract.ODOM, self._on_odom,
+            reader_qos(contract.ODOM, self._options.lockstep), raw=True)
+
+    def _await_cmd_path(self) -> None:
+        """Real time: subscribe ``odom`` once this node's ``cmd_vel`` writer has its readers."""
+        if not self._cmd_path_matched():
+            return
+        self._match_timer.cancel()
+        self.destroy_timer(self._match_timer)
+        self._subscribe_odometry()
+
     def _cmd_path_matched(self) -> bool:
         """
         Return whether tracking may start: this node's ``cmd_vel`` writer has its readers.
@@ -333,8 +357,8 @@ class IsmcControllerNode(OwnBagNode, Node):
         if self._match_wait_since is None:
             self._match_wait_since = now
             if matched < wanted:
-                self.get_logger().info(f'odometry came; waiting for {wanted} matched cmd_vel '
-                                       f'subscriber(s) ({matched} now) before tracking')
+                self.get_logger().info(f'waiting for {wanted} matched cmd_vel subscriber(s) '
+                                       f'({matched} now) before reading odometry')
         waited = now - self._match_wait_since
         timed_out = waited >= self._options.first_command_timeout
         if matched < wanted and not (timed_out and matched >= 1):
@@ -345,7 +369,7 @@ class IsmcControllerNode(OwnBagNode, Node):
                 'tracking starts anyway')
         elif waited > 0.0:
             self.get_logger().info(f'cmd_vel matched {matched} subscriber(s) after '
-                                   f'{waited * 1e3:.0f} ms: tracking starts, s(t0) = 0')
+                                   f'{waited * 1e3:.0f} ms: odometry is read')
         self.counters['first_command_hold_ms'] = round(waited * 1e3)
         self._cmd_matched = True
         return True
