@@ -406,7 +406,8 @@ def _robot_scenario(robot: Robot, monitor, fleet_size: int, recorders: int, lock
                     reference_rate: Optional[float], in_process: bool):
     """Return a robot's scenario as its run in a fleet of ``fleet_size`` needs it."""
     scenario = launch.prepare(robot.scenario, lockstep,
-                              launch.odom_subscriber_count(monitor, recorders), reference_rate,
+                              launch.odom_subscriber_count(monitor, recorders, lockstep),
+                              reference_rate,
                               None if in_process
                               else launch.cmd_subscriber_count(monitor, recorders))
     # Discovery among 3N + 2 participants on two cores takes longer than a solo

@@ -362,9 +362,17 @@ def make_monitor(scenario: Scenario, context, namespace: str, metrics_only: bool
                       best_effort=not lockstep)
 
 
-def odom_subscriber_count(monitor, extra: int) -> int:
-    """Count the controller, the monitor if it reads ``odom``, and every extra participant."""
-    return 1 + (1 if contract.ODOM in monitor.topics else 0) + extra
+def odom_subscriber_count(monitor, extra: int, lockstep: bool) -> int:
+    """
+    Count the ``odom`` readers of a run: the plant waits for them before its first step.
+
+    The controller, the monitor if it reads ``odom``, every extra participant, and in real
+    time the reference publisher: it reads the plant's first odometry (its t = 0), so the
+    trajectory starts with the plant's first tick (reliable, and matched on the plant's
+    writer side, so delivered; uncounted, that reader matched 2-3 s after the plant started
+    in some fleet runs, and the trajectory started late).
+    """
+    return 1 + (1 if contract.ODOM in monitor.topics else 0) + extra + (0 if lockstep else 1)
 
 
 def cmd_subscriber_count(monitor, extra: int, link=None) -> int:
@@ -511,7 +519,8 @@ def _run_in_process(scenario: Scenario, plan: InProcessPlan) -> RunOutcome:
         executor.add_node(monitor)
         nodes.append(monitor)
         scenario = prepare(scenario, plan.lockstep,
-                           odom_subscriber_count(monitor, len(plan.extra)), plan.reference_rate)
+                           odom_subscriber_count(monitor, len(plan.extra), plan.lockstep),
+                           plan.reference_rate)
         launcher = InProcessLauncher(scenario, plan.lockstep, context, plan.namespace,
                                      executor, nodes, plan.extra, plan.faults)
         wall_run, failures = run_sequence(scenario, monitor, executor, launcher, plan.lockstep,
@@ -733,7 +742,8 @@ def _run_processes(scenario: Scenario, plan: ProcessPlan) -> RunOutcome:
         # The controller's first command waits for the plant, the monitor and the extras
         # (through a link relay: the relay alone reads the controller's commands).
         extras = len(plan.extra)
-        scenario = prepare(scenario, plan.lockstep, odom_subscriber_count(monitor, extras),
+        scenario = prepare(scenario, plan.lockstep,
+                           odom_subscriber_count(monitor, extras, plan.lockstep),
                            plan.reference_rate, cmd_subscriber_count(monitor, extras, plan.link))
         launcher = ProcessLauncher(scenario, plan.lockstep, plan.namespace, plan.work_dir,
                                    plan.extra, ros_environment(), plan.priorities,

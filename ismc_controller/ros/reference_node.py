@@ -25,11 +25,11 @@ Subscribes
 Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
 the reference is published at ``publish_rate`` on the node clock and t = 0 at the stamp of the
 first odometry.  Before that, once the ``odom`` reader has matched a writer on this side, qr(0)
-*at rest* (twist zero) stamped 0 — "ready, not started", which the controller does not track:
-a controller sends its first command only after some reference came, and a simulated plant
-starts on that command — so the plant's first odometry, t = 0, reaches this reader (matching
-is per side: without this, the reader matched 2–3 s after the plant's start in some real-time
-fleet runs, and the trajectory started late).
+*at rest* (twist zero) stamped 0 — "ready, not started", which the controller does not track.
+``ismc_run`` counts this reader among the ``odom`` readers the real-time plant waits for, so
+the plant's first odometry, t = 0, reaches it (matching is per side: uncounted, the reader
+matched 2–3 s after the plant's start in some real-time fleet runs, and the trajectory
+started late).
 """
 
 from __future__ import annotations
