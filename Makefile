@@ -9,6 +9,7 @@
 #   make robustness  the fault-injection suite: runs/robustness/robustness.json, table, plot
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
+#   make docs    the HTML documentation (Sphinx + MyST + autodoc, as rosdoc2): build/docs/html
 #   make lint    flake8 and pep257 with ament's settings, and the license headers
 #   make venv    create or refresh .venv (every target above depends on it)
 #   make clean   remove .venv and build artefacts (not runs/, which holds your results)
@@ -64,10 +65,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test test-realtime bench realtime robustness bags sweep-demo lint clean requirements
+.PHONY: help venv test-deps demo test test-realtime bench realtime robustness bags sweep-demo docs lint clean requirements
 
 help:
-	@sed -n '3,14p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,15p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -147,6 +148,17 @@ sweep-demo: venv
 	$(BIN)/ismc_sweep matched_boundary --out runs/sweeps/matched_boundary $(SWEEP_ARGS)
 	cp runs/sweeps/matched_boundary/plots/matched_boundary_p1.png \
 		runs/sweeps/matched_boundary/plots/matched_boundary_p3.png docs/figures/
+
+# The HTML documentation as the ROS build farm's rosdoc2 builds a Python package: Sphinx with
+# MyST and autodoc (docs/conf.py); a warning is an error; then every relative link of the
+# built pages must name a file (and an id where it has one). Incremental: the second build
+# re-reads only the pages (and modules) that changed.
+DOCS_BUILD := build/docs
+docs: venv
+	$(BIN)/python -m sphinx -b html -W --keep-going -q -j auto -d $(DOCS_BUILD)/doctrees \
+		docs $(DOCS_BUILD)/html
+	$(BIN)/python -m ismc_controller.tools.docs --check-links $(DOCS_BUILD)/html
+	@echo "docs: $(DOCS_BUILD)/html/index.html"
 
 LINT_PATHS := ismc_controller sim_plant test setup.py
 

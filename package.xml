@@ -47,5 +47,7 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- The documentation (docs/, a Sphinx + MyST project) as rosdoc2 builds it. -->
+    <rosdoc2>docs/rosdoc2.yaml</rosdoc2>
   </export>
 </package>
