@@ -12,21 +12,37 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The README's generated parts and commands agree with the code."""
+"""The README is short and agrees with the code; the parameters page is generated."""
 
 import pathlib
 import re
 
-from ismc_controller.tools.docs import BEGIN, END, parameter_tables
+from ismc_controller.tools.docs import block, parameter_tables
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 README = (ROOT / 'README.md').read_text(encoding='utf-8')
 
 
-def test_readme_parameter_tables_are_generated_from_the_core_tables():
-    block = README[README.index(BEGIN) + len(BEGIN):README.index(END)]
-    assert block.strip() == parameter_tables().strip(), \
-        'run `python -m ismc_controller.tools.docs --write README.md`'
+PARAMETERS = (ROOT / 'docs' / 'parameters.md').read_text(encoding='utf-8')
+
+
+def test_the_parameter_tables_are_generated_from_the_core_tables():
+    assert block(PARAMETERS, 'parameters').strip() == parameter_tables().strip(), \
+        'run `python -m ismc_controller.tools.docs --write`'
+
+
+def test_readme_is_short_and_says_how_things_are():
+    assert len(README.splitlines()) <= 300
+    # No history in the README: no commit hashes (docs/history/ and git hold them).
+    hashes = [word for word in re.findall(r'`([0-9a-f]{7,40})`', README)
+              if re.search(r'[a-f]', word) and re.search(r'[0-9]', word)]
+    assert hashes == []
+
+
+def test_readme_links_to_files_that_exist():
+    for target in re.findall(r'\]\(([^)#\s]+)(?:#[^)]*)?\)', README):
+        if not target.startswith(('http://', 'https://')):
+            assert (ROOT / target).exists(), target
 
 
 def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_one():
