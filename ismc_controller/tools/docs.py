@@ -195,6 +195,13 @@ API_FOLDERS = ('ismc_controller', 'ismc_controller.core', 'sim_plant', 'ismc_con
                'ismc_controller.sweep', 'ismc_controller.ros', 'sim_plant.ros',
                'ismc_controller.launch', 'ismc_controller.faults', 'ismc_controller.bench',
                'ismc_controller.tools')
+#: The folders whose modules' members (classes, functions, documented data) are listed; the
+#: others — the nodes, the orchestration, the suites and the command lines, used through
+#: their command lines and topics — show their module docstrings.  Every member of every
+#: folder cost about 40 % more CPU (42 s against 30 s, serial, on a shared 2-core machine).
+API_MEMBER_FOLDERS = ('ismc_controller.core', 'sim_plant', 'ismc_controller.system',
+                      'ismc_controller.bag', 'ismc_controller.bag.check',
+                      'ismc_controller.viewer', 'ismc_controller.sweep')
 
 
 def _folder(module: str) -> str:
@@ -225,7 +232,9 @@ def api_pages() -> Dict[str, str]:
                      + ', '.join(f'`{name}`' for name in by_folder[folder]))
         lines = [f'# `{folder}`', '']
         for name in by_folder[folder]:
-            lines += [f'## `{name}`', '', '```{eval-rst}', f'.. automodule:: {name}', '```', '']
+            options = [] if folder in API_MEMBER_FOLDERS else ['   :no-members:']
+            lines += [f'## `{name}`', '', '```{eval-rst}', f'.. automodule:: {name}', *options,
+                      '```', '']
         pages[f'{folder}.md'] = '\n'.join(lines).rstrip() + '\n'
     pages['index.md'] = '\n'.join(index) + '\n'
     return pages
