@@ -195,6 +195,9 @@ REQUIREMENTS_TOP_LEVEL := \
 	pytest-timeout \
 	hypothesis \
 	colcon-common-extensions \
+	'Sphinx==9.0.4' \
+	'myst-parser==5.2.1' \
+	'sphinx_rtd_theme==3.1.1' \
 	setuptools==68.1.2 \
 	wheel==0.42.0 \
 	'ros-jazzy-ament-flake8==0.17.3' \
