@@ -50,7 +50,10 @@ from mcap.stream_reader import get_chunk_data_stream, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import yaml
 
+from . import validation
+from .columns import LAYOUTS
 from .qos import from_offered_qos_yaml, QosProfile
+from .schema import InterfaceNotFoundError, type_hash
 
 #: The eight bytes that open and close every MCAP file.
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -196,6 +199,10 @@ class BagContents:
                 from error
         self._decoder_factory = DecoderFactory()
         self._decoders: dict[int, Any] = {}
+        self._sizers: Optional[dict[int, validation.MessageSizer]] = None
+        #: Remarks on a readable bag (log times that run backwards, a type hash that could
+        #: not be compared); filled by :meth:`check_readable`.
+        self.warnings: list[str] = []
 
     # ---------------------------------------------------------------------------- checks
     def _check_framing(self) -> None:
@@ -397,7 +404,91 @@ class BagContents:
             yield BagMessage(channel.topic, type_name, message.log_time, message.publish_time,
                              payload)
 
-    def raw_by_topic(self) -> dict[str, tuple[list[bytes], list[int]]]:
+    def check_readable(self) -> None:
+        """
+        Check, once, what the standard readers need of every channel and of the metadata.
+
+        Per channel (:mod:`ismc_controller.bag.validation`): message encoding ``cdr``, a
+        ``ros2msg`` schema that is not empty, parses and defines every type it uses, that
+        mcap-ros2-support builds a decoder for, whose fields are the fixed layout the column
+        reader assumes (for the types of :data:`ismc_controller.bag.columns.LAYOUTS`), and a
+        ``topic_type_hash`` (where present) equal to the installed interface's.  Then the
+        last ``rosbag2`` metadata record, if any, must hold every key rosbag2 reads.
+        ``raw_by_topic(check=True)`` calls it and then checks the per-message sizes.
+
+        :raises BagError: naming the channel (or record) and what is wrong.
+        """
+        if self._sizers is not None:
+            return
+        sizers: dict[int, validation.MessageSizer] = {}
+        installed: dict[str, Optional[str]] = {}
+        for channel_id, channel in sorted(self._channels.items()):
+            sizers[channel_id] = self._check_channel(channel, installed)
+        self._check_rosbag2_record()
+        self._sizers = sizers
+
+    def _check_channel(self, channel: Channel,
+                       installed: dict[str, Optional[str]]) -> validation.MessageSizer:
+        where = f'channel {channel.id}'
+
+        def refuse(what: str) -> BagError:
+            return BagError(self.path, f'{where}: {what}', topic=channel.topic)
+        if channel.message_encoding != validation.MESSAGE_ENCODING:
+            raise refuse(f'message encoding {channel.message_encoding!r}, not '
+                         f'{validation.MESSAGE_ENCODING!r} (rosbag2 records CDR; other readers '
+                         f'would read these payloads as {channel.message_encoding!r})')
+        schema = self._schemas.get(channel.schema_id)
+        if schema is None:
+            raise refuse(f'schema id {channel.schema_id} is not in the file (no schema: '
+                         'nothing to decode with)')
+        if schema.encoding != validation.SCHEMA_ENCODING:
+            raise refuse(f'schema {schema.name!r} has encoding {schema.encoding!r}, not '
+                         f'{validation.SCHEMA_ENCODING!r} (supported: '
+                         f"'{validation.MESSAGE_ENCODING}' with '{validation.SCHEMA_ENCODING}')")
+        try:
+            text = schema.data.decode('utf-8')
+            definitions = validation.parse_definitions(schema.name, text)
+        except (UnicodeDecodeError, validation.SchemaProblem) as error:
+            raise refuse(str(error)) from error
+        root = validation.short_name(schema.name)
+        missing = validation.missing_definition(definitions, root)
+        if missing is not None:
+            raise refuse(f'schema {schema.name!r} uses {missing} but does not define it '
+                         '(Foxglove and mcap-ros2-support decode from the schema text alone)')
+        layout = LAYOUTS.get(schema.name)
+        if layout is not None:
+            fields = validation.flatten(definitions, root)
+            if fields != layout:
+                differ = next((f'{a} against {b}' for a, b in zip(fields, layout) if a != b),
+                              f'{len(fields)} fields against {len(layout)}')
+                raise refuse(f'schema {schema.name!r} does not define the layout of '
+                             f'{schema.name} that the column reader reads ({differ})')
+        self._decoder(channel)  # mcap-ros2-support builds its decoder from the same text
+        if schema.name not in installed:
+            try:
+                installed[schema.name] = type_hash(schema.name)
+            except (InterfaceNotFoundError, ValueError):
+                installed[schema.name] = None
+        found = channel.metadata.get('topic_type_hash', '')
+        problem = validation.type_hash_problem(found, installed[schema.name])
+        if problem is not None:
+            raise refuse(problem)
+        if found and installed[schema.name] is None:
+            self.warnings.append(f'topic {channel.topic}: topic_type_hash not compared: '
+                                 f'{schema.name} is not installed')
+        return validation.MessageSizer(definitions, root)
+
+    def _check_rosbag2_record(self) -> None:
+        names = self.metadata_names()
+        if 'rosbag2' not in names:
+            return
+        problems = validation.rosbag2_metadata_problems(self.rosbag2_metadata())
+        if problems:
+            raise BagError(self.path, f"metadata record 'rosbag2' (the last of "
+                           f"{names.count('rosbag2')}): {problems[0]}; rosbag2 cannot read "
+                           'this metadata (ros2 bag play throws)')
+
+    def raw_by_topic(self, *, check: bool = False) -> dict[str, tuple[list[bytes], list[int]]]:
         """
         Read every message once, undecoded, grouped by topic, each topic in log-time order.
 
@@ -408,10 +499,21 @@ class BagContents:
         :meth:`messages` gives (log time, ties in file order).  A bag without a chunk index
         is read through the ``mcap`` reader instead.
 
+        A topic whose log times run backwards in the file gets a warning (:attr:`warnings`).
+        With ``check`` (the checker's way), :meth:`check_readable` first, then each payload's
+        size against its schema
+        (:meth:`ismc_controller.bag.validation.MessageSizer.first_problem`); without, the
+        bytes are given as they are (a tool that reads raw bytes on purpose).
+
+        :param check: refuse what the standard readers cannot read.
         :return: ``{topic: ([cdr bytes, ...], [log_time_ns, ...])}`` for the topics with
             messages, in channel order.
-        :raises BagError: on a damaged chunk (with its offset).
+        :raises BagError: on a damaged chunk (with its offset), a channel that the standard
+            readers cannot read, or a payload that does not fit its schema (with the topic,
+            the message's index in the topic and its log time).
         """
+        if check:
+            self.check_readable()
         by_channel: dict[int, tuple[list[bytes], list[int]]] = {
             channel_id: ([], []) for channel_id in sorted(self._channels)}
         if self._chunk_offsets and self._scanned_metadata is None:
@@ -422,11 +524,24 @@ class BagContents:
         for channel_id, (payloads, times) in by_channel.items():
             if not payloads:
                 continue
+            topic = self._channels[channel_id].topic
             if any(b < a for a, b in zip(times, times[1:])):
+                back = next(i for i in range(1, len(times)) if times[i] < times[i - 1])
+                self.warnings.append(
+                    f'topic {topic}: log times run backwards in the file (message {back} in '
+                    f'file order at {times[back]} ns, after {times[back - 1]} ns); read in '
+                    'log-time order, as players schedule them')
                 order = sorted(range(len(times)), key=times.__getitem__)  # stable
                 payloads = [payloads[i] for i in order]
                 times = [times[i] for i in order]
-            result[self._channels[channel_id].topic] = (payloads, times)
+            sizer = self._sizers.get(channel_id) if check and self._sizers else None
+            bad = sizer.first_problem(payloads) if sizer is not None else None
+            if bad is not None:
+                index, problem = bad
+                type_name = self._topics[topic].type_name
+                raise BagError(self.path, f'message {index} logged at {times[index]} ns does '
+                               f'not decode as {type_name}: {problem}', topic=topic)
+            result[topic] = (payloads, times)
         return result
 
     def _raw_from_reader(self, by_channel) -> None:
@@ -556,7 +671,10 @@ class BagContents:
         """
         record = self.metadata('rosbag2')
         try:
-            data = yaml.safe_load(record['serialized_metadata'])
+            # libyaml when there is one: the record lists every topic's QoS, and the pure
+            # Python parser takes ~70 ms on a 13-topic bag (the checker reads it every time).
+            data = yaml.load(record['serialized_metadata'],
+                             Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
         except (KeyError, yaml.YAMLError) as error:
             raise BagError(self.path, f'rosbag2 metadata unreadable: {_describe(error)}') \
                 from error

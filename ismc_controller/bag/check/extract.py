@@ -52,6 +52,13 @@ What is then computed from the recorded topics:
   ‖odom − ground_truth‖ (end and max, matched by stamp) and the position error of the true
   pose against the reference (RMS and max over the window, final), matched by stamp.
 
+Before any of it, the bag must be one the standard readers (rosbag2, Foxglove,
+mcap-ros2-support) read: :meth:`BagContents.raw_by_topic` with ``check=True`` checks every
+channel's encodings, schema and type hash, the ``rosbag2`` metadata record and every
+payload's size (:mod:`ismc_controller.bag.validation`), and raises :class:`BagError` (exit 2)
+otherwise; what is readable but odd (log times that run backwards) becomes a ``warning:``
+note.
+
 ROS-free.  The bag is read once, undecoded (:meth:`BagContents.raw_by_topic`); the run's
 fixed layouts are read column-wise from the CDR bytes with numpy
 (:mod:`ismc_controller.bag.columns`), anything else (``/diagnostics``, a topic whose frames
@@ -245,7 +252,8 @@ def read(path: PathLike, namespace: Optional[str] = None) -> Recording:
                                    'parameters and timing unknown, the checks that need '
                                    'them are skipped')
         run_topics = {name: relative for relative, name in names.items() if name in topics}
-        raw = bag.raw_by_topic()
+        raw = bag.raw_by_topic(check=True)  # checks what the standard readers need, or raises
+        recording.notes.extend(f'warning: {warning}' for warning in bag.warnings)
         for topic, (payloads, log_times) in raw.items():
             if topic not in recording.counts:  # another robot's topic in a fleet bag
                 continue
