@@ -391,7 +391,7 @@ class MessageSizer:
 
         Two payloads of the same size whose string lengths and sequence counts (at the first
         payload's count offsets) are equal have the same layout, hence the same end: numpy
-        compares those bytes over all rows at once.
+        compares those bytes (and the encapsulation) over all rows at once.
 
         :param payloads: the topic's payloads, in order.
         :return: (index, what) of the first bad payload, or None.
@@ -408,11 +408,13 @@ class MessageSizer:
             return 0, problem
         sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
         same = sizes == len(first)
-        if same.all():
-            rows = np.frombuffer(b''.join(payloads), dtype=np.uint8).reshape(len(payloads), -1)
-        else:
-            rows = np.frombuffer(b''.join(p for p, s in zip(payloads, same) if s),
-                                 dtype=np.uint8).reshape(int(same.sum()), -1)
+        # Only the bytes up to the last count are compared: for long payloads join those
+        # (a slice each), for short ones the whole payloads (one copy is cheaper).
+        prefix = max(counts) + 4 if counts else 2
+        kept = payloads if same.all() else [p for p, s in zip(payloads, same) if s]
+        if 2 * prefix < len(first):
+            kept = [p[:prefix] for p in kept]
+        rows = np.frombuffer(b''.join(kept), dtype=np.uint8).reshape(len(kept), -1)
         agree = np.all(rows[:, :2] == rows[0, :2], axis=1)
         for offset in counts:
             agree &= np.all(rows[:, offset:offset + 4] == rows[0, offset:offset + 4], axis=1)
