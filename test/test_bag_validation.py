@@ -16,9 +16,10 @@
 The checker's boundary: a bag the standard readers refuse never passes (issue 25, part 2).
 
 Fifteen damaged copies of ``bags/diff_drive_slip.mcap`` are made here, byte surgery or a
-rewrite with the ``mcap`` writer: seven that the checker refused already (truncations, a
-corrupt summary, a ``ros1`` profile, a ``ros1msg`` schema, a truncated payload) and eight it
-passed before the per-channel and per-message checks of
+rewrite with the ``mcap`` writer: seven of the kinds the checker refused already (truncations,
+a corrupt summary, a ``ros1`` profile, a ``ros1msg`` schema, a truncated payload; the
+``ros1msg`` schema only on a decoded topic: on ``/odom``, read column-wise, it passed too)
+and eight it passed before the per-channel and per-message checks of
 :mod:`ismc_controller.bag.validation` (a ``json`` channel, an empty schema, a schema missing a
 dependency, a wrong type hash, 16 garbage bytes after a payload, a log time that runs
 backwards, a ``rosbag2`` record without ``files`` or with a null ``ros_distro``).  Each must
@@ -188,7 +189,7 @@ VARIANTS = {
     'truncated_payload': Variant(
         lambda b: rewrite(b, message=on_odom(lambda d: d[:-16])), 2,
         r'topic /odom: message 1000 logged at \d+ ns does not decode as '
-        r'nav_msgs/msg/Odometry: field \S+ ends at byte \d+, past the end'),
+        r'nav_msgs/msg/Odometry: field \S+ ends at byte \d+, past the end \(\d+ bytes\)$'),
     # --- passed before this change
     'json_encoding': Variant(
         lambda b: rewrite(b, channel=lambda t, e, m: ('json' if t == '/odom' else e, m)), 2,

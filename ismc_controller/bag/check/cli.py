@@ -122,7 +122,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'HTML report written to {write_report(report, args.html)}')
     except BagError as error:
         hint = ''
-        if not args.recover and ('unfinished' in str(error) or 'truncated' in str(error)):
+        # The reason, not the whole line: a file named truncated_payload.mcap is no cue.
+        if not args.recover and ('unfinished' in error.what or 'truncated' in error.what):
             hint = f'; or check what it holds: ismc_check --recover {args.bag}'
         print(f'ismc_check: {_one_line(error)}{hint}', file=sys.stderr)
         return 2
