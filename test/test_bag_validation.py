@@ -258,13 +258,18 @@ def test_a_damaged_copy_gets_its_exit_code_and_a_located_reason(name, copies, ca
         assert re.search(variant.reason, out), out
 
 
+#: The topics the variants damage: the independent readers decode these (the container they
+#: read whole either way), which keeps the test to seconds.
+DAMAGED_TOPICS = ('/odom', '/cmd_vel')
+
+
 def mcap_ros2_refusal(path: pathlib.Path) -> Optional[str]:
-    """Read and decode every message with mcap-ros2-support; return why it fails, or None."""
+    """Decode the damaged topics with mcap-ros2-support; return why it fails, or None."""
     from mcap_ros2.decoder import DecoderFactory
     try:
         with open(path, 'rb') as handle:
             reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-            for _ in reader.iter_decoded_messages():
+            for _ in reader.iter_decoded_messages(topics=list(DAMAGED_TOPICS)):
                 pass
     except Exception as error:  # noqa: B902 - any failure is a refusal
         return f'{type(error).__name__}: {error}'
@@ -272,12 +277,13 @@ def mcap_ros2_refusal(path: pathlib.Path) -> Optional[str]:
 
 
 def rosbags_refusal(path: pathlib.Path) -> Optional[str]:
-    """Read and deserialize every message with rosbags; return why it fails, or None."""
+    """Deserialize the damaged topics with rosbags; return why it fails, or None."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            for connection, _, raw in reader.messages():
+            wanted = [c for c in reader.connections if c.topic in DAMAGED_TOPICS]
+            for connection, _, raw in reader.messages(connections=wanted):
                 reader.deserialize(raw, connection.msgtype)
     except Exception as error:  # noqa: B902 - any failure is a refusal
         return f'{type(error).__name__}: {error}'
@@ -319,7 +325,9 @@ def independent_refusal(name: str, path: pathlib.Path) -> Optional[str]:
     return refusal
 
 
+@pytest.mark.ros  # rclpy gives the type hash
 def test_the_independent_readers_refuse_what_the_checker_refuses(copies):
+    pytest.importorskip('rclpy')
     verdicts = {name: independent_refusal(name, path) for name, path in copies.items()}
     for name, variant in VARIANTS.items():
         if variant.code == 0:
@@ -344,7 +352,9 @@ def test_rosbags_refuses_a_rosbag2_metadata_without_a_key_the_checker_requires(b
         Reader(tmp_path).open()
 
 
+@pytest.mark.ros
 def test_the_installed_type_hash_the_checker_compares_with_is_rclpys():
+    pytest.importorskip('rclpy')
     assert type_hash(ODOMETRY) == rclpy_type_hash(ODOMETRY)
 
 
