@@ -62,7 +62,7 @@ moving (|r'| > 1e-6 m/s: a stop has no heading) and is not checked against the l
   each adjacent segment).  A corner whose ρ_i falls below 2·``resample_step`` is refused:
   the turn is too sharp for its segments (a U-turn on the spot cannot be driven forwards on
   a C² curve).  This lines-and-arcs curve is C¹ with piecewise-constant curvature.
-* It is resampled every Δ = L/⌈L/``resample_step``⌉ of its arc length L (the waypoints'
+* It is resampled every Δ = L/⌈L/δ⌉ of its arc length L, δ = ``resample_step`` (the waypoints'
   spacing no longer matters: a spline through irregular points overshoots), and (S1)-(S2)
   interpolate the samples with u = that arc length, clamped with the unit tangents of the
   end segments.  The spline makes the curvature continuous (C²): it spreads each jump of
