@@ -1,11 +1,12 @@
 # ismc_controller: developer and CI entry points.
 #
 #   make demo    run the closed-loop demo (controller + simulated plant) on loopback DDS
-#   make test    run the whole test suite (what .ci/run runs)
+#   make test    run the test suite (what .ci/run runs), one representative of each repetition
 #   make test-deps  install node, npm, the test client's npm packages and chromium if missing
 #   make bench   run the benchmark (python -m ismc_controller.tools.bench)
 #   make realtime  the real-time loop at 100 Hz - 1 kHz, three runs each: a table of figures
 #   make test-realtime  the suite's real-time tests with three runs per rate (~5 min)
+#   make test-extended  the repetitions make test leaves out (other rates, cases, recorders)
 #   make robustness  the fault-injection suite: runs/robustness/robustness.json, table, plot
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
@@ -65,10 +66,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test test-realtime bench realtime robustness bags sweep-demo docs lint clean requirements
+.PHONY: help venv test-deps demo test test-extended test-realtime bench realtime robustness bags sweep-demo docs lint clean requirements
 
 help:
-	@sed -n '3,15p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,17p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -112,7 +113,13 @@ test-deps:
 
 test: venv test-deps
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
-	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q test -m 'not extended' $(PYTEST_ARGS)
+
+# What make test leaves out: the repetitions of what one representative there proves (the
+# other real-time rates, the 500-Hz integral correction, a fleet's per-robot recorders, a
+# Dask cluster over TCP).
+test-extended: venv test-deps
+	$(BIN)/python -m pytest -q test -m extended $(PYTEST_ARGS)
 
 # The real-time tests of the suite (one run per rate there) with three runs per rate.
 test-realtime: venv

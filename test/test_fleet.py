@@ -390,7 +390,8 @@ def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, i
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
+@pytest.mark.parametrize('in_nodes', [pytest.param(False, marks=pytest.mark.extended), True],
+                         ids=['recorder', 'in_nodes'])
 def test_a_fleet_records_one_bag_per_robot(tmp_path, in_nodes):
     # --bag-per-robot: a recorder per robot, in its namespace and on its clock; or, with
     # --record-in-nodes, each robot's own bags merged into its bag, which holds what that

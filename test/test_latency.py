@@ -159,7 +159,7 @@ def test_adjust_integral_moves_s_by_minus_the_correction():
         law.adjust_integral((float('nan'), 0.0))
 
 
-@pytest.mark.parametrize('rate', [200.0, 500.0])
+@pytest.mark.parametrize('rate', [200.0, pytest.param(500.0, marks=pytest.mark.extended)])
 def test_correcting_the_integral_keeps_sliding_through_late_commands(rate):
     """20 % of the commands miss their tick: uncorrected, s jumps; corrected, it stays."""
     scenario = _paper_b(rate)

@@ -177,12 +177,14 @@ def _assert_tracks(outcome, lockstep):
 
 
 @pytest.mark.parametrize('run', RUNS)
-@pytest.mark.parametrize('rate', [100.0, 200.0, 500.0])
+@pytest.mark.parametrize('rate', [pytest.param(100.0, marks=pytest.mark.extended), 200.0,
+                                  pytest.param(500.0, marks=pytest.mark.extended)])
 def test_real_time_tracks_within_twice_the_lockstep_error(rate, run, tmp_path):
     retry_once(lambda directory: _assert_tracks(*_run(rate, directory)), tmp_path,
                f'real time at {rate:g} Hz')
 
 
+@pytest.mark.extended
 @pytest.mark.parametrize('run', RUNS)
 def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
     def attempt(directory):

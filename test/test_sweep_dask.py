@@ -68,6 +68,7 @@ def test_local_cluster_gives_the_synchronous_table(tmp_path):
     assert '"kind": "local"' in summary and '"workers": 2' in summary
 
 
+@pytest.mark.extended
 @pytest.mark.timeout(420)
 def test_a_real_cluster_on_loopback_gives_the_local_table(tmp_path):
     scheduler_file = tmp_path / 'scheduler.json'
