@@ -570,3 +570,11 @@ def test_the_module_graph_has_no_import_cycle():
 def test_no_module_imports_a_private_name_of_another():
     _, private = module_graph(repository_sources())
     assert private == [], '\n'.join(private)
+
+
+def test_the_architecture_page_names_every_module_that_exists():
+    page = (REPO_ROOT / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    missing = [path for path in all_modules()
+               if not path.endswith('__init__.py') and not path.endswith('__main__.py')
+               and f'`{PurePosixPath(path).stem}`' not in page]
+    assert missing == [], 'docs/architecture.md does not name: ' + ', '.join(missing)
