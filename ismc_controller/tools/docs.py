@@ -52,6 +52,7 @@ from urllib.parse import unquote, urlsplit
 
 from ismc_controller.core.parameters import specs
 from ismc_controller.system.registry import NODES
+from ismc_controller.system.tables import markdown_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DOCS = ROOT / 'docs'
@@ -92,8 +93,7 @@ def parameter_tables() -> str:
     """Return the Markdown tables of every node's parameters."""
     lines: List[str] = []
     for node, roles in NODES.items():
-        lines += [f'## `{node}`', '', '| parameter | default | unit | range | meaning |',
-                  '|---|---|---|---|---|']
+        rows = []
         for role in roles:
             for field_spec in specs(role.table):
                 default = field_spec.default
@@ -105,11 +105,11 @@ def parameter_tables() -> str:
                     default_text = str(default).lower()
                 else:
                     default_text = _number(default)
-                name = role.ros_name(field_spec.name)
-                lines.append(f'| `{name}` | {default_text} | {field_spec.unit} | '
-                             f'{_range(field_spec)} | '
-                             f'{field_spec.description.replace("|", chr(92) + "|")} |')
-        lines.append('')
+                rows.append((f'`{role.ros_name(field_spec.name)}`', default_text,
+                             field_spec.unit, _range(field_spec),
+                             field_spec.description.replace('|', chr(92) + '|')))
+        lines += [f'## `{node}`', '', markdown_table(
+            ('parameter', 'default', 'unit', 'range', 'meaning'), rows), '']
     return '\n'.join(lines).rstrip() + '\n'
 
 
