@@ -190,6 +190,9 @@ def enter_requested_fifo(prefixes: Sequence[str] = RETRY_THREADS) -> Optional[tu
     return priority, moved, left
 
 
+#: Every this many spin chunks (1 s) a real-time node moves DDS's retrying threads back to the
+#: normal scheduler if they are under SCHED_FIFO again (:func:`demote_retry_threads`).
+RETRY_CHECK_CHUNKS = 20
 #: How long one :func:`spin_for` of a node's main loop lasts [s]: how late the loop notices
 #: Ctrl-C or the end of the run (a plant's ``until``).
 SPIN_CHUNK = 0.05
@@ -391,12 +394,20 @@ def run_node(node_factory: Callable[..., Node], args=None,
         collect_at_safe_points()
         state['spinning'] = True
         chunked = getattr(node, 'spin_in_chunks', True)
+        real_time = requested is not None or moved
+        chunks = 0
         while rclpy.ok() and not state['stop'] and (until is None or not until(node)):
             if chunked:
                 spin_for(executor, SPIN_CHUNK)
             else:
                 executor.spin_once(timeout_sec=SPIN_CHUNK)
             collect_due()
+            chunks += 1
+            if real_time and chunks % RETRY_CHECK_CHUNKS == 0:
+                # A retrying thread found under SCHED_FIFO again (seen: a plant's and a
+                # reference publisher's dds.asyn.0.0 at 95 % of a core each for minutes, all
+                # threads FIFO, the node starved) goes back to the normal scheduler.
+                demote_retry_threads()
         if state['stop']:
             # A recorder drains what is still queued before it finishes its file.
             drain = getattr(node, 'drain_on_shutdown', None)
