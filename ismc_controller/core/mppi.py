@@ -26,12 +26,13 @@ Names and defaults are the code's (``getParam(..., default)``), not the bringup 
 
 One control step, with B = ``batch_size``, T = ``time_steps``, Δ = ``model_dt`` [s]:
 
-1. Noise ε ~ N(0, diag(``vx_std``², ``wz_std``²)), shape (B, T), from the generator passed in;
+1. Noise ε ~ N(0, diag(σ_v², σ_w²)) (σ_v = ``vx_std``, σ_w = ``wz_std``), shape (B, T), from
+   the generator passed in;
    sampled controls c = u + ε around the present sequence u = (u_vx, u_wz).
 2. Velocities (``predict``): v_{b,0} = v_meas, w_{b,0} = w_meas; for j = 1 … T−1 the sample
    c_{b,j−1} is clamped to the acceleration limits from the previous velocity
-   (v_last > 0: [v_last + ``ax_min``Δ, v_last + ``ax_max``Δ]; else
-   [v_last − ``ax_max``Δ, v_last − ``ax_min``Δ]; w: ±``az_max``Δ) and becomes v_{b,j}.
+   (v_last > 0: [v_last + ``ax_min``·Δ, v_last + ``ax_max``·Δ]; else
+   [v_last − ``ax_max``·Δ, v_last − ``ax_min``·Δ]; w: ±(``az_max``·Δ)) and becomes v_{b,j}.
 3. Trajectories (``integrateStateVelocities``): θ_j = θ0 + Σ_{i≤j} w_i Δ,
    x_j = x0 + Σ_{i≤j} v_i cos θ_{i−1} Δ, y likewise (θ_{−1} = θ0).
 4. Critic costs S_b (below), plus the control term

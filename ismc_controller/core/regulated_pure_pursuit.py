@@ -36,16 +36,16 @@ so that every law of the comparison drives at the same speed):
    |atan2(y_c, x_c)| > ``rotate_to_heading_min_angle``: v = 0, w toward the carrot.  Both
    (``rotateToHeading``): w = sign(α)·``rotate_to_heading_angular_vel``, clamped to
    w_meas ± ``max_angular_accel``·T, then |w| ≤ √(2·``max_angular_accel``·|α|).
-4. Otherwise regulate (``applyConstraints``):
+4. Otherwise regulate (``applyConstraints``)::
 
        v1 = v_d·(1 − |r − r_min|/r_min)  if r = |1/κ_reg| < r_min,  else v_d     (curvature)
        v2 = max(v1, ``regulated_linear_scaling_min_speed``)
        v3 = min(v2, max(v2·f, ``min_approach_linear_velocity``))               (approach)
-            f = |goal|/d_a if the remaining path length < d_a, else 1
+            f = ‖goal‖/d_a if the remaining path length < d_a, else 1
        v  = clamp(|v3|, 0, v_d),   w = v·κ_reg
 
    with r_min = ``regulated_linear_scaling_min_radius``, d_a = ``approach_velocity_scaling_dist``
-   and |goal| the Euclidean distance robot → last point of the path.
+   and ‖goal‖ the Euclidean distance robot → last point of the path.
 
 Where this port differs from Nav2, and why:
 
@@ -161,7 +161,7 @@ def curvature_constraint(raw_linear_vel: float, curvature: float, min_radius: fl
 
 def approach_velocity_scaling_factor(path: RobotFramePath, scaling_dist: float) -> float:
     """
-    ``heuristics::approachVelocityScalingFactor``: |goal|/d_a once the path left is < d_a.
+    ``heuristics::approachVelocityScalingFactor``: ‖goal‖/d_a once the path left is < d_a.
 
     :param path: the path in the robot frame (its last point is the goal if it reaches it).
     :param scaling_dist: d_a [m].
