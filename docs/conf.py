@@ -18,7 +18,8 @@ Sphinx configuration of the HTML documentation (``make docs``).
 The configuration a ROS build farm's ``rosdoc2`` gives a Python package: Sphinx with
 ``myst_parser`` for the Markdown pages, ``sphinx_rtd_theme``, and ``autodoc`` (with
 ``napoleon``) for the API reference from the docstrings.  ``make docs`` runs it with
-``-W --keep-going -n``: a warning is an error and every cross-reference must resolve.
+``-W --keep-going``: a warning is an error (the relative links are then checked by
+``tools/docs.py --check-links``).
 """
 
 import pathlib
