@@ -25,12 +25,13 @@ built HTML must name a file, and an id where it has one.
 import json
 import os
 import pathlib
-import shutil
 import subprocess
 import time
 
 from ismc_controller.tools import docs
 import pytest
+
+from browser import browser_or_skip  # noqa: I100 - a helper beside the tests
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 HTML = ROOT / 'build' / 'docs' / 'html'
@@ -110,24 +111,9 @@ def test_every_relative_link_of_the_built_html_resolves(built):
     assert docs.broken_links(HTML) == []
 
 
-def _browser_or_skip():
-    chromium = shutil.which('chromium') or shutil.which('chromium-browser')
-    node = shutil.which('node')
-    missing = None
-    if chromium is None:
-        missing = "chromium is not installed (make test-deps installs Debian's chromium)"
-    elif node is None:
-        missing = 'node is not installed (make test-deps installs nodejs)'
-    if missing:
-        if os.environ.get('CI'):
-            pytest.fail(f'cannot run the browser test: {missing}')
-        pytest.skip(f'cannot run the browser test: {missing}')
-    return node, chromium
-
-
 @pytest.mark.timeout(900)
 def test_the_index_and_the_api_render_in_chromium(built, tmp_path):
-    node, chromium = _browser_or_skip()
+    node, chromium = browser_or_skip()
     pages = [HTML / 'index.html', HTML / 'api' / 'ismc_controller.core.html']
     result = subprocess.run([node, str(RENDER), chromium, str(tmp_path), *map(str, pages)],
                             capture_output=True, text=True, timeout=240)

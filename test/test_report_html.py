@@ -25,10 +25,8 @@ the reason, and fail under CI (``CI`` set).
 """
 
 import json
-import os
 import pathlib
 import re
-import shutil
 import subprocess
 
 from ismc_controller.bag.check.cli import main as check_main
@@ -37,6 +35,8 @@ from ismc_controller.bag.check.report import CheckReport
 from ismc_controller.bag.check.rules import format_value
 from ismc_controller.core.metrics import METRIC_KEYS
 import pytest
+
+from browser import browser_or_skip  # noqa: I100 - a helper beside the tests
 
 pytest.importorskip('matplotlib')
 from PIL import Image, ImageStat  # noqa: E402,I100 - pillow comes with matplotlib
@@ -107,23 +107,10 @@ def test_ismc_check_html_on_an_unusable_bag_writes_nothing(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- in a browser
-def _browser_or_skip():
-    chromium = shutil.which('chromium') or shutil.which('chromium-browser')
-    node = shutil.which('node')
-    missing = None
-    if chromium is None:
-        missing = "chromium is not installed (make test-deps installs Debian's chromium)"
-    elif node is None:
-        missing = 'node is not installed (make test-deps installs nodejs)'
-    if missing:
-        if os.environ.get('CI'):
-            pytest.fail(f'cannot run the browser test: {missing}')
-        pytest.skip(f'cannot run the browser test: {missing}')
-    return node, chromium
 
 
 def _render(pages, out):
-    node, chromium = _browser_or_skip()
+    node, chromium = browser_or_skip()
     result = subprocess.run([node, str(RENDER), chromium, str(out), *map(str, pages)],
                             capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]
