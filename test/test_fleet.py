@@ -366,6 +366,31 @@ def _two_robots(duration: float):
             Robot('/robot2', presets()['paper_c'].replace(**short))]
 
 
+def test_a_fleet_recorder_does_not_wait_for_plants_started_after_it_is_ready(tmp_path):
+    # A fleet starts its plants once the recorders are ready: a recorder that waited for the
+    # plants' topics waited the launcher's MATCH_TIMEOUT (20 s) in every fleet run that
+    # recorded.  In lock-step the plant waits for the recorder's odom reader itself.
+    from ismc_controller.launch.fleet import fleet_recorder_command
+    from ismc_controller.launch.recording import recorder_command, ready_parameters
+
+    def ready_topics(command):
+        value = next(a for a in command if a.startswith('ready_topics:='))
+        return set(value.split(':=', 1)[1].split(','))
+
+    robots = _two_robots(1.0)
+    plant = {name for name, topic in contract.TOPICS.items() if topic.publisher == 'sim_plant'}
+    for lockstep in (True, False):
+        solo = set(ready_parameters(tmp_path, lockstep, False)['ready_topics'].split(','))
+        assert solo & plant     # a solo run's plant starts with its peers: it is waited for
+        for command in (fleet_recorder_command(tmp_path / 'f.mcap', robots, lockstep,
+                                               tmp_path / 'ready'),
+                        recorder_command(tmp_path / 'r.mcap', robots[0].scenario, lockstep,
+                                         '/robot1', ready_file=tmp_path / 'ready',
+                                         plant_later=True)):
+            topics = ready_topics(command)
+            assert topics == solo - plant and contract.CMD_VEL in topics
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
 def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, in_nodes):

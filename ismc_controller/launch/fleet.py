@@ -203,7 +203,8 @@ def fleet_recorder_command(output: pathlib.Path, robots: Sequence[Robot],
                   'metadata_json': yaml.safe_dump(json.dumps(records),
                                                   default_style="'").strip()}
     wheels = all(r.scenario.wheels.enabled for r in robots)  # only if every robot has them
-    parameters.update(ready_parameters(ready_file, lockstep, wheels))
+    # The plants start once it is ready (early_plant off): their topics are not waited for.
+    parameters.update(ready_parameters(ready_file, lockstep, wheels, plant_later=True))
     command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
     for name, text in parameters.items():
         command += ['-p', f'{name}:={text}']
@@ -342,7 +343,8 @@ def run_fleet(robots: Sequence[Robot], *, lockstep: bool = True, timeout: float 
             else:
                 ready = [] if bag is None else [robot_dir / 'recorder_ready']
                 extra = [] if bag is None else [recorder_command(
-                    bag, scenario, lockstep, robot.namespace, ready_file=ready[0])]
+                    bag, scenario, lockstep, robot.namespace, ready_file=ready[0],
+                    plant_later=True)]
                 launchers.append(launch.ProcessLauncher(scenario, lockstep, robot.namespace,
                                                         robot_dir, extra, env, priorities,
                                                         ready_files=ready, early_plant=False))

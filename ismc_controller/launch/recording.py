@@ -32,36 +32,56 @@ RECORDER_MODULE = 'ismc_controller.ros.recorder_node'
 
 def recorder_parameters(output: pathlib.Path, scenario: Scenario, lockstep: bool,
                         compression: str = 'zstd',
-                        ready_file: Optional[pathlib.Path] = None) -> Dict[str, object]:
+                        ready_file: Optional[pathlib.Path] = None,
+                        plant_later: bool = False) -> Dict[str, object]:
     """
     Return the recorder's parameters for this run (one place, both run paths).
 
     :param ready_file: the recorder creates it once it has matched a writer on every topic
         the run publishes from its first step (:func:`contract.start_topics`).
+    :param plant_later: the plant is started only once the recorder is ready (a fleet's):
+        see :func:`ready_parameters`.
     """
     parameters = {'output': str(output), 'compression': compression, 'use_sim_time': lockstep,
                   'stamped_cmd_vel': scenario.controller_node.use_stamped_cmd_vel,
                   'metadata_json': json.dumps(run_context(scenario, lockstep))}
-    return {**parameters, **ready_parameters(ready_file, lockstep, scenario.wheels.enabled)}
+    return {**parameters, **ready_parameters(ready_file, lockstep, scenario.wheels.enabled,
+                                             plant_later)}
 
 
 def ready_parameters(ready_file: Optional[pathlib.Path], lockstep: bool,
-                     wheels: bool) -> Dict[str, str]:
-    """Return a recorder's ``ready_file``/``ready_topics`` (none without a ready file)."""
+                     wheels: bool, plant_later: bool = False) -> Dict[str, str]:
+    """
+    Return a recorder's ``ready_file``/``ready_topics`` (none without a ready file).
+
+    :param plant_later: the plant's process is started only once the recorder is ready (a
+        fleet: ``early_plant`` off), so its topics are not waited for — they cannot match
+        before it exists: the recorder waited the launcher's whole ``MATCH_TIMEOUT`` (20 s)
+        in every fleet run that recorded, then the plant started anyway.  Nothing is lost by
+        it in lock-step: the plant waits for the recorder's ``odom`` reader before its first
+        step (``min_odom_subscribers`` counts recorders), and its other readers are matched
+        with that one (the recorder creates them in reverse order; see ``ismc_record``).  In
+        real time the plant does not wait: what it publishes before the recorder matches it
+        (the robot at rest: the controller's first command waits for the recorder's
+        ``cmd_vel`` reader) may be missing at the bag's start, as it was after the 20 s.
+    """
     if ready_file is None:
         return {}
-    return {'ready_file': str(ready_file),
-            'ready_topics': ','.join(contract.start_topics(lockstep, wheels))}
+    topics = contract.start_topics(lockstep, wheels)
+    if plant_later:
+        topics = tuple(t for t in topics if contract.TOPICS[t].publisher != 'sim_plant')
+    return {'ready_file': str(ready_file), 'ready_topics': ','.join(topics)}
 
 
 def recorder_command(output: pathlib.Path, scenario: Scenario, lockstep: bool,
                      namespace: str = '', compression: str = 'zstd',
-                     ready_file: Optional[pathlib.Path] = None) -> List[str]:
+                     ready_file: Optional[pathlib.Path] = None,
+                     plant_later: bool = False) -> List[str]:
     """Return the command line of an ``ismc_record`` process for this run."""
     import yaml
     command = [sys.executable, '-m', RECORDER_MODULE, '--ros-args']
     for name, value in recorder_parameters(output, scenario, lockstep, compression,
-                                           ready_file).items():
+                                           ready_file, plant_later).items():
         if isinstance(value, bool):
             text = 'true' if value else 'false'
         elif name == 'metadata_json':
