@@ -8,6 +8,7 @@
 #   make test-realtime  the suite's real-time tests with three runs per rate (~5 min)
 #   make test-extended  the repetitions make test leaves out (other rates, cases, recorders)
 #   make robustness  the fault-injection suite: runs/robustness/robustness.json, table, plot
+#   make kill-gaps  each node SIGKILLed 20 times: the survivors' gaps (runs/kill_gaps)
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
 #   make docs    the HTML documentation (Sphinx + MyST + autodoc, as rosdoc2): build/docs/html
@@ -66,10 +67,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test test-extended test-realtime bench realtime robustness bags sweep-demo docs lint clean requirements
+.PHONY: help venv test-deps demo test test-extended test-realtime bench realtime robustness kill-gaps bags sweep-demo docs lint clean requirements
 
 help:
-	@sed -n '3,17p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,18p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -139,6 +140,10 @@ realtime: venv
 # ROBUSTNESS_ARGS=--quick skips the soak and the DDS runs.
 robustness: venv
 	$(BIN)/python -m ismc_controller.tools.robustness $(ROBUSTNESS_ARGS)
+
+# Each node SIGKILLed 20 times in a real-time loop: the survivors' largest gaps (~12 min).
+kill-gaps: venv
+	$(BIN)/python -m ismc_controller.faults.kill_gaps $(KILL_GAPS_ARGS)
 
 # Regenerate the committed bags (lock-step, 200 Hz) and their plots; see bags/README.md.
 BAG_CASES := paper_a paper_b paper_c diff_drive_slip

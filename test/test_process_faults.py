@@ -140,6 +140,8 @@ def test_a_controller_killed_mid_run_stops_the_robot_and_a_new_one_tracks_from_s
         contract.TRACKING_ERROR, [e if e[0] < restarted else (e[0], e[1], first_error[2])
                                   for e in errors]), 'final_error_mm')
     _common_damage(pf.controller_restart_rows, observed)
+    _survivor_gap_damage(pf.controller_restart_rows, observed,
+                         (contract.ODOM, contract.REFERENCE))
 
 
 # ------------------------------------------------------------ the others, on synthetic runs
@@ -200,9 +202,10 @@ def _reference_stop_run():
     commands = _series(0.0, 400, 0, lambda k: (1.0, 0.5) if k < zero_at else pf.ZERO)
     diagnostics = [(3.0, 0, [('ismc_controller: control', 1, 'no fresh reference: holding the '
                               'robot', {'reference_stale_events': '1'})])]
+    odometry = _series(0.0, 400, 0, (0.0, 0.0, 0.0))
     return _synthetic('reference_stop', False, {
-        contract.REFERENCE: references, contract.CMD_VEL: commands,
-        contract.DIAGNOSTICS: diagnostics}, {'killed_ns': 0, 'killed': 2.0})
+        contract.ODOM: odometry, contract.REFERENCE: references, contract.CMD_VEL: commands,
+        contract.DIAGNOSTICS: diagnostics}, {'killed_ns': stop * PERIOD_NS, 'killed': 2.0})
 
 
 def test_reference_stop_bounds_hold_on_a_safe_stop_and_fail_on_an_unsafe_one():
@@ -211,7 +214,7 @@ def test_reference_stop_bounds_hold_on_a_safe_stop_and_fail_on_an_unsafe_one():
     _assert_all_held(rows)
     assert {row.metric for row in rows} == {'node_tracebacks', 'zero_command_after_s',
                                             'diagnostics_reference_stale_events',
-                                            'max_abs_command'}
+                                            'max_abs_command', 'survivor_max_gap_s'}
     commands = observed.data[contract.CMD_VEL]
     # Still moving 0.7 s after the last reference, moving once while held, never stopping:
     # each fails the stop bound.
@@ -227,6 +230,21 @@ def test_reference_stop_bounds_hold_on_a_safe_stop_and_fail_on_an_unsafe_one():
     _fails(pf.reference_stop_rows, observed.with_data(contract.DIAGNOSTICS, ok),
            'diagnostics_reference_stale_events')
     _common_damage(pf.reference_stop_rows, observed)
+    _survivor_gap_damage(pf.reference_stop_rows, observed, (contract.ODOM, contract.CMD_VEL))
+
+
+def _survivor_gap_damage(evaluate, observed, topics):
+    """Assert that a survivor stopped for 6 periods after the kill, or for good, fails."""
+    killed = observed.marks['killed_ns']
+    for topic in topics:
+        series = observed.data[topic]
+        for hole in ((killed, killed + 6 * PERIOD_NS), (killed, float('inf'))):
+            damaged = [x for x in series if not hole[0] < x[1] <= hole[1]]
+            _fails(evaluate, observed.with_data(topic, damaged), 'survivor_max_gap_s')
+    # Five periods missing (a gap of 5): the bound's edge holds.
+    topic = topics[0]
+    held = [x for x in observed.data[topic] if not killed < x[1] < killed + 5 * PERIOD_NS]
+    assert _held(evaluate(observed.with_data(topic, held)))['survivor_max_gap_s']
 
 
 def test_every_scenario_has_its_rows_and_a_failed_start_fails():
@@ -245,7 +263,9 @@ def _recorder_kill_run():
     """Return a recorder kill as it should go: the bag ends 0.3 s before the kill."""
     odometry = _series(0.0, 300, 0, (0.0, 0.0, 0.0))         # kill at 3 s
     recovered = [stamp for _, stamp, _ in odometry[:270]]     # the last 30 in the lost chunk
-    return _synthetic('recorder_kill', False, {contract.ODOM: odometry},
+    return _synthetic('recorder_kill', False, {
+        contract.ODOM: odometry, contract.REFERENCE: _series(0.0, 300, 0, (0.0, 0.0, 0.0)),
+        contract.CMD_VEL: _series(0.0, 300, 0, (0.0, 0.0))},
                       {'killed_ns': 300 * PERIOD_NS, 'flush_period': 0.5, 'readable': False,
                        'recovered': recovered, 'messages_recovered': 2000})
 
@@ -271,3 +291,5 @@ def test_recorder_kill_bounds_hold_for_a_lost_chunk_and_fail_beyond_it():
            'bag_unreadable_until_recovered')
     _fails(pf.recorder_kill_rows, dataclasses.replace(observed, tracebacks={'recorder': 1}),
            'node_tracebacks')
+    _survivor_gap_damage(pf.recorder_kill_rows, observed.with_marks(
+        killed_ns=200 * PERIOD_NS), (contract.ODOM, contract.REFERENCE, contract.CMD_VEL))

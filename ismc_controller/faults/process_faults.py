@@ -24,6 +24,10 @@ the faults, the logs' figures — and ``<scenario>_rows`` turns it into rows of
 damage the data and see each bound fail.  Every scenario also has the rows
 ``node_tracebacks`` (== 0 in every node's log, the scenario ran to its end) and, where the
 controller commands, ``max_abs_command`` (every command finite and within the limits).
+The real-time scenarios also have ``survivor_max_gap_s``: the largest gap between the stamps
+of the nodes left running (the plant's odometry, the reference, the controller's commands),
+from 0.25 s before the kill on, within :data:`~.gaps.GAP_PERIODS` periods (:mod:`.gaps`;
+:mod:`.kill_gaps` kills each node 20 times and measures the same).
 
 * ``controller_restart`` (real time): the controller is SIGKILLed after ``kill_after`` s of
   tracking (no last zero command) and started again ``hold`` s later.  The plant keeps
@@ -70,21 +74,17 @@ import math
 import os
 import pathlib
 import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from ismc_controller.core.faults import FaultParams
+from ismc_controller.faults.gaps import BEFORE, GAP_PERIODS, largest_gap
+from ismc_controller.faults.process_loop import ProcessLoop
 from ismc_controller.faults.rows import Row
 from ismc_controller.launch import runner as launch
-from ismc_controller.launch.environment import (DISCOVERY_VARIABLE, require_discovery_range,
-                                                ros_environment)
-from ismc_controller.launch.processes import (node_command, NODES, spawn_node, stop_processes,
-                                              write_params_file)
-from ismc_controller.launch.recording import recorder_command
+from ismc_controller.launch.environment import DISCOVERY_VARIABLE, require_discovery_range
 from ismc_controller.system import contract
 from ismc_controller.system.fault_simulation import simulate_faults
 from ismc_controller.system.scenarios import presets, Scenario
@@ -97,11 +97,6 @@ DRAIN_LIMIT = 2.0        # [s] wall: the longest the observer is spun for a lagg
 CHUNK_SLACK = 10         # messages: the recorder's queue at the kill
 RESUME_WINDOW = 0.5      # [s] the end of the run whose error shows that tracking resumed
 ZERO = (0.0, 0.0)
-#: The nodes' Fast DDS builtin transports (set unless the caller set it): UDP only, against a
-#: publisher stall once seen after a SIGKILL over shared memory (docs/history).  Under
-#: LOCALHOST discovery, what these runs use, rmw_fastrtps installs its own transports (shared
-#: memory and UDPv4) and this has no effect; it applies with the other discovery ranges.
-TRANSPORTS = ('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 
 def scenario(duration: float, line: bool = False) -> Scenario:
@@ -122,168 +117,6 @@ def scenario(duration: float, line: bool = False) -> Scenario:
         case = case.replace(trajectory={'kind': 'line', 'speed': 1.0, 'heading': 0.0},
                             plant={'initial_x': 0.0, 'initial_y': 0.2, 'initial_theta': 0.2})
     return case
-
-
-# ------------------------------------------------------------------------------ observer
-def _observer(context, data: Optional[Dict[str, list]] = None):
-    """Return a node that keeps what the scenarios check (into ``data``), with arrival times."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import TwistStamped, Vector3Stamped
-    from nav_msgs.msg import Odometry
-    from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy
-
-    from ismc_controller.core.geometry import quaternion_to_yaw
-    from ismc_controller.ros.conversions import stamp_to_ns
-    from ismc_controller.ros.qos import recording_qos
-
-    class Observer(Node):
-        def __init__(self):
-            super().__init__('process_fault_observer', context=context)
-            self.data: Dict[str, list] = {} if data is None else data
-            qos = recording_qos(DurabilityPolicy.VOLATILE)
-
-            def odometry(msg):
-                q = msg.pose.pose.orientation
-                return (msg.pose.pose.position.x, msg.pose.pose.position.y,
-                        quaternion_to_yaw(q.x, q.y, q.z, q.w))
-
-            def twist(msg):
-                return (msg.twist.linear.x, msg.twist.angular.z)
-
-            def vector(msg):
-                return (msg.vector.x, msg.vector.y, msg.vector.z)
-
-            def diagnostics(msg):
-                return [(status.name, status.level[0] if isinstance(status.level, bytes)
-                         else int(status.level), status.message,
-                         {kv.key: kv.value for kv in status.values}) for status in msg.status]
-
-            for topic, kind, convert in (
-                    (contract.ODOM, Odometry, odometry),
-                    (contract.REFERENCE, Odometry, odometry),
-                    (contract.CMD_VEL, TwistStamped, twist),
-                    (contract.APPLIED_CMD, TwistStamped, twist),
-                    (contract.SLIDING_SURFACE, Vector3Stamped, vector),
-                    (contract.TRACKING_ERROR, Vector3Stamped, vector),
-                    (contract.DIAGNOSTICS, DiagnosticArray, diagnostics)):
-                store = self.data.setdefault(topic, [])
-
-                def keep(msg, store=store, convert=convert):
-                    store.append((time.monotonic(), stamp_to_ns(msg.header.stamp),
-                                  convert(msg)))
-                self.create_subscription(kind, topic, keep, qos)
-            self._subscriptions_of = {s.topic_name: s for s in self.subscriptions}
-
-        def publishers(self, topic: str) -> int:
-            return self._subscriptions_of[self.resolve_topic_name(topic)].get_publisher_count()
-
-    return Observer()
-
-
-# ------------------------------------------------------------------------------ processes
-class _Loop:
-    """The nodes of one scenario as processes, the observer, and the faults done to them."""
-
-    def __init__(self, scenario_: Scenario, lockstep: bool, work_dir: pathlib.Path,
-                 recorder: Optional[pathlib.Path] = None) -> None:
-        from ismc_controller.launch.environment import private_context
-        from ismc_controller.launch.runner import make_executor
-        self.lockstep = lockstep
-        self.work_dir = work_dir
-        self.context = private_context()
-        self.observer = _observer(self.context)
-        self.executor = make_executor('events', self.context)
-        self.executor.add_node(self.observer)
-        # The controller, the observer (and the recorder) read odom: the plant waits for them.
-        self.scenario = launch.prepare(scenario_, lockstep, 2 + (recorder is not None))
-        self.params_file = write_params_file(self.scenario,
-                                             work_dir / 'parameters.yaml')
-        self.recorder = recorder
-        self.processes: Dict[str, subprocess.Popen] = {}
-        self.logs: Dict[str, pathlib.Path] = {}
-        self._handles: list = []
-
-    def start(self, name: str, log_name: Optional[str] = None) -> None:
-        """Start one node (``recorder`` or a name of :data:`NODES`) as a process."""
-        if name == 'recorder':
-            command = recorder_command(self.recorder, self.scenario, self.lockstep)
-        else:
-            command = node_command(NODES[name], self.params_file, self.lockstep)
-        log = self.work_dir / f'{log_name or name}.log'
-        handle = open(log, 'w', encoding='utf-8')
-        self._handles.append(handle)
-        self.logs[log_name or name] = log
-        env = ros_environment()
-        env.setdefault(*TRANSPORTS)
-        self.processes[name] = spawn_node(command, handle, env)
-
-    def kill(self, name: str) -> int:
-        """SIGKILL one node's process group; return the system time of the kill [ns]."""
-        process = self.processes[name]
-        killed = time.time_ns()
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=10)
-        return killed
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
-        """Spin the observer until ``predicate`` holds; False after ``timeout`` s."""
-        from ismc_controller.ros.node_main import spin_for
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            spin_for(self.executor, 0.02)  # not one spin_once per message: it kept up badly
-        return predicate()
-
-    def spin_for(self, duration: float) -> None:
-        """Spin the observer for ``duration`` s."""
-        self.spin_until(lambda: False, duration)
-
-    def matched(self, topics: Sequence[str]) -> bool:
-        """Tell whether every topic has a publisher the observer sees."""
-        return all(self.observer.publishers(topic) >= 1 for topic in topics)
-
-    def running(self, name: str) -> bool:
-        """Tell whether a node's process is still running."""
-        return self.processes[name].poll() is None
-
-    def renew_observer(self) -> None:
-        """
-        Replace the observer by a new participant that goes on filling the same series.
-
-        Started with a restarted node, it discovers that node as soon as the loop's nodes do
-        (both announce themselves at start-up); the old observer learnt of a restarted
-        controller 1-3 s after the plant did (measured), and missed its first steps.
-        """
-        from ismc_controller.launch.environment import private_context
-        from ismc_controller.launch.runner import make_executor
-        data = self.observer.data
-        self.observer.destroy_node()
-        self.context.try_shutdown()
-        self.context = private_context()
-        self.observer = _observer(self.context, data)
-        self.executor = make_executor('events', self.context)
-        self.executor.add_node(self.observer)
-
-    def close(self) -> Dict[str, Optional[int]]:
-        """Stop what is left (SIGINT, then SIGKILL), close the logs; return the exit codes."""
-        codes = stop_processes({n: p for n, p in self.processes.items()
-                                if p.poll() is None})
-        for handle in self._handles:
-            handle.close()
-        self.observer.destroy_node()
-        self.context.try_shutdown()
-        return codes
-
-    def tracebacks(self) -> Dict[str, int]:
-        """Return each log's number of Python tracebacks."""
-        return {name: path.read_text(encoding='utf-8', errors='replace').count('Traceback')
-                for name, path in self.logs.items()}
-
-    def log_count(self, name: str, text: str) -> int:
-        """Return how often ``text`` occurs in one node's log."""
-        return self.logs[name].read_text(encoding='utf-8', errors='replace').count(text)
 
 
 # ------------------------------------------------------------------------------ what a run left
@@ -321,7 +154,7 @@ class Observed:
         return dataclasses.replace(self, marks={**self.marks, **marks})
 
 
-def _observed(fault: str, level: str, loop: _Loop, failures: List[str], started: float,
+def _observed(fault: str, level: str, loop: ProcessLoop, failures: List[str], started: float,
               **marks) -> Observed:
     return Observed(fault, level, loop.scenario, loop.observer.data, failures,
                     loop.tracebacks(), marks, time.monotonic() - started)
@@ -349,6 +182,30 @@ def _limits_row(observed: Observed) -> Row:
     return Row(observed.fault, observed.level, 'max_abs_command', round(largest, 4),
                f'<= 1 of the limits ({v_max:g} m/s, {w_max:g} rad/s), all finite '
                f'({len(values)} commands)', finite and largest <= 1.0 + 1e-12)
+
+
+def _survivor_gap_row(observed: Observed, survivors: Dict[str, str], after: float) -> Row:
+    """
+    Row of the survivors' largest stamp gap around the kill (:mod:`.gaps`).
+
+    :param survivors: node → the topic whose stamps are its own (the plant's odometry, the
+        reference, the controller's commands: the odometry each answers).
+    :param after: [s] of the window after the kill, cut at the last stamp observed on any
+        topic (the run's end; a survivor that stopped for good leaves the gap to it).
+    """
+    kill = observed.marks['killed_ns']
+    last = max((stamp for series in observed.data.values() for _, stamp, _ in series),
+               default=kill)
+    start, end = kill - int(BEFORE * 1e9), min(kill + int(after * 1e9), last)
+    bound = GAP_PERIODS / observed.scenario.plant.odom_rate
+    gaps = {name: largest_gap((stamp for _, stamp, _ in observed.data[topic]), start,
+                              max(end, start + 1))[0]
+            for name, topic in survivors.items()}
+    worst = max(gaps.values())
+    named = ', '.join(f'{name} {gap:.3f}' for name, gap in gaps.items())
+    return Row(observed.fault, observed.level, 'survivor_max_gap_s', round(worst, 4),
+               f'<= {GAP_PERIODS} periods ({bound:g} s), stamps over [kill - {BEFORE:g}, '
+               f'kill + {(end - kill) * 1e-9:.2f}] s: {named}', worst <= bound + 1e-9)
 
 
 def _position_error(sample) -> float:
@@ -400,7 +257,7 @@ def _zero_from(commands: List[Tuple[int, Tuple[float, float]]]) -> Optional[int]
 
 
 # ------------------------------------------------------------------------------ run helpers
-def _peers_up(loop: _Loop, failures: List[str]) -> bool:
+def _peers_up(loop: ProcessLoop, failures: List[str]) -> bool:
     """Wait until the observer sees the controller's and reference's outputs."""
     if loop.spin_until(lambda: loop.matched((contract.CMD_VEL, contract.REFERENCE)),
                        MATCH_TIMEOUT):
@@ -409,7 +266,7 @@ def _peers_up(loop: _Loop, failures: List[str]) -> bool:
     return False
 
 
-def _tracking_for(loop: _Loop, duration: float, failures: List[str],
+def _tracking_for(loop: ProcessLoop, duration: float, failures: List[str],
                   topic: str = contract.TRACKING_ERROR) -> bool:
     """
     Wait until ``topic`` has been arriving at the observer for ``duration`` s.
@@ -425,7 +282,7 @@ def _tracking_for(loop: _Loop, duration: float, failures: List[str],
     return loop.spin_until(lambda: time.monotonic() - begun >= duration, duration + 1.0)
 
 
-def _finish(loop: _Loop, failures: List[str]) -> None:
+def _finish(loop: ProcessLoop, failures: List[str]) -> None:
     """Wait for the plant's run to end, then for the last messages."""
     if not loop.spin_until(lambda: not loop.running('sim_plant'), RUN_TIMEOUT):
         failures.append(f'the plant did not finish within {RUN_TIMEOUT:g} s')
@@ -438,7 +295,7 @@ def run_controller_restart(work_dir: pathlib.Path, duration: float = 12.0,
     """SIGKILL the controller while tracking (real time), restart it; see the module doc."""
     started = time.monotonic()
     level = f'SIGKILL after {kill_after:g} s, {hold:g} s down (line)'
-    loop = _Loop(scenario(duration, line=True), False, work_dir)
+    loop = ProcessLoop(scenario(duration, line=True), False, work_dir)
     failures: List[str] = []
     marks: Dict[str, Any] = {}
     try:
@@ -504,6 +361,11 @@ def controller_restart_rows(observed: Observed) -> List[Row]:
                     timeout > 0.0 and bool(held) and all(v == ZERO for v in held)))
     rows += _restart_rows(observed, restarted, restarted_ns)
     rows.append(_limits_row(observed))
+    # The plant and the reference publisher go on while the controller is down (the
+    # observer is renewed at the restart: the window ends 0.1 s before it).
+    rows.append(_survivor_gap_row(observed, {'sim_plant': contract.ODOM,
+                                             'reference_publisher': contract.REFERENCE},
+                                  (restarted_ns - killed) * 1e-9 - 0.1))
     return rows
 
 
@@ -513,7 +375,7 @@ def run_plant_restart(work_dir: pathlib.Path, duration: float = 3.0,
     """SIGKILL the plant mid-run (lock-step) and start a new one; see the module doc."""
     started = time.monotonic()
     level = f'SIGKILL at {kill_at:g} s sim, /clock back to 0'
-    loop = _Loop(scenario(duration), True, work_dir)
+    loop = ProcessLoop(scenario(duration), True, work_dir)
     failures: List[str] = []
     marks: Dict[str, Any] = {}
     try:
@@ -573,7 +435,7 @@ def run_reference_stop(work_dir: pathlib.Path, duration: float = 4.0,
     """SIGKILL the reference publisher while tracking (real time); see the module doc."""
     started = time.monotonic()
     level = f'SIGKILL after {kill_after:g} s'
-    loop = _Loop(scenario(duration), False, work_dir)
+    loop = ProcessLoop(scenario(duration), False, work_dir)
     failures: List[str] = []
     marks: Dict[str, Any] = {}
     try:
@@ -619,6 +481,8 @@ def reference_stop_rows(observed: Observed) -> List[Row]:
     rows.append(Row(fault, level, 'diagnostics_reference_stale_events', events,
                     '>= 1 with WARN "no fresh reference"', events >= 1))
     rows.append(_limits_row(observed))
+    rows.append(_survivor_gap_row(observed, {'sim_plant': contract.ODOM,
+                                             'ismc_controller': contract.CMD_VEL}, 1.5))
     return rows
 
 
@@ -633,7 +497,7 @@ def run_recorder_kill(work_dir: pathlib.Path, seed: int = 0, duration: float = 4
     after = random.Random(seed).uniform(1.0, duration - 1.5)
     level = f'SIGKILL after {after:.2f} s (seed {seed})'
     bag = work_dir / 'killed.mcap'
-    loop = _Loop(scenario(duration), False, work_dir, recorder=bag)
+    loop = ProcessLoop(scenario(duration), False, work_dir, recorder=bag)
     failures: List[str] = []
     marks: Dict[str, Any] = {'flush_period': OPTIONS['flush_period'][0]}
     try:
@@ -695,6 +559,9 @@ def recorder_kill_rows(observed: Observed) -> List[Row]:
     rows.append(Row(fault, level, 'bag_unreadable_until_recovered', int(not marks['readable']),
                     f'== 1 (killed: no summary; --recover kept {marks["messages_recovered"]} '
                     'messages)', not marks['readable'] and marks['messages_recovered'] > 0))
+    rows.append(_survivor_gap_row(observed, {'sim_plant': contract.ODOM,
+                                             'reference_publisher': contract.REFERENCE,
+                                             'ismc_controller': contract.CMD_VEL}, 1.5))
     return rows
 
 

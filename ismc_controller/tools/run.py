@@ -209,7 +209,7 @@ def _run_solo(args, scenario, out: pathlib.Path, rt_priority: int,
     viewer = None
     try:
         if args.foxglove is not None:
-            from ismc_controller.bench.viewer import start_viewer
+            from ismc_controller.launch.viewer import start_viewer
             viewer = start_viewer(args.foxglove, args.host, scenario, lockstep, args.namespace,
                                   out / 'logs')
             print(f'Foxglove: {viewer.url} (Open connection → Foxglove WebSocket; layout '
