@@ -49,14 +49,28 @@ def recorded_scenario(case):
     raise AssertionError(f'{case}: no ismc_run metadata')
 
 
+#: The cases whose every message is decoded by two readers and replayed through the
+#: controller in ``make test``: paper_c (the paper's layout, Twist) and diff_drive_slip (the
+#: wheel topics as well).  paper_a and paper_b have the same layout and the same law, so
+#: they repeat what these prove; ``make test-extended`` decodes and replays them too (18 s).
+DECODED = [pytest.param(case, marks=pytest.mark.extended)
+           if case in ('paper_a', 'paper_b') else case for case in CASES]
+
+
 @pytest.fixture(scope='module', params=CASES)
 def case(request):
     return request.param
 
 
+@pytest.fixture(scope='module', params=DECODED)
+def decoded_case(request):
+    return request.param
+
+
 @pytest.fixture(scope='module')
-def decoded(case):
+def decoded(decoded_case):
     """Every message, decoded by mcap-ros2-support and by rosbags."""
+    case = decoded_case
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
@@ -114,8 +128,9 @@ def test_every_message_decodes_with_two_independent_readers_that_agree(decoded):
             assert fa[key] == fb[key], (topic_a, key)
 
 
-def test_recorded_values_are_what_the_nodes_computed(case, decoded):
+def test_recorded_values_are_what_the_nodes_computed(decoded_case, decoded):
     """Odometry = what the simulation's plant measured; commands and s = the law's, to 1e-9."""
+    case = decoded_case
     by_mcap, _ = decoded
     expected = simulate(recorded_scenario(case))
     odom = [m for t, _, m in by_mcap if t == '/odom']
@@ -175,8 +190,9 @@ def test_checker_verdict_and_metrics(case):
 
 
 @pytest.mark.ros
-def test_controller_replay_reproduces_the_recorded_commands(case):
+def test_controller_replay_reproduces_the_recorded_commands(decoded_case):
     pytest.importorskip('rclpy')
+    case = decoded_case
     from ismc_controller.ros.player import replay_through_controller
     report = replay_through_controller(str(bag_path(case)))
     assert report['answered'] == report['steps'] == 2001
