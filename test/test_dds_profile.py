@@ -210,6 +210,41 @@ def test_two_participants_after_33_others_discover_each_other_with_the_localhost
     assert done.stdout.strip().splitlines()[-1:] == ['matched'], done.stdout + done.stderr
 
 
+# A participant with the profile, then the shared-memory ports of this domain it listens on.
+SHM_PROBE = (
+    'import os, pathlib, time\nimport rclpy\nfrom std_msgs.msg import String\n'
+    'rclpy.init()\nnode = rclpy.create_node("shm_probe")\n'
+    'node.create_subscription(String, "shm_probe", lambda m: None, 10)\n'
+    'time.sleep(0.5)\n'
+    'base = 7400 + 250 * int(os.environ.get("ROS_DOMAIN_ID") or 0)\n'
+    'ports = sorted(p.name for p in pathlib.Path("/dev/shm").glob("fastrtps_port*")\n'
+    '               if p.name[13:].isdigit() and base <= int(p.name[13:]) < base + 250)\n'
+    'print("ports:", ",".join(ports))\n')
+
+
+@pytest.mark.ros
+def test_with_the_localhost_profile_no_topic_data_goes_through_shared_memory(clean_env):
+    # Over shared memory a writer delivers into each reader's port under an interprocess lock;
+    # a reader SIGKILLed while it held the lock stalled every writer to it for 1 s (make
+    # kill-gaps: the plant and the reference publisher at once, 0.33-1.0 s in 3 of 99 kills).
+    # The profile's default unicast locator (UDPv4 127.0.0.1) keeps the topics off it: the
+    # participant opens no shared-memory port.  Without it (the general profile under
+    # LOCALHOST, where rmw_fastrtps adds shared memory) the port is there: the check can fail.
+    pytest.importorskip('rclpy')
+    clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+    def shm_ports(profile):
+        clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(profile))
+        done = subprocess.run([sys.executable, '-c', SHM_PROBE], env=ros_environment(),
+                              capture_output=True, text=True, timeout=60)
+        line = [x for x in done.stdout.splitlines() if x.startswith('ports:')]
+        assert line, done.stdout + done.stderr
+        return [p for p in line[0].split(':', 1)[1].strip().split(',') if p]
+
+    assert shm_ports(FASTDDS_LOCALHOST_PROFILES) == []
+    assert shm_ports(FASTDDS_PROFILES) != []
+
+
 @pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)
 def test_the_installed_package_carries_the_profile(path):
     prefix = pathlib.Path(sys.prefix)

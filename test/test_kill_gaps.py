@@ -25,7 +25,7 @@ rows held; ``make kill-gaps`` runs the 20 kills each.
 import dataclasses
 
 from ismc_controller.faults import kill_gaps as kg
-from ismc_controller.faults.gaps import largest_gap, window_gaps
+from ismc_controller.faults.gaps import GAP_PERIODS, largest_gap, window_gaps
 from ismc_controller.system import contract
 import pytest
 
@@ -83,8 +83,8 @@ def test_a_survivor_that_stalls_after_a_kill_fails_its_row_and_only_it():
     result = _experiment()
     kill = result.kills[2].killed_ns                          # the subscriber's first kill
     odom = result.data[contract.ODOM]
-    # A 60-ms hole (6 periods: beyond the 5 allowed) after the kill fails; 5 periods hold.
-    for periods, expected in ((6, False), (5, True)):
+    # A hole one period beyond the bound after the kill fails; the bound itself holds.
+    for periods, expected in ((GAP_PERIODS + 1, False), (GAP_PERIODS, True)):
         hole = [x for x in odom if not kill < x[1] < kill + periods * PERIOD_NS]
         held = _held(result.with_data(contract.ODOM, hole))
         assert held[('subscriber SIGKILLed 2x', 'sim_plant_stamp_gap_s')] is expected

@@ -234,16 +234,18 @@ def test_reference_stop_bounds_hold_on_a_safe_stop_and_fail_on_an_unsafe_one():
 
 
 def _survivor_gap_damage(evaluate, observed, topics):
-    """Assert that a survivor stopped for 6 periods after the kill, or for good, fails."""
+    """Assert that a survivor stopped beyond the bound after the kill, or for good, fails."""
+    from ismc_controller.faults.gaps import GAP_PERIODS
     killed = observed.marks['killed_ns']
     for topic in topics:
         series = observed.data[topic]
-        for hole in ((killed, killed + 6 * PERIOD_NS), (killed, float('inf'))):
+        for hole in ((killed, killed + (GAP_PERIODS + 1) * PERIOD_NS), (killed, float('inf'))):
             damaged = [x for x in series if not hole[0] < x[1] <= hole[1]]
             _fails(evaluate, observed.with_data(topic, damaged), 'survivor_max_gap_s')
-    # Five periods missing (a gap of 5): the bound's edge holds.
+    # A gap of GAP_PERIODS periods: the bound's edge holds.
     topic = topics[0]
-    held = [x for x in observed.data[topic] if not killed < x[1] < killed + 5 * PERIOD_NS]
+    held = [x for x in observed.data[topic]
+            if not killed < x[1] < killed + GAP_PERIODS * PERIOD_NS]
     assert _held(evaluate(observed.with_data(topic, held)))['survivor_max_gap_s']
 
 

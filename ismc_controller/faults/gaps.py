@@ -33,10 +33,12 @@ from __future__ import annotations
 import bisect
 from typing import Iterable, List, Optional, Sequence, Tuple
 
-#: The survivors' stamp-gap bound in control periods: one late tick (the real-time plant
-#: holds most periods within 10 %, but a period or two late under load is no stall) and
-#: margin; the stall once seen (2.0 s at 100 Hz) is 200 periods.
-GAP_PERIODS = 5
+#: The survivors' stamp-gap bound in control periods (0.1 s at 100 Hz).  The stalls a kill
+#: caused over shared memory were 33-100 periods (0.33, 0.55, 1.0 s; 2.0 s once before); the
+#: loop's own jitter, its nodes on the normal scheduler of a loaded 2-core machine, is 1-3
+#: periods (quiet floor 11-14 ms) and once 9 (90 ms, 0.3 s after a kill of the reference
+#: publisher: 1 of 100 kills with the topics over UDP, ``make kill-gaps``).
+GAP_PERIODS = 10
 #: [s] of a kill's window before the kill: what the survivor did unharmed.
 BEFORE = 0.25
 

@@ -39,10 +39,11 @@ from ismc_controller.launch.recording import recorder_command
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
 
-#: The nodes' Fast DDS builtin transports (set unless the caller set it): UDP only, against a
-#: publisher stall once seen after a SIGKILL over shared memory (docs/history).  Under
-#: LOCALHOST discovery, what these runs use, rmw_fastrtps installs its own transports (shared
-#: memory and UDPv4) and this has no effect; it applies with the other discovery ranges.
+#: The nodes' Fast DDS builtin transports (set unless the caller set it): UDP only, against the
+#: publishers' stall after a SIGKILL over shared memory.  It applies with the discovery ranges
+#: other than LOCALHOST; under LOCALHOST, what these runs use, rmw_fastrtps installs its own
+#: transports (shared memory and UDPv4) and the package's profile keeps the topics' data on
+#: UDPv4 loopback instead (``ros/fastdds_localhost.xml``, item 4).
 TRANSPORTS = ('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 

@@ -33,6 +33,22 @@
      in each of two runs. A run starts its processes together, so every run waited on it
      (ismc_run: 3 s from its peers' start to its monitor matching them, and again for the
      plant).
+  4. The topics' data over UDPv4 on loopback (defaultUnicastLocatorList 127.0.0.1), not
+     shared memory. Over shared memory a writer delivers into each reader's port in
+     /dev/shm under an interprocess lock (sem.fastrtps_port<N>_mutex), and a port left
+     inconsistent by a dead reader is given up after a timeout (1 s): what a SIGKILL at the
+     wrong moment would do to every writer to that reader, and what was seen (not traced
+     inside Fast DDS: the figures are the evidence). Measured (make kill-gaps: each of the
+     controller, the reference publisher, the recorder, the Foxglove bridge and an unrelated
+     subscriber SIGKILLed 20 times in a 100-Hz real-time loop): the plant's and the reference
+     publisher's timers both stood still 1.00 s at one controller kill, the reference 0.33 s
+     at a recorder kill, the controller 0.55 s at a subscriber kill, and a restarted
+     subscriber never received again (3 of 99 kills; 2.0 s once before). With this list the
+     endpoints announce UDPv4 loopback locators only, so the participant opens no
+     shared-memory port for the topics (test_dds_profile): 100 kills, largest gaps 28 ms
+     (plant), 33 ms (reference), 90 ms (controller, once). rmw_fastrtps (Jazzy) adds its
+     shared-memory transport under LOCALHOST unconditionally, so a transport list cannot
+     remove it; discovery is unchanged. Nothing leaves loopback.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -48,6 +64,14 @@
         <transport_id>ismc_udpv4_host</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <!-- The topics' data over UDPv4 on loopback, not shared memory: see 4 above. -->
+      <defaultUnicastLocatorList>
+        <locator>
+          <udpv4>
+            <address>127.0.0.1</address>
+          </udpv4>
+        </locator>
+      </defaultUnicastLocatorList>
       <builtin>
         <discovery_config>
           <!-- 10 first announcements 200 ms apart (default: 5, 100 ms apart): see above. -->
