@@ -383,7 +383,7 @@ def time_path(points: PathPoints, params: PathTimingParams, *, initial_speed: fl
     start = np.array([math.cos(elements.heading0[0]), math.sin(elements.heading0[0])])
     end = np.array([math.cos(elements.heading0[-1]), math.sin(elements.heading0[-1])])
     spline = PlanarSpline(knots, xy, clamped_slopes(knots, xy, start, end),
-                           heading_offset)
+                          heading_offset)
     piece, tau = spline.subsamples(CURVATURE_SUBSAMPLES)
     if np.min(spline.speed(piece, tau)) < 0.5:
         raise PathError('the smoothed path degenerates (|dr/ds| < 0.5); raise corner_radius '
