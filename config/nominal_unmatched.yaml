@@ -49,3 +49,14 @@
     amplitude: 2.0
     speed: 1.0
     heading: 0.0
+    path_file: ''
+    path:
+      v_max: 0.5
+      a_max: 0.5
+      lateral_acceleration_max: 0.5
+      w_max: 1.0
+      wheel_radius: 0.1
+      wheel_separation: 0.5
+      wheel_speed_max: 6.0
+      corner_radius: 0.5
+      resample_step: 0.05

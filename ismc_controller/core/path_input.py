@@ -39,7 +39,7 @@ its tangent, not the given θ.
 Formats
 -------
 CSV: one header line naming the columns, then one pose per line; lines starting with ``#``
-are comments.  Columns ``x``, ``y``
+are comments.  A refusal names the file and its line (comments counted).  Columns ``x``, ``y``
 [m] are required; ``t`` [s] and ``theta`` [rad] optional (``t,x,y[,theta]`` or
 ``x,y[,theta]``), in any order; other columns are refused (a typo must not pass as an
 ignored column).  YAML (parsed by :mod:`ismc_controller.system.path_files`, checked here by
@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
 import numpy as np
@@ -174,23 +175,28 @@ def parse_csv(text: str, *, source: str = 'csv') -> PathPoints:
     :raises PathError: on a missing or unknown column, a short line, a value that is not a
         number, and everything :func:`check_points` refuses.
     """
-    rows = csv.reader(line for line in io.StringIO(text) if not line.lstrip().startswith('#'))
-    header = next(rows, None)
+    # (line number, cells) of every line but comments: numbers as in the file, for messages
+    rows = ((number, next(csv.reader([line]), []))
+            for number, line in enumerate(io.StringIO(text), start=1)
+            if not line.lstrip().startswith('#'))
+    header_number, header = next(rows, (0, None))
     if header is None or not any(cell.strip() for cell in header):
         raise PathError(f'{source}: empty file (expected a header line such as "x,y")')
     names = [cell.strip().lower() for cell in header]
     unknown = [name for name in names if name not in CSV_COLUMNS]
     if unknown:
-        raise PathError(f'{source}: unknown column {unknown[0]!r} in the header '
-                        f'{",".join(names)!r} (known: {", ".join(CSV_COLUMNS)})')
+        raise PathError(f'{source} line {header_number}: unknown column {unknown[0]!r} in the '
+                        f'header {",".join(names)!r} (known: {", ".join(CSV_COLUMNS)})')
     for required in ('x', 'y'):
         if required not in names:
-            raise PathError(f'{source}: missing column {required!r} (header: '
-                            f'{",".join(names)!r}; expected t,x,y[,theta] or x,y[,theta])')
+            raise PathError(f'{source} line {header_number}: missing column {required!r} '
+                            f'(header: {",".join(names)!r}; expected t,x,y[,theta] or '
+                            'x,y[,theta])')
     if len(set(names)) != len(names):
-        raise PathError(f'{source}: a column is named twice in {",".join(names)!r}')
+        raise PathError(f'{source} line {header_number}: a column is named twice in '
+                        f'{",".join(names)!r}')
     columns: dict = {name: [] for name in names}
-    for line_number, row in enumerate(rows, start=2):
+    for line_number, row in rows:
         if not row or all(not cell.strip() for cell in row):
             continue
         if len(row) != len(names):
@@ -198,10 +204,14 @@ def parse_csv(text: str, *, source: str = 'csv') -> PathPoints:
                             f'{len(names)} columns {",".join(names)}')
         for name, cell in zip(names, row):
             try:
-                columns[name].append(float(cell))
+                value = float(cell)
             except ValueError:
                 raise PathError(f'{source} line {line_number}: {cell.strip()!r} in column '
                                 f'{name} is not a number') from None
+            if not math.isfinite(value):
+                raise PathError(f'{source} line {line_number}: {name}[{len(columns[name])}] '
+                                f'= {value!r} is not finite')
+            columns[name].append(value)
         if len(columns['x']) > MAX_POSES:
             raise PathError(f'{source}: more than the cap of {MAX_POSES} poses; split the '
                             'route')
@@ -245,6 +255,9 @@ def parse_waypoints(document: Any, *, source: str = 'yaml') -> PathPoints:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise PathError(f'{source}: waypoint {index}: {key} = {value!r} is not a '
                                 'number')
+            if not math.isfinite(value):
+                raise PathError(f'{source}: waypoint {index}: {key} = {value!r} is not '
+                                'finite')
             columns[key].append(float(value))
     optional = {}
     for key in ('t', 'theta'):

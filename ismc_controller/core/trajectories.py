@@ -32,20 +32,34 @@ Trajectories
   xr = A sin ωt, yr = (A/2) sin 2ωt.  Its speed never vanishes, so θr is defined everywhere.
 * ``line`` — a straight line through the origin at heading ψ, driven at speed V:
   xr = V t cos ψ, yr = V t sin ψ, θr = ψ, vr = V, wr = 0.
+* ``path`` — a user's path from ``path_file`` (CSV ``t,x,y[,theta]`` or ``x,y[,theta]``, or
+  YAML waypoints; :mod:`ismc_controller.core.path_input`): a timed file is followed at its
+  stamps, an untimed one is timed under the base's limits ``path.*`` — by default
+  v_max = 0.5 m/s, a_max = 0.5 m/s², lateral acceleration 0.5 m/s², w_max = 1 rad/s, wheels
+  r = 0.1 m, b = 0.5 m, ≤ 6 rad/s; corners rounded to 0.5 m, knots every 0.05 m (the table of
+  :class:`~ismc_controller.core.path_profile.PathTimingParams`, whose specs these fields
+  copy: one place) — as a C² curve with its exact feed-forward
+  (:mod:`ismc_controller.core.path_timing`).  t = 0 is the path's start (a timed path's first
+  stamp); before it and after its end the reference holds the first or last pose at rest.
+  The file is read and timed outside the core (it needs PyYAML and the package's config
+  directories): :func:`ismc_controller.system.references.build_trajectory` builds the
+  :class:`~ismc_controller.core.path_timing.PathTrajectory` and hands it to
+  :class:`Trajectory`.
 
 Symbols: R ↔ ``radius`` [m], ω ↔ ``angular_frequency`` [rad/s], A ↔ ``amplitude`` [m],
 V ↔ ``speed`` [m/s], ψ ↔ ``heading`` [rad].
 
-ROS-free core: standard library only.
+ROS-free core: standard library only (a path arrives built).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple, Optional
 
-from ismc_controller.core.parameters import from_mapping, spec
+from ismc_controller.core.parameters import from_mapping, spec, specs, validate
+from ismc_controller.core.path_profile import PathTimingParams
 
 
 class ReferenceSample(NamedTuple):
@@ -58,11 +72,37 @@ class ReferenceSample(NamedTuple):
     w: float        # [rad/s]
 
 
+#: The kinds of :class:`TrajectoryParams`; ``path`` is a file (module docstring).
+KINDS = ('circle', 'figure_eight', 'line', 'path')
+#: The ROS prefix of the path timing limits (``path.v_max`` …).
+PATH_LIMITS_PREFIX = 'path.'
+
+
+def path_limit_field(name: str) -> Any:
+    """
+    Declare a ``path_<name>`` field with the spec of ``PathTimingParams.<name>``.
+
+    :param name: a field of :class:`~ismc_controller.core.path_profile.PathTimingParams`.
+    :return: the field: same default, description, unit and bounds; ROS name ``path.<name>``.
+    """
+    source = next(field_spec for field_spec in specs(PathTimingParams)
+                  if field_spec.name == name)
+    return spec(source.default, source.description, source.unit, minimum=source.minimum,
+                maximum=source.maximum, ros_name=PATH_LIMITS_PREFIX + source.ros_name)
+
+
 @dataclasses.dataclass(frozen=True)
 class TrajectoryParams:
-    """Parameter table of the reference trajectory (the reference publisher's parameters)."""
+    """
+    Parameter table of the reference trajectory (the reference publisher's parameters).
 
-    kind: str = spec('circle', 'Trajectory shape.', choices=('circle', 'figure_eight', 'line'))
+    The ``path_*`` fields but ``path_file`` are the base's limits and the smoothing of a
+    ``path`` (ROS names ``path.v_max`` …), as :class:`~ismc_controller.core.path_profile.
+    PathTimingParams` defines them; :meth:`path_timing` returns that table.
+    """
+
+    kind: str = spec('circle', 'Trajectory shape: circle (45), figure_eight, line, or path '
+                     '(the file path_file).', choices=KINDS)
     radius: float = spec(2.0, 'Circle radius R, eq. (45).', 'm', minimum=1e-3, maximum=1e3)
     angular_frequency: float = spec(1.0, 'Angular frequency ω of circle and figure-eight, '
                                     'eq. (45); negative turns clockwise.', 'rad/s',
@@ -72,26 +112,63 @@ class TrajectoryParams:
     speed: float = spec(1.0, 'Line speed V (negative drives backwards).', 'm/s',
                         minimum=-20.0, maximum=20.0)
     heading: float = spec(0.0, 'Line heading ψ.', 'rad', minimum=-math.pi, maximum=math.pi)
+    path_file: str = spec('', 'The path of kind path: a CSV (t,x,y[,theta] or x,y[,theta]) or '
+                          'YAML waypoint file; a relative name is looked up in config/ of the '
+                          'source tree, then share/ismc_controller/config under '
+                          'AMENT_PREFIX_PATH and sys.prefix, then the working directory.')
+    path_v_max: float = path_limit_field('v_max')
+    path_a_max: float = path_limit_field('a_max')
+    path_lateral_acceleration_max: float = path_limit_field('lateral_acceleration_max')
+    path_w_max: float = path_limit_field('w_max')
+    path_wheel_radius: float = path_limit_field('wheel_radius')
+    path_wheel_separation: float = path_limit_field('wheel_separation')
+    path_wheel_speed_max: float = path_limit_field('wheel_speed_max')
+    path_corner_radius: float = path_limit_field('corner_radius')
+    path_resample_step: float = path_limit_field('resample_step')
 
     def extra_checks(self) -> list:
-        """Cross-field checks: the trajectory must move."""
+        """Cross-field checks: the trajectory must move; a path needs its file."""
         if self.kind in ('circle', 'figure_eight') and self.angular_frequency == 0.0:
             return ['angular_frequency: must be non-zero for a circle or figure-eight']
         if self.kind == 'line' and self.speed == 0.0:
             return ['speed: must be non-zero for a line']
-        return []
+        if self.kind != 'path':
+            return []           # the path limits' cross-field check concerns a path only
+        if not self.path_file.strip():
+            return ['path_file: a path trajectory needs its file (CSV or YAML)']
+        return [f'path.{problem}' for problem in validate(self.path_timing())]
+
+    def path_timing(self) -> PathTimingParams:
+        """Return the ``path_*`` limits as the path timing table."""
+        return PathTimingParams(**{field_spec.name: getattr(self, 'path_' + field_spec.name)
+                                   for field_spec in specs(PathTimingParams)})
 
 
 class Trajectory:
     """A reference trajectory; call :meth:`sample` with a time in seconds."""
 
-    def __init__(self, params: TrajectoryParams) -> None:
+    def __init__(self, params: TrajectoryParams, path: Optional[Any] = None) -> None:
         """
         Build the trajectory.
 
         :param params: a validated :class:`TrajectoryParams`.
+        :param path: for kind ``path``: the timed path of ``params.path_file`` (a
+            :class:`~ismc_controller.core.path_timing.PathTrajectory`, built by
+            :func:`ismc_controller.system.references.build_trajectory`); None otherwise.
+        :raises ValueError: a path without its trajectory, or one for another kind.
         """
         self.params = params
+        self.path = path
+        if params.kind == 'path':
+            if path is None:
+                raise ValueError(f'kind path ({params.path_file!r}) needs its timed path: '
+                                 'build it with ismc_controller.system.references.'
+                                 'build_trajectory')
+            self._path_start = float(path.start_time)     # [s] on the path's clock
+            self._sample = self._path
+            return
+        if path is not None:
+            raise ValueError(f'a path was given for kind {params.kind!r}')
         self._sample = {'circle': self._circle, 'figure_eight': self._figure_eight,
                         'line': self._line}[params.kind]
 
@@ -136,6 +213,9 @@ class Trajectory:
         return ReferenceSample(a * s, 0.5 * a * s2, theta,
                                math.sqrt(speed_sq),
                                (dx * ddy - dy * ddx) / speed_sq)
+
+    def _path(self, t: float) -> ReferenceSample:
+        return self.path.sample(self._path_start + t)
 
     def _line(self, t: float) -> ReferenceSample:
         speed, heading = self.params.speed, self.params.heading

@@ -17,10 +17,15 @@ The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.cor
 
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
-  ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``.
+  ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``
+  (a ``kind: path``: over the whole timed path, its first pose to its goal).
 Subscribes
   ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
   ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable.
+
+The trajectory is :func:`ismc_controller.system.references.build_trajectory`'s, as in the
+ROS-free simulation: a ``kind: path`` reads and times ``path_file`` at start-up (a file that
+cannot be read or timed stops the node with the file's error).
 
 Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
 the reference is published at ``publish_rate`` on the node clock and t = 0 at the stamp of the
@@ -40,7 +45,7 @@ from geometry_msgs.msg import PoseStamped
 from ismc_controller.core.geometry import yaw_to_quaternion
 from ismc_controller.core.node_params import ReferenceNodeParams
 from ismc_controller.core.timing import period_nanoseconds, seconds
-from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import clock_reader, ns_to_stamp
 from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
@@ -50,6 +55,7 @@ from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
 from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
+from ismc_controller.system.references import build_trajectory
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RclpyClock, ClockType
@@ -58,7 +64,7 @@ from rosgraph_msgs.msg import Clock
 
 
 class ReferencePublisher(OwnBagNode, Node):
-    """Publishes the reference trajectory; thin adapter over :class:`Trajectory`."""
+    """Publishes the reference trajectory; thin adapter over ``build_trajectory``'s."""
 
     def __init__(self, **kwargs) -> None:
         """Declare parameters, build the trajectory, start publishing."""
@@ -68,7 +74,7 @@ class ReferencePublisher(OwnBagNode, Node):
         self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
         self.open_own_bag(self._options.own_bag)
-        self._trajectory = Trajectory(self._parameter_tables.get(TrajectoryParams))
+        self._trajectory = build_trajectory(self._parameter_tables.get(TrajectoryParams))
         self._reference_pub = self.create_publisher(Odometry, contract.REFERENCE,
                                                     topic_qos(contract.REFERENCE))
         self._path_pub = self.create_publisher(Path, contract.REFERENCE_PATH,
@@ -178,7 +184,9 @@ class ReferencePublisher(OwnBagNode, Node):
         path.header.frame_id = self._options.frame_id
         path.header.stamp = self.get_clock().now().to_msg()
         step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
-        count = int(self._options.path_duration * 1e9 // step_ns) + 1
+        path = self._trajectory.path
+        duration = self._options.path_duration if path is None else path.duration  # [s]
+        count = int(duration * 1e9 // step_ns) + 1
         for k in range(count):
             sample = self._trajectory.sample(seconds(k * step_ns))
             pose = PoseStamped()
@@ -194,7 +202,8 @@ class ReferencePublisher(OwnBagNode, Node):
         """Nothing to stop: the reference carries no command."""
 
 
-HELP = ('Publishes the reference trajectory qr(t), ur(t) (circle (45), figure-eight or line) '
+HELP = ('Publishes the reference trajectory qr(t), ur(t) (circle (45), figure-eight, line, or '
+        "a path file timed under the base's limits) "
         'on reference, and the path on reference_path; in lock-step one reference per /clock '
         'tick.')
 

@@ -79,7 +79,9 @@ def parameter_columns() -> Dict[str, Any]:
         table and declaration order.
     """
     return {f'{table}.{s.name}': s for table, cls in SIMULATED_TABLES.items()
-            for s in specs(cls)}
+            for s in specs(cls)
+            # a batch samples the analytic kinds only (a path file is not batched yet)
+            if table != 'trajectory' or s.name in core_batch.TRAJECTORY_FIELDS}
 
 
 def columns_from_scenarios(scenarios: Sequence[Scenario]) -> Dict[str, np.ndarray]:
@@ -171,8 +173,9 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     for column, field_spec in parameter_columns().items():
         values = columns[column]
         if field_spec.value_type is str:
-            bad = ~np.isin(values.astype(str), list(field_spec.choices or ()))
-            why = f'not one of {", ".join(map(repr, field_spec.choices or ()))}'
+            allowed = CODED_COLUMNS.get(column, field_spec.choices) or ()
+            bad = ~np.isin(values.astype(str), list(allowed))
+            why = f'not one of {", ".join(map(repr, allowed))}'
         else:
             values = values.astype(float)
             bad = ~np.isfinite(values)

@@ -53,7 +53,7 @@ from ismc_controller.core.control_law import IsmcController
 from ismc_controller.core.faults import CommandPath, FaultParams, OdometryPath, stamp_conflict
 from ismc_controller.core.geometry import quaternion_to_yaw, yaw_to_quaternion
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.core.trajectories import Trajectory
+from ismc_controller.system.references import build_trajectory
 from ismc_controller.system.scenarios import Scenario
 from ismc_controller.system.simulation import measured_reference
 from sim_plant.disturbances import DisturbanceModel
@@ -103,7 +103,7 @@ class LockstepController:
         """Create the law."""
         self.law = IsmcController(scenario.controller)
         self._options = scenario.controller_node
-        self._trajectory = Trajectory(scenario.trajectory)
+        self._trajectory = build_trajectory(scenario.trajectory)
         self._safe = (0.0, 0.0)
         self._pruned_before: Optional[int] = None  # references older than this are gone
         self._last_stamp: Optional[int] = None
@@ -206,7 +206,7 @@ def simulate_faults(scenario: Scenario, faults: FaultParams, *,
     period_ns = period_nanoseconds(plant.odom_rate)
     steps = step_count(plant.duration, period_ns)
     window = window_for(seconds(steps * period_ns)) if window is None else window
-    trajectory = Trajectory(scenario.trajectory)
+    trajectory = build_trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
     controller = LockstepController(scenario)
     odometry, commands = OdometryPath(faults, period_ns), CommandPath(faults, period_ns)

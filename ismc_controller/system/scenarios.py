@@ -57,7 +57,17 @@ diff_drive_limits        the small base asked for 0.3 m/s: the shaping scales th
                          the saturation
 =======================  =================================================================
 
-ROS-free core (PyYAML is imported only by the file functions).
+A user's path (``kind: path``, :mod:`ismc_controller.system.references`): :func:`on_path` puts a
+scenario on a path file — its disturbance, rates and gains kept, the plant placed at the
+path's first pose heading along it (:func:`place_on_path`: ``initial_x/y/theta`` from the
+timed path's t = 0) and the run as long as the path's duration.  Without a scenario the base
+is :func:`undisturbed_base` (ISMC at 200 Hz, no disturbance) and the name ``path_<stem>``
+(``<scenario>_path_<stem>`` with one), so ``ismc_check`` judges it by the shipped spec of that
+name when there is one (``config/specs/path_warehouse.yaml``, ``path_slalom.yaml``) and by the
+invariants otherwise.  ``ismc_run [SCENARIO] --path FILE`` runs it.  (The path runs are not
+presets: a preset reads its file when the presets are listed.)
+
+ROS-free core (PyYAML is imported only by the file functions and the path files' reader).
 """
 
 from __future__ import annotations
@@ -262,6 +272,58 @@ def _diff_drive_presets(paper: Dict[str, Scenario]) -> Dict[str, Scenario]:
                     {'encoder_resolution': 4096}, _SMALL_BASE,
                     trajectory={'radius': 0.5, 'angular_frequency': 0.6}, **small),
     )}
+
+
+def undisturbed_base() -> Scenario:
+    """Return the scenario a path runs in when none is given: ISMC at 200 Hz, undisturbed."""
+    return Scenario(name='path', description='Undisturbed ISMC at 200 Hz on a path.',
+                    controller=ControllerParams(mode='ismc'),
+                    plant=PlantParams(odom_rate=200.0),
+                    disturbance=paper_profile('none'))
+
+
+def place_on_path(scenario: Scenario) -> Scenario:
+    """
+    Start the plant where a ``kind: path`` scenario's path starts, and run for its duration.
+
+    :param scenario: a scenario whose trajectory is ``kind: path``.
+    :return: the scenario with ``initial_x``, ``initial_y``, ``initial_theta`` = the
+        reference at t = 0 (the first pose, heading along the path) and ``duration`` = the
+        path's duration.
+    :raises ismc_controller.core.path_input.PathError: if the path cannot be read or timed.
+    :raises ValueError: if the trajectory is not a path.
+    """
+    from ismc_controller.system.references import path_start  # noqa: PLC0415 - reads a file
+    start, duration = path_start(scenario.trajectory)
+    return scenario.replace(plant={'initial_x': start.x, 'initial_y': start.y,
+                                   'initial_theta': start.theta, 'duration': duration})
+
+
+def on_path(path_file: str, base: Optional[Scenario] = None, *, name: Optional[str] = None,
+            description: Optional[str] = None) -> Scenario:
+    """
+    Return a scenario on a path file (the module docstring): ``base`` with ``kind: path``.
+
+    :param path_file: the path file, as :func:`~ismc_controller.system.references.
+        resolve_path_file` finds it.
+    :param base: the scenario whose disturbance, rates and gains are kept (default
+        :func:`undisturbed_base`).
+    :param name: the scenario's name (default ``path_<stem>``, or ``<base>_path_<stem>``).
+    :param description: its description (default: the base's, on the file).
+    :return: the validated scenario, placed on the path.
+    :raises ismc_controller.core.path_input.PathError: if the path cannot be read or timed.
+    :raises ParameterError: on a bad table.
+    """
+    stem = pathlib.Path(path_file).stem
+    if base is None:
+        base, default_name = undisturbed_base(), f'path_{stem}'
+    else:
+        default_name = f'{base.name}_path_{stem}'
+    text = description if description is not None else \
+        f'{base.description.rstrip(".")} — on the path {path_file}.'
+    scenario = base.replace(name=name or default_name, description=text,
+                            trajectory={'kind': 'path', 'path_file': str(path_file)})
+    return place_on_path(scenario)
 
 
 def presets() -> Dict[str, Scenario]:

@@ -51,7 +51,8 @@ from ismc_controller.core.geometry import yaw_round_trip
 from ismc_controller.core.latency import input_gain, integral_correction, predict_pose
 from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.core.trajectories import ReferenceSample, Trajectory
+from ismc_controller.core.trajectories import ReferenceSample
+from ismc_controller.system.references import build_trajectory
 from ismc_controller.system.scenarios import Scenario
 import numpy as np
 from sim_plant.disturbances import DisturbanceModel
@@ -133,7 +134,7 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
         raise ValueError('a simulation needs a duration > 0')
     period_ns = period_nanoseconds(plant.odom_rate)
     steps = step_count(plant.duration, period_ns)
-    trajectory = Trajectory(scenario.trajectory)
+    trajectory = build_trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
     law = controller if controller is not None else IsmcController(scenario.controller)
     wheels = scenario.wheels
@@ -197,7 +198,7 @@ def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twi
     period_ns = period_nanoseconds(plant.odom_rate)
     steps = step_count(plant.duration, period_ns)
     period = seconds(period_ns)
-    trajectory = Trajectory(scenario.trajectory)
+    trajectory = build_trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
     law = IsmcController(scenario.controller)
     state = (plant.initial_x, plant.initial_y, plant.initial_theta)

@@ -21,8 +21,13 @@ which is not available here): it loads the scenario, runs it as three processes 
 them as JSON.  ``--robots N`` (or ``--fleet FILE``) runs a fleet instead: N robots, each in
 its own namespace and on its own clock, together (:mod:`ismc_controller.launch.fleet`),
 recorded into one bag or ``--bag-per-robot``, with one verdict table; the exit code is the
-fleet's.  Every child process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the
-caller set it.
+fleet's.  ``--path FILE`` runs the scenario (or, without one, an undisturbed ISMC loop at
+200 Hz) on a path file: ``kind: path``, the plant at the path's first pose heading along it,
+the run as long as the timed path (:func:`ismc_controller.system.scenarios.on_path`); the
+run is named ``path_<stem>`` (``<scenario>_path_<stem>``), recorded and checked like any
+other, against the shipped spec of that name if there is one.  A path file that cannot be
+read or timed is refused with its name and line, exit 2.  Every child process gets
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the caller set it.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from ismc_controller.launch.recording import in_process_recorder
 from ismc_controller.launch.runner import run_in_process, run_processes
 from ismc_controller.system import contract
 from ismc_controller.system.contract import qualify_namespace
-from ismc_controller.system.scenarios import dump_scenario, load_scenario
+from ismc_controller.system.scenarios import dump_scenario, load_scenario, on_path, place_on_path
 from ismc_controller.system.tables import text_table
 
 
@@ -95,6 +100,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('scenario', nargs='?',
                         help='a preset (paper_a … paper_e) or a parameters file (with --fleet: '
                         'the scenario of robots whose entry names none)')
+    parser.add_argument('--path', metavar='FILE',
+                        help='run on a path file: CSV with a header x,y (optionally t and '
+                        'theta) or YAML waypoints; a relative name is taken from the working '
+                        "directory, else from the package's config/ (paths/warehouse.yaml). "
+                        'Inside SCENARIO (its disturbance, rates, gains) or an undisturbed '
+                        'ISMC loop at 200 Hz; the plant starts at its first pose heading along '
+                        "it; an untimed path is timed under the base's default limits (v 0.5 "
+                        'm/s, a 0.5 m/s^2, lateral 0.5 m/s^2, w 1 rad/s, wheels 6 rad/s: the '
+                        "reference_publisher's path.* parameters)")
     parser.add_argument('--control-rate', type=float, help='control (odometry) rate [Hz]')
     parser.add_argument('--duration', type=float, help='run length [s]')
     parser.add_argument('--out', type=pathlib.Path, help='output dir (default runs/<name>)')
@@ -153,9 +167,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     if args.record_in_nodes and args.record_with_recorder:
         parser.error('--record-in-nodes or --record-with-recorder, not both')
     if args.robots is not None or args.fleet:
+        if args.path:
+            parser.error('--path runs one robot: not with --robots or --fleet')
         return fleet_main(args, timeline)
-    if not args.scenario:
-        parser.error('a scenario is needed (or --fleet FILE)')
+    if not args.scenario and not args.path:
+        parser.error('a scenario is needed (or --path FILE, or --fleet FILE)')
     if args.bag_per_robot:
         parser.error('--bag-per-robot needs --robots N or --fleet FILE')
     try:
@@ -185,12 +201,20 @@ def scenario_of(args) -> tuple:
     """
     Return the scenario ``ismc_run``'s arguments ask for, and what its flags changed in it.
 
-    :param args: the parsed arguments (``scenario``, ``--control-rate``, ``--duration``).
+    :param args: the parsed arguments (``scenario``, ``--path``, ``--control-rate``,
+        ``--duration``).
     :return: (scenario, the changed flags as ``'--flag value'`` strings: with any, the run is
         no longer the scenario as its spec describes it and is checked by invariants only).
-    :raises ValueError: a scenario that does not load, or a value out of range.
+    :raises ValueError: a scenario that does not load, a path file that cannot be read or
+        timed (:class:`~ismc_controller.core.path_input.PathError`), or a value out of range.
     """
-    scenario = load_scenario(args.scenario)
+    base = load_scenario(args.scenario) if args.scenario else None
+    if getattr(args, 'path', None):
+        scenario = on_path(path_argument(args.path), base)
+    elif base.trajectory.kind == 'path':
+        scenario = place_on_path(base)   # a parameters file of kind path: start on it
+    else:
+        scenario = base
     specified = scenario.plant
     plant = _scenario_changes(args)
     if plant:
@@ -200,6 +224,21 @@ def scenario_of(args) -> tuple:
                 ('--duration', args.duration, specified.duration))
                if value and value != default]
     return scenario, changed
+
+
+def path_argument(name: str) -> str:
+    """
+    Return ``--path``'s file as the scenario names it: absolute if it is in the working directory.
+
+    The node processes resolve a relative name in the package's config directories
+    (:func:`~ismc_controller.system.references.resolve_path_file`); a file the user names on
+    the command line is first the one beside them.
+
+    :param name: the argument.
+    :return: the absolute file name, or ``name`` to be looked up in config/.
+    """
+    given = pathlib.Path(name).expanduser()
+    return str(given.resolve()) if given.is_file() else name
 
 
 def _run_solo(args, scenario, out: pathlib.Path, rt_priority: int,
