@@ -184,8 +184,9 @@ class ReferencePublisher(OwnBagNode, Node):
         path.header.frame_id = self._options.frame_id
         path.header.stamp = self.get_clock().now().to_msg()
         step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
-        path = self._trajectory.path
-        duration = self._options.path_duration if path is None else path.duration  # [s]
+        timed_path = self._trajectory.path
+        duration = (self._options.path_duration if timed_path is None
+                    else timed_path.duration)    # [s]
         count = int(duration * 1e9 // step_ns) + 1
         for k in range(count):
             sample = self._trajectory.sample(seconds(k * step_ns))
