@@ -46,7 +46,7 @@ def shipped(name):
 
 
 def spliced():
-    """A path replaced at a corner of the warehouse route, mid-motion (starts at speed)."""
+    """Return a path replaced at a corner of the warehouse route, mid-motion (at speed)."""
     route = shipped('warehouse.yaml')
     now = route.sample(14.0)
     return splice(now, [now.x + 3.0, now.x + 3.0, now.x + 6.0],
@@ -54,7 +54,7 @@ def spliced():
 
 
 def probe_times(trajectory):
-    """Times inside pieces, exactly at every knot, and outside the span on both sides."""
+    """Return times inside pieces, exactly at every knot, and outside the span each side."""
     knots = trajectory.arrays.t
     inside = np.linspace(trajectory.start_time, trajectory.end_time, 2001)
     return np.concatenate(([trajectory.start_time - 1.0, trajectory.end_time + 1.0],
@@ -93,7 +93,7 @@ def test_a_non_finite_time_is_refused(value):
 
 
 def best_microseconds(trajectory, count=2000, passes=5):
-    """The best over several passes of the mean cost of one sample over the span [µs]."""
+    """Return the best over several passes of the mean cost of one sample [µs]."""
     times = np.linspace(trajectory.start_time, trajectory.end_time, count).tolist()
     best = math.inf
     for _ in range(passes):
