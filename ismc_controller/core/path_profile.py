@@ -113,7 +113,7 @@ class PathTimingParams:
 
 def speed_limit(curvature: np.ndarray, params: PathTimingParams) -> np.ndarray:
     """
-    Return v_lim(κ), the fastest speed the limits allow on a curvature (module docstring, 2).
+    Return v_lim(κ), the fastest speed the limits allow on a curvature (module docstring).
 
     :param curvature: κ [1/m], any shape.
     :param params: the limits.

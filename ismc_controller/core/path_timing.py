@@ -323,7 +323,7 @@ class PathTrajectory:
 
 def follow_timed_path(points: PathPoints) -> PathTrajectory:
     """
-    Build the trajectory that passes each pose at its stamp (module docstring, 1).
+    Build the trajectory that passes each pose at its stamp (core.path_curve, timed path).
 
     :param points: a checked, timed path.
     :return: the trajectory, on the stamps' clock.
@@ -357,7 +357,10 @@ def _check(params: PathTimingParams) -> None:
 def time_path(points: PathPoints, params: PathTimingParams, *, initial_speed: float = 0.0,
               heading_offset: float = 0.0) -> PathTrajectory:
     """
-    Build the fastest trajectory along a waypoint path under the limits (module docstring).
+    Build the fastest trajectory along a waypoint path under the limits.
+
+    The curve as :mod:`~ismc_controller.core.path_curve` says, the profile as
+    :mod:`~ismc_controller.core.path_profile` says.
 
     :param points: a checked path; its stamps, if any, are ignored.
     :param params: the limits and the smoothing.
@@ -424,7 +427,7 @@ def splice(current: ReferenceSample, x: Sequence[float], y: Sequence[float],
     :param y: the new waypoints' y [m].
     :param params: the limits.
     :return: a trajectory whose t = 0 is now: sample(0) has the current position, heading
-        and speed (module docstring, 3).
+        and speed (module docstring, Replacing).
     :raises PathError: on a bad current state or new path.
     """
     _check(params)
