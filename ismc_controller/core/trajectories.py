@@ -145,7 +145,13 @@ class TrajectoryParams:
 
 
 class Trajectory:
-    """A reference trajectory; call :meth:`sample` with a time in seconds."""
+    """
+    A reference trajectory; call :meth:`sample` with a time in seconds.
+
+    :ivar params: its table.
+    :ivar path: for kind ``path``, the timed path it samples (``duration``, ``goal``,
+        ``arrays``: :class:`~ismc_controller.core.path_timing.PathTrajectory`); else None.
+    """
 
     def __init__(self, params: TrajectoryParams, path: Optional[Any] = None) -> None:
         """

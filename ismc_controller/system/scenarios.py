@@ -293,7 +293,7 @@ def place_on_path(scenario: Scenario) -> Scenario:
     :raises ismc_controller.core.path_input.PathError: if the path cannot be read or timed.
     :raises ValueError: if the trajectory is not a path.
     """
-    from ismc_controller.system.references import path_start  # noqa: PLC0415 - reads a file
+    from ismc_controller.system.references import path_start  # noqa: PLC0415 - PyYAML
     start, duration = path_start(scenario.trajectory)
     return scenario.replace(plant={'initial_x': start.x, 'initial_y': start.y,
                                    'initial_theta': start.theta, 'duration': duration})
