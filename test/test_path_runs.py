@@ -160,6 +160,14 @@ def test_a_scenario_on_a_path_keeps_its_disturbance_rates_and_gains():
     assert scenario.trajectory.kind == 'path'
 
 
+def test_a_batch_refuses_a_path_row_and_says_why():
+    from ismc_controller.system.batch import columns_from_scenarios, validate_columns
+    columns = columns_from_scenarios([load_scenario('paper_b'), on_path(CIRCLE_FILE)])
+    problems = validate_columns(columns)
+    assert len(problems) == 1 and problems[0].startswith('row 1: trajectory.kind')
+    assert 'not batched yet' in problems[0]
+
+
 def circle_scenarios():
     """Case (c) on the timed circle file, and on (45) from the same start for as long."""
     path = on_path(CIRCLE_FILE, load_scenario('paper_c'))

@@ -176,6 +176,8 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
             allowed = CODED_COLUMNS.get(column, field_spec.choices) or ()
             bad = ~np.isin(values.astype(str), list(allowed))
             why = f'not one of {", ".join(map(repr, allowed))}'
+            if column == 'trajectory.kind':
+                why += ' (a path file is not batched yet: simulate it one by one)'
         else:
             values = values.astype(float)
             bad = ~np.isfinite(values)
