@@ -85,6 +85,10 @@ NEWTON_TOLERANCE = 1e-13         # relative to the piece: converged [1]
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(5)
 GAUSS_NODES = 0.5 * (_NODES + 1.0)     # on [0, 1]
 GAUSS_WEIGHTS = 0.5 * _WEIGHTS
+#: The columns of :attr:`PlanarSpline.table`, one row per piece: the coefficients of (S1),
+#: |r'(τ)|² as a quartic (Horner order), h_i and the piece's arc length.
+TABLE_COLUMNS = ('c0x', 'c0y', 'c1x', 'c1y', 'c2x', 'c2y', 'c3x', 'c3y',
+                 'q4', 'q3', 'q2', 'q1', 'q0', 'step', 'length')
 
 
 def wrap_angles(angle: np.ndarray) -> np.ndarray:
@@ -159,8 +163,9 @@ class PlanarSpline:
     The cubic r(u) of (S1) with its arc length and continuous heading.
 
     Per piece i: the coefficients ``c0`` … ``c3`` (rows, (x, y)), ``steps`` h_i, the quartic
-    |r'(τ)|² in Horner order (``speed_sq``), ``piece_lengths``, the knots' arc length
-    ``s_knots`` and unwrapped tangent angle ``knot_headings``.  The methods take arrays of
+    |r'(τ)|² in Horner order (``speed_sq``), ``piece_lengths`` — all views into ``table``
+    (:data:`TABLE_COLUMNS`) — and per knot the arc length ``s_knots`` and the unwrapped
+    tangent angle ``knot_headings``.  The methods take arrays of
     pieces and τ (one query per element).
     """
 
@@ -192,6 +197,13 @@ class PlanarSpline:
         self.piece_lengths = self.arc_length(pieces, self.steps)
         self.s_knots = np.concatenate(([0.0], np.cumsum(self.piece_lengths)))
         self.knot_headings = np.unwrap(np.arctan2(slopes[:, 1], slopes[:, 0])) + heading_offset
+        # One row per piece (TABLE_COLUMNS), so that one sample reads its piece in one call
+        # (PathTrajectory.sample); the arrays above become views into it.
+        self.table = np.column_stack((self.c0, self.c1, self.c2, self.c3, self.speed_sq,
+                                      self.steps, self.piece_lengths))
+        self.c0, self.c1, self.c2, self.c3 = (self.table[:, i:i + 2] for i in (0, 2, 4, 6))
+        self.speed_sq = self.table[:, 8:13]
+        self.steps, self.piece_lengths = self.table[:, 13], self.table[:, 14]
 
     def evaluate(self, piece: np.ndarray, tau: np.ndarray
                  ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -208,15 +208,12 @@ class PathTrajectory:
         piece = min(max(bisect.bisect_right(self._time_list, clamped) - 1, 0),
                     len(self._time_list) - 2)
         elapsed = clamped - self._time_list[piece]
-        quartic = spline.speed_sq[piece].tolist()
+        row = spline.table[piece].tolist()             # TABLE_COLUMNS of core.path_curve
+        c0x, c0y, c1x, c1y, c2x, c2y, c3x, c3y = row[:8]
         if self.timed:
             tau, rate = elapsed, 1.0
         else:
-            tau, rate = self._scalar_parameter(piece, elapsed, quartic)
-        c0x, c0y = spline.c0[piece].tolist()
-        c1x, c1y = spline.c1[piece].tolist()
-        c2x, c2y = spline.c2[piece].tolist()
-        c3x, c3y = spline.c3[piece].tolist()
+            tau, rate = self._scalar_parameter(piece, elapsed, row)
         first_x = c1x + tau * (2.0 * c2x + 3.0 * tau * c3x)
         first_y = c1y + tau * (2.0 * c2y + 3.0 * tau * c3y)
         second_x = 2.0 * c2x + 6.0 * tau * c3x
@@ -232,23 +229,20 @@ class PathTrajectory:
                                c0y + tau * (c1y + tau * (c2y + tau * c3y)),
                                anchor + ((turn + math.pi) % (2.0 * math.pi) - math.pi), v, w)
 
-    def _scalar_parameter(self, piece: int, elapsed: float, quartic: list
+    def _scalar_parameter(self, piece: int, elapsed: float, row: list
                           ) -> Tuple[float, float]:
         """Return (τ, u̇) of an untimed path at ``elapsed`` into a piece: _locate for one."""
-        q4, q3, q2, q1, q0 = quartic
-        (n0, w0), (n1, w1), (n2, w2), (n3, w3), (n4, w4) = GAUSS_RULE
+        q4, q3, q2, q1, q0, step, length = row[8:]
         sqrt = math.sqrt
-        step = self._spline.steps.item(piece)
-        length = self._spline.piece_lengths.item(piece)
         start_speed = self._speeds.item(piece)
         acceleration = self._accelerations.item(piece)
         s_local = min(max(start_speed * elapsed + 0.5 * acceleration * elapsed * elapsed, 0.0),
                       length)
         tau = (s_local / length if length > 0.0 else 0.0) * step
         for _ in range(NEWTON_ITERATIONS):
-            # |r'|² at τ and at the five Gauss nodes of [0, τ] (Horner, inlined: calls cost)
+            # |r'| at the five Gauss nodes of [0, τ] and at τ (Horner, inlined: calls cost)
             arc = 0.0
-            for node, weight in ((n0, w0), (n1, w1), (n2, w2), (n3, w3), (n4, w4)):
+            for node, weight in GAUSS_RULE:
                 u = tau * node
                 value = (((q4 * u + q3) * u + q2) * u + q1) * u + q0
                 arc += (sqrt(value) if value > 0.0 else 0.0) * weight
