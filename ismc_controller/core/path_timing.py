@@ -33,9 +33,12 @@ last pose with zero feed-forward.
 
 :meth:`PathTrajectory.sample` (one time) runs in plain float arithmetic: the piece by
 ``bisect`` on the knot times, then the same operations as :meth:`PathTrajectory.sample_many`
-on that piece's coefficients (Horner, 5-point Gauss–Legendre, Newton with the same stopping
-rule), so both agree to rounding (≤ 1e-12; test_path_sample), at a few µs per call instead
-of the ~1 ms numpy spends on one-element arrays.
+on that piece's row of the spline's table (Horner, 5-point Gauss–Legendre, Newton with the
+same stopping rule), so both agree to rounding (≤ 1e-12; test_path_sample).  Measured on a
+2-core machine: 6 µs of CPU per sample of a timed path, 13–17 µs of an untimed one (the
+Newton solve), against 180–410 µs for ``sample_many`` on one time (numpy's per-call cost on
+one-element arrays).  The knot times are also kept as a list for ``bisect`` (8 bytes per knot
+and a float object: about 32 MB at :data:`~ismc_controller.core.path_input.MAX_POSES`).
 
 Replacing a path mid-run (:func:`splice`)
 --------------------------------------------
