@@ -107,7 +107,11 @@ class ReferencePublisher(OwnBagNode, Node):
             self.create_timer(1.0 / self._options.publish_rate, self._on_timer)
         timing = ('lock-step on /clock' if self._options.lockstep
                   else f'{self._options.publish_rate:g} Hz')
-        self.get_logger().info(f'reference {self._trajectory.params.kind}, {timing}')
+        timed_path = self._trajectory.path
+        kind = self._trajectory.params.kind if timed_path is None else (
+            f'path {self._trajectory.params.path_file} ({timed_path.length:.2f} m in '
+            f'{timed_path.duration:.2f} s)')
+        self.get_logger().info(f'reference {kind}, {timing}')
 
     def _publish_at(self, stamp_ns: int, t: float, at_rest: bool = False) -> None:
         sample = self._trajectory.sample(t)
