@@ -160,6 +160,20 @@ def test_a_scenario_on_a_path_keeps_its_disturbance_rates_and_gains():
     assert scenario.trajectory.kind == 'path'
 
 
+def test_ismc_run_places_a_parameters_file_of_kind_path_on_its_path(tmp_path):
+    import argparse
+    from ismc_controller.system.scenarios import dump_scenario
+    from ismc_controller.tools.run import scenario_of
+    off = on_path('paths/slalom.csv').replace(plant={'initial_x': 5.0, 'duration': 1.0})
+    dump_scenario(off, tmp_path / 'mine.yaml')
+    args = argparse.Namespace(scenario=str(tmp_path / 'mine.yaml'), path=None,
+                              control_rate=None, duration=None)
+    scenario, changed = scenario_of(args)
+    assert changed == []
+    assert scenario.plant.initial_x == 0.0
+    assert scenario.plant.duration == on_path('paths/slalom.csv').plant.duration
+
+
 def test_a_batch_refuses_a_path_row_and_says_why():
     from ismc_controller.system.batch import columns_from_scenarios, validate_columns
     columns = columns_from_scenarios([load_scenario('paper_b'), on_path(CIRCLE_FILE)])
