@@ -223,7 +223,8 @@ SHM_PROBE = (
 
 
 @pytest.mark.ros
-def test_with_the_localhost_profile_no_topic_data_goes_through_shared_memory(clean_env):
+def test_with_the_localhost_profile_no_topic_data_goes_through_shared_memory(clean_env,
+                                                                             tmp_path):
     # Over shared memory a writer delivers into each reader's port under an interprocess lock;
     # a reader SIGKILLed while it held the lock stalled every writer to it for 1 s (make
     # kill-gaps: the plant and the reference publisher at once, 0.33-1.0 s in 3 of 99 kills).
@@ -242,7 +243,24 @@ def test_with_the_localhost_profile_no_topic_data_goes_through_shared_memory(cle
         return [p for p in line[0].split(':', 1)[1].strip().split(',') if p]
 
     assert shm_ports(FASTDDS_LOCALHOST_PROFILES) == []
-    assert shm_ports(FASTDDS_PROFILES) != []
+    general = tmp_path / 'general.xml'   # a copy: the launcher would choose again for ours
+    general.write_text(FASTDDS_PROFILES.read_text())
+    assert shm_ports(general) != []
+
+
+def test_a_profile_adopted_from_a_parent_is_chosen_again_for_other_hosts(clean_env):
+    # A process on LOCALHOST (its profile puts the topics on 127.0.0.1) whose child runs on
+    # another host by static peers: the child gets the general profile, else its topics
+    # would be announced on an address the other host cannot reach (test_hosts hung so).
+    clean_env.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(FASTDDS_LOCALHOST_PROFILES))
+    clean_env.setenv('ROS_STATIC_PEERS', '10.213.0.2')
+    assert ros_environment()['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(FASTDDS_PROFILES)
+    clean_env.setenv('ROS_STATIC_PEERS', '')
+    assert ros_environment()['FASTRTPS_DEFAULT_PROFILES_FILE'] == \
+        str(FASTDDS_LOCALHOST_PROFILES)
+    clean_env.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/elsewhere/my_profile.xml')
+    assert ros_environment()['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/elsewhere/my_profile.xml'
 
 
 @pytest.mark.parametrize('path', PROFILES, ids=lambda p: p.name)

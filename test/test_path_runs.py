@@ -237,6 +237,29 @@ def ismc_run(*args, cwd=REPO_ROOT, timeout=600):
 
 
 @pytest.mark.ros
+def test_ismc_run_on_a_short_route_of_the_users_exits_0_and_its_bag_passes(tmp_path):
+    # make test's representative of a path run as a user starts it (an L of 2.5 m, 8 s): the
+    # warehouse route (58 s of path, 32 s of wall) is make test-extended's.
+    pytest.importorskip('rclpy')
+    route = tmp_path / 'short_route.csv'
+    route.write_text('# an L: 1.5 m east, then 1 m north\nx,y\n0,0\n1.5,0\n1.5,1.0\n',
+                     encoding='utf-8')
+    out = tmp_path / 'short'
+    done = ismc_run('--path', str(route), '--out', str(out))
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'verdict: PASS' in done.stdout and 'Traceback' not in done.stderr
+    report = json.loads((out / 'metrics.json').read_text())
+    assert report['scenario'] == 'path_short_route' and report['failures'] == []
+    scenario = load_scenario(str(out / 'scenario.yaml'))
+    assert scenario.trajectory.kind == 'path'
+    assert (scenario.plant.initial_x, scenario.plant.initial_y,
+            scenario.plant.initial_theta) == (0.0, 0.0, 0.0)
+    assert report['metrics']['samples'] == round(scenario.plant.duration * 200.0) + 1
+    assert report['metrics']['rms_position_error'] < 0.01
+
+
+@pytest.mark.ros
+@pytest.mark.extended
 @pytest.mark.timeout(900)
 def test_ismc_run_on_the_warehouse_path_exits_0_and_its_bag_passes_ismc_check(tmp_path):
     pytest.importorskip('rclpy')

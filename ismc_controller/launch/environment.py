@@ -49,13 +49,21 @@ PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES
 LOCALHOST_PROFILE_MAX_DOMAIN = 231
 
 
+def is_package_profile(path: str) -> bool:
+    """Tell whether a profiles file is one of this package's (installed or in the source)."""
+    candidate = pathlib.Path(path)
+    return candidate.name in (FASTDDS_PROFILES.name, FASTDDS_LOCALHOST_PROFILES.name) \
+        and candidate.parent.name == 'ros' and candidate.parent.parent.name == 'ismc_controller'
+
+
 def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     """
     Return a copy of os.environ for the processes of a run.
 
     LOCALHOST discovery unless set, the domain if given, and the package's Fast DDS profile
-    when the RMW is Fast DDS and the caller chose no profiles file of their own:
-    :data:`FASTDDS_LOCALHOST_PROFILES` with LOCALHOST discovery on a domain up to
+    when the RMW is Fast DDS and the caller chose no profiles file of their own (one of the
+    package's, adopted from a parent, is chosen again): :data:`FASTDDS_LOCALHOST_PROFILES`
+    with LOCALHOST discovery, no static peers, on a domain up to
     :data:`LOCALHOST_PROFILE_MAX_DOMAIN`, else :data:`FASTDDS_PROFILES`.
     """
     env = dict(os.environ)
@@ -63,13 +71,22 @@ def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     fast_dds = env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith('rmw_fastrtps')
-    if fast_dds and not any(env.get(name) for name in PROFILE_VARIABLES):
+    # A profile of ours in the environment was adopted from a parent (adopt_profile), not
+    # chosen: it is chosen again for these settings (a parent on LOCALHOST, its child on
+    # another host by static peers).  Anyone else's stays.
+    chosen = [name for name in PROFILE_VARIABLES if env.get(name)]
+    if fast_dds and all(is_package_profile(env[name]) for name in chosen):
+        for name in chosen:
+            del env[name]
         profile = FASTDDS_PROFILES
         try:
             domain = int(env.get('ROS_DOMAIN_ID') or 0)
         except ValueError:
             domain = LOCALHOST_PROFILE_MAX_DOMAIN + 1  # rcl will say what is wrong with it
-        if env[DISCOVERY_VARIABLE] == 'LOCALHOST' and domain <= LOCALHOST_PROFILE_MAX_DOMAIN:
+        # The localhost profile puts the topics on 127.0.0.1 (fastdds_localhost.xml, 4): for
+        # one host only, so not with static peers (other hosts).
+        if env[DISCOVERY_VARIABLE] == 'LOCALHOST' and domain <= LOCALHOST_PROFILE_MAX_DOMAIN \
+                and not env.get('ROS_STATIC_PEERS', '').strip():
             profile = FASTDDS_LOCALHOST_PROFILES
         if profile.is_file():
             env[PROFILE_VARIABLES[0]] = str(profile)

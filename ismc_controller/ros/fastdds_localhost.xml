@@ -48,7 +48,9 @@
      shared-memory port for the topics (test_dds_profile): 100 kills, largest gaps 28 ms
      (plant), 33 ms (reference), 90 ms (controller, once). rmw_fastrtps (Jazzy) adds its
      shared-memory transport under LOCALHOST unconditionally, so a transport list cannot
-     remove it; discovery is unchanged. Nothing leaves loopback.
+     remove it; discovery is unchanged. Nothing leaves loopback, so the launcher gives
+     this file only to processes of one host: with ROS_STATIC_PEERS (another host) it
+     gives fastdds_profiles.xml.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
