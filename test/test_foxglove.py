@@ -210,6 +210,12 @@ def _wait_for_url(run, deadline):
     pytest.fail('ismc_run --foxglove did not print its URL:\n' + ''.join(lines))
 
 
+#: The topics whose messages the full client must have decoded (it waits for each: in two
+#: loaded suites /reference's reader matched after the odometry had advanced 1 s).
+JUDGED = ('/ismc/sliding_surface', '/ismc/tracking_error', '/cmd_vel', '/reference', '/clock',
+          '/sim_plant/disturbance')
+
+
 @pytest.mark.ros
 @pytest.mark.timeout(240)
 def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(tmp_path):
@@ -229,7 +235,8 @@ def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(
         assert url.startswith('ws://127.0.0.1:')   # bound to loopback unless --host
         # The npm client as it comes (it names foxglove.websocket.v1), and one that names the
         # SDK's foxglove.sdk.v1 and only lists the channels.
-        clients = [_client(node, url, '--advance', '1.0'),
+        clients = [_client(node, url, '--advance', '1.0', '--expect-topics',
+                           ','.join(JUDGED)),
                    _client(node, url, '--subprotocol', 'foxglove.sdk.v1', '--topics-only',
                            '--expect-channels', str(len(contract.TOPICS) + 2))]
         reports = [json.loads(client.communicate(timeout=120)[0]) for client in clients]
@@ -260,8 +267,7 @@ def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(
     assert odom['last']['stamp'] - odom['first']['stamp'] >= 1.0, odom   # the run advanced
     assert all(math.isfinite(odom['last'][k]) for k in ('x', 'y'))
     assert odom['last'] != odom['first']
-    for topic in ('/ismc/sliding_surface', '/ismc/tracking_error', '/cmd_vel', '/reference',
-                  '/clock', '/sim_plant/disturbance'):
+    for topic in JUDGED:
         assert topics[topic]['count'] > 0 and topics[topic]['last'] is not None, topic
     assert abs(topics['/ismc/sliding_surface']['last']['x']) < 0.25   # s stays near 0
     assert topics['/reference_path']['last']['poses'] > 10

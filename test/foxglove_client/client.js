@@ -5,7 +5,7 @@
 // @foxglove/rosmsg2-serialization (decodes the CDR messages) - not the package's decoder.
 //
 //   node client.js URL [--subprotocol NAME[,NAME...]] [--timeout S] [--advance S]
-//                [--topics-only --expect-channels N]
+//                [--topics-only --expect-channels N] [--expect-topics T1,T2,...]
 //
 // Connects (retrying until the server is up), lists the advertised channels with their
 // schemas, subscribes to every channel, decodes each ros2msg message and stops once the
@@ -21,13 +21,14 @@ const WebSocket = require('ws');
 
 function options(argv) {
   const result = { url: argv[0], subprotocols: [FoxgloveClient.SUPPORTED_SUBPROTOCOL],
-    timeout: 30, advance: 1.0, topicsOnly: false, expectChannels: 1 };
+    timeout: 30, advance: 1.0, topicsOnly: false, expectChannels: 1, expectTopics: [] };
   for (let i = 1; i < argv.length; i += 1) {
     if (argv[i] === '--subprotocol') { result.subprotocols = argv[++i].split(','); }
     else if (argv[i] === '--timeout') { result.timeout = Number(argv[++i]); }
     else if (argv[i] === '--advance') { result.advance = Number(argv[++i]); }
     else if (argv[i] === '--topics-only') { result.topicsOnly = true; }
     else if (argv[i] === '--expect-channels') { result.expectChannels = Number(argv[++i]); }
+    else if (argv[i] === '--expect-topics') { result.expectTopics = argv[++i].split(','); }
     else { throw new Error(`unknown option ${argv[i]}`); }
   }
   if (!result.url) { throw new Error('usage: node client.js URL [options]'); }
@@ -134,8 +135,12 @@ function connect() {
       entry.last = item;
       const odom = report.topics['/odom'];
       const scene = report.topics['/ismc/scene'];
+      // Each expected topic decoded once too: a topic whose reader matched later than the
+      // odometry's is waited for (bounded by --timeout), not judged empty.
+      const expected = opts.expectTopics.every(
+        (name) => report.topics[name] && report.topics[name].last !== null);
       if (odom && odom.first && odom.last && odom.last.stamp - odom.first.stamp >= opts.advance
-          && (!scene || scene.count > 0)) {
+          && (!scene || scene.count > 0) && expected) {
         finish(0);
       }
     } catch (error) {
