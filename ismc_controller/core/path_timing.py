@@ -53,11 +53,7 @@ the current speed v (the limits are raised, within the lead-in only, to the brak
 instead of jumping).  Position, heading and speed are continuous; wr restarts at 0 on the
 straight lead-in.
 
-Symbols: v_max ↔ ``v_max`` [m/s], a_max ↔ ``a_max`` [m/s²], a_lat,max ↔
-``lateral_acceleration_max`` [m/s²], w_max ↔ ``w_max`` [rad/s], r ↔ ``wheel_radius`` [m],
-b ↔ ``wheel_separation`` [m], ω_wheel,max ↔ ``wheel_speed_max`` [rad/s], ρ ↔
-``corner_radius`` [m], Δ ↔ ``resample_step`` [m]; κ [1/m], s [m], u [m or s].  Names and
-wheel defaults as in ``ControllerParams`` and ``sim_plant.wheels.WheelParams``.
+Symbols and units as in :mod:`ismc_controller.core.path_profile` (the limits' table).
 
 ROS-free core: standard library and numpy.
 """
