@@ -122,4 +122,13 @@ class ReferenceNodeParams:
                                 minimum=0.0, maximum=1e4)
     path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
                                   minimum=1e-3, maximum=10.0)
+    path_topic: bool = spec(False, 'Also take the reference from nav_msgs/Path messages on '
+                            '`path` (reliable, transient-local, depth 1): the table\'s '
+                            'trajectory until a path is accepted; each accepted path replaces '
+                            'the current one at the next tick (untimed: spliced in from the '
+                            'reference now; timed: its header stamp is that tick). A bad or '
+                            'wrong-frame path is refused and the current one kept.')
+    anchor: str = spec('odom', 'Where a path from `path` lives: odom = as given, in frame_id; '
+                       'robot = relative to the robot pose of the last odometry when it '
+                       'arrives (refused before any odometry).', choices=('odom', 'robot'))
     own_bag: str = spec('', OWN_BAG_HELP)

@@ -32,6 +32,15 @@ YAML waypoint list.  All three end here, in :func:`check_points`, which returns 
   carries no geometry); refused in a timed path, where a repeat means a stop, at which a
   curve timed by its stamps has no heading.
 
+A ``nav_msgs/Path`` (:func:`points_from_poses`): its ``header.frame_id`` must be the frame the
+reference lives in (no tf here: another frame is refused, naming both), its pose count is
+checked against :data:`MAX_POSES` before the node converts anything per pose
+(:func:`check_pose_count`), and its stamps enter relative to the header stamp.  A path
+anchored at the robot (``anchor: robot``) is given in the robot's frame at arrival;
+:func:`place_at` moves it into the odometry frame: with the robot at (X, Y, Θ),
+
+    x = X + px cos Θ − py sin Θ,   y = Y + px sin Θ + py cos Θ,   θ = θp + Θ.
+
 The heading column θ is optional and carried along (``PathPoints.theta``), but a
 differential-drive base driven forwards heads where it goes: the timed curve's heading is
 its tangent, not the given θ.
@@ -267,3 +276,71 @@ def parse_waypoints(document: Any, *, source: str = 'yaml') -> PathPoints:
         optional[key] = columns[key] or None
     return check_points(columns['x'], columns['y'], optional['t'], optional['theta'],
                         source=source)
+
+
+def check_pose_count(count: int, *, source: str = 'path') -> None:
+    """
+    Refuse a path with more than :data:`MAX_POSES` poses before it is converted.
+
+    :param count: the number of poses.
+    :param source: a name for messages.
+    :raises PathError: if ``count`` exceeds the cap.
+    """
+    if count > MAX_POSES:
+        raise PathError(f'{source}: {count} poses is more than the cap of {MAX_POSES}; '
+                        'split the route')
+
+
+def check_frame(frame_id: str, expected: str, *, source: str = 'path') -> None:
+    """
+    Refuse a path in another frame than the reference's (no tf: nothing is transformed).
+
+    :param frame_id: the path's ``header.frame_id``.
+    :param expected: the reference's frame (the node's ``frame_id``).
+    :param source: a name for messages.
+    :raises PathError: naming both frames.
+    """
+    if frame_id != expected:
+        raise PathError(f'{source}: the path is in frame {frame_id!r}, the reference in '
+                        f'{expected!r} (no tf here: publish the path in {expected!r})')
+
+
+def points_from_poses(x: Sequence[float], y: Sequence[float], t: Sequence[float],
+                      theta: Optional[Sequence[float]] = None, *, frame_id: str,
+                      expected_frame: str, source: str = 'path topic') -> PathPoints:
+    """
+    Check the poses of a ``nav_msgs/Path``: its frame, then :func:`check_points`.
+
+    :param x: the poses' x [m].
+    :param y: the poses' y [m].
+    :param t: the poses' stamps relative to the header stamp [s]; all equal = untimed.
+    :param theta: the poses' yaw [rad], or None.
+    :param frame_id: the path's ``header.frame_id``.
+    :param expected_frame: the frame the reference lives in.
+    :param source: a name for messages.
+    :return: the checked path.
+    :raises PathError: a wrong frame, too many poses, and everything :func:`check_points`
+        refuses.
+    """
+    check_frame(frame_id, expected_frame, source=source)
+    check_pose_count(len(x), source=source)
+    return check_points(x, y, t, theta, source=source)
+
+
+def place_at(points: PathPoints, x: float, y: float, theta: float) -> PathPoints:
+    """
+    Move a path given in the robot's frame into the odometry frame (module docstring).
+
+    :param points: a checked path, relative to the robot.
+    :param x: the robot's x in the odometry frame [m].
+    :param y: the robot's y [m].
+    :param theta: the robot's heading [rad].
+    :return: the same path in the odometry frame (stamps unchanged).
+    :raises PathError: if the robot's pose is not finite.
+    """
+    if not all(math.isfinite(value) for value in (x, y, theta)):
+        raise PathError(f'the robot pose ({x!r}, {y!r}, {theta!r}) is not finite')
+    cos, sin = math.cos(theta), math.sin(theta)
+    return PathPoints(x + cos * points.x - sin * points.y, y + sin * points.x + cos * points.y,
+                      points.t, None if points.theta is None else points.theta + theta,
+                      points.dropped)

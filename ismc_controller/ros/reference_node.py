@@ -21,11 +21,25 @@ Publishes
   (a ``kind: path``: over the whole timed path, its first pose to its goal).
 Subscribes
   ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
-  ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable.
+  ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable;
+  with ``path_topic`` and ``anchor: robot`` also every message (the robot's pose);
+  ``path`` (nav_msgs/Path; only with ``path_topic``; reliable, transient-local, depth 1, so a
+  latched plan is received and a volatile publisher matches too): paths that replace the
+  reference (:class:`~ismc_controller.system.references.TopicReference`).
 
 The trajectory is :func:`ismc_controller.system.references.build_trajectory`'s, as in the
 ROS-free simulation: a ``kind: path`` reads and times ``path_file`` at start-up (a file that
 cannot be read or timed stops the node with the file's error).
+
+A path from ``path`` must be in ``frame_id`` (no tf: another frame is refused with a log
+naming both); its stamps relative to its header stamp are its times (all equal: untimed,
+timed under the node's ``path.*`` limits).  It is checked on arrival
+(:func:`~ismc_controller.core.path_input.points_from_poses`) and taken at the next tick t_k:
+untimed, spliced in from the reference at t_k (continuous); timed, its header stamp is t_k.
+In lock-step t_k is the sim time of the first /clock tick after its arrival, so the path's
+t = 0 is that tick.  A refused path logs one error and keeps the current one.  With
+``anchor: robot`` its coordinates are relative to the pose of the last odometry the node had
+on arrival (none yet: refused).
 
 Time: in lock-step, t is the tick's sim time (the plant's clock starts at 0).  In real time,
 the reference is published at ``publish_rate`` on the node clock and t = 0 at the stamp of the
@@ -42,8 +56,10 @@ from __future__ import annotations
 import dataclasses
 
 from geometry_msgs.msg import PoseStamped
-from ismc_controller.core.geometry import yaw_to_quaternion
+from ismc_controller.core.geometry import planar_yaw, yaw_to_quaternion
 from ismc_controller.core.node_params import ReferenceNodeParams
+from ismc_controller.core.path_input import (check_pose_count, PathError, place_at,
+                                             points_from_poses)
 from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.ros import wire
@@ -55,7 +71,7 @@ from ismc_controller.ros.qos import clock_subscription_qos, to_rclpy, topic_qos
 from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
 from ismc_controller.system import contract
-from ismc_controller.system.references import build_trajectory
+from ismc_controller.system.references import build_trajectory, TopicReference
 from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RclpyClock, ClockType
@@ -74,7 +90,18 @@ class ReferencePublisher(OwnBagNode, Node):
         self._parameter_tables = ParameterTables(self, node_tables('reference_publisher'))
         self._options: ReferenceNodeParams = self._parameter_tables.get(ReferenceNodeParams)
         self.open_own_bag(self._options.own_bag)
-        self._trajectory = build_trajectory(self._parameter_tables.get(TrajectoryParams))
+        trajectory_params = self._parameter_tables.get(TrajectoryParams)
+        self._trajectory = build_trajectory(trajectory_params)
+        self._topic_reference = None     # with path_topic: the paths from `path`
+        self._robot_pose = None          # anchor robot: (x, y, θ) of the last odometry
+        if self._options.path_topic:
+            self._topic_reference = TopicReference(self._trajectory,
+                                                   trajectory_params.path_timing())
+            self.create_subscription(Path, contract.PLAN, self._on_path,
+                                     to_rclpy(contract.PATH_QOS))
+            if self._options.anchor == 'robot':
+                self.create_subscription(Odometry, contract.ODOM, self._on_odom_pose,
+                                         to_rclpy(contract.STATE_QOS), raw=True)
         self._reference_pub = self.create_publisher(Odometry, contract.REFERENCE,
                                                     topic_qos(contract.REFERENCE))
         self._path_pub = self.create_publisher(Path, contract.REFERENCE_PATH,
@@ -114,7 +141,12 @@ class ReferencePublisher(OwnBagNode, Node):
         self.get_logger().info(f'reference {kind}, {timing}')
 
     def _publish_at(self, stamp_ns: int, t: float, at_rest: bool = False) -> None:
-        sample = self._trajectory.sample(t)
+        if self._topic_reference is None:
+            sample = self._trajectory.sample(t)
+        else:
+            if not at_rest and self._topic_reference.pending:
+                self._switch_path(stamp_ns, t)
+            sample = self._topic_reference.sample(t)
         v, w = (0.0, 0.0) if at_rest else (sample.v, sample.w)
         data = self._writer.pack(stamp_ns, sample.x, sample.y, sample.theta, v, w)
         self._reference_pub.publish(data)
@@ -202,6 +234,70 @@ class ReferencePublisher(OwnBagNode, Node):
             q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
             path.poses.append(pose)
         self._path_pub.publish(path)
+
+    def _on_path(self, message: Path) -> None:
+        header_ns = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+        source = f'path on {self.resolve_topic_name(contract.PLAN)}'
+        try:
+            check_pose_count(len(message.poses), source=source)
+            poses = message.poses
+            stamps = [seconds(p.header.stamp.sec * 1_000_000_000 + p.header.stamp.nanosec
+                              - header_ns) for p in poses]
+            xs = [p.pose.position.x for p in poses]
+            ys = [p.pose.position.y for p in poses]
+            yaws = [planar_yaw(p.pose.orientation.x, p.pose.orientation.y,
+                               p.pose.orientation.z, p.pose.orientation.w) for p in poses]
+            points = points_from_poses(xs, ys, stamps, yaws, frame_id=message.header.frame_id,
+                                       expected_frame=self._options.frame_id, source=source)
+            if self._options.anchor == 'robot':
+                if self._robot_pose is None:
+                    raise PathError(f'{source}: anchor robot, but no odometry has arrived '
+                                    'yet: the robot pose is unknown')
+                points = place_at(points, *self._robot_pose)
+            self._topic_reference.offer(points)
+        except PathError as exc:
+            self.get_logger().error(f'path refused, the current one kept: {exc}')
+            return
+        self.get_logger().info(f'{source}: {len(points.x)} poses, '
+                               f'{"timed" if points.timed else "untimed"}; taken at the next '
+                               'tick')
+
+    def _on_odom_pose(self, data: bytes) -> None:
+        try:
+            odometry = wire.read_odometry(data)
+        except ValueError as exc:
+            self.get_logger().warning(f'odometry refused: {exc}', throttle_duration_sec=1.0)
+            return
+        self._robot_pose = (odometry.x, odometry.y,
+                            planar_yaw(odometry.qx, odometry.qy, odometry.qz, odometry.qw))
+
+    def _switch_path(self, stamp_ns: int, t: float) -> None:
+        try:
+            path = self._topic_reference.switch(t)
+        except PathError as exc:
+            self.get_logger().error(f'path refused, the current one kept: {exc}')
+            return
+        self.get_logger().info(f'following the path from t = {t:.6g} s: {path.length:.2f} m '
+                               f'in {path.duration:.2f} s')
+        self._publish_topic_path(stamp_ns, path)
+
+    def _publish_topic_path(self, stamp_ns: int, path) -> None:
+        """Publish ``reference_path`` of an accepted topic path, stamped from its tick."""
+        message = Path()
+        message.header.frame_id = self._options.frame_id
+        message.header.stamp = ns_to_stamp(stamp_ns)
+        step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
+        count = int(path.duration * 1e9 // step_ns) + 1
+        for k in range(count):
+            sample = path.sample(path.start_time + seconds(k * step_ns))
+            pose = PoseStamped()
+            pose.header.frame_id = self._options.frame_id
+            pose.header.stamp = ns_to_stamp(stamp_ns + k * step_ns)
+            pose.pose.position.x, pose.pose.position.y = sample.x, sample.y
+            q = pose.pose.orientation
+            q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
+            message.poses.append(pose)
+        self._path_pub.publish(message)
 
     def on_shutdown(self) -> None:
         """Nothing to stop: the reference carries no command."""

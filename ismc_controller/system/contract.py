@@ -130,6 +130,10 @@ class Topic:
 ODOM = 'odom'
 REFERENCE = 'reference'
 REFERENCE_PATH = 'reference_path'
+#: A planner's path the reference publisher follows with ``path_topic`` (subscribed with
+#: PATH_QOS: reliable, transient-local, depth 1 — a latched plan arrives, a volatile
+#: publisher matches too).
+PLAN = 'path'
 CMD_VEL = 'cmd_vel'
 SLIDING_SURFACE = 'ismc/sliding_surface'
 TRACKING_ERROR = 'ismc/tracking_error'

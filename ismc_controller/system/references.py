@@ -37,6 +37,21 @@ A name that starts with ``config/`` is also tried without it in 1-2, so the repo
 ``config/paths/warehouse.yaml`` resolves from any directory.  An absolute name is used as it
 is.  Nothing found: :class:`~ismc_controller.core.path_input.PathError` listing where it looked.
 
+A path from a topic (:class:`TopicReference`, the reference publisher's ``path_topic``):
+the table's trajectory is followed until the first path is accepted; each accepted path
+replaces the current one at the next tick t_k (the tick's time: in lock-step the tick's sim
+time), and from then on the reference is the new trajectory at t − t_k:
+
+* an *untimed* path is spliced in from the reference's state at t_k
+  (:func:`~ismc_controller.core.path_timing.splice`: the new trajectory's t = 0 has the
+  position, heading and speed the old one has at t_k), so the published reference stays
+  continuous;
+* a *timed* path is followed at its stamps relative to its header stamp, that stamp being
+  t_k (a pose stamped 2 s after the header is passed 2 s after the tick that took the path).
+  It is taken as given: the planner that timed it owns its continuity.
+
+A path that cannot be built (a splice refused) leaves the current one in place.
+
 ROS-free: standard library, PyYAML (through ``path_files``) and the core.
 """
 
@@ -45,10 +60,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 import sys
-from typing import List, Tuple
+from typing import Any, List, Optional, Tuple
 
-from ismc_controller.core.path_input import PathError
-from ismc_controller.core.path_timing import PathTrajectory, trajectory_from_points
+from ismc_controller.core.path_input import PathError, PathPoints
+from ismc_controller.core.path_profile import PathTimingParams
+from ismc_controller.core.path_timing import (follow_timed_path, PathTrajectory, splice,
+                                              trajectory_from_points)
 from ismc_controller.core.trajectories import ReferenceSample, Trajectory, TrajectoryParams
 from ismc_controller.system.path_files import load_path_file
 
@@ -144,3 +161,76 @@ def path_start(params: TrajectoryParams) -> Tuple[ReferenceSample, float]:
         raise ValueError(f'path_start needs kind path, not {params.kind!r}')
     trajectory = build_trajectory(params)
     return trajectory.sample(0.0), trajectory.path.duration
+
+
+class TopicReference:
+    """
+    The reference of a node that takes paths from a topic (module docstring).
+
+    :ivar path: the accepted topic path being followed, or None (the table's trajectory).
+    :ivar switched_at: t_k of the accepted path [s], or None.
+    """
+
+    def __init__(self, trajectory: Any, timing: PathTimingParams) -> None:
+        """
+        Start with the table's trajectory.
+
+        :param trajectory: anything with ``sample(t) -> ReferenceSample`` (t = 0 its start).
+        :param timing: the limits an untimed path is timed under (``path.*``).
+        """
+        self._trajectory = trajectory
+        self._timing = timing
+        self._pending: Optional[Tuple[PathPoints, Optional[PathTrajectory]]] = None
+        self.path: Optional[PathTrajectory] = None
+        self.switched_at: Optional[float] = None
+
+    def offer(self, points: PathPoints) -> None:
+        """
+        Queue a checked path for the next tick; a timed one is built now.
+
+        :param points: checked, in the reference's frame.
+        :raises PathError: if a timed path cannot be followed (the current one is kept).
+        """
+        built = follow_timed_path(points) if points.timed else None
+        self._pending = (points, built)
+
+    @property
+    def pending(self) -> bool:
+        """:return: True if a path waits for the next tick."""
+        return self._pending is not None
+
+    def _current(self, t: float) -> ReferenceSample:
+        if self.path is None:
+            return self._trajectory.sample(t)
+        return self.path.sample(self.path.start_time + t - self.switched_at)
+
+    def switch(self, t: float) -> Optional[PathTrajectory]:
+        """
+        Take the queued path at the tick t (module docstring), if one is queued.
+
+        :param t: the tick's reference time [s].
+        :return: the new trajectory, or None if nothing was queued.
+        :raises PathError: if the splice is refused; the queued path is dropped and the
+            current one kept.
+        """
+        if self._pending is None:
+            return None
+        points, built = self._pending
+        self._pending = None
+        if built is None:
+            current = self._current(t)
+            if current.v < 0.0:
+                raise PathError('the reference drives backwards now; a path from the '
+                                'topic is spliced in only driving forwards')
+            built = splice(current, points.x, points.y, self._timing)
+        self.path, self.switched_at = built, float(t)
+        return built
+
+    def sample(self, t: float) -> ReferenceSample:
+        """
+        Return the reference at t: the accepted path's, else the table trajectory's.
+
+        :param t: the tick's reference time [s].
+        :return: the sample.
+        """
+        return self._current(t)

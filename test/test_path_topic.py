@@ -1,0 +1,151 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A ``nav_msgs/Path`` topic as the reference's source (the reference publisher's ``path_topic``).
+
+Tiers: ROS-free (the poses checked into a path, the refusals, the robot anchor, the
+replacement at a tick: continuity of the spliced reference, a timed path at its stamps), and
+one lock-step run over DDS in one process where a planner written from the public interface
+only (a plain rclpy node: ``/clock``, ``path`` with transient-local and with volatile QoS,
+``reference``; nothing of this package) drives the reference publisher: a latched path is
+followed to its goal, a replacement mid-run is spliced in continuously, a path in another
+frame is refused and the current one kept.
+"""
+
+import math
+
+from ismc_controller.core.path_input import (MAX_POSES, PathError, place_at,
+                                             points_from_poses)
+from ismc_controller.core.path_profile import PathTimingParams
+from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.system.references import TopicReference
+import numpy as np
+import pytest
+
+LIMITS = PathTimingParams()
+LINE = TrajectoryParams(kind='line', speed=0.4)
+DT = 0.01                                   # [s] the tick
+# Continuity of a splice at the tick t_k: the new reference at t_k *is* the old one's state
+# there (position, heading and speed equal to rounding), so from the last old sample at
+# t_k − DT to the first new one the reference moves as the old one does over one tick:
+# |Δp| ≤ v·DT, |Δθ| ≤ |w|·DT, |Δv| ≤ a·DT (plus rounding).
+SPLICE_AT_TICK = {'position': 1e-9, 'theta': 1e-9, 'v': 1e-9}          # m, rad, m/s
+
+
+def poses(x, y, t=None, theta=None, frame='odom'):
+    t = [0.0] * len(x) if t is None else t
+    return points_from_poses(x, y, t, theta, frame_id=frame, expected_frame='odom')
+
+
+def test_equal_stamps_make_an_untimed_path_and_increasing_ones_a_timed_path():
+    untimed = poses([0.0, 1.0, 2.0], [0.0, 0.0, 1.0])
+    timed = poses([0.0, 1.0, 2.0], [0.0, 0.0, 1.0], t=[0.0, 2.0, 4.0])
+    assert not untimed.timed and timed.timed
+    np.testing.assert_array_equal(timed.t, [0.0, 2.0, 4.0])
+
+
+@pytest.mark.parametrize('x, y, t, frame, reason', [
+    ([], [], [], 'odom', 'empty'),
+    ([1.0], [2.0], [0.0], 'odom', 'single pose'),
+    ([0.0, math.nan], [0.0, 1.0], [0.0, 0.0], 'odom', r'x\[1\] = nan is not finite'),
+    ([0.0, 1.0], [0.0, math.inf], [0.0, 0.0], 'odom', r'y\[1\] = inf is not finite'),
+    ([1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [0.0, 0.0, 0.0], 'odom', 'at one point'),
+    ([0.0, 1.0, 2.0], [0.0, 0.0, 0.0], [0.0, 2.0, 1.0], 'odom', 'increase strictly'),
+    ([0.0, 1.0], [0.0, 0.0], [0.0, 0.0], 'map', "frame 'map', the reference in 'odom'"),
+    ([0.0, 1.0], [0.0, 0.0], [0.0, 0.0], '', "frame '', the reference in 'odom'"),
+], ids=['empty', 'single', 'nan', 'inf', 'repeated', 'non_monotonic', 'frame', 'no_frame'])
+def test_a_bad_path_from_the_topic_is_refused_saying_why(x, y, t, frame, reason):
+    with pytest.raises(PathError, match=reason):
+        poses(x, y, t, frame=frame)
+
+
+def test_a_path_longer_than_the_cap_is_refused_before_its_poses_are_read():
+    class Endless:                      # len() only: nothing per pose may be touched
+        def __len__(self):
+            return MAX_POSES + 1
+
+        def __iter__(self):
+            raise AssertionError('the poses were read')
+    with pytest.raises(PathError, match=f'cap of {MAX_POSES}'):
+        points_from_poses(Endless(), Endless(), Endless(), frame_id='odom',
+                          expected_frame='odom')
+
+
+def test_a_robot_anchored_path_is_moved_to_the_robots_pose():
+    relative = poses([0.0, 1.0], [0.0, 0.0], theta=[0.0, 0.0])
+    placed = place_at(relative, 2.0, 1.0, math.pi / 2)
+    np.testing.assert_allclose(placed.x, [2.0, 2.0], atol=1e-15)
+    np.testing.assert_allclose(placed.y, [1.0, 2.0], atol=1e-15)
+    np.testing.assert_allclose(placed.theta, [math.pi / 2] * 2)
+    with pytest.raises(PathError, match='not finite'):
+        place_at(relative, math.nan, 0.0, 0.0)
+
+
+def test_the_table_trajectory_runs_until_a_path_is_taken_at_a_tick():
+    line = Trajectory(LINE)
+    reference = TopicReference(line, LIMITS)
+    assert reference.sample(0.7) == line.sample(0.7)
+    reference.offer(poses([0.0, 3.0], [1.0, 1.0]))
+    assert reference.pending and reference.sample(0.7) == line.sample(0.7)
+    assert reference.switch(0.7) is not None and not reference.pending
+    assert reference.switched_at == 0.7 and reference.switch(0.8) is None
+
+
+@pytest.mark.parametrize('switch_at', [0.5, 2.0])
+def test_an_untimed_replacement_is_spliced_in_continuously(switch_at):
+    """Mid-motion at 0.4 m/s (and after braking) the reference keeps its state at t_k."""
+    first = TopicReference(Trajectory(LINE), LIMITS)
+    first.offer(poses([0.0, 1.5, 1.5], [0.0, 0.0, 1.5]))
+    first.switch(0.0)
+    old = first.sample(switch_at)
+    first.offer(poses([old.x + 1.0, old.x + 1.0, old.x + 3.0], [old.y, old.y - 2.0,
+                                                                 old.y - 2.0]))
+    first.switch(switch_at)
+    new = first.sample(switch_at)
+    assert math.hypot(new.x - old.x, new.y - old.y) <= SPLICE_AT_TICK['position']
+    assert abs(new.theta - old.theta) <= SPLICE_AT_TICK['theta']
+    assert abs(new.v - old.v) <= SPLICE_AT_TICK['v']
+    assert old.v > 0.05                     # it was moving: the case the splice is for
+    before = first.path.sample(0.0)         # ... and the trajectory went on to the new goal
+    goal = first.sample(switch_at + first.path.duration + 1.0)
+    assert before.v == pytest.approx(old.v) and (goal.x, goal.y) == pytest.approx(
+        (old.x + 3.0, old.y - 2.0), abs=1e-9)
+
+
+def test_a_timed_path_is_passed_at_its_stamps_from_the_tick_that_took_it():
+    reference = TopicReference(Trajectory(LINE), LIMITS)
+    reference.offer(poses([0.0, 1.0, 2.0, 3.0], [0.0, 0.5, 0.5, 0.0],
+                          t=[0.0, 2.0, 4.0, 6.0]))
+    reference.switch(1.25)
+    for stamp, x in ((0.0, 0.0), (2.0, 1.0), (4.0, 2.0), (6.0, 3.0)):
+        assert reference.sample(1.25 + stamp).x == pytest.approx(x, abs=1e-12)
+
+
+def test_a_timed_path_that_stops_is_refused_on_arrival_and_the_current_one_kept():
+    line = Trajectory(LINE)
+    reference = TopicReference(line, LIMITS)
+    with pytest.raises(PathError):
+        reference.offer(poses([0.0, 1.0, 1.0 + 1e-9], [0.0, 0.0, 0.0], t=[0.0, 1.0, 2.0]))
+    assert not reference.pending and reference.sample(3.0) == line.sample(3.0)
+
+
+def test_a_refused_splice_keeps_the_current_path():
+    line = Trajectory(LINE)
+    reference = TopicReference(line, LIMITS)
+    here = line.sample(1.0)
+    reference.offer(poses([here.x, here.x + 0.01], [here.y, here.y]))    # inside the lead-in
+    with pytest.raises(PathError, match='lead-in'):
+        reference.switch(1.0)
+    assert reference.path is None and reference.sample(1.5) == line.sample(1.5)
