@@ -149,3 +149,181 @@ def test_a_refused_splice_keeps_the_current_path():
     with pytest.raises(PathError, match='lead-in'):
         reference.switch(1.0)
     assert reference.path is None and reference.sample(1.5) == line.sample(1.5)
+
+
+# --------------------------------------------------------------------------- over DDS
+class Planner:
+    """
+    A planner and a sim clock written from the public interface only: topics, types, QoS.
+
+    ``/clock`` (reliable, transient-local), ``path`` (nav_msgs/Path: one transient-local
+    publisher for the latched plan, one volatile, both reliable), ``reference``
+    (nav_msgs/Odometry, read reliable).
+    """
+
+    def __init__(self, context):
+        from nav_msgs.msg import Odometry, Path
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        import rclpy
+        self.node = rclpy.create_node('test_planner', context=context)
+
+        def qos(durability, depth):
+            return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=durability)
+        self.clock_pub = self.node.create_publisher(Clock, '/clock',
+                                                    qos(DurabilityPolicy.TRANSIENT_LOCAL, 1))
+        self.latched_pub = self.node.create_publisher(
+            Path, 'path', qos(DurabilityPolicy.TRANSIENT_LOCAL, 1))
+        self.volatile_pub = self.node.create_publisher(Path, 'path',
+                                                       qos(DurabilityPolicy.VOLATILE, 1))
+        self.references = {}          # stamp [ns] -> (x, y, θ, v, w)
+        self.node.create_subscription(Odometry, 'reference', self._on_reference,
+                                      qos(DurabilityPolicy.VOLATILE, 1000))
+
+    def _on_reference(self, msg):
+        q = msg.pose.pose.orientation
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        self.references[stamp] = (msg.pose.pose.position.x, msg.pose.pose.position.y,
+                                  math.atan2(2.0 * (q.w * q.z + q.x * q.y),
+                                             1.0 - 2.0 * (q.y * q.y + q.z * q.z)),
+                                  msg.twist.twist.linear.x, msg.twist.twist.angular.z)
+
+    def path(self, points, frame='odom'):
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+        message = Path()
+        message.header.frame_id = frame          # poses stamped zero: untimed, a planner's
+        for x, y in points:
+            pose = PoseStamped()
+            pose.header.frame_id = frame
+            pose.pose.position.x, pose.pose.position.y = x, y
+            pose.pose.orientation.w = 1.0
+            message.poses.append(pose)
+        return message
+
+    def tick(self, executor, stamp_ns, timeout=5.0):
+        """Publish one /clock and spin until the reference of that stamp arrived."""
+        import time
+        from builtin_interfaces.msg import Time
+        from rosgraph_msgs.msg import Clock
+        sec, nanosec = divmod(stamp_ns, 10**9)
+        self.clock_pub.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        deadline = time.monotonic() + timeout
+        while stamp_ns not in self.references:
+            assert time.monotonic() < deadline, f'no reference for the tick {stamp_ns} ns'
+            executor.spin_once(timeout_sec=0.01)
+
+
+TICK_NS = 20_000_000                 # [ns] 50 Hz
+FIRST = [(0.0, 0.0), (1.5, 0.0), (1.5, 1.0)]           # latched before the node starts
+SECOND = [(1.5, 2.0), (0.0, 2.0)]                       # replaces it mid-run (volatile)
+ELSEWHERE = [(5.0, 5.0), (6.0, 6.0)]                   # in frame 'map': refused
+# The published reference is continuous: between ticks (20 ms) its position moves at most
+# v_max·dt (+ rounding), its heading at most w_max·dt, its speed at most a_max·dt.
+STEP_BOUND = {'position': LIMITS.v_max * 0.02 + 1e-9, 'theta': LIMITS.w_max * 0.02 + 1e-9,
+              'v': LIMITS.a_max * 0.02 + 1e-9}
+
+
+@pytest.fixture(scope='module')
+def topic_run():
+    """One lock-step run: the latched path, a replacement at 3 s, a wrong frame at the end."""
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from ismc_controller.ros.reference_node import ReferencePublisher
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    nodes = []
+    try:
+        planner = Planner(context)
+        nodes.append(planner.node)
+        planner.latched_pub.publish(planner.path(FIRST))       # before the node exists
+        overrides = {'kind': 'line', 'speed': 0.4, 'path_topic': True, 'lockstep': True,
+                     'use_sim_time': True}
+        reference = ReferencePublisher(
+            context=context, parameter_overrides=[Parameter(k, value=v)
+                                                  for k, v in overrides.items()])
+        nodes.append(reference)
+        executor = SingleThreadedExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        import time
+        deadline = time.monotonic() + 10.0
+        while planner.node.count_subscribers('/clock') < 1 \
+                or planner.node.count_subscribers('path') < 1:
+            assert time.monotonic() < deadline, 'the reference publisher never subscribed'
+            executor.spin_once(timeout_sec=0.01)
+        stamp, events = 0, {}
+
+        def run_until(seconds_):
+            nonlocal stamp
+            while stamp < seconds_ * 10**9:
+                planner.tick(executor, stamp)
+                stamp += TICK_NS
+
+        def publish(publisher, message):
+            publisher.publish(message)
+            for _ in range(5):                # let it arrive before the next tick
+                executor.spin_once(timeout_sec=0.01)
+        run_until(3.0)                        # the latched path, taken at an early tick
+        events['replaced'] = stamp
+        publish(planner.volatile_pub, planner.path(SECOND))
+        run_until(16.0)
+        events['refused'] = stamp
+        publish(planner.latched_pub, planner.path(ELSEWHERE, frame='map'))
+        run_until(17.0)
+        stamps = sorted(planner.references)
+        yield {'stamps': np.array(stamps) * 1e-9,
+               'reference': np.array([planner.references[s] for s in stamps]),
+               'events': {k: v * 1e-9 for k, v in events.items()}}
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
+
+
+def polyline_distance(points, x, y):
+    """Distance of (x, y) from a polyline."""
+    best = math.inf
+    for (ax, ay), (bx, by) in zip(points[:-1], points[1:]):
+        dx, dy = bx - ax, by - ay
+        f = min(max(((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy), 0.0), 1.0)
+        best = min(best, math.hypot(ax + f * dx - x, ay + f * dy - y))
+    return best
+
+
+@pytest.mark.ros
+def test_a_planners_latched_path_and_its_replacement_are_followed_to_the_goal(topic_run):
+    t, reference = topic_run['stamps'], topic_run['reference']
+    replaced = topic_run['events']['replaced']
+    on_first = (t > 0.5) & (t < replaced)
+    # the rounded corner (ρ = 0.5 m) leaves the polyline by ρ(√2 − 1) = 0.21 m at most
+    assert max(polyline_distance(FIRST, x, y) for x, y in reference[on_first, :2]) < 0.22
+    assert np.hypot(*reference[t < replaced][-1, :2]) > 1.0      # it went some way along
+    at_goal = reference[np.searchsorted(t, topic_run['events']['refused']) - 1]
+    np.testing.assert_allclose(at_goal[:2], SECOND[-1], atol=1e-6)
+    assert at_goal[3] == 0.0
+
+
+@pytest.mark.ros
+def test_the_reference_stays_continuous_through_each_replacement(topic_run):
+    reference = topic_run['reference']
+    steps = {'position': np.hypot(*np.diff(reference[:, :2], axis=0).T),
+             'theta': np.abs(np.diff(reference[:, 2])),
+             'v': np.abs(np.diff(reference[:, 3]))}
+    steps['theta'] = np.minimum(steps['theta'], 2 * math.pi - steps['theta'])
+    for key, bound in STEP_BOUND.items():
+        assert steps[key].max() <= bound, f'{key}: {steps[key].max():.3g} > {bound:g}'
+    t = topic_run['stamps']
+    k = int(np.searchsorted(t, topic_run['events']['replaced']))
+    assert reference[k - 1, 3] > 0.1, 'the replacement must come mid-motion'
+
+
+@pytest.mark.ros
+def test_a_path_in_another_frame_is_refused_over_dds_and_the_current_one_kept(topic_run):
+    t, reference = topic_run['stamps'], topic_run['reference']
+    after = reference[t >= topic_run['events']['refused']]
+    assert after.shape[0] >= 40
+    np.testing.assert_allclose(after[:, :2], np.tile(SECOND[-1], (after.shape[0], 1)),
+                               atol=1e-6)

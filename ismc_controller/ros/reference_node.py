@@ -23,8 +23,9 @@ Subscribes
   ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
   ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable;
   with ``path_topic`` and ``anchor: robot`` also every message (the robot's pose);
-  ``path`` (nav_msgs/Path; only with ``path_topic``; reliable, transient-local, depth 1, so a
-  latched plan is received and a volatile publisher matches too): paths that replace the
+  ``path`` (nav_msgs/Path; only with ``path_topic``; reliable, depth 1, by two readers:
+  transient-local, so a latched plan is received, and volatile, which a volatile publisher
+  matches; a message that comes through both is taken once): paths that replace the
   reference (:class:`~ismc_controller.system.references.TopicReference`).
 
 The trajectory is :func:`ismc_controller.system.references.build_trajectory`'s, as in the
@@ -54,6 +55,7 @@ started late).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 
 from geometry_msgs.msg import PoseStamped
 from ismc_controller.core.geometry import planar_yaw, yaw_to_quaternion
@@ -76,6 +78,7 @@ from ismc_controller.system.registry import node_tables
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 
@@ -97,8 +100,17 @@ class ReferencePublisher(OwnBagNode, Node):
         if self._options.path_topic:
             self._topic_reference = TopicReference(self._trajectory,
                                                    trajectory_params.path_timing())
-            self.create_subscription(Path, contract.PLAN, self._on_path,
-                                     to_rclpy(contract.PATH_QOS))
+            # Two readers: a transient-local one receives a latched plan, but DDS does not
+            # match it with a volatile writer (a transient-local request is not met by a
+            # volatile offer), so a volatile reader takes those.  A transient-local writer
+            # matches both: its message arrives twice and the second copy is dropped (the
+            # same bytes as the last path received).
+            self._last_path_digest = None
+            for durability in ('transient_local', 'volatile'):
+                self.create_subscription(
+                    Path, contract.PLAN, self._on_path_bytes,
+                    to_rclpy(dataclasses.replace(contract.PATH_QOS, durability=durability)),
+                    raw=True)
             if self._options.anchor == 'robot':
                 self.create_subscription(Odometry, contract.ODOM, self._on_odom_pose,
                                          to_rclpy(contract.STATE_QOS), raw=True)
@@ -234,6 +246,19 @@ class ReferencePublisher(OwnBagNode, Node):
             q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
             path.poses.append(pose)
         self._path_pub.publish(path)
+
+    def _on_path_bytes(self, data: bytes) -> None:
+        digest = hashlib.blake2b(data, digest_size=16).digest()
+        if digest == self._last_path_digest:
+            return          # the same message through the other reader (see __init__)
+        self._last_path_digest = digest
+        try:
+            message = deserialize_message(data, Path)
+        except Exception as exc:   # noqa: B902 (rclpy raises its own error types)
+            self.get_logger().error(f'path refused, the current one kept: not a '
+                                    f'nav_msgs/Path ({exc})')
+            return
+        self._on_path(message)
 
     def _on_path(self, message: Path) -> None:
         header_ns = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
