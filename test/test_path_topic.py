@@ -110,8 +110,8 @@ def test_an_untimed_replacement_is_spliced_in_continuously(switch_at):
     first.offer(poses([0.0, 1.5, 1.5], [0.0, 0.0, 1.5]))
     first.switch(0.0)
     old = first.sample(switch_at)
-    first.offer(poses([old.x + 1.0, old.x + 1.0, old.x + 3.0], [old.y, old.y - 2.0,
-                                                                 old.y - 2.0]))
+    first.offer(poses([old.x + 1.0, old.x + 1.0, old.x + 3.0],
+                      [old.y, old.y - 2.0, old.y - 2.0]))
     first.switch(switch_at)
     new = first.sample(switch_at)
     assert math.hypot(new.x - old.x, new.y - old.y) <= SPLICE_AT_TICK['position']
@@ -156,27 +156,30 @@ class Planner:
     """
     A planner and a sim clock written from the public interface only: topics, types, QoS.
 
-    ``/clock`` (reliable, transient-local), ``path`` (nav_msgs/Path: one transient-local
-    publisher for the latched plan, one volatile, both reliable), ``reference``
-    (nav_msgs/Odometry, read reliable).
+    In its namespace: ``clock`` (reliable, transient-local; the node's ``/clock`` remapped to
+    it), ``path`` (nav_msgs/Path: one transient-local publisher for the latched plan, one
+    volatile, both reliable), ``odom`` (nav_msgs/Odometry, a pose for ``anchor: robot``),
+    ``reference`` (nav_msgs/Odometry, read reliable).
     """
 
-    def __init__(self, context):
+    def __init__(self, context, namespace):
         from nav_msgs.msg import Odometry, Path
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         import rclpy
-        self.node = rclpy.create_node('test_planner', context=context)
+        self.node = rclpy.create_node('test_planner', context=context, namespace=namespace)
 
         def qos(durability, depth):
             return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                               durability=durability)
-        self.clock_pub = self.node.create_publisher(Clock, '/clock',
+        self.clock_pub = self.node.create_publisher(Clock, 'clock',
                                                     qos(DurabilityPolicy.TRANSIENT_LOCAL, 1))
         self.latched_pub = self.node.create_publisher(
             Path, 'path', qos(DurabilityPolicy.TRANSIENT_LOCAL, 1))
         self.volatile_pub = self.node.create_publisher(Path, 'path',
                                                        qos(DurabilityPolicy.VOLATILE, 1))
+        self.odom_pub = self.node.create_publisher(Odometry, 'odom',
+                                                   qos(DurabilityPolicy.VOLATILE, 10))
         self.references = {}          # stamp [ns] -> (x, y, θ, v, w)
         self.node.create_subscription(Odometry, 'reference', self._on_reference,
                                       qos(DurabilityPolicy.VOLATILE, 1000))
@@ -202,6 +205,15 @@ class Planner:
             message.poses.append(pose)
         return message
 
+    def odometry(self, x, y, yaw):
+        from nav_msgs.msg import Odometry
+        message = Odometry()
+        message.header.frame_id, message.child_frame_id = 'odom', 'base_link'
+        message.pose.pose.position.x, message.pose.pose.position.y = x, y
+        message.pose.pose.orientation.z = math.sin(yaw / 2.0)
+        message.pose.pose.orientation.w = math.cos(yaw / 2.0)
+        return message
+
     def tick(self, executor, stamp_ns, timeout=5.0):
         """Publish one /clock and spin until the reference of that stamp arrived."""
         import time
@@ -225,62 +237,81 @@ STEP_BOUND = {'position': LIMITS.v_max * 0.02 + 1e-9, 'theta': LIMITS.w_max * 0.
               'v': LIMITS.a_max * 0.02 + 1e-9}
 
 
+class Session:
+    """The planner and one reference publisher in one process, on a private Context."""
+
+    def __init__(self, namespace, **overrides):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from ismc_controller.ros.reference_node import ReferencePublisher
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.nodes = []
+        self.planner = Planner(self.context, namespace)
+        self.nodes.append(self.planner.node)
+        self.first_path = overrides.pop('first_path', None)
+        if self.first_path is not None:
+            self.planner.latched_pub.publish(self.planner.path(self.first_path))
+        overrides = dict({'kind': 'line', 'speed': 0.4, 'path_topic': True,
+                          'lockstep': True, 'use_sim_time': True}, **overrides)
+        # Each session has its own sim time: /clock remapped into its namespace (a latched
+        # /clock of another session would otherwise be a tick of this one).
+        self.nodes.append(ReferencePublisher(
+            context=self.context, namespace=namespace,
+            cli_args=['--ros-args', '-r', f'/clock:={namespace}/clock'],
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
+        self.executor = SingleThreadedExecutor(context=self.context)
+        for node in self.nodes:
+            self.executor.add_node(node)
+        import time
+        deadline = time.monotonic() + 10.0
+        while self.planner.node.count_subscribers('clock') < 1 \
+                or self.planner.node.count_subscribers('path') < 2:
+            assert time.monotonic() < deadline, 'the reference publisher never subscribed'
+            self.executor.spin_once(timeout_sec=0.01)
+        self.stamp = 0
+
+    def run_until(self, seconds):
+        while self.stamp < seconds * 10**9:
+            self.planner.tick(self.executor, self.stamp)
+            self.stamp += TICK_NS
+
+    def publish(self, publisher, message):
+        publisher.publish(message)
+        for _ in range(5):                # let it arrive before the next tick
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def result(self):
+        stamps = sorted(self.planner.references)
+        return (np.array(stamps) * 1e-9,
+                np.array([self.planner.references[s] for s in stamps]))
+
+    def close(self):
+        for node in self.nodes:
+            node.destroy_node()
+        self.context.try_shutdown()
+
+
 @pytest.fixture(scope='module')
 def topic_run():
     """One lock-step run: the latched path, a replacement at 3 s, a wrong frame at the end."""
-    rclpy = pytest.importorskip('rclpy')
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from ismc_controller.ros.reference_node import ReferencePublisher
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    nodes = []
+    pytest.importorskip('rclpy')
+    session = Session('/planned', first_path=FIRST)         # latched before the node exists
     try:
-        planner = Planner(context)
-        nodes.append(planner.node)
-        planner.latched_pub.publish(planner.path(FIRST))       # before the node exists
-        overrides = {'kind': 'line', 'speed': 0.4, 'path_topic': True, 'lockstep': True,
-                     'use_sim_time': True}
-        reference = ReferencePublisher(
-            context=context, parameter_overrides=[Parameter(k, value=v)
-                                                  for k, v in overrides.items()])
-        nodes.append(reference)
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
-        import time
-        deadline = time.monotonic() + 10.0
-        while planner.node.count_subscribers('/clock') < 1 \
-                or planner.node.count_subscribers('path') < 1:
-            assert time.monotonic() < deadline, 'the reference publisher never subscribed'
-            executor.spin_once(timeout_sec=0.01)
-        stamp, events = 0, {}
-
-        def run_until(seconds_):
-            nonlocal stamp
-            while stamp < seconds_ * 10**9:
-                planner.tick(executor, stamp)
-                stamp += TICK_NS
-
-        def publish(publisher, message):
-            publisher.publish(message)
-            for _ in range(5):                # let it arrive before the next tick
-                executor.spin_once(timeout_sec=0.01)
-        run_until(3.0)                        # the latched path, taken at an early tick
-        events['replaced'] = stamp
-        publish(planner.volatile_pub, planner.path(SECOND))
-        run_until(16.0)
-        events['refused'] = stamp
-        publish(planner.latched_pub, planner.path(ELSEWHERE, frame='map'))
-        run_until(17.0)
-        stamps = sorted(planner.references)
-        yield {'stamps': np.array(stamps) * 1e-9,
-               'reference': np.array([planner.references[s] for s in stamps]),
+        planner, events = session.planner, {}
+        session.run_until(3.0)                  # the latched path, taken at an early tick
+        events['replaced'] = session.stamp
+        session.publish(planner.volatile_pub, planner.path(SECOND))
+        session.run_until(16.0)
+        events['refused'] = session.stamp
+        session.publish(planner.latched_pub, planner.path(ELSEWHERE, frame='map'))
+        session.run_until(17.0)
+        stamps, reference = session.result()
+        yield {'stamps': stamps, 'reference': reference,
                'events': {k: v * 1e-9 for k, v in events.items()}}
     finally:
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
+        session.close()
 
 
 def polyline_distance(points, x, y):
@@ -327,3 +358,24 @@ def test_a_path_in_another_frame_is_refused_over_dds_and_the_current_one_kept(to
     assert after.shape[0] >= 40
     np.testing.assert_allclose(after[:, :2], np.tile(SECOND[-1], (after.shape[0], 1)),
                                atol=1e-6)
+
+
+@pytest.mark.ros
+def test_a_robot_anchored_path_starts_from_the_last_odometry_and_waits_for_one():
+    pytest.importorskip('rclpy')
+    session = Session('/anchored', anchor='robot')
+    try:
+        planner = session.planner
+        session.publish(planner.latched_pub, planner.path([(0.0, 0.0), (3.0, 0.0)]))
+        session.run_until(3.0)                  # no odometry yet: refused, the line goes on
+        line = Trajectory(LINE)                 # (taken, it would speed up to v_max)
+        _, before = session.result()
+        np.testing.assert_allclose(before[-1, :2], line.sample(2.98)[:2], atol=1e-12)
+        session.publish(planner.odom_pub, planner.odometry(1.0, 2.0, math.pi / 2))
+        session.publish(planner.volatile_pub, planner.path([(0.0, 0.0), (2.0, 0.0)]))
+        session.run_until(24.0)
+        _, reference = session.result()
+        # the path's (2, 0), ahead of the robot at (1, 2) heading +y, is (1, 4) in odom
+        np.testing.assert_allclose(reference[-1, :2], (1.0, 4.0), atol=1e-6)
+    finally:
+        session.close()

@@ -123,7 +123,9 @@ class ReferenceNodeParams:
     path_resolution: float = spec(0.05, 'Time between poses of `reference_path`.', 's',
                                   minimum=1e-3, maximum=10.0)
     path_topic: bool = spec(False, 'Also take the reference from nav_msgs/Path messages on '
-                            '`path` (reliable, transient-local, depth 1): the table\'s '
+                            '`path` (reliable, depth 1; a transient-local reader for a '
+                            'latched plan, a volatile one for volatile publishers): the '
+                            'table’s '
                             'trajectory until a path is accepted; each accepted path replaces '
                             'the current one at the next tick (untimed: spliced in from the '
                             'reference now; timed: its header stamp is that tick). A bad or '
