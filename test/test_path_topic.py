@@ -192,14 +192,18 @@ class Planner:
                                              1.0 - 2.0 * (q.y * q.y + q.z * q.z)),
                                   msg.twist.twist.linear.x, msg.twist.twist.angular.z)
 
-    def path(self, points, frame='odom'):
+    def path(self, points, frame='odom', header_sec=0, times=None):
+        from builtin_interfaces.msg import Time
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Path
         message = Path()
         message.header.frame_id = frame          # poses stamped zero: untimed, a planner's
-        for x, y in points:
+        message.header.stamp = Time(sec=header_sec)
+        for k, (x, y) in enumerate(points):
             pose = PoseStamped()
             pose.header.frame_id = frame
+            if times is not None:                # timed: the header's stamp + times[k]
+                pose.header.stamp = Time(sec=header_sec + times[k])
             pose.pose.position.x, pose.pose.position.y = x, y
             pose.pose.orientation.w = 1.0
             message.poses.append(pose)
@@ -231,6 +235,8 @@ TICK_NS = 20_000_000                 # [ns] 50 Hz
 FIRST = [(0.0, 0.0), (1.5, 0.0), (1.5, 1.0)]           # latched before the node starts
 SECOND = [(1.5, 2.0), (0.0, 2.0)]                       # replaces it mid-run (volatile)
 ELSEWHERE = [(5.0, 5.0), (6.0, 6.0)]                   # in frame 'map': refused
+TIMED = [(0.0, 2.0), (-1.0, 2.0), (-2.0, 1.5)]          # a timed path at the end ...
+TIMED_AT = [1, 2, 4]                     # ... its poses' stamps after the header's [s]
 # The published reference is continuous: between ticks (20 ms) its position moves at most
 # v_max·dt (+ rounding), its heading at most w_max·dt, its speed at most a_max·dt.
 STEP_BOUND = {'position': LIMITS.v_max * 0.02 + 1e-9, 'theta': LIMITS.w_max * 0.02 + 1e-9,
@@ -307,6 +313,10 @@ def topic_run():
         events['refused'] = session.stamp
         session.publish(planner.latched_pub, planner.path(ELSEWHERE, frame='map'))
         session.run_until(17.0)
+        events['timed'] = session.stamp
+        session.publish(planner.volatile_pub, planner.path(TIMED, header_sec=1000,
+                                                           times=TIMED_AT))
+        session.run_until(22.0)
         stamps, reference = session.result()
         yield {'stamps': stamps, 'reference': reference,
                'events': {k: v * 1e-9 for k, v in events.items()}}
@@ -344,7 +354,9 @@ def test_the_reference_stays_continuous_through_each_replacement(topic_run):
              'theta': np.abs(np.diff(reference[:, 2])),
              'v': np.abs(np.diff(reference[:, 3]))}
     steps['theta'] = np.minimum(steps['theta'], 2 * math.pi - steps['theta'])
+    untimed = topic_run['stamps'][1:] < topic_run['events']['timed']   # the timed: as given
     for key, bound in STEP_BOUND.items():
+        steps[key] = steps[key][untimed]
         assert steps[key].max() <= bound, f'{key}: {steps[key].max():.3g} > {bound:g}'
     t = topic_run['stamps']
     k = int(np.searchsorted(t, topic_run['events']['replaced']))
@@ -354,10 +366,19 @@ def test_the_reference_stays_continuous_through_each_replacement(topic_run):
 @pytest.mark.ros
 def test_a_path_in_another_frame_is_refused_over_dds_and_the_current_one_kept(topic_run):
     t, reference = topic_run['stamps'], topic_run['reference']
-    after = reference[t >= topic_run['events']['refused']]
+    events = topic_run['events']
+    after = reference[(t >= events['refused']) & (t < events['timed'])]
     assert after.shape[0] >= 40
     np.testing.assert_allclose(after[:, :2], np.tile(SECOND[-1], (after.shape[0], 1)),
                                atol=1e-6)
+
+
+@pytest.mark.ros
+def test_a_timed_path_is_passed_at_its_stamps_from_the_tick_after_it_came(topic_run):
+    t, reference = topic_run['stamps'], topic_run['reference']
+    k = int(np.searchsorted(t, topic_run['events']['timed']))   # the first tick after it
+    for (x, y), at in zip(TIMED, TIMED_AT):
+        np.testing.assert_allclose(reference[k + round(at / 0.02), :2], (x, y), atol=1e-9)
 
 
 @pytest.mark.ros

@@ -36,7 +36,8 @@ A path from ``path`` must be in ``frame_id`` (no tf: another frame is refused wi
 naming both); its stamps relative to its header stamp are its times (all equal: untimed,
 timed under the node's ``path.*`` limits).  It is checked on arrival
 (:func:`~ismc_controller.core.path_input.points_from_poses`) and taken at the next tick t_k:
-untimed, spliced in from the reference at t_k (continuous); timed, its header stamp is t_k.
+untimed, spliced in from the reference at t_k (continuous); timed, its header stamp is t_k
+(before its first pose's time the reference holds that pose at rest).
 In lock-step t_k is the sim time of the first /clock tick after its arrival, so the path's
 t = 0 is that tick.  A refused path logs one error and keeps the current one.  With
 ``anchor: robot`` its coordinates are relative to the pose of the last odometry the node had
@@ -313,11 +314,12 @@ class ReferencePublisher(OwnBagNode, Node):
         message.header.stamp = ns_to_stamp(stamp_ns)
         step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
         count = int(path.duration * 1e9 // step_ns) + 1
+        start_ns = stamp_ns + round(path.start_time * 1e9)   # its first pose (timed: ≥ t_k)
         for k in range(count):
             sample = path.sample(path.start_time + seconds(k * step_ns))
             pose = PoseStamped()
             pose.header.frame_id = self._options.frame_id
-            pose.header.stamp = ns_to_stamp(stamp_ns + k * step_ns)
+            pose.header.stamp = ns_to_stamp(start_ns + k * step_ns)
             pose.pose.position.x, pose.pose.position.y = sample.x, sample.y
             q = pose.pose.orientation
             q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)

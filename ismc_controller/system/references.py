@@ -47,7 +47,8 @@ time), and from then on the reference is the new trajectory at t − t_k:
   position, heading and speed the old one has at t_k), so the published reference stays
   continuous;
 * a *timed* path is followed at its stamps relative to its header stamp, that stamp being
-  t_k (a pose stamped 2 s after the header is passed 2 s after the tick that took the path).
+  t_k (a pose stamped 2 s after the header is passed 2 s after the tick that took the path;
+  before its first pose's time the reference holds that pose at rest).
   It is taken as given: the planner that timed it owns its continuity.
 
 A path that cannot be built (a splice refused) leaves the current one in place.
@@ -202,7 +203,8 @@ class TopicReference:
     def _current(self, t: float) -> ReferenceSample:
         if self.path is None:
             return self._trajectory.sample(t)
-        return self.path.sample(self.path.start_time + t - self.switched_at)
+        # on the path's clock: 0 = t_k (a timed path's header stamp; a splice's start)
+        return self.path.sample(t - self.switched_at)
 
     def switch(self, t: float) -> Optional[PathTrajectory]:
         """
