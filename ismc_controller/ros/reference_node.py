@@ -25,7 +25,9 @@ Subscribes
   with ``path_topic`` and ``anchor: robot`` also every message (the robot's pose);
   ``path`` (nav_msgs/Path; only with ``path_topic``; reliable, depth 1, by two readers:
   transient-local, so a latched plan is received, and volatile, which a volatile publisher
-  matches; a message that comes through both is taken once): paths that replace the
+  matches; a message that comes through both is taken once.  DDS reports the pair that
+  cannot match, the transient-local reader and a volatile writer: rclpy logs one
+  "incompatible QoS" warning per such writer, which is expected): paths that replace the
   reference (:class:`~ismc_controller.system.references.TopicReference`).
 
 The trajectory is :func:`ismc_controller.system.references.build_trajectory`'s, as in the
