@@ -41,9 +41,7 @@ one-element arrays).  The knot times are also kept as a list for ``bisect`` (8 b
 and a float object: about 32 MB at :data:`~ismc_controller.core.path_input.MAX_POSES`).
 
 Replacing a path mid-run (:func:`splice`)
---------------------------------------------
-3. Replacing a path mid-run (:func:`splice`)
---------------------------------------------
+------------------------------------------
 The new waypoints are prefixed by the current reference position p and a lead-in point
 p + λ(cos θ, sin θ), λ = 2·max(ρ, v²/(2a_max)) + Δ, so the new curve starts at p heading θ
 (θr continuous, with the same 2π turn count), straight for at least v²/(2a_max); leading new
