@@ -117,8 +117,9 @@ test: venv test-deps
 	$(BIN)/python -m pytest -q test -m 'not extended' $(PYTEST_ARGS)
 
 # What make test leaves out: the repetitions of what one representative there proves (the
-# other real-time rates, the 500-Hz integral correction, a fleet's per-robot recorders, a
-# Dask cluster over TCP).
+# other real-time rates, real time under CPU stress, the 500-Hz integral correction, a
+# fleet's recorders, SUBNET discovery across hosts, the TwistStamped independent controller,
+# two of the four committed bags' decodes, the warehouse path run, a Dask cluster over TCP).
 test-extended: venv test-deps
 	$(BIN)/python -m pytest -q test -m extended $(PYTEST_ARGS)
 

@@ -315,7 +315,10 @@ def _assert_serves_and_tracks(style: str, rate: float, directory: pathlib.Path) 
 @pytest.mark.parametrize('style,rate', [('answer', 200.0),
                                         pytest.param('timer', 20.0,
                                                      marks=pytest.mark.extended),
-                                        ('stamped', 200.0)])
+                                        # TwistStamped (7 s): make test-extended's; make
+                                        # test keeps the answering controller.
+                                        pytest.param('stamped', 200.0,
+                                                     marks=pytest.mark.extended)])
 def test_an_independent_controller_gets_odometry_from_the_start_and_tracks_as_ours(
         style, rate, tmp_path):
     retry_once(lambda directory: _assert_serves_and_tracks(style, rate, directory), tmp_path,

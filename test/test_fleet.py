@@ -392,7 +392,10 @@ def test_a_fleet_recorder_does_not_wait_for_plants_started_after_it_is_ready(tmp
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('in_nodes', [False, True], ids=['recorder', 'in_nodes'])
+# make test records the fleet in its nodes (the default); the fleet recorder is make
+# test-extended's (11 s; its wait for the plants is test_a_fleet_recorder_does_not_wait_...).
+@pytest.mark.parametrize('in_nodes', [pytest.param(False, marks=pytest.mark.extended), True],
+                         ids=['recorder', 'in_nodes'])
 def test_a_fleet_of_processes_records_one_bag_that_ismc_check_splits(tmp_path, in_nodes):
     robots = _two_robots(1.0)
     bag = tmp_path / 'fleet.mcap'

@@ -74,7 +74,10 @@ UNAVAILABLE = netns_unavailable()
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.skipif(UNAVAILABLE is not None, reason=f'needs network namespaces: {UNAVAILABLE}')
-@pytest.mark.parametrize('discovery', ['subnet', 'static'])
+# make test: static peers (the deployment on a known network, and the profile's one-host rule);
+# SUBNET multicast on the veth is make test-extended's (9 s).
+@pytest.mark.parametrize('discovery', [pytest.param('subnet', marks=pytest.mark.extended),
+                                       'static'])
 def test_plant_and_controller_on_two_hosts_run_the_solo_run_and_nothing_leaves(
         discovery, tmp_path):
     scenario = presets()['paper_b'].replace(plant={'duration': 1.0})

@@ -209,6 +209,9 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
         assert 'the rate was NOT held' in finished[-1], (outcome.wall, finished)
 
 
+# Under two burners (15 s): make test-realtime (three times) and make test-extended; make test
+# keeps the 200-Hz run and the fleet.
+@pytest.mark.extended
 def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
     def attempt(directory):
         burner = multiprocessing.Process(target=_burn, args=(time.monotonic() + 60.0,))
