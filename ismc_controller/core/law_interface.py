@@ -223,3 +223,38 @@ def check_step(pose: Vector3, dt: float) -> None:
         raise ValueError(f'dt must be finite, got {dt!r}')
     if dt < 0.0:
         raise ValueError(f'dt must not be negative, got {dt!r}')
+
+
+class SteppedLaw:
+    """
+    The step of every law that looks ahead: check the inputs, repeat at dt = 0, else compute.
+
+    A subclass implements :meth:`command` (the law itself) and calls :meth:`reset` from its
+    constructor; its own ``reset`` calls this one.
+    """
+
+    _last: Optional[LawOutput] = None
+
+    def reset(self) -> None:
+        """Forget the last command; the next step ignores its dt."""
+        self._last = None
+
+    def step(self, pose: Vector3, reference, dt: float) -> LawOutput:
+        """
+        Compute the command for one sample.
+
+        :param pose: measured (x [m], y [m], θ [rad]).
+        :param reference: a :class:`ReferenceWindow` (or a bare ReferenceSample: its own arc).
+        :param dt: time since the previous step [s]; 0 repeats the last output.
+        :return: (v, w, the law's detail of the step).
+        :raises ValueError: if dt < 0 or an input is not finite.
+        """
+        check_step(pose, dt)
+        if dt == 0.0 and self._last is not None:
+            return self._last
+        self._last = self.command(pose, as_window(reference), dt)
+        return self._last
+
+    def command(self, pose: Vector3, window: ReferenceWindow, dt: float) -> LawOutput:
+        """Return the law's command for checked inputs (the last output is ``self._last``)."""
+        raise NotImplementedError

@@ -95,8 +95,8 @@ import dataclasses
 import math
 from typing import NamedTuple, Optional, Tuple
 
-from ismc_controller.core.law_interface import (as_window, check_step, LawOutput,
-                                                sample_path)
+from ismc_controller.core.law_interface import (as_window, LawOutput, ReferenceWindow,
+                                                sample_path, SteppedLaw)
 from ismc_controller.core.parameters import spec
 from ismc_controller.core.pure_pursuit import check_params
 import numpy as np
@@ -273,7 +273,7 @@ def furthest_reached_path_point(end_x: np.ndarray, end_y: np.ndarray, path: Mppi
     return furthest
 
 
-class Mppi:
+class Mppi(SteppedLaw):
     """Nav2 Jazzy's MPPI (DiffDrive) in numpy (module docstring); ``step`` as every law."""
 
     def __init__(self, params: Optional[MppiParams] = None, *,
@@ -300,7 +300,7 @@ class Mppi:
         steps = self.params.time_steps
         self._u_vx = np.zeros(steps)
         self._u_wz = np.zeros(steps)
-        self._last: Optional[LawOutput] = None
+        super().reset()
 
     def path_for(self, pose: Vector3, reference) -> MppiPath:
         """
@@ -458,22 +458,9 @@ class Mppi:
             u_wz[i] = min(max(u_wz[i], u_wz[i - 1] - turn), u_wz[i - 1] + turn)
         self._u_vx[:], self._u_wz[:] = u_vx, u_wz
 
-    def step(self, pose: Vector3, reference, dt: float) -> LawOutput:
-        """
-        Compute the command for one sample.
-
-        :param pose: measured (x [m], y [m], θ [rad]).
-        :param reference: a :class:`~ismc_controller.core.law_interface.ReferenceWindow`
-            (or a bare ReferenceSample: its own arc).
-        :param dt: time since the previous step [s]; 0 repeats the last output.
-        :return: (v, w, MppiDetail).
-        :raises ValueError: if dt < 0 or an input is not finite.
-        """
-        check_step(pose, dt)
-        if dt == 0.0 and self._last is not None:
-            return self._last
+    def command(self, pose: Vector3, window: ReferenceWindow, dt: float) -> LawOutput:
+        """Return (v, w, MppiDetail) for one checked sample (:meth:`SteppedLaw.step`)."""
         p = self.params
-        window = as_window(reference)
         vx_max = abs(window.current.v) if p.vx_max_from_reference else p.vx_max
         path = self.path_for(pose, window)
         v0, w0 = (self._last.v, self._last.w) if self._last is not None else (0.0, 0.0)
@@ -498,8 +485,7 @@ class Mppi:
         if self._shift:
             self._u_vx = np.append(self._u_vx[1:], self._u_vx[-1])
             self._u_wz = np.append(self._u_wz[1:], self._u_wz[-1])
-        self._last = LawOutput(v, w, MppiDetail(sequence, min_cost, vx_max))
-        return self._last
+        return LawOutput(v, w, MppiDetail(sequence, min_cost, vx_max))
 
     def sequence_cost(self, pose: Vector3, reference, sequence: np.ndarray,
                       speed: Tuple[float, float] = (0.0, 0.0)) -> float:

@@ -57,8 +57,8 @@ import dataclasses
 import math
 from typing import NamedTuple, Optional, Tuple
 
-from ismc_controller.core.law_interface import (as_window, check_step, LawOutput,
-                                                PathSamples, sample_path)
+from ismc_controller.core.law_interface import (LawOutput, PathSamples, ReferenceWindow,
+                                                sample_path, SteppedLaw)
 from ismc_controller.core.parameters import ParameterError, spec, validate
 import numpy as np
 
@@ -197,7 +197,7 @@ def check_params(params, table: type, what: str) -> None:
         raise ParameterError(problems, what)
 
 
-class PurePursuit:
+class PurePursuit(SteppedLaw):
     """Pure pursuit at the reference's speed (module docstring); ``step`` as every law."""
 
     def __init__(self, params: Optional[PurePursuitParams] = None) -> None:
@@ -210,27 +210,10 @@ class PurePursuit:
         params = params if params is not None else PurePursuitParams()
         check_params(params, PurePursuitParams, 'pure_pursuit parameters')
         self.params = params
-        self._last: Optional[LawOutput] = None
+        self.reset()
 
-    def reset(self) -> None:
-        """Forget the last command; the next step ignores its dt."""
-        self._last = None
-
-    def step(self, pose: Vector3, reference, dt: float) -> LawOutput:
-        """
-        Compute the command for one sample.
-
-        :param pose: measured (x [m], y [m], θ [rad]).
-        :param reference: a :class:`~ismc_controller.core.law_interface.ReferenceWindow`
-            (or a bare ReferenceSample: its own arc).
-        :param dt: time since the previous step [s]; 0 repeats the last output.
-        :return: (v, w, PursuitDetail).
-        :raises ValueError: if dt < 0 or an input is not finite.
-        """
-        check_step(pose, dt)
-        if dt == 0.0 and self._last is not None:
-            return self._last
-        window = as_window(reference)
+    def command(self, pose: Vector3, window: ReferenceWindow, dt: float) -> LawOutput:
+        """Return (v, w, PursuitDetail) for one checked sample (:meth:`SteppedLaw.step`)."""
         params = self.params
         reach = params.max_robot_pose_search_dist
         path = path_in_robot_frame(pose, sample_path(
@@ -238,6 +221,5 @@ class PurePursuit:
         carrot = lookahead_point(path.xy, params.lookahead_dist)
         curvature = calculate_curvature(carrot)
         v = abs(window.current.v)
-        self._last = LawOutput(v, v * curvature, PursuitDetail(
+        return LawOutput(v, v * curvature, PursuitDetail(
             carrot, params.lookahead_dist, curvature, False))
-        return self._last

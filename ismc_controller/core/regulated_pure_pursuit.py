@@ -70,8 +70,8 @@ import dataclasses
 import math
 from typing import Optional, Tuple
 
-from ismc_controller.core.law_interface import (as_window, check_step, LawOutput,
-                                                sample_path)
+from ismc_controller.core.law_interface import (LawOutput, ReferenceWindow, sample_path,
+                                                SteppedLaw)
 from ismc_controller.core.parameters import spec
 from ismc_controller.core.pure_pursuit import (calculate_curvature, check_params,
                                                lookahead_point, path_in_robot_frame,
@@ -230,7 +230,7 @@ def apply_constraints(desired: float, curvature: float, path: RobotFramePath,
     return min(max(abs(v), 0.0), desired)
 
 
-class RegulatedPurePursuit:
+class RegulatedPurePursuit(SteppedLaw):
     """Nav2 Jazzy's RPP at the reference's speed (module docstring); ``step`` as every law."""
 
     def __init__(self, params: Optional[RegulatedPurePursuitParams] = None) -> None:
@@ -247,7 +247,7 @@ class RegulatedPurePursuit:
 
     def reset(self) -> None:
         """Forget the last command and the goal latch; the next step ignores its dt."""
-        self._last: Optional[LawOutput] = None
+        super().reset()
         self._reached_xy_tolerance = False
 
     def lookahead_distance(self, speed: float) -> float:
@@ -263,22 +263,9 @@ class RegulatedPurePursuit:
         return min(max(abs(speed) * params.lookahead_time, params.min_lookahead_dist),
                    params.max_lookahead_dist)
 
-    def step(self, pose: Vector3, reference, dt: float) -> LawOutput:
-        """
-        Compute the command for one sample.
-
-        :param pose: measured (x [m], y [m], θ [rad]).
-        :param reference: a :class:`~ismc_controller.core.law_interface.ReferenceWindow`
-            (or a bare ReferenceSample: its own arc).
-        :param dt: time since the previous step [s]; 0 repeats the last output.
-        :return: (v, w, PursuitDetail).
-        :raises ValueError: if dt < 0 or an input is not finite.
-        """
-        check_step(pose, dt)
-        if dt == 0.0 and self._last is not None:
-            return self._last
+    def command(self, pose: Vector3, window: ReferenceWindow, dt: float) -> LawOutput:
+        """Return (v, w, PursuitDetail) for one checked sample (:meth:`SteppedLaw.step`)."""
         params = self.params
-        window = as_window(reference)
         measured = self._last if self._last is not None else LawOutput(0.0, 0.0, None)
         lookahead = self.lookahead_distance(measured.v)
         reach = params.max_robot_pose_search_dist
@@ -309,5 +296,4 @@ class RegulatedPurePursuit:
             v = apply_constraints(desired, curvature, path, params)
             w = v * curvature
         self._reached_xy_tolerance = reached
-        self._last = LawOutput(v, w, PursuitDetail(carrot, lookahead, curvature, rotating))
-        return self._last
+        return LawOutput(v, w, PursuitDetail(carrot, lookahead, curvature, rotating))
