@@ -35,7 +35,7 @@ from ismc_controller.core.path_input import PathError
 from ismc_controller.core.path_profile import PathTimingParams
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
 from ismc_controller.system.references import build_trajectory, resolve_path_file
-from ismc_controller.system.scenarios import load_scenario, on_path
+from ismc_controller.system.scenarios import GOAL_TAIL, load_scenario, on_path
 from ismc_controller.system.simulation import simulate
 import numpy as np
 import pytest
@@ -144,7 +144,9 @@ def test_the_plant_starts_at_the_first_pose_heading_along_the_path(name, heading
     assert (plant.initial_x, plant.initial_y, plant.initial_theta) == start[:3]
     assert (plant.initial_x, plant.initial_y) == (0.0, 0.0)
     assert plant.initial_theta == pytest.approx(heading, abs=1e-12)
-    assert plant.duration == reference.path.duration
+    # to the goal and GOAL_TAIL on, with the goal checker on
+    assert plant.duration == reference.path.duration + GOAL_TAIL
+    assert scenario.path_following.enabled
     # undisturbed ISMC at 200 Hz without a scenario, named after the file
     assert scenario.name == f'path_{Path(name).stem}'
     assert scenario.controller.mode == 'ismc' and scenario.disturbance.mode == 'none'
@@ -183,8 +185,15 @@ def test_a_batch_refuses_a_path_row_and_says_why():
 
 
 def circle_scenarios():
-    """Case (c) on the timed circle file, and on (45) from the same start for as long."""
+    """
+    Case (c) on the timed circle file, and on (45) from the same start for as long.
+
+    Both to the end of the path only: after it the path's reference rests at its goal (the
+    controller holds zero there, and case (c)'s disturbance moves the robot) while (45) goes
+    on round the circle.
+    """
     path = on_path(CIRCLE_FILE, load_scenario('paper_c'))
+    path = path.replace(plant={'duration': path.plant.duration - GOAL_TAIL})
     analytic = load_scenario('paper_c').replace(
         plant={'initial_x': 0.0, 'initial_y': 0.0, 'initial_theta': 0.0,
                'duration': path.plant.duration})
@@ -237,9 +246,11 @@ def ismc_run(*args, cwd=REPO_ROOT, timeout=600):
 
 
 @pytest.mark.ros
+@pytest.mark.extended
 def test_ismc_run_on_a_short_route_of_the_users_exits_0_and_its_bag_passes(tmp_path):
-    # make test's representative of a path run as a user starts it (an L of 2.5 m, 8 s): the
-    # warehouse route (58 s of path, 32 s of wall) is make test-extended's.
+    # make test-extended's, with the warehouse route (58 s of path, 32 s of wall): make
+    # test's representative of a path run is test_planner_loop.py's lock-step run (a plan
+    # from a planner that is not ours, through ismc_run and its check).
     pytest.importorskip('rclpy')
     route = tmp_path / 'short_route.csv'
     route.write_text('# an L: 1.5 m east, then 1 m north\nx,y\n0,0\n1.5,0\n1.5,1.0\n',

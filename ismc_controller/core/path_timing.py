@@ -45,7 +45,12 @@ Replacing a path mid-run (:func:`splice`)
 The new waypoints are prefixed by the current reference position p and a lead-in point
 p + λ(cos θ, sin θ), λ = 2·max(ρ, v²/(2a_max)) + Δ, so the new curve starts at p heading θ
 (θr continuous, with the same 2π turn count), straight for at least v²/(2a_max); leading new
-waypoints closer than λ to p are dropped (the lead-in replaces them).  The profile starts at
+waypoints closer than λ to p are dropped (the lead-in replaces them).  When the first kept
+waypoint lies straight ahead on the heading line (within :data:`SPLICE_COLLINEAR` of it) the
+lead-in point is left out: the curve already starts along θ, and the lead-in point would cut
+that straight into a short piece before the waypoint (a corner there would be refused as too
+tight — the case of a reference that creeps along a line when a plan along it arrives).  The
+profile starts at
 the current speed v (the limits are raised, within the lead-in only, to the braking curve
 √(v² − 2a_max s), so a reference that was faster than the new limits brakes at a_max
 instead of jumping).  Position, heading and speed are continuous; wr restarts at 0 on the
@@ -408,6 +413,11 @@ def trajectory_from_points(points: PathPoints, params: PathTimingParams) -> Path
     return follow_timed_path(points) if points.timed else time_path(points, params)
 
 
+#: A splice's first kept waypoint counts as straight ahead within this of the heading line
+#: [m] (module docstring, Replacing): far below any path's tolerance, above rounding.
+SPLICE_COLLINEAR = 1e-6
+
+
 def splice(current: ReferenceSample, x: Sequence[float], y: Sequence[float],
            params: PathTimingParams) -> PathTrajectory:
     """
@@ -437,10 +447,16 @@ def splice(current: ReferenceSample, x: Sequence[float], y: Sequence[float],
         raise PathError(f'every point of the new path is within the lead-in length '
                         f'{lead:.4g} m of the current position')
     first = int(far[0])
-    lead_x = current.x + lead * math.cos(current.theta)
-    lead_y = current.y + lead * math.sin(current.theta)
-    joined = check_points(np.concatenate(([current.x, lead_x], new.x[first:])),
-                          np.concatenate(([current.y, lead_y], new.y[first:])),
+    cos_theta, sin_theta = math.cos(current.theta), math.sin(current.theta)
+    ahead_x, ahead_y = new.x[first] - current.x, new.y[first] - current.y
+    if abs(cos_theta * ahead_y - sin_theta * ahead_x) <= SPLICE_COLLINEAR \
+            and cos_theta * ahead_x + sin_theta * ahead_y > 0.0:
+        lead_in = ([current.x], [current.y])     # straight ahead already (module docstring)
+    else:
+        lead_in = ([current.x, current.x + lead * cos_theta],
+                   [current.y, current.y + lead * sin_theta])
+    joined = check_points(np.concatenate((lead_in[0], new.x[first:])),
+                          np.concatenate((lead_in[1], new.y[first:])),
                           source='spliced path')
     offset = current.theta - math.atan2(math.sin(current.theta), math.cos(current.theta))
     return time_path(joined, params, initial_speed=float(current.v), heading_offset=offset)

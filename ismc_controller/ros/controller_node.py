@@ -82,6 +82,12 @@ waiting costs at most the matching time at the start, with the robot at rest. ``
 matched first, does not stand in for the plant's (measured at 100 Hz: 1 of 2 matched at the
 first odometry, the second 30–80 ms later).
 
+Path runs (``path_following``, :mod:`ismc_controller.ros.path_follow`): the path from
+``reference_path`` is supervised per step — feedback on ``ismc/path_tracking`` and
+``ismc/path_progress``, a zero command held at the goal or on an abort (no progress, too far
+from the path) until a new path comes, the state in ``/diagnostics``
+(:mod:`ismc_controller.core.path_supervisor`).
+
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
 controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
 and restarts tracking with s(t0) = 0 only after odometry and reference have flowed for
@@ -112,6 +118,7 @@ from ismc_controller.core.command_timing import (IntegralCorrector, LatencyPredi
 from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
                                               tracking_error)
 from ismc_controller.core.node_params import ControllerNodeParams
+from ismc_controller.core.path_supervisor import PathFollowingParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros import wire
@@ -121,6 +128,7 @@ from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
+from ismc_controller.ros.path_follow import PathFollow
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -149,6 +157,9 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
         self.open_own_bag(self._options.own_bag)
         self.law = IsmcController(self._parameter_tables.get(ControllerParams))
+        following = self._parameter_tables.get(PathFollowingParams)
+        self._path = PathFollow(self, following) if following.enabled else None
+        self._odom_twist = (0.0, 0.0)   # (v, w) of the last odometry (the goal checker's)
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
         self._cmd_pub = self.create_publisher(self._cmd_type, contract.CMD_VEL,
@@ -264,6 +275,7 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._publish_command(0.0, 0.0, stamp)
             return
         self._last_odom_receipt = self._now_ns()
+        self._odom_twist = (odom.vx, odom.wz)
         if self._options.lockstep:
             self._step_lockstep(stamp, pose)
         else:
@@ -549,6 +561,15 @@ class IsmcControllerNode(OwnBagNode, Node):
             if not self._fault_cleared(stamp):
                 self._publish_command(0.0, 0.0, stamp)
                 return
+        if self._path is not None and self._path.holds(stamp, pose, self._odom_twist,
+                                                       reference):
+            # At the goal or aborted (core/path_supervisor.py): zero until a new path; the
+            # internals of the step as the ROS-free loop records them (the error, zeros).
+            self._stop_tracking()
+            self._publish_step(stamp, ControlOutput(0.0, 0.0, (0.0, 0.0), (0.0, 0.0),
+                                                    (0.0, 0.0), tracking_error(pose, reference),
+                                                    False))
+            return
         new_start = self._last_stamp is None or not self.law.started
         dt = law_interval(None if new_start else self._last_law_time, law_time)
         if not self.law.started:
@@ -754,13 +775,18 @@ class IsmcControllerNode(OwnBagNode, Node):
             level, message = WARN, 'no fresh reference: holding the robot'
         else:
             level, message = OK, 'tracking'
+        path_values = {}
+        if self._path is not None:
+            path_level, path_message, path_values = self._path.diagnostic()
+            if path_level == ERROR or (path_level is not None and level == OK):
+                level, message = path_level, path_message
         if self._intruders.holding or (self._intruders.intruders and level == OK):
             level, message = ERROR, 'intruder: ' + ('; '.join(self._intruders.intruders)
                                                     or 'odometry from two sources')
         age = 'none' if self._last_odom_receipt is None \
             else f'{seconds(self._now_ns() - self._last_odom_receipt):.3f}'
         values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode,
-                      intruders='; '.join(self._intruders.intruders) or 'none')
+                      intruders='; '.join(self._intruders.intruders) or 'none', **path_values)
         self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))
 
     def on_shutdown(self) -> None:

@@ -18,7 +18,9 @@ The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.cor
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
   ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``
-  (a ``kind: path``: over the whole timed path, its first pose to its goal).
+  (a ``kind: path``: over the whole timed path, its first pose to its goal, the last pose
+  the goal also off the ``path_resolution`` grid); with ``path_topic``, each path taken
+  (and, with an analytic table, nothing before the first: the table's curve has no goal).
 Subscribes
   ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
   ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable;
@@ -65,6 +67,7 @@ from ismc_controller.core.geometry import planar_yaw, yaw_to_quaternion
 from ismc_controller.core.node_params import ReferenceNodeParams
 from ismc_controller.core.path_input import (check_pose_count, PathError, place_at,
                                              points_from_poses)
+from ismc_controller.core.path_supervisor import reference_path_times
 from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.ros import wire
@@ -127,7 +130,11 @@ class ReferencePublisher(OwnBagNode, Node):
         self._origin_ns = None
         self._last_tick_ns = None
         self.published = 0
-        self._publish_path()
+        if self._trajectory.path is not None or not self._options.path_topic:
+            # (With path_topic and an analytic table, nothing until a path is taken: a
+            # controller with path_following takes reference_path for the path to its goal,
+            # which a preview of the table's curve is not.)
+            self._publish_path()
         self._clock_subscription = None
         self._odom_subscription = None
         if self._options.lockstep:
@@ -231,24 +238,32 @@ class ReferencePublisher(OwnBagNode, Node):
         self._publish_at(now_ns, seconds(now_ns - self._origin_ns))
 
     def _publish_path(self) -> None:
-        path = Path()
-        path.header.frame_id = self._options.frame_id
-        path.header.stamp = self.get_clock().now().to_msg()
-        step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
         timed_path = self._trajectory.path
-        duration = (self._options.path_duration if timed_path is None
-                    else timed_path.duration)    # [s]
-        count = int(duration * 1e9 // step_ns) + 1
-        for k in range(count):
-            sample = self._trajectory.sample(seconds(k * step_ns))
+        step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
+        if timed_path is None:   # an analytic curve: a preview over path_duration
+            count = int(self._options.path_duration * 1e9 // step_ns) + 1
+            times_ns = [k * step_ns for k in range(count)]
+        else:                    # a path: to its goal, the last pose
+            times_ns = reference_path_times(timed_path.duration, step_ns).tolist()
+        self._path_pub.publish(self._path_message(
+            self.get_clock().now().nanoseconds, 0, times_ns,
+            lambda t_ns: self._trajectory.sample(seconds(t_ns))))
+
+    def _path_message(self, header_ns: int, start_ns: int, times_ns, sample) -> Path:
+        """Return a ``reference_path``: a pose at each time from ``start_ns``, its sample."""
+        message = Path()
+        message.header.frame_id = self._options.frame_id
+        message.header.stamp = ns_to_stamp(header_ns)
+        for t_ns in times_ns:
+            point = sample(t_ns)
             pose = PoseStamped()
             pose.header.frame_id = self._options.frame_id
-            pose.header.stamp = ns_to_stamp(k * step_ns)
-            pose.pose.position.x, pose.pose.position.y = sample.x, sample.y
+            pose.header.stamp = ns_to_stamp(start_ns + t_ns)
+            pose.pose.position.x, pose.pose.position.y = point.x, point.y
             q = pose.pose.orientation
-            q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
-            path.poses.append(pose)
-        self._path_pub.publish(path)
+            q.x, q.y, q.z, q.w = yaw_to_quaternion(point.theta)
+            message.poses.append(pose)
+        return message
 
     def _on_path_bytes(self, data: bytes) -> None:
         digest = hashlib.blake2b(data, digest_size=16).digest()
@@ -311,22 +326,11 @@ class ReferencePublisher(OwnBagNode, Node):
 
     def _publish_topic_path(self, stamp_ns: int, path) -> None:
         """Publish ``reference_path`` of an accepted topic path, stamped from its tick."""
-        message = Path()
-        message.header.frame_id = self._options.frame_id
-        message.header.stamp = ns_to_stamp(stamp_ns)
         step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
-        count = int(path.duration * 1e9 // step_ns) + 1
         start_ns = stamp_ns + round(path.start_time * 1e9)   # its first pose (timed: ≥ t_k)
-        for k in range(count):
-            sample = path.sample(path.start_time + seconds(k * step_ns))
-            pose = PoseStamped()
-            pose.header.frame_id = self._options.frame_id
-            pose.header.stamp = ns_to_stamp(start_ns + k * step_ns)
-            pose.pose.position.x, pose.pose.position.y = sample.x, sample.y
-            q = pose.pose.orientation
-            q.x, q.y, q.z, q.w = yaw_to_quaternion(sample.theta)
-            message.poses.append(pose)
-        self._path_pub.publish(message)
+        self._path_pub.publish(self._path_message(
+            stamp_ns, start_ns, reference_path_times(path.duration, step_ns).tolist(),
+            lambda t_ns: path.sample(path.start_time + seconds(t_ns))))
 
     def on_shutdown(self) -> None:
         """Nothing to stop: the reference carries no command."""

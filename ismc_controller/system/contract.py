@@ -35,7 +35,8 @@ QoS choices (why each):
   references of the first steps instead of stalling the loop.
 * ``cmd_vel``: reliable, volatile (as turtlesim and diff_drive_controller): a command is never
   replayed to a late-joining base.
-* ``ismc/*``, ``sim_plant/disturbance``: reliable, volatile.
+* ``ismc/*`` (``ismc/path_*`` only with ``path_following``), ``sim_plant/disturbance``:
+  reliable, volatile.
 * ``ground_truth``, ``joint_states`` (the wheel layer only): reliable, volatile, like
   ``odom`` (robot_state_publisher subscribes ``joint_states`` reliable).
 * ``reference_path``: reliable, transient-local, depth 1 (one latched message with the whole
@@ -140,6 +141,14 @@ TRACKING_ERROR = 'ismc/tracking_error'
 NOMINAL_CMD = 'ismc/nominal_cmd'
 SWITCHING_CMD = 'ismc/switching_cmd'
 DISTURBANCE = 'sim_plant/disturbance'
+#: Path supervision (the controller's ``path_following``; core/path_supervisor.py), per
+#: control step, stamped with the odometry it answers, in the path's frame:
+#: x = along-track error [m] (+ = behind the schedule), y = signed cross-track error [m]
+#: (+ = left of the path), z = heading error [rad] ...
+PATH_TRACKING = 'ismc/path_tracking'
+#: ... and x = distance to the goal [m], y = progress along the path [0..1], z = the state
+#: (0 no path, 1 following, 2 goal reached, 3 aborted; PathState).
+PATH_PROGRESS = 'ismc/path_progress'
 APPLIED_CMD = 'sim_plant/applied_cmd'
 GROUND_TRUTH = 'ground_truth'
 JOINT_STATES = 'joint_states'
@@ -172,6 +181,9 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
     Topic(TRACKING_ERROR, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
     Topic(NOMINAL_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
     Topic(SWITCHING_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
+    # Only with path_following: the path supervision's feedback.
+    Topic(PATH_TRACKING, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
+    Topic(PATH_PROGRESS, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
     Topic(DISTURBANCE, (_VECTOR,), MONITOR_QOS, 'sim_plant'),
     # Real time only: the command the plant applied from the stamp on (each tick, or each
     # arrival with command_latch arrival); the controller corrects its integral with it.

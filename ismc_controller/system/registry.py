@@ -20,7 +20,8 @@ Each node's full parameter set is the union of its tables:
 =======================  ===================================================================
 node                     tables (Scenario field; ROS prefix; changeable at run time)
 =======================  ===================================================================
-``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams
+``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams,
+                         PathFollowingParams (``path_following``)
 ``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``;
                          run time), WheelParams (``wheels.``)
 ``reference_publisher``  TrajectoryParams, ReferenceNodeParams
@@ -44,6 +45,7 @@ from ismc_controller.core.faults import FaultParams, RelayNodeParams
 from ismc_controller.core.link import LinkParams, LinkRelayNodeParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
+from ismc_controller.core.path_supervisor import PathFollowingParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from sim_plant.disturbances import ALWAYS_WRITTEN, DisturbanceParams
 from sim_plant.model import PlantParams
@@ -81,7 +83,8 @@ class TableRole:
 NODES: Dict[str, Tuple[TableRole, ...]] = {
     'ismc_controller': (
         TableRole(ControllerParams, 'controller', dynamic=True, written=True),
-        TableRole(ControllerNodeParams, 'controller_node')),
+        TableRole(ControllerNodeParams, 'controller_node'),
+        TableRole(PathFollowingParams, 'path_following')),
     'sim_plant': (
         TableRole(PlantParams, 'plant', written=True),
         TableRole(PlantNodeParams, 'plant_node'),

@@ -60,7 +60,8 @@ diff_drive_limits        the small base asked for 0.3 m/s: the shaping scales th
 A user's path (``kind: path``, :mod:`ismc_controller.system.references`): :func:`on_path` puts a
 scenario on a path file — its disturbance, rates and gains kept, the plant placed at the
 path's first pose heading along it (:func:`place_on_path`: ``initial_x/y/theta`` from the
-timed path's t = 0) and the run as long as the path's duration.  Without a scenario the base
+timed path's t = 0), the run as long as the path's duration and :data:`GOAL_TAIL` more, and
+the controller's path supervision on (the goal and progress checkers, the feedback).  Without a scenario the base
 is :func:`undisturbed_base` (ISMC at 200 Hz, no disturbance) and the name ``path_<stem>``
 (``<scenario>_path_<stem>`` with one), so ``ismc_check`` judges it by the shipped spec of that
 name when there is one (``config/specs/path_warehouse.yaml``, ``path_slalom.yaml``) and by the
@@ -78,6 +79,7 @@ from typing import Any, Dict, Mapping, Optional
 
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
+from ismc_controller.core.path_supervisor import PathFollowingParams
 from ismc_controller.core.parameters import (flatten, from_mapping, nest, ParameterError,
                                              to_ros_mapping)
 from ismc_controller.core.trajectories import TrajectoryParams
@@ -99,6 +101,7 @@ class Scenario:
     description: str = ''
     controller: ControllerParams = ControllerParams()
     controller_node: ControllerNodeParams = ControllerNodeParams()
+    path_following: PathFollowingParams = PathFollowingParams()
     trajectory: TrajectoryParams = TrajectoryParams()
     reference_node: ReferenceNodeParams = ReferenceNodeParams()
     plant: PlantParams = PlantParams()
@@ -282,6 +285,12 @@ def undisturbed_base() -> Scenario:
                     disturbance=paper_profile('none'))
 
 
+#: How long a path run goes on after the reference has reached the goal [s]: the robot
+#: arrives within its tracking error, the goal checker holds once it is stopped (the step
+#: after the zero command, for this plant), and the zero command is held to the end.
+GOAL_TAIL = 1.0
+
+
 def place_on_path(scenario: Scenario) -> Scenario:
     """
     Start the plant where a ``kind: path`` scenario's path starts, and run for its duration.
@@ -296,7 +305,9 @@ def place_on_path(scenario: Scenario) -> Scenario:
     from ismc_controller.system.references import path_start  # noqa: PLC0415 - PyYAML
     start, duration = path_start(scenario.trajectory)
     return scenario.replace(plant={'initial_x': start.x, 'initial_y': start.y,
-                                   'initial_theta': start.theta, 'duration': duration})
+                                   'initial_theta': start.theta,
+                                   'duration': duration + GOAL_TAIL},
+                            path_following={'enabled': True})
 
 
 def on_path(path_file: str, base: Optional[Scenario] = None, *, name: Optional[str] = None,

@@ -46,9 +46,11 @@ import math
 import random
 from typing import Optional, Protocol
 
-from ismc_controller.core.control_law import ControlOutput, IsmcController
+from ismc_controller.core.control_law import ControlOutput, IsmcController, tracking_error
 from ismc_controller.core.geometry import yaw_round_trip
 from ismc_controller.core.latency import input_gain, integral_correction, predict_pose
+from ismc_controller.core.path_supervisor import (PathPolyline, PathSupervisor,
+                                                  reference_path_times)
 from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import ReferenceSample
@@ -90,6 +92,9 @@ class SimulationResult:
     q_measured: np.ndarray    # (N+1, 3) the pose on ``odom`` (= q without the wheel layer)
     wheel_speeds: np.ndarray  # (N+1, 2) ωL, ωR [rad/s] at t_k
     saturated: np.ndarray     # (N+1,) the controller clipped or scaled the command
+    #: (N+1,) the path supervision's state (core/path_supervisor.py PathState); None when
+    #: it is off (the paper's curves).
+    path_state: Optional[np.ndarray] = None
 
     @property
     def position_error(self) -> np.ndarray:
@@ -139,6 +144,8 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
     law = controller if controller is not None else IsmcController(scenario.controller)
     wheels = scenario.wheels
     drive = initial_state((plant.initial_x, plant.initial_y, plant.initial_theta))
+    supervisor = path_supervisor(scenario, trajectory)
+    states = []
     rows = []
     period = seconds(period_ns)
     for k in range(steps + 1):
@@ -147,7 +154,18 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
         state = drive.pose
         measured = measured_pose(wheels, drive)
         pose = (measured[0], measured[1], yaw_round_trip(measured[2]))
-        out = law.step(pose, measured_reference(reference), period if k else 0.0)
+        seen = measured_reference(reference)
+        if supervisor is not None and supervisor.step(t, pose, drive.odometry_twist,
+                                                      seen).hold:
+            # The controller node holds a zero command and resets the law (a new t0 if a
+            # new path comes).
+            law.reset()
+            out = ControlOutput(0.0, 0.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0),
+                                tracking_error(pose, seen), False)
+        else:
+            out = law.step(pose, seen, period if k else 0.0)
+        if supervisor is not None:
+            states.append(int(supervisor.state))
         rows.append((t, *state, reference.x, reference.y, reference.theta, reference.v,
                      reference.w, out.v, out.w, *out.nominal, *out.switching, *out.surface,
                      *out.error, *slip_disturbance(wheels, drive.wheel_speeds, disturbance(t)),
@@ -163,7 +181,31 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
                             ur=data[:, 7:9], u=data[:, 9:11], uc=data[:, 11:13],
                             udisc=data[:, 13:15], s=data[:, 15:17], qe=data[:, 17:20],
                             p=data[:, 20:23], q_measured=data[:, 23:26],
-                            wheel_speeds=data[:, 26:28], saturated=data[:, 28] > 0.0)
+                            wheel_speeds=data[:, 26:28], saturated=data[:, 28] > 0.0,
+                            path_state=np.array(states) if supervisor is not None else None)
+
+
+def path_supervisor(scenario: Scenario, trajectory) -> Optional[PathSupervisor]:
+    """
+    Return the controller's path supervision of a run, or None (off, or not a path).
+
+    Its path is the polyline the reference publisher publishes on ``reference_path`` (the
+    trajectory sampled at ``path_resolution`` up to its goal, headings through the message's
+    yaw round trip), so a lock-step run and this loop decide alike.
+
+    :param scenario: the run's tables.
+    :param trajectory: the run's trajectory (``build_trajectory``).
+    """
+    path = getattr(trajectory, 'path', None)
+    if not scenario.path_following.enabled or path is None:
+        return None
+    step_ns = period_nanoseconds(1.0 / scenario.reference_node.path_resolution)
+    samples = [trajectory.sample(seconds(int(t_ns)))
+               for t_ns in reference_path_times(path.duration, step_ns)]
+    supervisor = PathSupervisor(scenario.path_following)
+    supervisor.set_path(PathPolyline([p.x for p in samples], [p.y for p in samples],
+                                     [yaw_round_trip(p.theta) for p in samples]))
+    return supervisor
 
 
 def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twist',

@@ -1,0 +1,113 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A planner that is not ours drives the whole loop: its latched ``nav_msgs/Path`` is tracked.
+
+``test/independent_planner.py`` (a separate process, written from the public interface
+only: topic ``path``, nav_msgs/Path, reliable + transient-local, frame ``odom``, untimed)
+publishes an L-shaped plan; ``ismc_run`` runs the three nodes on a scenario with the
+reference publisher's ``path_topic`` and the controller's ``path_following``, recorded.  The
+run exits 0 (the goal reached, the bag passes ``ismc_check``), the controller reports the
+goal reached on ``ismc/path_progress`` and in ``/diagnostics``, and the robot ends at rest at
+the plan's goal — in lock-step and in real time.
+"""
+
+import json
+import math
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from ismc_controller.core.path_supervisor import PathState
+from ismc_controller.system.scenarios import dump_scenario, undisturbed_base
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PLANNER = Path(__file__).resolve().parent / 'independent_planner.py'
+PLAN = [(0.0, 0.0), (1.2, 0.0), (1.2, 0.8)]   # an L: 1.2 m east, 0.8 m north
+# Long enough for the plan (2 m at ≤ 0.5 m/s from rest to rest: 5.3 s) after it is taken
+# (the planner's latched plan arrives with discovery, before the plant's first step: taken
+# at t = 0 in the runs seen) and the goal's stop.
+DURATION = 8.0
+# The robot at rest near the goal: within the goal checker's 0.25 m and the tracking error
+# (mm): 1 cm, where it stops (the zero command from the step it arrives).
+AT_GOAL = 0.01
+# Before the plan is taken the reference is the table's line, creeping at 2 cm/s (a line must
+# move); the plan is spliced in from there.
+WAITING_SPEED = 0.02
+
+
+def scenario_file(directory: Path, real_time: bool) -> Path:
+    scenario = undisturbed_base().replace(
+        name='planned_route', description='A plan from a planner that is not ours.',
+        trajectory={'kind': 'line', 'speed': WAITING_SPEED},
+        reference_node={'path_topic': True}, path_following={'enabled': True},
+        plant={'duration': DURATION, 'odom_rate': 100.0 if real_time else 200.0,
+               'initial_x': 0.0, 'initial_y': 0.0, 'initial_theta': 0.0})   # at the plan
+    path = directory / 'planned_route.yaml'
+    dump_scenario(scenario, path)
+    return path
+
+
+def read_topic(bag: Path, topic: str):
+    from mcap_ros2.reader import read_ros2_messages
+    return [m.ros_msg for m in read_ros2_messages(str(bag), topics=[topic])]
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize('real_time', [False, True], ids=['lockstep', 'real_time'])
+def test_a_plan_from_a_planner_that_is_not_ours_is_tracked_to_its_goal(tmp_path, real_time):
+    pytest.importorskip('rclpy')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    planner = subprocess.Popen([sys.executable, str(PLANNER),
+                                *(f'{x},{y}' for x, y in PLAN)], env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert planner.stdout.readline().strip() == 'planner ready'
+        out = tmp_path / 'run'
+        args = [str(scenario_file(tmp_path, real_time)), '--out', str(out)]
+        done = subprocess.run([sys.executable, '-m', 'ismc_controller.tools.run', *args,
+                               *(['--real-time'] if real_time else [])],
+                              env=env, cwd=REPO_ROOT, capture_output=True, text=True,
+                              timeout=240)
+    finally:
+        planner.terminate()
+        planner.wait(timeout=10)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'verdict: PASS' in done.stdout and 'Traceback' not in done.stderr
+    report = json.loads((out / 'metrics.json').read_text())
+    assert report['failures'] == []
+    bag = out / 'planned_route.mcap'
+    # The plan was taken: reference_path is the planned L (from its splice to its goal).
+    paths = read_topic(bag, '/reference_path')
+    assert len(paths) == 1
+    goal = paths[0].poses[-1].pose.position
+    assert math.hypot(goal.x - PLAN[-1][0], goal.y - PLAN[-1][1]) < 1e-6
+    # The controller said so, per step, and in /diagnostics.
+    progress = read_topic(bag, '/ismc/path_progress')
+    states = [round(m.vector.z) for m in progress]
+    assert states[-1] == PathState.GOAL_REACHED and PathState.ABORTED not in states
+    assert progress[-1].vector.y == pytest.approx(1.0, abs=0.01)
+    statuses = [s for m in read_topic(bag, '/diagnostics') for s in m.status
+                if 'ismc_controller' in s.name]
+    last = {kv.key: kv.value for kv in statuses[-1].values}
+    assert last['path_state'] == 'goal_reached', last
+    # The robot at rest at the goal: the last odometry, and zero commands at the end.
+    odom = read_topic(bag, '/odom')[-1].pose.pose.position
+    assert math.hypot(odom.x - PLAN[-1][0], odom.y - PLAN[-1][1]) < AT_GOAL
+    commands = read_topic(bag, '/cmd_vel')[-20:]
+    assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in commands)
