@@ -16,8 +16,10 @@
 ``ismc_demo`` (``make demo``): the paper's scenario over DDS, recorded, checked, plotted.
 
 First it prints the ROS-free simulation of cases (a)–(e) and of the differential-drive presets
-(the reference).  Then, for the paper's cases (a)–(c) and ``diff_drive_slip`` (case (c) as
-wheel slip under encoder odometry), it starts the three nodes as separate processes (lock-step,
+and of a path run (the reference).  Then, for the paper's cases (a)–(c), ``diff_drive_slip``
+(case (c) as wheel slip under encoder odometry) and ``path_slalom`` (the shipped slalom
+``config/paths/slalom.csv`` timed under the base's limits, undisturbed, tracked to its goal:
+``ismc_run --path paths/slalom.csv``), it starts the three nodes as separate processes (lock-step,
 200 Hz), records each run to MCAP (in its nodes, as ``ismc_run`` does), checks the bag offline
 against the case's spec (``ismc_check``), and writes the plots of Figs. 4–7 and the HTML
 report of each case (``report.html``, as ``ismc_check --html`` writes it) with an index page
@@ -38,13 +40,15 @@ import pathlib
 import sys
 from typing import List, Optional
 
-from ismc_controller.system.scenarios import presets
+from ismc_controller.system.scenarios import on_path, presets
 from ismc_controller.system.simulation import simulate
 from ismc_controller.system.tables import text_table
 
+#: Path runs beside the presets (``ismc_run --path FILE``'s scenarios): name → path file.
+PATH_CASES = {'path_slalom': 'paths/slalom.csv'}
 SIMULATED_CASES = ('paper_a', 'paper_b', 'paper_c', 'paper_d', 'paper_e', 'nominal_unmatched',
-                   'diff_drive_b', 'diff_drive_slip')
-DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c', 'diff_drive_slip')
+                   'diff_drive_b', 'diff_drive_slip', 'path_slalom')
+DEFAULT_CASES = ('paper_a', 'paper_b', 'paper_c', 'diff_drive_slip', 'path_slalom')
 WHEEL_COLUMNS = ['true RMS [m]', 'drift [m]']
 COLUMNS = (('rms_position_error', 'RMS err [m]', '{:.4f}'),
            ('max_position_error', 'max err [m]', '{:.4f}'),
@@ -92,12 +96,14 @@ def main(argv: Optional[List[str]] = None) -> int:
         epilog='exit status: 0 every run as the paper predicts; 1 a run failed or a verdict '
         "differs from the paper's; 2 an unknown case.")
     parser.add_argument('--cases', nargs='+', default=list(DEFAULT_CASES), metavar='CASE',
-                        help='the cases run over DDS (default: paper_a paper_b paper_c)')
+                        help='the cases run over DDS (default: ' + ' '.join(DEFAULT_CASES)
+                        + '; a preset or ' + ', '.join(PATH_CASES) + ')')
     parser.add_argument('--out', type=pathlib.Path, default=pathlib.Path('runs/demo'),
                         help='where bags, checks, plots and reports go (default runs/demo)')
     parser.add_argument('--no-ros', action='store_true', help='ROS-free simulation only')
     args = parser.parse_args(argv)
     scenarios = presets()
+    scenarios.update({name: on_path(path) for name, path in PATH_CASES.items()})
     unknown = [c for c in args.cases if c not in scenarios]
     if unknown:
         print(f'ismc_demo: unknown case(s) {unknown}; known: {list(scenarios)}',
