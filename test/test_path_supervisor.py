@@ -185,3 +185,22 @@ def test_the_closed_loop_reaches_the_goal_without_overshoot_and_holds_zero(tmp_p
     following_error = result.position_error[:first].max()
     assert following_error < 0.005
     assert result.q[:, 1].max() - 0.6 <= following_error
+
+
+@pytest.mark.parametrize('rows, failed', [
+    ([(1_000_000_000, (0.5, 0.4, 1.0)), (2_000_000_000, (0.002, 1.0, 2.0))], None),
+    ([(1_000_000_000, (0.5, 0.4, 1.0))], 'following, 0.500 m from the goal, 40% along'),
+    ([(3_000_000_000, (1.5, 0.2, 3.0))], 'at t = 3.000 s: aborted'),
+    ([], 'no path feedback'),
+], ids=['reached', 'still_following', 'aborted', 'no_feedback'])
+def test_a_path_run_fails_unless_the_controller_last_said_goal_reached(rows, failed):
+    from ismc_controller.launch.outcome import path_failures
+    from ismc_controller.system import contract
+    scenario = on_path('config/paths/slalom.csv')
+    failures = path_failures(scenario, {contract.PATH_PROGRESS: rows})
+    if failed is None:
+        assert failures == []
+    else:
+        assert len(failures) == 1 and failed in failures[0], failures
+    # without path_following nothing is judged
+    assert path_failures(scenario.replace(path_following={'enabled': False}), {}) == []

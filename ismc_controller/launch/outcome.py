@@ -161,3 +161,33 @@ def plant_report(work_dir) -> dict:
     :raises ValueError: if the file is there but is not a plant report.
     """
     return read_report(pathlib.Path(work_dir or '.') / REPORT_FILE)
+
+
+def path_failures(scenario: Scenario, data: Dict[str, list]) -> List[str]:
+    """
+    Return why a path run failed its goal, from the controller's ``ismc/path_progress``.
+
+    A run whose controller supervises a path (``path_following``) succeeds only when the last
+    state the monitor received is *goal reached* (core/path_supervisor.py): aborted, still
+    following, or no feedback at all is a failure, said with the distance and progress then.
+
+    :param scenario: the run's scenario.
+    :param data: the monitor's data (``ismc/path_progress``: (stamp, (distance, progress,
+        state)) rows).
+    :return: one line, or none.
+    """
+    from ismc_controller.core.path_supervisor import PathState   # noqa: PLC0415 - numpy
+    from ismc_controller.system import contract                  # noqa: PLC0415
+    if not scenario.path_following.enabled:
+        return []
+    progress = data.get(contract.PATH_PROGRESS) or []
+    if not progress:
+        return ['path: the controller published no path feedback (ismc/path_progress): '
+                'no reference_path reached it']
+    stamp, (distance, fraction, code) = progress[-1]
+    state = PathState(round(code))
+    if state is PathState.GOAL_REACHED:
+        return []
+    return [f'path: goal not reached (the last state, at t = {stamp * 1e-9:.3f} s: '
+            f'{state.label}, {distance:.3f} m from the goal, {fraction:.0%} along the path; '
+            "the controller's log and /diagnostics say why)"]

@@ -46,7 +46,7 @@ from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.launch import scheduling
 from ismc_controller.launch.environment import (private_context, require_discovery_range,
                                                 ros_environment)
-from ismc_controller.launch.outcome import RunOutcome, Timeline
+from ismc_controller.launch.outcome import path_failures, RunOutcome, Timeline
 from ismc_controller.launch.processes import (clock_cli_args, node_command, NODES, spawn_node,
                                               stop_processes, write_params_file)
 from ismc_controller.launch.recording import (merge_own_bags, recorder_command, run_context,
@@ -306,6 +306,7 @@ def summarise(scenario: Scenario, monitor, lockstep: bool, wall_run: float,
     except ValueError as exc:
         failures.append(f'no metrics: {exc}')
     samples = len({stamp for stamp, _ in data[contract.TRACKING_ERROR]})
+    failures += path_failures(scenario, data)
     if missing_commands:
         metrics['commands_missing_at_monitor'] = missing_commands
     if lockstep:
@@ -357,6 +358,8 @@ def make_monitor(scenario: Scenario, context, namespace: str, metrics_only: bool
     """
     from ismc_controller.ros.monitor_node import RunMonitor
     topics = RunMonitor.METRIC_TOPICS if metrics_only or not lockstep else RunMonitor.TOPICS
+    if scenario.path_following.enabled:   # the run's verdict on the goal (outcome.py)
+        topics = tuple(topics) + (contract.PATH_PROGRESS,)
     return RunMonitor(stamped_cmd_vel=scenario.controller_node.use_stamped_cmd_vel,
                       context=context, namespace=namespace, topics=topics,
                       best_effort=not lockstep)
