@@ -193,7 +193,8 @@ def circle_scenarios():
     on round the circle.
     """
     path = on_path(CIRCLE_FILE, load_scenario('paper_c'))
-    path = path.replace(plant={'duration': path.plant.duration - GOAL_TAIL})
+    path = path.replace(plant={'duration': path.plant.duration - GOAL_TAIL},
+                        path_following={'enabled': False})   # no goal in the window
     analytic = load_scenario('paper_c').replace(
         plant={'initial_x': 0.0, 'initial_y': 0.0, 'initial_theta': 0.0,
                'duration': path.plant.duration})

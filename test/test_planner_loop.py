@@ -34,6 +34,7 @@ import sys
 from ismc_controller.core.path_supervisor import PathState
 from ismc_controller.system.scenarios import dump_scenario, undisturbed_base
 import pytest
+from timing_retry import retry_once  # noqa: I100 (the suite's helper, test/timing_retry.py)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PLANNER = Path(__file__).resolve().parent / 'independent_planner.py'
@@ -68,18 +69,29 @@ def read_topic(bag: Path, topic: str):
 
 
 @pytest.mark.ros
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize('real_time', [False, True], ids=['lockstep', 'real_time'])
 def test_a_plan_from_a_planner_that_is_not_ours_is_tracked_to_its_goal(tmp_path, real_time):
     pytest.importorskip('rclpy')
+    if real_time:
+        # A stall of this 2-core machine breaks a real-time run, a regression every run
+        # (timing_retry.py): measured once in a loaded suite, the plant held a switching
+        # command of the controller through a 1.2-s stall of both and left the path.
+        retry_once(lambda directory: tracked_to_the_goal(directory, True), tmp_path,
+                   "a planner's path in real time")
+    else:
+        tracked_to_the_goal(tmp_path, False)
+
+
+def tracked_to_the_goal(directory: Path, real_time: bool) -> None:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     planner = subprocess.Popen([sys.executable, str(PLANNER),
                                 *(f'{x},{y}' for x, y in PLAN)], env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert planner.stdout.readline().strip() == 'planner ready'
-        out = tmp_path / 'run'
-        args = [str(scenario_file(tmp_path, real_time)), '--out', str(out)]
+        out = directory / 'run'
+        args = [str(scenario_file(directory, real_time)), '--out', str(out)]
         done = subprocess.run([sys.executable, '-m', 'ismc_controller.tools.run', *args,
                                *(['--real-time'] if real_time else [])],
                               env=env, cwd=REPO_ROOT, capture_output=True, text=True,

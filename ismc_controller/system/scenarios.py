@@ -60,9 +60,10 @@ diff_drive_limits        the small base asked for 0.3 m/s: the shaping scales th
 A user's path (``kind: path``, :mod:`ismc_controller.system.references`): :func:`on_path` puts a
 scenario on a path file — its disturbance, rates and gains kept, the plant placed at the
 path's first pose heading along it (:func:`place_on_path`: ``initial_x/y/theta`` from the
-timed path's t = 0), the run as long as the path's duration and :data:`GOAL_TAIL` more, and
-the controller's path supervision on (the goal and progress checkers, the feedback).  Without a scenario the base
-is :func:`undisturbed_base` (ISMC at 200 Hz, no disturbance) and the name ``path_<stem>``
+timed path's t = 0), the run as long as the path's duration and :data:`GOAL_TAIL` more,
+and the controller's path supervision on (the goal and progress checkers, the feedback).
+Without a scenario the base is :func:`undisturbed_base` (ISMC at 200 Hz, no disturbance) and
+the name ``path_<stem>``
 (``<scenario>_path_<stem>`` with one), so ``ismc_check`` judges it by the shipped spec of that
 name when there is one (``config/specs/path_warehouse.yaml``, ``path_slalom.yaml``) and by the
 invariants otherwise.  ``ismc_run [SCENARIO] --path FILE`` runs it.  (The path runs are not
@@ -79,9 +80,9 @@ from typing import Any, Dict, Mapping, Optional
 
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
-from ismc_controller.core.path_supervisor import PathFollowingParams
 from ismc_controller.core.parameters import (flatten, from_mapping, nest, ParameterError,
                                              to_ros_mapping)
+from ismc_controller.core.path_supervisor import PathFollowingParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.system.registry import NODES, owner, scenario_fields
 from sim_plant.disturbances import DisturbanceParams, paper_profile

@@ -49,9 +49,9 @@ from typing import Optional, Protocol
 from ismc_controller.core.control_law import ControlOutput, IsmcController, tracking_error
 from ismc_controller.core.geometry import yaw_round_trip
 from ismc_controller.core.latency import input_gain, integral_correction, predict_pose
+from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.path_supervisor import (PathPolyline, PathSupervisor,
                                                   reference_path_times)
-from ismc_controller.core.metrics import compute_metrics, position_error, window_for
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import ReferenceSample
 from ismc_controller.system.references import build_trajectory
