@@ -16,11 +16,11 @@
 Runs on a user's path (``kind: path``; system.references, system.scenarios, ``ismc_run --path``).
 
 Tiers: unit (the table, the file's resolution, the scenario placed on the path), the ROS-free
-simulation, the nodes over DDS in lock-step in one process, and ``ismc_run`` as a user starts
-it.  The yardstick is the paper's circle (45) given as the timed file
-``config/paths/paper_circle_timed.csv`` (one pose every 50 ms for one turn): its reference
-must reproduce the analytic one, and case (c) run on it must track as case (c) on the
-analytic circle from the same start.
+simulation, the batched one (path rows against the scalar loop), the nodes over DDS in
+lock-step in one process, and ``ismc_run`` as a user starts it.  The yardstick is the paper's
+circle (45) given as the timed file ``config/paths/paper_circle_timed.csv`` (one pose every 50
+ms for one turn): its reference must reproduce the analytic one, and case (c) run on it must
+track as case (c) on the analytic circle from the same start.
 """
 
 import json
@@ -34,8 +34,11 @@ from ismc_controller.core.parameters import from_mapping, ParameterError, specs
 from ismc_controller.core.path_input import PathError
 from ismc_controller.core.path_profile import PathTimingParams
 from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.system.batch import (columns_from_scenarios, complete_columns,
+                                          place_on_paths, PLACEMENT_COLUMNS, simulate_batch,
+                                          validate_columns)
 from ismc_controller.system.references import build_trajectory, resolve_path_file
-from ismc_controller.system.scenarios import load_scenario, on_path
+from ismc_controller.system.scenarios import load_scenario, on_path, place_on_path
 from ismc_controller.system.simulation import simulate
 import numpy as np
 import pytest
@@ -174,12 +177,76 @@ def test_ismc_run_places_a_parameters_file_of_kind_path_on_its_path(tmp_path):
     assert scenario.plant.duration == on_path('paths/slalom.csv').plant.duration
 
 
-def test_a_batch_refuses_a_path_row_and_says_why():
-    from ismc_controller.system.batch import columns_from_scenarios, validate_columns
-    columns = columns_from_scenarios([load_scenario('paper_b'), on_path(CIRCLE_FILE)])
-    problems = validate_columns(columns)
-    assert len(problems) == 1 and problems[0].startswith('row 1: trajectory.kind')
-    assert 'not batched yet' in problems[0]
+# --------------------------------------------------------------------------- the batch
+def smooth_base():
+    """Case (b) with a boundary layer: a smooth loop, so batch and scalar agree to 1e-9."""
+    return load_scenario('paper_b').replace(controller={'phi': 0.05})
+
+
+def test_a_batch_runs_path_rows_as_the_scalar_loop_runs_their_scenarios(tmp_path):
+    """
+    Path rows of a batch equal the scalar runs of their scenarios.
+
+    Two files, one of them under two speed limits, and an analytic row in one timing group;
+    a short route of the user's, placed and run to its end, in a group of its own.
+
+    Tolerance: each path row's reference is the scalar loop's own sample (the trajectory
+    built once by build_trajectory, sampled by its scalar sample(t)): equal to the bit.  The
+    law and the plant are the numpy forms of the scalar arithmetic, a few ulp apart in
+    sin/cos/atan2, and the loop is smooth (φ > 0), so the metrics agree to 1e-9 relative, as
+    test_batch holds the analytic rows to.
+    """
+    base = smooth_base()
+    short = {'duration': 0.6}
+    slalom = on_path('paths/slalom.csv', base).replace(plant=short)
+    route = tmp_path / 'route.csv'
+    route.write_text('x,y\n0,0\n0.3,0.15\n', encoding='utf-8')
+    scenarios = [slalom,
+                 slalom.replace(trajectory={'path_v_max': 0.3}),
+                 on_path('paths/warehouse.yaml', base).replace(plant=short),
+                 base.replace(plant=short),
+                 on_path(str(route), base.replace(trajectory={'path_a_max': 2.0}))]
+    assert scenarios[4].plant.duration < 1.0
+    result = simulate_batch(columns_from_scenarios(scenarios), record=True)
+    assert not result.failed.any()
+    for row, scenario in enumerate(scenarios):
+        scalar = simulate(scenario)
+        for key, value in scalar.metrics().items():
+            got = result.metrics[key][row]
+            if value is None:
+                assert np.isnan(got), (row, key)
+            else:
+                assert got == pytest.approx(value, rel=1e-9, abs=1e-12), (row, key)
+        [(group, column)] = [(g, list(g['rows']).index(row)) for g in result.series
+                             if row in g['rows']]
+        np.testing.assert_array_equal(group['qr'][:, column, :], scalar.qr)
+        np.testing.assert_array_equal(group['ur'][:, column, :], scalar.ur)
+
+
+def test_place_on_paths_places_a_row_as_place_on_path_places_its_scenario():
+    base = smooth_base()
+    on_slalom = base.replace(trajectory={'kind': 'path', 'path_file': 'paths/slalom.csv'})
+    columns = complete_columns(columns_from_scenarios([on_slalom, base]))
+    placed = place_on_paths(columns)
+    expected = columns_from_scenarios([place_on_path(on_slalom), base])
+    for column in PLACEMENT_COLUMNS:
+        np.testing.assert_array_equal(placed[column], expected[column].astype(float))
+    kept = place_on_paths(columns, keep=['plant.duration'])
+    assert kept['plant.duration'].tolist() == [base.plant.duration] * 2
+    assert kept['plant.initial_x'][0] == 0.0 and kept['plant.initial_x'][1] == 2.0
+
+
+def test_a_batch_refuses_a_path_it_cannot_build_naming_the_file_and_the_row():
+    nowhere = smooth_base().replace(trajectory={'kind': 'path',
+                                                'path_file': 'paths/nowhere.csv'})
+    with pytest.raises(ParameterError) as error:
+        simulate_batch(columns_from_scenarios([smooth_base(), nowhere]))
+    text = str(error.value)
+    assert 'row 1: trajectory.path_file: paths/nowhere.csv: no such path file' in text
+    problems = validate_columns(complete_columns(
+        {'trajectory.kind': np.array(['circle', 'path'], dtype=object)}))
+    assert problems == ['row 1: trajectory: path_file: a path trajectory needs its file '
+                        '(CSV or YAML)']
 
 
 def circle_scenarios():

@@ -18,11 +18,14 @@ The control law, the reference trajectories and the run metrics, vectorized over
 Every quantity of :mod:`ismc_controller.core.control_law` (eqs. (30), (32), (36), (43), (44),
 (14), (11), the filter, the limits and the integral under saturation),
 :mod:`~ismc_controller.core.trajectories` (the circle (45), figure-eight and line) and
-:mod:`~ismc_controller.core.metrics` becomes a numpy array of shape (N,): one call computes
-the step of N controllers with N parameter sets.  The arithmetic is the scalar code's,
-operation by operation and in the same order, so a batch of one gives the scalar results up to
-the last-bit differences between numpy's and the C library's sin/cos/atan2/hypot (a few ulp);
-the scalar path stays the reference and the tests hold the two together:
+:mod:`~ismc_controller.core.metrics` becomes a numpy array of shape (N,): one call computes the
+step of N controllers with N parameter sets.  (A ``path`` reference is not a formula of its
+parameters but a timed curve read from a file: the core leaves its rows to the caller,
+:mod:`ismc_controller.system.batch`, which samples each distinct path once per step.)  The
+arithmetic is the scalar code's, operation by operation and in the same order, so a batch of
+one gives the scalar results up to the last-bit differences between numpy's and the C library's
+sin/cos/atan2/hypot (a few ulp); the scalar path stays the reference and the tests hold the two
+together:
 
 * nominal law and ISMC with a boundary layer φ > 0: the loop is smooth, so those ulps stay
   ulps: series equal to 1e-9;
@@ -50,14 +53,18 @@ from ismc_controller.core.metrics import DEFAULT_THRESHOLD
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
-#: The trajectory kinds, by their code in a batch.
-TRAJECTORY_KINDS = ('circle', 'figure_eight', 'line')
+#: The trajectory kinds the core samples itself (:func:`sample_trajectories`).
+ANALYTIC_KINDS = ('circle', 'figure_eight', 'line')
+#: The trajectory kinds, by their code in a batch: the analytic ones, then ``path`` (a file's
+#: trajectory, read and timed outside the core; its rows are the caller's to fill).
+TRAJECTORY_KINDS = ANALYTIC_KINDS + ('path',)
 #: The controller modes, by their code in a batch.
 CONTROLLER_MODES = ('ismc', 'nominal')
 #: The controller parameters a batch needs, as arrays (``mode`` as codes of CONTROLLER_MODES).
 CONTROLLER_FIELDS = ('mode', 'kx', 'ky', 'k_theta', 'm1', 'm2', 'tau', 'phi', 'v_max',
                      'w_max', 'a_max', 'alpha_max', 'theta_e_tan_limit')
-#: The trajectory parameters a batch needs (``kind`` as codes of TRAJECTORY_KINDS).
+#: The trajectory parameters :func:`sample_trajectories` needs (``kind`` as codes of
+#: TRAJECTORY_KINDS).
 TRAJECTORY_FIELDS = ('kind', 'radius', 'angular_frequency', 'amplitude', 'speed', 'heading')
 
 
@@ -99,12 +106,13 @@ def sample_trajectories(t: float, params: Mapping[str, np.ndarray]
 
     :param t: time since the start [s], the same for all.
     :param params: arrays of :data:`TRAJECTORY_FIELDS` (``kind`` as codes).
-    :return: (xr, yr, θr, vr, wr), each (N,); θr continuous.
+    :return: (xr, yr, θr, vr, wr), each (N,); θr continuous; 0 in the rows of kind ``path``
+        (their trajectories are objects the caller samples: ``system.batch``).
     """
     kind = params['kind']
     n = kind.shape[0]
     out = [np.zeros(n) for _ in range(5)]
-    for code, name in enumerate(TRAJECTORY_KINDS):
+    for code, name in enumerate(ANALYTIC_KINDS):
         rows = kind == code
         if not rows.any():
             continue

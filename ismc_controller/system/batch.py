@@ -19,7 +19,8 @@ A batch is a **parameter table**: one column per simulated parameter, named
 ``<table>.<field>`` after the :class:`~ismc_controller.system.scenarios.Scenario` tables
 (:data:`SIMULATED_TABLES`: ``controller.m1``, ``plant.odom_rate``,
 ``disturbance.p1_sine_amplitude``, ``trajectory.radius`` …), each an array of shape (N,)
-(strings for ``controller.mode``, ``disturbance.mode``, ``trajectory.kind``).
+(strings for ``controller.mode``, ``disturbance.mode``, ``trajectory.kind`` and
+``trajectory.path_file``).
 :func:`simulate_batch` runs them all and returns every metric of
 :mod:`ismc_controller.core.metrics` as an (N,) array.
 
@@ -38,9 +39,43 @@ equal the scalar ones to 1e-9 with the nominal law and with ISMC with φ > 0; wi
 metrics agree (RMS within 5 %).  A scenario whose state or law stops being finite is reported
 in ``failed`` with NaN metrics (the scalar loop raises instead).
 
+Paths
+-----
+A row of ``trajectory.kind: path`` follows the file ``trajectory.path_file`` timed under its
+``trajectory.path_*`` limits.  The trajectory of each distinct (file, limits) combination of
+the table is built once (:func:`path_references`), by the builder the scalar loop calls
+(:func:`~ismc_controller.system.references.build_trajectory`), and sampled once per step by
+its own scalar ``sample(t)``; that sample, and its heading through the scalar quaternion
+round trip, is written into the rows that follow it.  So a path row sees, bit for bit, the
+reference the scalar loop sees (the analytic rows are untouched, sampled as before).  No
+vectorised sampler is needed: the rows of a timing group share t, so a path costs one sample
+per step (6–17 µs, :mod:`~ismc_controller.core.path_timing`) whatever the number of its rows;
+the cost grows with the number of distinct paths in a group, not with N.
+
+``trajectory.path_file`` is a string column but not a coded one: the codes of
+:data:`CODED_COLUMNS` are a fixed vocabulary the core computes with (``np.where`` on a mode
+code), while file names are an open set the core never sees — the core gets the kind code
+``path`` and the caller fills those rows (:func:`~ismc_controller.core.batch.
+sample_trajectories`).  The name stays a string in the table (and in a sweep's Parquet file),
+so a row replays as its scenario (:func:`scenario_from_row`) without a code book.
+
+A path that cannot be built (file not found, unreadable, not timeable) is refused before the
+run, naming the file and the rows (:class:`~ismc_controller.core.parameters.ParameterError`),
+as the scalar loop raises on it.
+
+Where a path run starts: :func:`simulate_batch` simulates the table as given, as
+:func:`~ismc_controller.system.simulation.simulate` simulates its scenario;
+:func:`place_on_paths` is the table's :func:`~ismc_controller.system.scenarios.place_on_path`
+(the plant at the path's first pose heading along it, the run as long as the path), which a
+sweep applies to its path rows as ``ismc_run`` does to a parameters file of kind path.  A
+path row's duration is then its path's, so rows of different speed limits fall into
+different timing groups: a grid of a few limits keeps the groups few; a random limit makes a
+group per row (correct, but no faster than the scalar loop).
+
 Memory: O(N) for the state and the metrics; the series only with ``record=True`` (tests).
 
-ROS-free core: numpy and the standard library.
+ROS-free: numpy, the standard library and the core (PyYAML through the path files' reader,
+as :mod:`~ismc_controller.system.simulation`).
 """
 
 from __future__ import annotations
@@ -52,8 +87,11 @@ from ismc_controller.core import batch as core_batch
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.metrics import METRIC_KEYS, window_for
 from ismc_controller.core.parameters import ParameterError, specs
+from ismc_controller.core.parameters import validate as validate_table
+from ismc_controller.core.path_input import PathError
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
-from ismc_controller.core.trajectories import Trajectory, TrajectoryParams
+from ismc_controller.core.trajectories import ReferenceSample, Trajectory, TrajectoryParams
+from ismc_controller.system.references import build_trajectory
 from ismc_controller.system.scenarios import Scenario
 from ismc_controller.system.simulation import measured_reference
 import numpy as np
@@ -69,6 +107,12 @@ CODED_COLUMNS = {'controller.mode': core_batch.CONTROLLER_MODES,
                  'disturbance.mode': DISTURBANCE_MODES,
                  'trajectory.kind': core_batch.TRAJECTORY_KINDS}
 TIMING_COLUMNS = ('plant.odom_rate', 'plant.duration', 'plant.integration_step')
+#: What a path's trajectory depends on: its file and its timing limits (``path_*``).
+PATH_COLUMNS = tuple(f'trajectory.{s.name}' for s in specs(TrajectoryParams)
+                     if s.name.startswith('path_'))
+#: The plant columns :func:`place_on_paths` sets: where a path run starts, and how long.
+PLACEMENT_COLUMNS = ('plant.initial_x', 'plant.initial_y', 'plant.initial_theta',
+                     'plant.duration')
 
 
 def parameter_columns() -> Dict[str, Any]:
@@ -79,9 +123,7 @@ def parameter_columns() -> Dict[str, Any]:
         table and declaration order.
     """
     return {f'{table}.{s.name}': s for table, cls in SIMULATED_TABLES.items()
-            for s in specs(cls)
-            # a batch samples the analytic kinds only (a path file is not batched yet)
-            if table != 'trajectory' or s.name in core_batch.TRAJECTORY_FIELDS}
+            for s in specs(cls)}
 
 
 def columns_from_scenarios(scenarios: Sequence[Scenario]) -> Dict[str, np.ndarray]:
@@ -173,11 +215,11 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     for column, field_spec in parameter_columns().items():
         values = columns[column]
         if field_spec.value_type is str:
-            allowed = CODED_COLUMNS.get(column, field_spec.choices) or ()
+            allowed = CODED_COLUMNS.get(column, field_spec.choices)
+            if allowed is None:
+                continue        # free text (a file name): checked where it is used
             bad = ~np.isin(values.astype(str), list(allowed))
             why = f'not one of {", ".join(map(repr, allowed))}'
-            if column == 'trajectory.kind':
-                why += ' (a path file is not batched yet: simulate it one by one)'
         else:
             values = values.astype(float)
             bad = ~np.isfinite(values)
@@ -200,7 +242,105 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     if np.any(columns['plant.duration'].astype(float) <= 0.0):
         row = int(np.nonzero(columns['plant.duration'].astype(float) <= 0.0)[0][0])
         problems.append(f'row {row}: plant.duration: a simulation needs a duration > 0')
+    if not problems:
+        # the cross-field checks of a path table, as the scalar table makes them (once a
+        # field is out of its bounds they are not made, as in validate())
+        for key, rows in _path_groups(columns).items():
+            for message in validate_table(_path_params(key)):
+                problems.append(f'{_rows_text(rows)}: trajectory: {message}')
     return problems[:limit]
+
+
+def _path_groups(columns: Mapping[str, np.ndarray]) -> Dict[Tuple[Any, ...], List[int]]:
+    """Return the rows of kind path by their (path_file, limits), in order of first row."""
+    groups: Dict[Tuple[Any, ...], List[int]] = {}
+    kind = columns['trajectory.kind'].astype(str)
+    for row in np.nonzero(kind == 'path')[0].tolist():
+        key = tuple(str(columns[c][row]) if c == 'trajectory.path_file'
+                    else float(columns[c][row]) for c in PATH_COLUMNS)
+        groups.setdefault(key, []).append(row)
+    return groups
+
+
+def _path_params(key: Tuple[Any, ...]) -> TrajectoryParams:
+    """Return the trajectory table of a path key (the analytic fields at their defaults)."""
+    fields = {column.split('.', 1)[1]: value for column, value in zip(PATH_COLUMNS, key)}
+    return TrajectoryParams(kind='path', **fields)
+
+
+def _rows_text(rows: Sequence[int], shown: int = 5) -> str:
+    listed = ', '.join(str(r) for r in rows[:shown])
+    more = f' … ({len(rows)} rows)' if len(rows) > shown else ''
+    return f'row {listed}' if len(rows) == 1 else f'rows {listed}{more}'
+
+
+@dataclasses.dataclass(frozen=True)
+class PathReferences:
+    """
+    The distinct path trajectories of a table, each built once (module docstring, Paths).
+
+    :ivar trajectories: one per distinct (``path_file``, ``path_*`` limits), by
+        :func:`~ismc_controller.system.references.build_trajectory`.
+    :ivar index: (N,) int: the trajectory each row follows, −1 for an analytic row.
+    """
+
+    trajectories: Tuple[Trajectory, ...]
+    index: np.ndarray
+
+
+def path_references(columns: Mapping[str, np.ndarray]) -> PathReferences:
+    """
+    Build the trajectory of every distinct path of a complete, validated table.
+
+    :param columns: the table (:func:`complete_columns`).
+    :return: the trajectories and which row follows which.
+    :raises ParameterError: a path that cannot be built: its file not found, unreadable or
+        malformed, or not timeable — one message per path, naming its rows and the file.
+    """
+    index = np.full(len(columns['trajectory.kind']), -1, dtype=np.int64)
+    trajectories: List[Trajectory] = []
+    problems: List[str] = []
+    for key, rows in _path_groups(columns).items():
+        try:
+            trajectory = build_trajectory(_path_params(key))
+        except PathError as error:
+            problems.append(f'{_rows_text(rows)}: trajectory.path_file: {error}')
+            continue
+        index[rows] = len(trajectories)
+        trajectories.append(trajectory)
+    if problems:
+        raise ParameterError(problems, 'parameter table')
+    return PathReferences(tuple(trajectories), index)
+
+
+def place_on_paths(columns: Mapping[str, np.ndarray], keep: Sequence[str] = ()
+                   ) -> Dict[str, np.ndarray]:
+    """
+    Start every path row where its path starts, and run it for the path's duration.
+
+    The table's :func:`~ismc_controller.system.scenarios.place_on_path`, with the same
+    values: the plant at the reference at t = 0 (the first pose, heading along the path) and
+    the duration of the timed path.  Analytic rows are left as they are.
+
+    :param columns: a complete table (:func:`complete_columns`).
+    :param keep: columns of :data:`PLACEMENT_COLUMNS` not to change (what a sweep sets or
+        ranges itself, as ``ismc_run``'s ``--duration`` overrides the placement).
+    :return: a new table, the path rows placed.
+    :raises ParameterError: see :func:`path_references`.
+    """
+    references = path_references(columns)
+    out = dict(columns)
+    changed = [c for c in PLACEMENT_COLUMNS if c not in keep]
+    for column in changed:
+        out[column] = np.array(columns[column], dtype=float)
+    for number, trajectory in enumerate(references.trajectories):
+        rows = references.index == number
+        start = trajectory.sample(0.0)
+        placed = dict(zip(PLACEMENT_COLUMNS, (start.x, start.y, start.theta,
+                                              trajectory.path.duration)))
+        for column in changed:
+            out[column][rows] = placed[column]
+    return out
 
 
 @dataclasses.dataclass
@@ -220,13 +360,17 @@ class BatchResult:
 
 
 def _table(columns: Mapping[str, np.ndarray], table: str, rows: np.ndarray) -> Dict[str, Any]:
+    """Return a table's columns for the core: codes, floats, ints (free text stays out)."""
     out = {}
     prefix = table + '.'
+    known = parameter_columns()
     for column, values in columns.items():
         if column.startswith(prefix):
             field = column[len(prefix):]
-            picked = values[rows]
             coded = CODED_COLUMNS.get(column)
+            if coded is None and known[column].value_type is str:
+                continue        # a file name: the core sees its trajectory (path_references)
+            picked = values[rows]
             if coded is not None:
                 picked = np.array([coded.index(v) for v in picked.tolist()], dtype=np.int64)
             else:
@@ -249,13 +393,15 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
     :param base: the scenario missing columns come from.
     :param validate: check every row first (:func:`validate_columns`).
     :return: the metrics of every row.
-    :raises ParameterError: on a bad table (every reason, up to 10, with its row).
+    :raises ParameterError: on a bad table (every reason, up to 10, with its row), or a path
+        that cannot be built (:func:`path_references`).
     """
     table = complete_columns(columns, base=base)
     if validate:
         problems = validate_columns(table)
         if problems:
             raise ParameterError(problems, 'parameter table')
+    references = path_references(table)
     n = len(table['controller.kx'])
     metrics = {key: np.full(n, np.nan) for key in METRIC_KEYS}
     metrics['samples'] = np.zeros(n, dtype=np.int64)
@@ -265,7 +411,11 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
     keys, group_of = np.unique(timing, axis=0, return_inverse=True)
     for g, key in enumerate(keys):
         rows = np.nonzero(group_of.reshape(-1) == g)[0]
-        result = _simulate_group(table, rows, tuple(float(v) for v in key), window, record)
+        local = references.index[rows]
+        paths = [(references.trajectories[number], np.nonzero(local == number)[0])
+                 for number in np.unique(local[local >= 0]).tolist()]
+        result = _simulate_group(table, rows, tuple(float(v) for v in key), window, record,
+                                 paths)
         for name, values in result['metrics'].items():
             metrics[name][rows] = values
         failed[rows] = result['failed']
@@ -277,18 +427,41 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
     return BatchResult(metrics=metrics, failed=failed, series=series)
 
 
-def _uniform_trajectory(trajectory: Mapping[str, np.ndarray]) -> Optional[Trajectory]:
+#: A group's paths: each trajectory with the group-local rows that follow it.
+GroupPaths = Sequence[Tuple[Trajectory, np.ndarray]]
+
+
+def _uniform_trajectory(trajectory: Mapping[str, np.ndarray], paths: GroupPaths, n: int
+                        ) -> Optional[Trajectory]:
     """Return the scalar trajectory when every row has the same one, else None."""
-    if not all(np.all(v == v[0]) for v in trajectory.values()):
+    if paths:
+        return paths[0][0] if len(paths) == 1 and paths[0][1].size == n else None
+    analytic = {field: trajectory[field] for field in core_batch.TRAJECTORY_FIELDS}
+    if not all(np.all(v == v[0]) for v in analytic.values()):
         return None
-    values = {field: v[0].item() for field, v in trajectory.items()}
+    values = {field: v[0].item() for field, v in analytic.items()}
     values['kind'] = core_batch.TRAJECTORY_KINDS[int(values['kind'])]
     return Trajectory(TrajectoryParams(**values))
 
 
+def _sample_references(t: float, trajectory: Mapping[str, np.ndarray], paths: GroupPaths
+                       ) -> Tuple[Tuple[np.ndarray, ...], Tuple[np.ndarray, ...]]:
+    """Return the references (θr continuous) and what the law receives, of a mixed group."""
+    reference = core_batch.sample_trajectories(t, trajectory)
+    measured = reference[:2] + (core_batch.yaw_round_trip(reference[2]),) + reference[3:]
+    for path, where in paths:
+        # the scalar loop's own floats (module docstring, Paths)
+        sample: ReferenceSample = path.sample(t)
+        for column, value in zip(reference, sample):
+            column[where] = value
+        measured[2][where] = measured_reference(sample).theta
+    return reference, measured
+
+
 def _simulate_group(table: Mapping[str, np.ndarray], rows: np.ndarray,
                     timing: Tuple[float, float, float],
-                    window: Optional[Tuple[float, float]], record: bool) -> Dict[str, Any]:
+                    window: Optional[Tuple[float, float]], record: bool,
+                    paths: GroupPaths = ()) -> Dict[str, Any]:
     rate, duration, max_step = timing
     period_ns = period_nanoseconds(rate)
     steps = step_count(duration, period_ns)
@@ -298,7 +471,7 @@ def _simulate_group(table: Mapping[str, np.ndarray], rows: np.ndarray,
     law = core_batch.BatchController(_table(table, 'controller', rows))
     disturbance = BatchDisturbance(_table(table, 'disturbance', rows))
     trajectory = _table(table, 'trajectory', rows)
-    scalar_trajectory = _uniform_trajectory(trajectory)
+    scalar_trajectory = _uniform_trajectory(trajectory, paths, n)
     plant = _table(table, 'plant', rows)
     state = (plant['initial_x'].copy(), plant['initial_y'].copy(),
              plant['initial_theta'].copy())
@@ -319,9 +492,7 @@ def _simulate_group(table: Mapping[str, np.ndarray], rows: np.ndarray,
                 reference = tuple(np.array([value]) for value in sample)
                 measured = tuple(np.array([value]) for value in seen)
             else:
-                reference = core_batch.sample_trajectories(t, trajectory)
-                measured = reference[:2] + (core_batch.yaw_round_trip(reference[2]),) \
-                    + reference[3:]
+                reference, measured = _sample_references(t, trajectory, paths)
             out = law.step(state[0], state[1], core_batch.yaw_round_trip(state[2]), measured,
                            period if k else 0.0)
             failed |= law.failed
