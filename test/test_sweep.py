@@ -29,7 +29,9 @@ from ismc_controller.sweep import engine as sweep
 from ismc_controller.sweep.spec import (load_sweep_spec, parse_sweep_spec, scenario_columns,
                                         sweep_directories, SweepSpecError)
 from ismc_controller.system.batch import scenario_from_row
+from ismc_controller.system.scenarios import on_path
 from ismc_controller.system.simulation import simulate
+from ismc_controller.tools import run as run_tool
 from ismc_controller.tools import sweep as sweep_tool
 import numpy as np
 import pytest
@@ -241,6 +243,38 @@ def test_monte_carlo_paper_against_the_paper_case_spec(tmp_path):
     scenario = scenario_from_row(rows[3], base=spec.base)
     assert rows[3]['rms_position_error'] == pytest.approx(
         simulate(scenario).metrics()['rms_position_error'], rel=0.05)
+
+
+def test_path_speed_rows_start_on_the_slalom_and_equal_the_scalar_runs(tmp_path, monkeypatch):
+    """
+    The shipped ``path_speed``, two speeds and 1 s: its rows are placed on the path.
+
+    The spec sets the duration here, so that is kept; the start pose is not set, so every row
+    starts on the slalom's first pose heading along it (place_on_path).  φ = 0.05: a smooth
+    loop, so a row equals the scalar run of its scenario to 1e-9 (test_batch's tolerance).
+    """
+    spec = _shipped('path_speed', set={'trajectory.kind': 'path',
+                                       'trajectory.path_file': 'paths/slalom.csv',
+                                       'plant.duration': 1.0, 'controller.phi': 0.05},
+                    axes={'trajectory.path.v_max': {'values': [0.3, 0.8]},
+                          'disturbance.p1.sine_amplitude': {'values': [2.0]}})
+    sweep.run_sweep(spec, tmp_path, scheduler='synchronous', plots=False, progress=False)
+    rows = _table(tmp_path).to_pylist()
+    start = on_path('paths/slalom.csv').plant
+    for row in rows:
+        assert (row['plant.initial_x'], row['plant.initial_y'], row['plant.initial_theta'],
+                row['plant.duration']) == (start.initial_x, start.initial_y,
+                                           start.initial_theta, 1.0)
+        metrics = simulate(scenario_from_row(row, base=spec.base)).metrics(
+            window=tuple(spec.check.window))        # the whole path: [0, 100] s
+        for key in ('rms_position_error', 'max_abs_s1', 'max_abs_s2'):
+            assert row[key] == pytest.approx(metrics[key], rel=1e-9, abs=1e-12), key
+    assert rows[0]['rms_position_error'] != rows[1]['rms_position_error']
+    # a replay keeps the row's duration (ismc_run would run the whole path)
+    started = []
+    monkeypatch.setattr(run_tool, 'main', lambda argv: started.append(argv) or 0)
+    sweep_tool.replay(tmp_path, 1)
+    assert started[0][started[0].index('--duration') + 1] == '1.0'
 
 
 def test_a_chunk_stays_within_its_memory_budget():

@@ -20,6 +20,9 @@ scenarios into **chunks** of contiguous indices, and each chunk is one task: the
 closed loop (:func:`ismc_controller.system.batch.simulate_batch`) over the chunk's
 scenarios, then the verdict of every row against the spec's ``check`` (the rules of
 ``ismc_check``, :func:`ismc_controller.bag.check.rules.evaluate`, on the row's metrics).
+A row of ``trajectory.kind: path`` is first placed on its path
+(:func:`~ismc_controller.system.batch.place_on_paths`: its first pose, its duration) unless
+the spec sets or ranges those columns itself, as ``ismc_run`` places a path scenario.
 
 The engine is `Dask <https://docs.dask.org>`_ (``dask.distributed``):
 
@@ -63,8 +66,8 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 from ismc_controller.bag.check import rules
 from ismc_controller.core.metrics import DEFAULT_WINDOW, METRIC_KEYS
 from ismc_controller.sweep.spec import column_name, scenario_columns, SweepSpec, SweepSpecError
-from ismc_controller.system.batch import (complete_columns, parameter_columns, scenario_from_row,
-                                          simulate_batch)
+from ismc_controller.system.batch import (complete_columns, parameter_columns, place_on_paths,
+                                          scenario_from_row, simulate_batch)
 from ismc_controller.system.scenarios import dump_scenario, load_scenario
 import numpy as np
 
@@ -141,6 +144,8 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> Dict[str, np.ndarray]:
     given = scenario_columns(spec, start, stop)
     identity = {key: given.pop(key) for key in IDENTITY_COLUMNS}
     table = complete_columns(given, n=stop - start, base=spec.base)
+    # a path row starts on its path and lasts as long, unless the spec says otherwise
+    table = place_on_paths(table, keep=given)
     result = simulate_batch(table, window=_window(spec))
     verdicts, reasons = row_verdicts(spec, table, result.metrics, result.failed)
     out: Dict[str, np.ndarray] = dict(identity)

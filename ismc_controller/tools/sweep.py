@@ -46,6 +46,9 @@ def replay(out: Path, index: int, run_out: Optional[Path] = None,
     run_out.mkdir(parents=True, exist_ok=True)
     path = run_out / 'scenario.yaml'
     dump_scenario(scenario, path)
+    if scenario.trajectory.kind == 'path':
+        # ismc_run places a path scenario on its path; the row's duration may be the spec's
+        extra = ['--duration', repr(scenario.plant.duration), *extra]
     status = run_tool.main([str(path), '--out', str(run_out), *extra])
     metrics_file = run_out / 'metrics.json'
     if not metrics_file.is_file():
@@ -98,7 +101,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         'fail their spec are results, not errors); 2 a bad spec, option or replay row; '
         '130 interrupted (the same command resumes).')
     parser.add_argument('spec', nargs='?', help='a sweep spec file, or a shipped one by name '
-                        '(matched_boundary, rate_and_filter, monte_carlo_paper)')
+                        '(matched_boundary, rate_and_filter, monte_carlo_paper, '
+                        'path_speed)')
     parser.add_argument('--out', type=Path, help='output directory (default runs/sweeps/<name>)')
     parser.add_argument('--scheduler', help='tcp://HOST:PORT of a Dask scheduler, or '
                         '"synchronous" (no Dask); default: a LocalCluster on this machine')
