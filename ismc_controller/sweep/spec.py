@@ -29,6 +29,8 @@ A spec is a YAML file::
       disturbance.p1.sine_amplitude: {values: [0, 1, 2]}
       plant.initial_theta: {uniform: [-0.5, 0.5]}      # also normal: [mean, std],
                                                        # log-uniform: [low, high]
+      trajectory.path.v_max: {values: [0.3, 0.8]}      # a path's limit (with set:
+                                                       # trajectory.kind: path, path_file)
     parts:                            # optional, instead of axes: several grids in one table
       - {name: p1, set: {...}, axes: {...}}            # (the column ``part`` tells them apart)
     check:                            # the verdict of each row: an ismc_check spec, by name
@@ -40,7 +42,8 @@ A spec is a YAML file::
            lines: [{label: 'M = A', slope: 1.0}]}
 
 Columns are ``<table>.<field>`` of the simulated scenario tables (``controller``, ``plant``,
-``disturbance``, ``trajectory``; :func:`~ismc_controller.system.batch.parameter_columns`), or
+``disturbance``, ``trajectory``, the path's file and limits included;
+:func:`~ismc_controller.system.batch.parameter_columns`), or
 the ROS form ``disturbance.p1.sine_amplitude``, or one of the :data:`ALIASES`
 (``control_rate``, ``mode``, ``initial_x`` …).  Grid axes span a Cartesian product (first
 axis slowest); random axes are drawn per scenario.
