@@ -243,6 +243,8 @@ def test_a_batch_refuses_a_path_it_cannot_build_naming_the_file_and_the_row():
         simulate_batch(columns_from_scenarios([smooth_base(), nowhere]))
     text = str(error.value)
     assert 'row 1: trajectory.path_file: paths/nowhere.csv: no such path file' in text
+    with pytest.raises(ParameterError, match='row 1: trajectory.path_file: paths/nowhere'):
+        place_on_paths(complete_columns(columns_from_scenarios([smooth_base(), nowhere])))
     problems = validate_columns(complete_columns(
         {'trajectory.kind': np.array(['circle', 'path'], dtype=object)}))
     assert problems == ['row 1: trajectory: path_file: a path trajectory needs its file '

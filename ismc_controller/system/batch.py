@@ -66,7 +66,8 @@ as the scalar loop raises on it.
 Where a path run starts: :func:`simulate_batch` simulates the table as given, as
 :func:`~ismc_controller.system.simulation.simulate` simulates its scenario;
 :func:`place_on_paths` is the table's :func:`~ismc_controller.system.scenarios.place_on_path`
-(the plant at the path's first pose heading along it, the run as long as the path), which a
+(the plant at the path's first pose heading along it, the run as long as the path), taking
+its values from that function itself (one source for where a path run starts), which a
 sweep applies to its path rows as ``ismc_run`` does to a parameters file of kind path.  A
 path row's duration is then its path's, so rows of different speed limits fall into
 different timing groups: a grid of a few limits keeps the groups few; a random limit makes a
@@ -92,7 +93,7 @@ from ismc_controller.core.path_input import PathError
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
 from ismc_controller.core.trajectories import ReferenceSample, Trajectory, TrajectoryParams
 from ismc_controller.system.references import build_trajectory
-from ismc_controller.system.scenarios import Scenario
+from ismc_controller.system.scenarios import place_on_path, Scenario
 from ismc_controller.system.simulation import measured_reference
 import numpy as np
 from sim_plant.batch import BatchDisturbance, DISTURBANCE_MODES, integrate_batch
@@ -274,6 +275,10 @@ def _rows_text(rows: Sequence[int], shown: int = 5) -> str:
     return f'row {listed}' if len(rows) == 1 else f'rows {listed}{more}'
 
 
+def _path_problem(rows: Sequence[int], error: PathError) -> str:
+    return f'{_rows_text(rows)}: trajectory.path_file: {error}'
+
+
 @dataclasses.dataclass(frozen=True)
 class PathReferences:
     """
@@ -304,7 +309,7 @@ def path_references(columns: Mapping[str, np.ndarray]) -> PathReferences:
         try:
             trajectory = build_trajectory(_path_params(key))
         except PathError as error:
-            problems.append(f'{_rows_text(rows)}: trajectory.path_file: {error}')
+            problems.append(_path_problem(rows, error))
             continue
         index[rows] = len(trajectories)
         trajectories.append(trajectory)
@@ -316,30 +321,35 @@ def path_references(columns: Mapping[str, np.ndarray]) -> PathReferences:
 def place_on_paths(columns: Mapping[str, np.ndarray], keep: Sequence[str] = ()
                    ) -> Dict[str, np.ndarray]:
     """
-    Start every path row where its path starts, and run it for the path's duration.
+    Start every path row where its path starts, and run it for as long as a path run lasts.
 
-    The table's :func:`~ismc_controller.system.scenarios.place_on_path`, with the same
-    values: the plant at the reference at t = 0 (the first pose, heading along the path) and
-    the duration of the timed path.  Analytic rows are left as they are.
+    The table's :func:`~ismc_controller.system.scenarios.place_on_path`: the values are
+    that function's own, applied to a scenario on the row's path (the plant at the reference
+    at t = 0 — the first pose, heading along the path — and the run's duration), so what a
+    scalar path run is given, a batched row is given too.  Analytic rows are left as they are.
 
     :param columns: a complete table (:func:`complete_columns`).
     :param keep: columns of :data:`PLACEMENT_COLUMNS` not to change (what a sweep sets or
         ranges itself, as ``ismc_run``'s ``--duration`` overrides the placement).
     :return: a new table, the path rows placed.
-    :raises ParameterError: see :func:`path_references`.
+    :raises ParameterError: a path that cannot be built, naming its file and rows (as
+        :func:`path_references`).
     """
-    references = path_references(columns)
     out = dict(columns)
     changed = [c for c in PLACEMENT_COLUMNS if c not in keep]
     for column in changed:
         out[column] = np.array(columns[column], dtype=float)
-    for number, trajectory in enumerate(references.trajectories):
-        rows = references.index == number
-        start = trajectory.sample(0.0)
-        placed = dict(zip(PLACEMENT_COLUMNS, (start.x, start.y, start.theta,
-                                              trajectory.path.duration)))
+    problems: List[str] = []
+    for key, rows in _path_groups(columns).items():
+        try:
+            plant = place_on_path(Scenario(trajectory=_path_params(key))).plant
+        except PathError as error:
+            problems.append(_path_problem(rows, error))
+            continue
         for column in changed:
-            out[column][rows] = placed[column]
+            out[column][rows] = getattr(plant, column.split('.', 1)[1])
+    if problems:
+        raise ParameterError(problems, 'parameter table')
     return out
 
 
