@@ -27,16 +27,19 @@ cannot be used.  From the API: ``check_bag(path, spec).verdict``.
 
 The modules, in the order a check runs them:
 
-=========================================  ===================================================
-:mod:`~ismc_controller.bag.check.spec`     the spec file: bounds, invariant settings, defaults
-:mod:`~ismc_controller.bag.check.extract`  one pass over the bag: the recording, the run's
-                                           context, its metrics and figures
-:mod:`~ismc_controller.bag.check.rules`    the bounds and invariants, each a function
-                                           returning its check, and the verdict
-:mod:`~ismc_controller.bag.check.report`   :func:`check_bag`: the report assembled from
-                                           them, as JSON or text
-:mod:`~ismc_controller.bag.check.cli`      the ``ismc_check`` command (:func:`main`)
-=========================================  ===================================================
+==============================================  =================================================
+:mod:`~ismc_controller.bag.check.spec`          the spec file: bounds, invariant settings, defaults
+:mod:`~ismc_controller.bag.check.extract`       one pass over the bag: the recording, the run's
+                                                context, its series and metrics
+:mod:`~ismc_controller.bag.check.figures`       the bag figures: topics, steps, wheels
+:mod:`~ismc_controller.bag.check.rules`         the bounds and invariants, each a function
+                                                returning its check, and the verdict
+:mod:`~ismc_controller.bag.check.path_rules`    a path run's figures (cross-track and heading
+                                                error, the goal, the limits) and its rules
+:mod:`~ismc_controller.bag.check.report`        :func:`check_bag`: the report assembled from
+                                                them, as JSON or text
+:mod:`~ismc_controller.bag.check.cli`           the ``ismc_check`` command (:func:`main`)
+==============================================  =================================================
 
 Topic names and types and the ``ismc_run`` record are those of the run contract
 (:mod:`ismc_controller.system.contract`).
@@ -46,9 +49,10 @@ matplotlib is imported only by ``--plots`` (:mod:`ismc_controller.bag.plots`).
 """
 
 from ismc_controller.bag.check.cli import main
-from ismc_controller.bag.check.extract import (ANCHOR_TOPIC, GAP_FACTOR, read, Recording,
-                                               REQUIRED_TOPICS, REQUIRED_TYPES, RUN_METADATA,
-                                               RUN_TOPICS, RunContext, RunSeries)
+from ismc_controller.bag.check.extract import (ANCHOR_TOPIC, read, Recording, REQUIRED_TOPICS,
+                                               REQUIRED_TYPES, RUN_METADATA, RUN_TOPICS,
+                                               RunContext, RunSeries)
+from ismc_controller.bag.check.figures import GAP_FACTOR
 from ismc_controller.bag.check.report import (check_bag, CheckReport, default_repaired_path,
                                               recover_and_check)
 from ismc_controller.bag.check.rules import Check, Evidence, LIMIT_TOLERANCE

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Reading a bag into a recording, and the figures of the run measured from it.
+Reading a bag into a recording, and the run's series and metrics measured from it.
 
 One pass over the bag (:func:`read`) collects what the check needs: the run's topics (the
 names of :mod:`ismc_controller.system.contract`; relative names resolve in the run's
@@ -35,22 +35,12 @@ What is then computed from the recorded topics:
   recording ends between a sample and its command (a recovered bag), the samples without a
   command are left out and counted (``samples_without_command``)
   (:func:`measure_series`);
-* message count and rate of every topic (rate = (n − 1) / log-time span [Hz])
-  (:func:`topic_statistics`);
-* lock-step completeness: expected samples N + 1 (N = duration·control_rate, from the
-  ``parameters`` of the bag's ``ismc_run`` metadata record, as
-  :func:`ismc_controller.tools.run.expected_samples`) against the samples present
-  (``missed_steps``), and gaps in the ``odom`` stamps (a step of more than 1.5 periods)
-  (:func:`step_figures`);
-* stamp monotonicity of every stamped topic of the run (header stamp; ``/clock``'s clock);
-* NaN/Inf count over every decoded floating-point field of the run's topics;
-* with the wheel layer (``ground_truth`` and ``joint_states`` in the bag,
-  :func:`wheel_figures`): the largest wheel speed |ωi| and acceleration |Δωi|/Δt from
-  ``joint_states``, the fraction of samples with a wheel at its speed limit or accelerating at
-  its acceleration limit (the limits from the ``wheels.`` parameters; a scaled command puts a
-  wheel exactly on a limit, a command the motor clips too), the odometry drift
-  ‖odom − ground_truth‖ (end and max, matched by stamp) and the position error of the true
-  pose against the reference (RMS and max over the window, final), matched by stamp.
+* the bag-level figures (topics, steps, wheels) are in :mod:`ismc_controller.bag.check.figures`,
+  a path run's (cross-track error, goal, limits) in :mod:`ismc_controller.bag.check.path_rules`;
+  this module collects what they read: per-topic counts and log times, the stamps of every
+  stamped run topic (header stamp; ``/clock``'s clock), the NaN/Inf count over every decoded
+  floating-point field of the run's topics, the ``joint_states`` and ``ground_truth``
+  series, the twists of ``reference``, and every ``reference_path`` message.
 
 Before any of it, the bag must be one the standard readers (rosbag2, Foxglove,
 mcap-ros2-support) read: :meth:`BagContents.raw_by_topic` with ``check=True`` checks every
@@ -79,7 +69,7 @@ from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.core.geometry import planar_yaw
 from ismc_controller.core.metrics import METRIC_KEYS
 from ismc_controller.core.run_series import series_metrics
-from ismc_controller.core.timing import period_nanoseconds, seconds, stamp_nanoseconds, step_count
+from ismc_controller.core.timing import seconds, stamp_nanoseconds
 from ismc_controller.system import contract
 from ismc_controller.system.scenarios import Scenario
 import numpy as np
@@ -95,8 +85,6 @@ RUN_TOPICS = contract.RUN_TOPICS
 ANCHOR_TOPIC = contract.ANCHOR_TOPIC
 #: Name of the bag's run-context metadata record (written by ``ismc_record``).
 RUN_METADATA = contract.RUN_RECORD
-#: A stamp step of more than this many periods is a gap in the odometry.
-GAP_FACTOR = 1.5
 
 
 # ------------------------------------------------------------------------------ bag reading
@@ -130,6 +118,16 @@ def _pose(message: Any) -> Tuple[float, float, float, float, float, float]:
     pose = message.pose.pose
     o = pose.orientation
     return (pose.position.x, pose.position.y, o.x, o.y, o.z, o.w)
+
+
+def _path(stamp: Optional[int], message: Any) -> Tuple[int, Tuple[Tuple[float, ...], ...]]:
+    """Read a nav_msgs/Path: (header stamp [ns], ((pose stamp [ns], x, y, θ), ...))."""
+    poses = message.poses
+    rows = np.array([(p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                      p.pose.orientation.w) for p in poses], dtype=float).reshape(-1, 4)
+    yaws = _yaw(rows).tolist()
+    return (stamp or 0, tuple((stamp_nanoseconds(p.header.stamp), p.pose.position.x,
+                               p.pose.position.y, yaw) for p, yaw in zip(poses, yaws)))
 
 
 def _yaw(quaternions: np.ndarray) -> np.ndarray:
@@ -182,6 +180,10 @@ class Recording:
     :ivar reference: (stamp, (x, y, qx, qy, qz, qw)) of ``reference``.
     :ivar ground_truth: (stamp, (x, y, qx, qy, qz, qw)) of ``ground_truth``.
     :ivar joint_states: (stamp, (ωL, ωR)) of ``joint_states`` (velocities, in name order).
+    :ivar twists: per relative topic (``reference``): (v, w) of each message's twist, in the
+        order of :attr:`reference`.
+    :ivar paths: the ``reference_path`` messages in log order: (header stamp [ns], its poses
+        as (stamp [ns], x [m], y [m], θ wrapped [rad])).
     :ivar diagnostics_mode: the controller's ``mode`` from ``/diagnostics``, or None.
     :ivar plant_missed_steps: the plant's last ``missed_steps`` in ``/diagnostics``, or None.
     :ivar guard_trips: the controller's largest ``guard_trips`` in ``/diagnostics``, or None.
@@ -205,6 +207,10 @@ class Recording:
     reference: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     ground_truth: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     joint_states: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
+    twists: Dict[str, List[Tuple[float, float]]] = dataclasses.field(
+        default_factory=lambda: {contract.REFERENCE: []})
+    paths: List[Tuple[int, Tuple[Tuple[float, ...], ...]]] = dataclasses.field(
+        default_factory=list)
     diagnostics_mode: Optional[str] = None
     plant_missed_steps: Optional[int] = None
     guard_trips: Optional[int] = None
@@ -298,10 +304,13 @@ def drop_references_not_started(recording: Recording) -> int:
     """
     if not recording.reference or max(s for s, _ in recording.reference) < WALL_CLOCK_STAMP:
         return 0
-    kept = [(stamp, pose) for stamp, pose in recording.reference if stamp != 0]
+    keep = [stamp != 0 for stamp, _ in recording.reference]
+    kept = [row for row, wanted in zip(recording.reference, keep) if wanted]
     dropped = len(recording.reference) - len(kept)
     if dropped:
         recording.reference = kept
+        twists = recording.twists[contract.REFERENCE]
+        recording.twists[contract.REFERENCE] = [t for t, wanted in zip(twists, keep) if wanted]
         recording.notes.append(f'{dropped} reference message(s) stamped 0 before the '
                                'trajectory started (ready, not started) left out of the series')
     return dropped
@@ -349,6 +358,9 @@ def _add_columns(recording: Recording, topic: str, relative: str, type_name: str
         target.extend(zip(stamps, rows(
             'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.x',
             'pose.pose.orientation.y', 'pose.pose.orientation.z', 'pose.pose.orientation.w')))
+        if relative in recording.twists:
+            recording.twists[relative].extend(rows('twist.twist.linear.x',
+                                                   'twist.twist.angular.z'))
 
 
 def _add_message(recording: Recording, topic: str, message: Any, relative: str) -> None:
@@ -367,10 +379,14 @@ def _add_message(recording: Recording, topic: str, message: Any, relative: str) 
     elif relative == contract.CMD_VEL:
         twist = getattr(message, 'twist', message)  # Twist or TwistStamped
         recording.commands.append((twist.linear.x, twist.angular.z))
-    elif relative == contract.ODOM:
-        recording.odom.append((stamp, _pose(message)))
-    elif relative == contract.REFERENCE:
-        recording.reference.append((stamp, _pose(message)))
+    elif relative in (contract.ODOM, contract.REFERENCE):
+        (recording.odom if relative == contract.ODOM else recording.reference).append(
+            (stamp, _pose(message)))
+        if relative in recording.twists:
+            twist = message.twist.twist
+            recording.twists[relative].append((twist.linear.x, twist.angular.z))
+    elif relative == contract.REFERENCE_PATH:
+        recording.paths.append(_path(stamp, message))
     elif relative == contract.GROUND_TRUTH:
         recording.ground_truth.append((stamp, _pose(message)))
     elif relative == contract.JOINT_STATES:
@@ -585,156 +601,3 @@ def _poses(rows: List[Tuple[int, Tuple[float, ...]]]) -> np.ndarray:
 def _finite_max_abs(values: Sequence[float]) -> Optional[float]:
     finite = [abs(v) for v in values if math.isfinite(v)]
     return max(finite) if finite else None
-
-
-# -------------------------------------------------------------------------- the statistics
-@dataclasses.dataclass(frozen=True)
-class TopicStatistics:
-    """
-    Per-topic figures of a bag.
-
-    :ivar message_counts: messages per topic.
-    :ivar rates: message rate per topic [Hz] from the log-time span (None below 2 messages).
-    :ivar stamps: per stamped run topic: ``monotonic``, ``backwards``, ``repeated``.
-    :ivar non_finite: NaN/Inf count per run topic.
-    :ivar non_finite_values: their sum.
-    :ivar surface_at_start: (s1, s2) of the first sliding-surface sample, or None.
-    """
-
-    message_counts: Dict[str, int]
-    rates: Dict[str, Optional[float]]
-    stamps: Dict[str, Dict[str, Any]]
-    non_finite: Dict[str, int]
-    non_finite_values: int
-    surface_at_start: Optional[Tuple[float, float]]
-
-
-def topic_statistics(recording: Recording) -> TopicStatistics:
-    """
-    Count, time and scan every topic of the recording.
-
-    :param recording: what :func:`read` collected.
-    :return: counts, rates (n − 1) / log-time span, stamp monotonicity, NaN/Inf counts.
-    """
-    rates: Dict[str, Optional[float]] = {}
-    for topic, count in recording.counts.items():
-        span = recording.last_log.get(topic, 0) - recording.first_log.get(topic, 0)
-        rates[topic] = (count - 1) / seconds(span) if count >= 2 and span > 0 else None
-    stamps: Dict[str, Dict[str, Any]] = {}
-    for topic, values in recording.stamps.items():
-        steps = np.diff(np.array(values, dtype=np.int64))
-        backwards, repeated = int(np.sum(steps < 0)), int(np.sum(steps == 0))
-        stamps[topic] = {'monotonic': backwards == 0, 'backwards': backwards,
-                         'repeated': repeated}
-    surface_at_start = None
-    if recording.surface:
-        first = min(recording.surface, key=lambda item: item[0])[1]
-        surface_at_start = (first[0], first[1])
-    return TopicStatistics(message_counts=dict(recording.counts), rates=rates, stamps=stamps,
-                           non_finite=dict(recording.non_finite),
-                           non_finite_values=sum(recording.non_finite.values()),
-                           surface_at_start=surface_at_start)
-
-
-def step_figures(recording: Recording, measures: SeriesMeasures,
-                 context: RunContext) -> Dict[str, Any]:
-    """
-    Measure the completeness of the run's steps.
-
-    :param recording: what :func:`read` collected.
-    :param measures: the series' metrics and the commands that answer samples.
-    :param context: the run's rate, duration and mode.
-    :return: ``commands_received``, ``samples_missing_surface``, ``expected_samples``
-        (lock-step: duration·rate + 1), ``missed_steps`` (expected − present),
-        ``odom_stamp_gaps`` (steps over :data:`GAP_FACTOR` periods), ``odom_missing_steps``,
-        ``plant_reported_missed_steps``; None where the rate or duration is unknown.
-    """
-    figures: Dict[str, Any] = {
-        'commands_received': len(measures.commands),
-        'samples_missing_surface': measures.metrics.get('samples_missing_surface'),
-    }
-    if figures['samples_missing_surface'] is None:
-        surfaces = {s for s, _ in recording.surface}
-        figures['samples_missing_surface'] = sum(
-            1 for s in {s for s, _ in recording.error} if s not in surfaces)
-    figures.update({'expected_samples': None, 'missed_steps': None, 'odom_stamp_gaps': None,
-                    'odom_missing_steps': None,
-                    'plant_reported_missed_steps': recording.plant_missed_steps,
-                    'guard_trips': recording.guard_trips})
-    if not context.control_rate or context.control_rate <= 0:
-        return figures
-    period = period_nanoseconds(context.control_rate)
-    odom_stamps = np.array([s for s, _ in recording.odom], dtype=np.int64)
-    steps = np.diff(odom_stamps)
-    gaps = steps[steps > GAP_FACTOR * period]
-    figures['odom_stamp_gaps'] = int(gaps.size)
-    figures['odom_missing_steps'] = int(sum(round(g / period) - 1 for g in gaps))
-    if context.run_mode == 'lockstep' and context.duration:
-        expected = step_count(context.duration, period) + 1
-        figures['expected_samples'] = expected
-        figures['missed_steps'] = expected - len({s for s, _ in recording.error})
-    return figures
-
-
-# ------------------------------------------------------------------------------- the wheels
-#: Figures of the wheel layer (None when the bag has no ``ground_truth`` / ``joint_states``).
-WHEEL_FIGURES = ('max_wheel_speed', 'max_wheel_acceleration', 'wheel_saturated_fraction',
-                 'odom_drift_end', 'odom_drift_max', 'rms_true_position_error',
-                 'max_true_position_error', 'final_true_position_error')
-#: A wheel within this relative distance of a limit is at the limit.
-AT_LIMIT = 1e-6
-
-
-def wheel_figures(recording: Recording, context: RunContext,
-                  window: Tuple[float, float]) -> Dict[str, Any]:
-    """
-    Measure the wheels, the odometry drift and the true-pose error (module docstring).
-
-    :param recording: what :func:`read` collected.
-    :param context: the run (its ``wheels.`` parameters give the limits).
-    :param window: the error window (t_a, t_b) [s], from the first tracking-error sample.
-    :return: :data:`WHEEL_FIGURES` → value (None where the topics or limits are missing).
-    """
-    figures: Dict[str, Any] = {key: None for key in WHEEL_FIGURES}
-    wheels = context.parameters.wheels if context.parameters is not None else None
-    joints = [(stamp, values) for stamp, values in recording.joint_states
-              if len(values) >= 2]
-    if joints:
-        t = np.array([seconds(stamp) for stamp, _ in joints])
-        speeds = np.array([values[:2] for _, values in joints], dtype=float)
-        figures['max_wheel_speed'] = float(np.max(np.abs(speeds)))
-        dt = np.diff(t)
-        change = np.abs(np.diff(speeds, axis=0))
-        if dt.size and np.all(dt > 0):
-            figures['max_wheel_acceleration'] = float(np.max(change / dt[:, None]))
-        if wheels is not None and (wheels.wheel_speed_max > 0.0
-                                   or wheels.wheel_acceleration_max > 0.0):
-            at_limit = np.zeros(len(joints), dtype=bool)
-            if wheels.wheel_speed_max > 0.0:
-                at_limit |= np.any(np.abs(speeds) >= wheels.wheel_speed_max * (1 - AT_LIMIT),
-                                   axis=1)
-            if wheels.wheel_acceleration_max > 0.0 and dt.size:
-                allowed = wheels.wheel_acceleration_max * dt[:, None] * (1 - AT_LIMIT)
-                at_limit[1:] |= np.any((change >= allowed) & (change > 0.0), axis=1)
-            figures['wheel_saturated_fraction'] = float(np.mean(at_limit))
-    if recording.ground_truth:
-        truth = dict(recording.ground_truth)
-        odom = [(stamp, pose) for stamp, pose in recording.odom if stamp in truth]
-        if odom:
-            drift = np.array([math.hypot(pose[0] - truth[stamp][0], pose[1] - truth[stamp][1])
-                              for stamp, pose in odom])
-            figures['odom_drift_end'] = float(drift[-1])
-            figures['odom_drift_max'] = float(np.max(drift))
-        reference = dict(recording.reference)
-        origin = min(s for s, _ in recording.error) if recording.error else None
-        rows = [(stamp, math.hypot(pose[0] - reference[stamp][0], pose[1] - reference[stamp][1]))
-                for stamp, pose in sorted(recording.ground_truth) if stamp in reference]
-        if rows and origin is not None:
-            t = np.array([seconds(stamp - origin) for stamp, _ in rows])
-            error = np.array([e for _, e in rows])
-            inside = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
-            if np.any(inside):
-                figures['rms_true_position_error'] = float(np.sqrt(np.mean(error[inside] ** 2)))
-                figures['max_true_position_error'] = float(np.max(error[inside]))
-            figures['final_true_position_error'] = float(error[-1])
-    return figures

@@ -16,11 +16,13 @@
 The report of ``ismc_check``: what was found in one bag, assembled from the rules' results.
 
 :func:`check_bag` reads the bag (:mod:`~ismc_controller.bag.check.extract`), chooses the
-spec (:mod:`~ismc_controller.bag.check.spec`), runs the rules
-(:mod:`~ismc_controller.bag.check.rules`) and puts it all in one :class:`CheckReport`, which
-writes itself as JSON (:meth:`CheckReport.to_json`: the metric keys at the top level,
-non-finite floats as strings) or as text for a person (:meth:`CheckReport.to_text`: the run,
-the verdict table, the topics, the verdict).  :func:`recover_and_check` first recovers an
+spec (:mod:`~ismc_controller.bag.check.spec`), measures the bag figures
+(:mod:`~ismc_controller.bag.check.figures`), runs the rules
+(:mod:`~ismc_controller.bag.check.rules`) and puts it all in one
+:class:`CheckReport`, which writes itself as JSON (:meth:`CheckReport.to_json`: the metric
+keys at the top level, non-finite floats as strings) or as text for a person
+(:meth:`CheckReport.to_text`: the run, the verdict table, the other figures, the topics, the
+verdict).  :func:`recover_and_check` first recovers an
 unfinished bag (:mod:`ismc_controller.bag.recover`) and checks the repaired copy.
 """
 
@@ -31,7 +33,7 @@ import os
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple, Union
 
-from ismc_controller.bag.check import extract, rules
+from ismc_controller.bag.check import extract, figures as bag_figures, rules
 from ismc_controller.bag.check.extract import RunSeries
 from ismc_controller.bag.check.rules import Check, format_value
 from ismc_controller.bag.check.spec import choose_spec, load_spec, PathLike, Spec
@@ -169,7 +171,7 @@ class CheckReport:
         if others:
             lines.append('')
             lines.append('other metrics: ' + ', '.join(f'{k} {v}' for k, v in others))
-        wheel_lines = [(k, format_value(self.figures.get(k))) for k in extract.WHEEL_FIGURES
+        wheel_lines = [(k, format_value(self.figures.get(k))) for k in bag_figures.WHEEL_FIGURES
                        if k not in bounded and self.figures.get(k) is not None]
         if wheel_lines:
             lines.append('wheels and ground truth: '
@@ -232,11 +234,11 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
     context = extract.run_context(recording)
     chosen, spec_notes = choose_spec(spec, context.scenario)
     measures = extract.measure_series(recording, context.run_mode, chosen.window)
-    statistics = extract.topic_statistics(recording)
+    statistics = bag_figures.topic_statistics(recording)
     figures = dict(measures.figures)
     figures['non_finite_values'] = statistics.non_finite_values
-    figures.update(extract.step_figures(recording, measures, context))
-    figures.update(extract.wheel_figures(recording, context, chosen.window))
+    figures.update(bag_figures.step_figures(recording, measures, context))
+    figures.update(bag_figures.wheel_figures(recording, context, chosen.window))
     series = measures.series
     evidence = rules.Evidence(
         run_mode=context.run_mode, controller_mode=context.controller_mode,
