@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any, Iterable, List, Mapping, Sequence, Tuple, Union
 
 from ismc_controller.bag.check.rules import format_value
+from ismc_controller.bag.check.spec import PATH_FIGURES
 from ismc_controller.core.metrics import METRIC_KEYS
 
 #: The figures, in the paper's order: (id, caption, plots function name).
@@ -176,6 +177,14 @@ def render(report: Any) -> str:
     if others:
         parts.append('<h2>Other metrics</h2>')
         parts.append(_table(('metric', 'value'), others, 'metrics'))
+    path_rows = [((k, ''), (format_value(report.figures[k]), 'num')) for k in PATH_FIGURES
+                 if k in report.figures]
+    if path_rows:       # a path run (path_rules): every path figure, bounded or not
+        parts.append('<h2>The path</h2><p class="muted">cross-track and heading error '
+                     'against the last <code>reference_path</code>, the goal (Nav2 goal '
+                     'checker), the limits of the profile on the reference and the commands'
+                     '</p>')
+        parts.append(_table(('figure', 'value'), path_rows, 'path'))
 
     parts.append("<h2>The paper's figures, from this run</h2><div class=\"figures\">")
     bound = None

@@ -17,8 +17,9 @@ The report of ``ismc_check``: what was found in one bag, assembled from the rule
 
 :func:`check_bag` reads the bag (:mod:`~ismc_controller.bag.check.extract`), chooses the
 spec (:mod:`~ismc_controller.bag.check.spec`), measures the bag figures
-(:mod:`~ismc_controller.bag.check.figures`), runs the rules
-(:mod:`~ismc_controller.bag.check.rules`) and puts it all in one
+(:mod:`~ismc_controller.bag.check.figures`) and a path run's
+(:mod:`~ismc_controller.bag.check.path_rules`), runs the rules
+(:mod:`~ismc_controller.bag.check.rules`, and a path run's) and puts it all in one
 :class:`CheckReport`, which writes itself as JSON (:meth:`CheckReport.to_json`: the metric
 keys at the top level, non-finite floats as strings) or as text for a person
 (:meth:`CheckReport.to_text`: the run, the verdict table, the other figures, the topics, the
@@ -33,10 +34,11 @@ import os
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple, Union
 
-from ismc_controller.bag.check import extract, figures as bag_figures, rules
+from ismc_controller.bag.check import extract, figures as bag_figures, path_rules, rules
 from ismc_controller.bag.check.extract import RunSeries
 from ismc_controller.bag.check.rules import Check, format_value
-from ismc_controller.bag.check.spec import choose_spec, load_spec, PathLike, Spec
+from ismc_controller.bag.check.spec import (choose_spec, load_spec, PATH_FIGURES, PathLike,
+                                            Spec)
 from ismc_controller.core.metrics import METRIC_KEYS
 from ismc_controller.system.scenarios import Scenario
 from ismc_controller.system.tables import json_safe, text_table
@@ -176,6 +178,10 @@ class CheckReport:
         if wheel_lines:
             lines.append('wheels and ground truth: '
                          + ', '.join(f'{k} {v}' for k, v in wheel_lines))
+        path_lines = [(k, format_value(self.figures[k])) for k in PATH_FIGURES
+                      if k not in bounded and k in self.figures]
+        if path_lines:
+            lines.append('path: ' + ', '.join(f'{k} {v}' for k, v in path_lines))
         lines.append('')
         topic_rows = []
         for topic, count in self.message_counts.items():
@@ -240,6 +246,9 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
     figures.update(bag_figures.step_figures(recording, measures, context))
     figures.update(bag_figures.wheel_figures(recording, context, chosen.window))
     series = measures.series
+    path_run = path_rules.measure_path(recording, context.parameters, series.t, series.u)
+    if path_run is not None:        # a path run only: another run's report is unchanged
+        figures.update(path_run.figures)
     evidence = rules.Evidence(
         run_mode=context.run_mode, controller_mode=context.controller_mode,
         controller=context.parameters.controller if context.parameters is not None else None,
@@ -248,7 +257,8 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
         stamps=statistics.stamps, non_finite=statistics.non_finite,
         surface_at_start=statistics.surface_at_start,
         last_sample_time=series.t[-1] if series.t.size else 0.0)
-    checks = rules.evaluate(chosen, evidence)
+    checks = rules.evaluate(chosen, evidence) + path_rules.path_checks(path_run,
+                                                                       chosen.invariants)
     return CheckReport(
         path=str(path), scenario=context.scenario, description=context.description,
         namespace=recording.namespace, run_mode=context.run_mode,

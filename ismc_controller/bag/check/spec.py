@@ -64,6 +64,9 @@ DEFAULT_INVARIANTS: Mapping[str, Any] = {
     'no_missed_steps': True,
     'no_guard_trips': True,
     'wheel_limits': True,
+    'goal_reached': True,              # path runs only
+    'reference_within_profile': True,  # path runs only: an untimed path's reference
+    'commands_within_profile': False,  # path runs only: the ISMC exceeds it today
 }
 #: Bag-level figures a spec may bound besides the metrics of :data:`METRIC_KEYS`.
 BAG_FIGURES = ('commands_received', 'samples_missing_surface', 'samples_without_command',
@@ -73,8 +76,18 @@ BAG_FIGURES = ('commands_received', 'samples_missing_surface', 'samples_without_
                'max_wheel_acceleration', 'wheel_saturated_fraction', 'odom_drift_end',
                'odom_drift_max', 'rms_true_position_error', 'max_true_position_error',
                'final_true_position_error')
-#: Every name a spec may bound.
-SPEC_METRICS = tuple(METRIC_KEYS) + BAG_FIGURES
+#: The figures of a path run (:mod:`ismc_controller.bag.check.path_rules`), in report order;
+#: none for another run.
+PATH_FIGURES = ('paths_received', 'path_poses', 'path_length', 'planned_duration',
+                'path_chord_error_bound', 'rms_cross_track_error', 'max_cross_track_error',
+                'rms_heading_error', 'max_heading_error', 'goal_reached', 'time_to_goal',
+                'time_to_goal_ratio', 'final_goal_position_error', 'final_yaw_error',
+                'max_abs_reference_v', 'max_abs_reference_w', 'max_abs_reference_acceleration',
+                'max_reference_lateral_acceleration', 'max_reference_wheel_speed',
+                'max_abs_command_acceleration', 'max_command_wheel_speed')
+#: Every name a spec may bound (``goal_reached`` is an invariant, not a number).
+SPEC_METRICS = tuple(METRIC_KEYS) + BAG_FIGURES + tuple(
+    name for name in PATH_FIGURES if name != 'goal_reached')
 
 _SPEC_KEYS = ('scenario', 'description', 'expected_verdict', 'window', 'metrics',
               'invariants')
