@@ -259,6 +259,21 @@ def test_a_recorded_path_run_reaches_its_goal_on_the_path_within_the_profile(pat
 
 
 @pytest.mark.ros
+def test_the_html_report_shows_the_path_figures(path_run, monkeypatch):
+    from ismc_controller.bag import plots
+    from ismc_controller.bag.check import html
+    for _, _, function in html.FIGURES:        # the paper's figures are test_report_html's
+        monkeypatch.setattr(plots, function, lambda *args: None)
+    monkeypatch.setattr(plots, 'inline_svg', lambda figure: '<svg></svg>')
+    page = html.render(path_run['report'])
+    table = page[page.index('<table id="path">'):]
+    table = table[:table.index('</table>')]
+    for name in ('rms_cross_track_error', 'time_to_goal_ratio', 'max_abs_command_acceleration'):
+        assert f'<td>{name}</td>' in table
+    assert '[invariant] goal_reached' in page
+
+
+@pytest.mark.ros
 def test_the_commands_fail_the_profile_when_a_spec_switches_the_rule_on(path_run):
     # The ISMC's switching term (M = 3) drives v past the path's 0.5 m/s (module docstring).
     spec = Spec(invariants=dict(DEFAULT_INVARIANTS, commands_within_profile=True))
