@@ -26,8 +26,8 @@ from pathlib import Path
 
 from ismc_controller.bag.check import check_bag, parse_spec, Spec, SPEC_METRICS
 from ismc_controller.bag.check.path_rules import (chord_error_bound, goal_figures,
-                                                  limit_figures, mean_velocity, polyline,
-                                                  project)
+                                                  limit_figures, mean_velocity, PathEvidence,
+                                                  polyline, project, reference_within_profile)
 from ismc_controller.bag.check.spec import DEFAULT_INVARIANTS, PATH_FIGURES
 from ismc_controller.bag.reader import open_bag
 from ismc_controller.bag.writer import BagWriter
@@ -166,6 +166,19 @@ def test_the_limit_figures_of_a_known_series():
     assert found['acceleration'] == pytest.approx(0.3)
     assert found['lateral_acceleration'] == pytest.approx(0.2)
     assert found['wheel_speed'] == pytest.approx((0.4 + 0.5 * 0.25) / 0.1)
+
+
+def test_a_reference_over_the_profile_fails_unless_the_path_was_timed_by_its_stamps():
+    within = {'v': 0.5, 'w': 1.0, 'acceleration': 0.5, 'lateral_acceleration': 0.3,
+              'wheel_speed': 6.0}
+    evidence = PathEvidence(figures={}, missing=None, limits=PathTimingParams(),
+                            profile_timed=None, reference=within, commands=within)
+    assert reference_within_profile(evidence, DEFAULT_INVARIANTS).ok is True
+    over = PathEvidence(**{**evidence.__dict__, 'reference': {**within, 'v': 0.6}})
+    check = reference_within_profile(over, DEFAULT_INVARIANTS)
+    assert check.ok is False and check.why == 'over: v 0.6 > 0.5'
+    timed = PathEvidence(**{**over.__dict__, 'profile_timed': 'a timed path'})
+    assert reference_within_profile(timed, DEFAULT_INVARIANTS).ok is None
 
 
 def test_the_path_keys_are_spec_keys_and_the_commands_rule_is_off_by_default():
