@@ -311,7 +311,7 @@ def test_a_path_run_whose_bag_ends_short_of_the_goal_fails_goal_reached(path_run
                    until_ns=duration_ns // 4)
     report = check_bag(cut)                       # no shipped spec: the invariants
     check = next(c for c in report.checks if c.name == 'goal_reached')
-    assert check.ok is False and 'from the goal' in check.why
+    assert check.ok is False and 'before the reference reaches the goal' in check.why
     assert report.figures['final_goal_position_error'] > 0.25
     assert any(r.startswith('goal_reached = no') for r in report.verdict['reasons'])
 

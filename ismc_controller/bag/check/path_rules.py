@@ -329,6 +329,7 @@ class PathEvidence:
         from the topic, a file not found), or None when it is.
     :ivar reference: :data:`LIMIT_NAMES` → the reference's figure.
     :ivar commands: :data:`LIMIT_NAMES` → the commands' figure.
+    :ivar ended_at: the last odometry's time from the path's start [s], or None.
     """
 
     figures: Mapping[str, Any]
@@ -337,6 +338,7 @@ class PathEvidence:
     profile_timed: Optional[str]
     reference: Mapping[str, Optional[float]]
     commands: Mapping[str, Optional[float]]
+    ended_at: Optional[float] = None
 
 
 def is_path_run(parameters: Any) -> bool:
@@ -427,7 +429,7 @@ def measure_path(recording: Any, parameters: Any, sample_t: np.ndarray,
     v, w = mean_velocity(t, rows[:, 0], rows[:, 1], theta)
     figures.update(goal_figures(t, rows[:, 0], rows[:, 1], theta, v, w,
                                 tuple(path[-1, 1:4]), float(t_path[-1]), float(t_path[0])))
-    return PathEvidence(missing=None, **evidence)
+    return PathEvidence(missing=None, ended_at=float(t[-1] - t_path[0]), **evidence)
 
 
 # ----------------------------------------------------------------------------- the rules
@@ -456,9 +458,12 @@ def goal_reached(path: PathEvidence, settings: Mapping[str, Any]) -> Check:
                f'{format_value(figures["time_to_goal_ratio"])} x the planned '
                f'{figures["planned_duration"]:.3f} s')
     else:
-        why = (f'not within the tolerances when the bag ends: the robot '
-               f'{format_value(figures["final_goal_position_error"])} m and '
-               f'{format_value(figures["final_yaw_error"])} rad from the goal')
+        planned, ended = figures['planned_duration'], path.ended_at
+        when = (f'the bag ends at {ended:.3f} s, before the reference reaches the goal at '
+                f'{planned:.3f} s' if ended is not None and planned is not None
+                and ended < planned else 'not within the tolerances when the bag ends')
+        why = (f'{when}: the robot {format_value(figures["final_goal_position_error"])} m '
+               f'and {format_value(figures["final_yaw_error"])} rad from the goal')
     return unless_switched_off(Check('goal_reached', 'invariant', figures['goal_reached'],
                                      bound, bool(figures['goal_reached']), why), settings)
 
