@@ -33,6 +33,7 @@ from ismc_controller.bag.reader import open_bag
 from ismc_controller.bag.writer import BagWriter
 from ismc_controller.core.path_profile import PathTimingParams
 from ismc_controller.core.path_tracking import GoalChecker
+from ismc_controller.system.scenarios import GOAL_TAIL
 import numpy as np
 import pytest
 
@@ -258,8 +259,8 @@ def test_a_recorded_path_run_reaches_its_goal_on_the_path_within_the_profile(pat
     figures = report.figures
     assert figures['paths_received'] == 1
     assert 0.65 < figures['path_length'] < 0.75                      # corner rounded
-    assert figures['planned_duration'] == pytest.approx(path_run['scenario'].plant.duration,
-                                                        abs=0.05)
+    assert figures['planned_duration'] == pytest.approx(     # the run: the path + its tail
+        path_run['scenario'].plant.duration - GOAL_TAIL, abs=0.05)
     assert figures['rms_cross_track_error'] < 1e-3
     assert figures['max_cross_track_error'] < 5e-3
     assert figures['rms_heading_error'] < 0.05       # at 100 Hz the switching term chatters

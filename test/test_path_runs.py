@@ -210,7 +210,7 @@ def test_a_batch_runs_path_rows_as_the_scalar_loop_runs_their_scenarios(tmp_path
                  base.replace(plant=short),
                  on_path(str(route), base.replace(trajectory={'path_a_max': 2.0}))]
     scenarios = [s.replace(path_following={'enabled': False}) for s in scenarios]
-    assert scenarios[4].plant.duration < 1.0
+    assert scenarios[4].plant.duration < 1.0 + GOAL_TAIL
     result = simulate_batch(columns_from_scenarios(scenarios), record=True)
     assert not result.failed.any()
     for row, scenario in enumerate(scenarios):
