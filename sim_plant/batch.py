@@ -16,7 +16,7 @@
 The plant (33) and its disturbances p(t), vectorized over N scenarios.
 
 :class:`BatchDisturbance` is :class:`~sim_plant.disturbances.DisturbanceModel` for N profiles
-at once: per channel, bias + a·sin(ωt + φ) + step + held noise, in the scalar code's order of
+at once: per channel, bias + a·sin(ωt + φ) + step + ramp + held noise, in the scalar code's order of
 operations, the parts a profile's ``mode`` switches off exactly 0.  A channel whose ω and φ are
 the same for every profile is evaluated once with :func:`math.sin` (the scalar code's own
 function, so bit-identical) and scaled; otherwise with numpy per profile.  The noise is the
@@ -43,7 +43,7 @@ DISTURBANCE_MODES = ('both', 'matched', 'unmatched', 'none')
 _ACTIVE = {'both': CHANNELS, 'matched': MATCHED, 'unmatched': ('p2',), 'none': ()}
 #: The per-channel terms of a profile (field ``<channel>_<term>``).
 TERMS = ('sine_amplitude', 'sine_frequency', 'sine_phase', 'bias', 'step_time', 'step_value',
-         'noise_amplitude', 'noise_hold')
+         'ramp_rate', 'ramp_time', 'noise_amplitude', 'noise_hold')
 
 
 class BatchDisturbance:
@@ -83,6 +83,7 @@ class BatchDisturbance:
             entry['phased'] = bool(np.any(terms['sine_phase'] != 0.0))
             entry['bias_any'] = bool(np.any(terms['bias'] != 0.0))
             entry['step'] = bool(np.any(terms['step_value'] != 0.0))
+            entry['ramp'] = bool(np.any(terms['ramp_rate'] != 0.0))
             entry['noise'] = bool(np.any(terms['noise_amplitude'] != 0.0))
             self._channels.append(entry)
         self._noise_cache: dict = {}
@@ -134,6 +135,9 @@ class BatchDisturbance:
                 value = np.zeros(self.n)
             if entry['step']:
                 value += np.where(t >= entry['step_time'], entry['step_value'], 0.0)
+            if entry['ramp']:  # the scalar r·(t − t_ramp), the same doubles
+                value += np.where((entry['ramp_rate'] != 0.0) & (t >= entry['ramp_time']),
+                                  entry['ramp_rate'] * (t - entry['ramp_time']), 0.0)
             if entry['noise']:
                 value += self._noise(entry, t)
             out.append(value)

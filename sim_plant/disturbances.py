@@ -20,6 +20,8 @@ Each channel — p1 longitudinal [m/s], p2 lateral [m/s], p3 yaw rate [rad/s] �
 * a sinusoid   a·sin(ω t + φ)              (the paper's (46): p = (2 sin 20t, sin 20t, 0.8 sin 8t))
 * a bias       b
 * a step       c for t ≥ t_step, else 0
+* a ramp       r·(t − t_ramp) for t ≥ t_ramp, else 0 (an amplitude that passes through the
+  switching gain M during a run: the test of the sliding health's warning)
 * bounded noise, uniform in [−n, n], held for ``noise_hold`` seconds, seeded
 
 and the profile's ``mode`` selects which part acts: ``both``, ``matched`` (p1 and p3 only: the
@@ -84,6 +86,12 @@ class DisturbanceParams:
     p1_step_value: float = spec(
         0.0, 'Height of the step on p1 (longitudinal, matched) (0 = no step).', 'm/s',
         minimum=-_BIG, maximum=_BIG, ros_name='p1.step_value')
+    p1_ramp_rate: float = spec(
+        0.0, 'Slope of the ramp on p1 (longitudinal, matched) (0 = no ramp).', 'm/s/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p1.ramp_rate')
+    p1_ramp_time: float = spec(
+        0.0, 'Time at which the ramp on p1 (longitudinal, matched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p1.ramp_time')
     p1_noise_amplitude: float = spec(
         0.0, 'Bound of the uniform noise on p1 (longitudinal, matched) (0 = no noise).', 'm/s',
         minimum=0.0, maximum=_BIG, ros_name='p1.noise_amplitude')
@@ -108,6 +116,12 @@ class DisturbanceParams:
     p2_step_value: float = spec(
         0.0, 'Height of the step on p2 (lateral, unmatched) (0 = no step).', 'm/s',
         minimum=-_BIG, maximum=_BIG, ros_name='p2.step_value')
+    p2_ramp_rate: float = spec(
+        0.0, 'Slope of the ramp on p2 (lateral, unmatched) (0 = no ramp).', 'm/s/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p2.ramp_rate')
+    p2_ramp_time: float = spec(
+        0.0, 'Time at which the ramp on p2 (lateral, unmatched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p2.ramp_time')
     p2_noise_amplitude: float = spec(
         0.0, 'Bound of the uniform noise on p2 (lateral, unmatched) (0 = no noise).', 'm/s',
         minimum=0.0, maximum=_BIG, ros_name='p2.noise_amplitude')
@@ -132,6 +146,12 @@ class DisturbanceParams:
     p3_step_value: float = spec(
         0.0, 'Height of the step on p3 (yaw rate, matched) (0 = no step).', 'rad/s',
         minimum=-_BIG, maximum=_BIG, ros_name='p3.step_value')
+    p3_ramp_rate: float = spec(
+        0.0, 'Slope of the ramp on p3 (yaw rate, matched) (0 = no ramp).', 'rad/s/s',
+        minimum=-_BIG, maximum=_BIG, ros_name='p3.ramp_rate')
+    p3_ramp_time: float = spec(
+        0.0, 'Time at which the ramp on p3 (yaw rate, matched) starts.', 's',
+        minimum=0.0, maximum=1e6, ros_name='p3.ramp_time')
     p3_noise_amplitude: float = spec(
         0.0, 'Bound of the uniform noise on p3 (yaw rate, matched) (0 = no noise).', 'rad/s',
         minimum=0.0, maximum=_BIG, ros_name='p3.noise_amplitude')
@@ -192,6 +212,7 @@ class DisturbanceModel:
                 on,
                 get('sine_amplitude'), get('sine_frequency'), get('sine_phase'),
                 get('bias'), get('step_time'), get('step_value'),
+                get('ramp_rate'), get('ramp_time'),
                 get('noise_amplitude'), get('noise_hold'), index))
         self._noise_cache: dict = {}
 
@@ -208,7 +229,7 @@ class DisturbanceModel:
     def __call__(self, t: float) -> Tuple[float, float, float]:
         """Return (p1, p2, p3) at time t [s]."""
         out = []
-        for (on, amp, freq, phase, bias, step_time, step_value,
+        for (on, amp, freq, phase, bias, step_time, step_value, ramp_rate, ramp_time,
              noise_amp, hold, index) in self._terms:
             if not on:
                 out.append(0.0)
@@ -218,6 +239,8 @@ class DisturbanceModel:
                 value += amp * math.sin(freq * t + phase)
             if step_value != 0.0 and t >= step_time:
                 value += step_value
+            if ramp_rate != 0.0 and t >= ramp_time:
+                value += ramp_rate * (t - ramp_time)
             if noise_amp != 0.0:
                 value += self._noise(index, noise_amp, hold, t)
             out.append(value)
