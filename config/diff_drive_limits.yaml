@@ -19,6 +19,14 @@
     wheel_separation: 0.16
     wheel_speed_max: 6.67
     wheel_acceleration_max: 60.0
+    gain_adaptation: false
+    adaptation_band: 0.02
+    adaptation_growth: 20.0
+    adaptation_decay: 0.5
+    m1_min: 0.1
+    m1_max: 10.0
+    m2_min: 0.1
+    m2_max: 10.0
     use_stamped_cmd_vel: true
 /**/sim_plant:
   ros__parameters:

@@ -88,6 +88,11 @@ larger at lower rates; the switching term then holds s near that offset instead 
   wheels keeping its curvature w/v (:mod:`ismc_controller.core.wheel_shaping`); a scaled
   command counts as saturated, so the integral follows it too.
 
+* Adaptive gain (``gain_adaptation``, off by default): M1, M2 follow eq. (A1) of
+  :mod:`ismc_controller.core.gain_adaptation` within [M_min, M_max] — up while
+  max(|s1|, |s2|) > ε, down inside, growth frozen while the last command was clipped (no
+  wind-up).  :attr:`IsmcController.gain` is the M in force.  Off, M = (m1, m2) exactly.
+
 Symbols and units: kx ↔ ``kx`` [1/m], ky ↔ ``ky`` [1/m²], kθ ↔ ``k_theta`` [1/m], M1 ↔ ``m1``
 [m/s], M2 ↔ ``m2`` [rad/s], τ ↔ ``tau`` [s], φ ↔ ``phi`` [1] (the unit of ‖z‖ mixes rad and m;
 s1 is θe [rad], s2 a distance [m]).
@@ -101,6 +106,7 @@ import dataclasses
 import math
 from typing import NamedTuple, Optional, Tuple
 
+from ismc_controller.core.gain_adaptation import adapt_gain, initial_gain
 from ismc_controller.core.geometry import wrap_angle
 from ismc_controller.core.parameters import from_mapping, ParameterError, spec, validate
 from ismc_controller.core.trajectories import ReferenceSample
@@ -151,6 +157,33 @@ class ControllerParams:
     wheel_acceleration_max: float = spec(0.0, 'Wheel acceleration limit of the command '
                                          'shaping; 0 = off.', 'rad/s^2', minimum=0.0,
                                          maximum=1e7)
+    gain_adaptation: bool = spec(False, 'Adapt M1, M2 (core/gain_adaptation.py, eq. (A1)): '
+                                 'grow while max(|s1|, |s2|) > adaptation_band, decay '
+                                 'inside; off = the fixed gains m1, m2 (the paper).')
+    adaptation_band: float = spec(0.02, 'Band ε around the surface of the gain adaptation, '
+                                  'on max(|s1|, |s2|); wider than the sampled chattering '
+                                  'at m1_max, m2_max.', 'rad, m', minimum=1e-6,
+                                  maximum=1.0)
+    adaptation_growth: float = spec(20.0, 'Growth rate ρ↑ of the adaptive gain outside the '
+                                    'band, as a share of M_max per second.', '1/s',
+                                    minimum=0.0, maximum=1e4)
+    adaptation_decay: float = spec(0.5, 'Decay rate ρ↓ of the adaptive gain inside the '
+                                   'band, as a share of M_max per second.', '1/s',
+                                   minimum=0.0, maximum=1e4)
+    m1_min: float = spec(0.1, 'Floor of the adaptive M1.', 'm/s', minimum=0.0, maximum=1e3)
+    m1_max: float = spec(10.0, 'Ceiling of the adaptive M1.', 'm/s', minimum=0.0,
+                         maximum=1e3)
+    m2_min: float = spec(0.1, 'Floor of the adaptive M2.', 'rad/s', minimum=0.0,
+                         maximum=1e3)
+    m2_max: float = spec(10.0, 'Ceiling of the adaptive M2.', 'rad/s', minimum=0.0,
+                         maximum=1e3)
+
+    def extra_checks(self) -> list:
+        """Return why the adaptive gain's ranges are empty, if they are."""
+        return [f'{low}: {getattr(self, low)!r} is above {high} {getattr(self, high)!r}: '
+                'the adaptive gain would have no admissible value'
+                for low, high in (('m1_min', 'm1_max'), ('m2_min', 'm2_max'))
+                if getattr(self, low) > getattr(self, high)]
 
 
 class TrackingError(NamedTuple):
@@ -314,6 +347,17 @@ class IsmcController:
         if problems:
             raise ParameterError(problems, 'controller parameters')
         self._params = params
+        # The adaptive gain is state, kept like the integral; a new range clips it into it.
+        current = getattr(self, '_gain', (params.m1, params.m2))
+        self._gain = self._start_gain(current if params.gain_adaptation else
+                                      (params.m1, params.m2))
+
+    def _start_gain(self, gain: Vector2) -> Vector2:
+        params = self._params
+        if not params.gain_adaptation:
+            return (params.m1, params.m2)
+        return initial_gain(gain, (params.m1_min, params.m2_min),
+                            (params.m1_max, params.m2_max))
 
     @classmethod
     def from_mapping(cls, mapping: dict) -> 'IsmcController':
@@ -321,19 +365,25 @@ class IsmcController:
         return cls(from_mapping(ControllerParams, mapping, what='controller parameters'))
 
     def reset(self) -> None:
-        """Forget the surface, integral, filter and last command; the next step is a t0."""
+        """Forget the surface, integral, filter, adapted gain and last command; next is a t0."""
         self._started = False
         self._origin = (0.0, 0.0)           # s0(qe(t0))
         self._integral = (0.0, 0.0)         # Σ H (f + g uc) dt
         self._pending = (0.0, 0.0)          # H (f + g uc_eff) at the last step
         self._filtered = (0.0, 0.0)         # filter state y
         self._applied = (0.0, 0.0)          # last applied command
+        self._gain = self._start_gain((self._params.m1, self._params.m2))  # M in force
         self._last: Optional[ControlOutput] = None
 
     @property
     def started(self) -> bool:
         """Return True once a step has set t0 (and until the next reset)."""
         return self._started
+
+    @property
+    def gain(self) -> Vector2:
+        """Return the switching gain (M1 [m/s], M2 [rad/s]) of the last step (or the next)."""
+        return self._gain
 
     @property
     def last_output(self) -> Optional[ControlOutput]:
@@ -415,13 +465,20 @@ class IsmcController:
 
         # (Hg)ᵀ s with Hg = [[0, 1], [1, b]], b = ye cos θe − xe sin θe.
         b = ye * cos_e - xe * sin_e
+        gain = self._gain
         if params.mode == 'ismc':
+            if params.gain_adaptation and self._started:
+                last = self._last
+                gain = adapt_gain(gain, surface, last is not None and last.saturated, dt,
+                                  params.adaptation_band, params.adaptation_growth,
+                                  params.adaptation_decay, (params.m1_min, params.m2_min),
+                                  (params.m1_max, params.m2_max))
             z0, z1 = surface[1], surface[0] + b * surface[1]
             norm = math.hypot(z0, z1)
             phi = params.phi
             denominator = phi if phi > norm else norm      # max(‖z‖, φ)
             raw = (0.0, 0.0) if denominator == 0.0 else \
-                (-params.m1 * (z0 / denominator), -params.m2 * (z1 / denominator))
+                (-gain[0] * (z0 / denominator), -gain[1] * (z1 / denominator))
             if params.tau > 0.0 and self._started:
                 alpha = -math.expm1(-dt / params.tau)
                 udisc = (self._filtered[0] + alpha * (raw[0] - self._filtered[0]),
@@ -476,6 +533,7 @@ class IsmcController:
         self._pending = pending
         self._filtered = udisc
         self._applied = (v, w)
+        self._gain = gain
         self._started = True
         self._last = ControlOutput(v, w, uc, udisc, surface, error, saturated)
         return self._last

@@ -38,6 +38,10 @@ equal the scalar ones to 1e-9 with the nominal law and with ISMC with φ > 0; wi
 metrics agree (RMS within 5 %).  A scenario whose state or law stops being finite is reported
 in ``failed`` with NaN metrics (the scalar loop raises instead).
 
+A row with ``controller.gain_adaptation`` on is refused (:data:`ADAPTATION_REFUSED`): the
+batched law keeps M1, M2 fixed, and a batch must not silently run another law than the scalar
+loop would.
+
 Memory: O(N) for the state and the metrics; the series only with ``record=True`` (tests).
 
 ROS-free core: numpy and the standard library.
@@ -69,6 +73,9 @@ CODED_COLUMNS = {'controller.mode': core_batch.CONTROLLER_MODES,
                  'disturbance.mode': DISTURBANCE_MODES,
                  'trajectory.kind': core_batch.TRAJECTORY_KINDS}
 TIMING_COLUMNS = ('plant.odom_rate', 'plant.duration', 'plant.integration_step')
+#: Why a row with the adaptive gain is refused: the batched law has fixed M1, M2.
+ADAPTATION_REFUSED = ('the adaptive gain is not batched (core/batch.py has fixed M1, M2): '
+                      'simulate the row one by one with system.simulation.simulate')
 
 
 def parameter_columns() -> Dict[str, Any]:
@@ -197,6 +204,9 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     for row in np.nonzero(still)[0][:limit - len(problems)]:
         problems.append(f'row {row}: trajectory: the {kind[row]} does not move '
                         '(angular_frequency or speed is 0)')
+    adaptive = np.nonzero(columns['controller.gain_adaptation'].astype(bool))[0]
+    for row in adaptive[:max(limit - len(problems), 0)]:
+        problems.append(f'row {row}: controller.gain_adaptation: {ADAPTATION_REFUSED}')
     if np.any(columns['plant.duration'].astype(float) <= 0.0):
         row = int(np.nonzero(columns['plant.duration'].astype(float) <= 0.0)[0][0])
         problems.append(f'row {row}: plant.duration: a simulation needs a duration > 0')
@@ -256,6 +266,9 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
         problems = validate_columns(table)
         if problems:
             raise ParameterError(problems, 'parameter table')
+    elif np.any(table['controller.gain_adaptation'].astype(bool)):
+        raise ParameterError([f'controller.gain_adaptation: {ADAPTATION_REFUSED}'],
+                             'parameter table')
     n = len(table['controller.kx'])
     metrics = {key: np.full(n, np.nan) for key in METRIC_KEYS}
     metrics['samples'] = np.zeros(n, dtype=np.int64)
