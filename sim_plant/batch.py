@@ -16,13 +16,13 @@
 The plant (33) and its disturbances p(t), vectorized over N scenarios.
 
 :class:`BatchDisturbance` is :class:`~sim_plant.disturbances.DisturbanceModel` for N profiles
-at once: per channel, bias + a·sin(ωt + φ) + step + ramp + held noise, in the scalar code's order of
-operations, the parts a profile's ``mode`` switches off exactly 0.  A channel whose ω and φ are
-the same for every profile is evaluated once with :func:`math.sin` (the scalar code's own
-function, so bit-identical) and scaled; otherwise with numpy per profile.  The noise is the
-scalar model's (the value on hold interval k drawn from ``default_rng((seed, channel,
-k + 2**40))``), computed once per distinct (seed, channel, k) in the batch: exact, but its
-cost grows with the number of distinct seeds.
+at once: per channel, bias + a·sin(ωt + φ) + step + ramp + held noise, in the scalar code's order
+of operations, the parts a profile's ``mode`` switches off exactly 0.  A channel whose ω and φ are
+the same for every profile is evaluated once with :func:`math.sin` (the scalar code's own function,
+so bit-identical) and scaled; otherwise with numpy per profile.  The noise is the scalar model's
+(the value on hold interval k drawn from ``default_rng((seed, channel, k + 2**40))``), computed
+once per distinct (seed, channel, k) in the batch: exact, but its cost grows with the number of
+distinct seeds.
 
 :func:`integrate_batch` is :func:`~sim_plant.model.integrate`: classic RK4 over one period
 with the command held, n = ⌈dt / max_step⌉ equal substeps (one n for the batch: the caller

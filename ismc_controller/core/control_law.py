@@ -382,7 +382,7 @@ class IsmcController:
 
     @property
     def gain(self) -> Vector2:
-        """Return the switching gain (M1 [m/s], M2 [rad/s]) of the last step (or the next)."""
+        """Return the switching gain M = (M1 [m/s], M2 [rad/s]) in force at the last step."""
         return self._gain
 
     @property
