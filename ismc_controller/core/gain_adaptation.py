@@ -24,7 +24,7 @@ follows the disturbance instead of its worst case: K̇ = K̄·|σ|·sign(|σ| �
 with a floor μ > 0.
 
 The law used here (applied to eq. (14), per channel, M = diag(M1, M2))
----------------------------------------------------------------------
+----------------------------------------------------------------------
 With σ = max(|s1|, |s2|) (the measure of the bag spec's ``surface_bound``):
 
     Ṁ_i = +ρ↑·M_i,max    if σ > ε   and the last command was not clipped

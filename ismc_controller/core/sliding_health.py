@@ -24,7 +24,7 @@ Observation*, Birkhäuser 2014, §1.2 and ch. 2): the controller can estimate wh
 and see the margin shrink before it leaves the surface.
 
 The estimate, derived from this package's law (:mod:`ismc_controller.core.control_law`)
---------------------------------------------------------------------------------------
+---------------------------------------------------------------------------------------
 The plant (33) in the error coordinates is q̇e = f + g·(v + p1, w + p3) + g⊥·p2 (34), with
 g⊥ = (−sin θe, cos θe, 0): p̄ = (p1, p3) enters through the input channels (matched), p2 does
 not (unmatched).  The applied command is u = uc_eff + ud, where ud is the switching term as
@@ -58,7 +58,9 @@ of being filtered out (at 100 Hz the plain −ud filtered with τh = 0.02 s is o
 under a 2 rad/s sinusoid, (H3) by the lag alone), and it keeps estimating p̄ when p̄ has left
 the reach and sliding is lost (−ud alone cannot exceed M: the ratio below would stop at 1).
 A first-order filter with time constant τh takes out the measurement noise that Δs/dt
-carries on a robot:
+carries on a robot.  (A correction of the integral in real time,
+:meth:`IsmcController.adjust_integral`, moves s without a disturbance: a caller that applies
+one must take it out of Δs; the lock-step loop applies none.)
 
     d̂_k = d̂_{k−1} + (1 − e^{−dt/τh})·(e_k − d̂_{k−1}),   d̂_0 = −ud_0 (= 0 at t0).      (H4)
 
