@@ -81,6 +81,10 @@ path_supervisor`: the zero command held at the goal, the aborts) is not vectoris
 figures are those of tracking, and a row replayed through ``ismc_run`` holds zero at its goal
 where the batch does not (its figures then differ over the tail only).
 
+A row with ``controller.gain_adaptation`` on is refused (:data:`ADAPTATION_REFUSED`): the
+batched law keeps M1, M2 fixed, and a batch must not silently run another law than the scalar
+loop would.
+
 Memory: O(N) for the state and the metrics; the series only with ``record=True`` (tests).
 
 ROS-free: numpy, the standard library and the core (PyYAML through the path files' reader,
@@ -122,6 +126,9 @@ PATH_COLUMNS = tuple(f'trajectory.{s.name}' for s in specs(TrajectoryParams)
 #: The plant columns :func:`place_on_paths` sets: where a path run starts, and how long.
 PLACEMENT_COLUMNS = ('plant.initial_x', 'plant.initial_y', 'plant.initial_theta',
                      'plant.duration')
+#: Why a row with the adaptive gain is refused: the batched law has fixed M1, M2.
+ADAPTATION_REFUSED = ('the adaptive gain is not batched (core/batch.py has fixed M1, M2): '
+                      'simulate the row one by one with system.simulation.simulate')
 
 
 def parameter_columns() -> Dict[str, Any]:
@@ -248,6 +255,9 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     for row in np.nonzero(still)[0][:limit - len(problems)]:
         problems.append(f'row {row}: trajectory: the {kind[row]} does not move '
                         '(angular_frequency or speed is 0)')
+    adaptive = np.nonzero(columns['controller.gain_adaptation'].astype(bool))[0]
+    for row in adaptive[:max(limit - len(problems), 0)]:
+        problems.append(f'row {row}: controller.gain_adaptation: {ADAPTATION_REFUSED}')
     if np.any(columns['plant.duration'].astype(float) <= 0.0):
         row = int(np.nonzero(columns['plant.duration'].astype(float) <= 0.0)[0][0])
         problems.append(f'row {row}: plant.duration: a simulation needs a duration > 0')
@@ -419,6 +429,9 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
         problems = validate_columns(table)
         if problems:
             raise ParameterError(problems, 'parameter table')
+    if np.any(table['controller.gain_adaptation'].astype(bool)):
+        raise ParameterError([f'controller.gain_adaptation: {ADAPTATION_REFUSED}'],
+                             'parameter table')
     references = path_references(table)
     n = len(table['controller.kx'])
     metrics = {key: np.full(n, np.nan) for key in METRIC_KEYS}
