@@ -37,6 +37,7 @@ def test_the_guard_does_not_trip_on_the_paper_presets(case):
     outcome = run_in_process(presets()[case].replace(plant={'duration': 4.0}))
     assert not outcome.failures, outcome.failures
     assert outcome.controller_counters['guard_trips'] == 0
+    assert outcome.controller_counters['health_alarms'] == 0     # no false alarm (health)
     assert outcome.metrics['missed_steps'] == 0
 
 
@@ -59,3 +60,35 @@ def test_a_matched_disturbance_beyond_m_trips_the_guard_stops_the_robot_and_fail
     assert report.verdict['result'] == 'fail'
     reasons = ' '.join(report.verdict['reasons'])
     assert 'guard tripped' in reasons, reasons
+
+
+def test_the_sliding_health_warns_before_a_ramping_disturbance_leaves_the_surface(tmp_path):
+    # p1 ramps at 1 m/s² from t = 1 s against M1 = 3 (core: test_sliding_health.py, WARN
+    # 0.78 s before max|s| passes 0.03 in the ROS-free loop): over DDS the controller's
+    # /diagnostics says WARN, then ERROR, before |s| leaves the spec's 0.03, and before the
+    # guard (0.25) trips.
+    from ismc_controller.bag.reader import read_topics
+    ramp = {'mode': 'matched', 'p1_sine_amplitude': 0.0, 'p1_ramp_rate': 1.0,
+            'p1_ramp_time': 1.0, 'p3_sine_amplitude': 0.3, 'p3_sine_frequency': 3.0}
+    scenario = presets()['paper_b'].replace(plant={'duration': 5.0}, disturbance=ramp)
+    bag = tmp_path / 'ramp.mcap'
+    outcome = run_in_process(scenario, extra_nodes=[in_process_recorder(bag, scenario, True)])
+    assert not outcome.failures, outcome.failures
+    assert outcome.controller_counters['health_alarms'] >= 1
+    topics = read_topics(bag, ['/diagnostics', '/ismc/sliding_surface'])
+
+    def stamp(message):
+        return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+    surface = [(stamp(m), max(abs(m.vector.x), abs(m.vector.y)))
+               for _, m in topics['/ismc/sliding_surface']]
+    levels = [(stamp(m), status.level[0] if isinstance(status.level, bytes)
+               else int(status.level), status.message)
+              for _, m in topics['/diagnostics'] for status in m.status
+              if status.name.startswith('ismc_controller')]
+    t_cross = next(t for t, s in surface if s > 0.03)
+    t_warn = next(t for t, level, _ in levels if level >= 1)
+    t_error = next(t for t, level, _ in levels if level >= 2)
+    assert t_cross - t_warn >= 0.5, (t_warn, t_cross, levels[:5])
+    assert t_warn < t_error < t_cross
+    first_alarm = next(m for _, level, m in levels if level >= 1)
+    assert first_alarm.startswith('sliding health: disturbance estimate at'), first_alarm

@@ -49,6 +49,31 @@ def lockstep_runs(paper_b):
     return [run_in_process(paper_b), run_in_process(paper_b)]
 
 
+def test_the_controller_publishes_the_disturbance_estimate_of_the_core(
+        paper_b, lockstep_runs):
+    # The sliding health's estimate on ismc/disturbance_estimate (ros/health_tap.py) is the
+    # core's (core/sliding_health.py) stepped over the ROS-free loop's outputs, each step.
+    from ismc_controller.core.control_law import ControlOutput, TrackingError
+    from ismc_controller.core.sliding_health import SlidingHealth
+    from ismc_controller.core.timing import period_nanoseconds, seconds
+    from ismc_controller.system import contract
+    reference = simulate(paper_b)
+    health = SlidingHealth(paper_b.sliding_health)
+    period = seconds(period_nanoseconds(paper_b.plant.odom_rate))
+    gain = (paper_b.controller.m1, paper_b.controller.m2)
+    expected = np.array([health.step(
+        ControlOutput(*reference.u[k], tuple(reference.uc[k]), tuple(reference.udisc[k]),
+                      tuple(reference.s[k]), TrackingError(*reference.qe[k]),
+                      bool(reference.saturated[k])), gain, period if k else 0.0).estimate
+        for k in range(reference.t.size)])
+    published = lockstep_runs[0].monitor_data[contract.DISTURBANCE_ESTIMATE]
+    assert [stamp for stamp, _ in published] == [round(t * 1e9) for t in reference.t]
+    vectors = np.array([vector for _, vector in published])
+    np.testing.assert_array_equal(vectors[:, 1], 0.0)            # p2: not observable
+    np.testing.assert_allclose(vectors[:, [0, 2]], expected, rtol=0, atol=1e-9)
+    assert np.abs(expected).max() > 0.1                          # paper (b) has p1, p3
+
+
 def test_lockstep_run_equals_the_ros_free_simulation(paper_b, lockstep_runs):
     reference = simulate(paper_b)
     stamps, poses, commands = series(lockstep_runs[0])

@@ -60,7 +60,8 @@ the reach and sliding is lost (−ud alone cannot exceed M: the ratio below woul
 A first-order filter with time constant τh takes out the measurement noise that Δs/dt
 carries on a robot.  (A correction of the integral in real time,
 :meth:`IsmcController.adjust_integral`, moves s without a disturbance: a caller that applies
-one must take it out of Δs; the lock-step loop applies none.)
+one takes it out of Δs with :meth:`SlidingHealth.shift_surface`, as the controller node does;
+the lock-step loop applies none.)
 
     d̂_k = d̂_{k−1} + (1 − e^{−dt/τh})·(e_k − d̂_{k−1}),   d̂_0 = −ud_0 (= 0 at t0).      (H4)
 
@@ -263,6 +264,19 @@ class SlidingHealth:
         self._on_surface = 1.0
         self._reversals = 0.0
         self._last: Optional[HealthStatus] = None
+
+    def shift_surface(self, delta: Vector2) -> None:
+        """
+        Take a correction of the law's integral out of the next Δs (real time).
+
+        ``IsmcController.adjust_integral(delta)`` moves s by −delta at once for intervals
+        already past (a command applied late or not at all): that jump is no disturbance, so
+        the surface (H3) differences against is moved by it too.
+
+        :param delta: what was added to the integral (Δ for s1, Δ for s2).
+        """
+        if self._last is not None:
+            self._surface = (self._surface[0] - delta[0], self._surface[1] - delta[1])
 
     def step(self, output: ControlOutput, gain: Vector2, dt: float) -> HealthStatus:
         """

@@ -88,6 +88,12 @@ Path runs (``path_following``, :mod:`ismc_controller.ros.path_follow`): the path
 from the path) until a new path comes, the state in ``/diagnostics``
 (:mod:`ismc_controller.core.path_supervisor`).
 
+Sliding health (ISMC mode, :mod:`ismc_controller.ros.health_tap`): per step the matched
+disturbance the law rejects, estimated from its equivalent control, on
+``ismc/disturbance_estimate``; its ratio to the switching gain, the share of steps on the
+surface and a chattering index in ``/diagnostics``, WARN / ERROR before sliding is lost
+(:mod:`ismc_controller.core.sliding_health`).
+
 Sliding-loss guard (``surface_guard``, ISMC mode): when max(|s1|, |s2|) leaves the bound the
 controller declares a fault — zero command, diagnostics ERROR, a log line with the figures —
 and restarts tracking with s(t0) = 0 only after odometry and reference have flowed for
@@ -119,11 +125,13 @@ from ismc_controller.core.control_law import (ControllerParams, ControlOutput, I
                                               tracking_error)
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
 from ismc_controller.ros import wire
 from ismc_controller.ros.conversions import (clock_reader, diagnostic_array, ERROR, OK,
                                              pose_of, reference_of, WARN)
+from ismc_controller.ros.health_tap import HealthTap
 from ismc_controller.ros.intruders import IntruderWatch
 from ismc_controller.ros.node_main import collect_due, exit_process, node_help, run_node
 from ismc_controller.ros.own_bag import OwnBagNode
@@ -160,6 +168,9 @@ class IsmcControllerNode(OwnBagNode, Node):
         following = self._parameter_tables.get(PathFollowingParams)
         self._path = PathFollow(self, following) if following.enabled else None
         self._odom_twist = (0.0, 0.0)   # (v, w) of the last odometry (the goal checker's)
+        self._health = HealthTap(self, self._parameter_tables.get(SlidingHealthParams),
+                                 self._options.base_frame_id)
+        self._health_level = None       # the level last published in /diagnostics
         stamped = self._options.use_stamped_cmd_vel
         self._cmd_type = TwistStamped if stamped else Twist
         self._cmd_pub = self.create_publisher(self._cmd_type, contract.CMD_VEL,
@@ -236,7 +247,8 @@ class IsmcControllerNode(OwnBagNode, Node):
                          'stale_events': 0, 'time_jumps': 0, 'law_errors': 0,
                          'tracking_stops': 0, 'late_odom': 0, 'guard_trips': 0,
                          'reference_misaligned': 0, 'integral_corrections': 0,
-                         'reference_stale_events': 0, 'first_command_hold_ms': 0}
+                         'reference_stale_events': 0, 'first_command_hold_ms': 0,
+                         'health_alarms': 0}
         self._intruders = IntruderWatch(self, contract.ODOM, contract.CMD_VEL, self.counters)
         self.create_timer(1.0, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
         mode = 'lock-step' if self._options.lockstep else 'real time'
@@ -479,6 +491,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         for delta in self._corrector.due(law_time):
             self.counters['integral_corrections'] += 1
             self.law.adjust_integral(delta)
+            self._health.shift_surface(delta)    # a correction is no disturbance
 
     def _on_reference(self, data: bytes) -> None:
         try:
@@ -593,6 +606,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         for old in [k for k in self._pending if k < stamp]:
             del self._pending[old]
         self._safe_command = (out.v, out.w)
+        self._step_health(out, dt)
         if not self._options.lockstep:
             self._corrector.record_step(law_time, (out.v, out.w), out.error, dt)
         if measured is not None:
@@ -601,6 +615,21 @@ class IsmcControllerNode(OwnBagNode, Node):
         if not self._options.lockstep and self._last_odom_receipt is not None:
             self._predictor.record_compute_time(
                 seconds(self._now_ns() - self._last_odom_receipt))
+
+    def _step_health(self, out: ControlOutput, dt: float) -> None:
+        """Step the sliding health (ISMC mode); a change of its level goes out at once."""
+        if self.law.params.mode != 'ismc':
+            self._health.reset()
+            return
+        self._health.step(out, self.law.gain, dt)
+        level = self._health.diagnostic()[0]
+        if level != self._health_level:
+            self._health_level = level
+            if level is not None and level > OK:
+                self.counters['health_alarms'] += 1
+                self.get_logger().warning(f'sliding health {("", "WARN", "ERROR")[level]}: '
+                                          f'{self._health.diagnostic()[1]}')
+            self._publish_diagnostics()
 
     def _publish_step(self, stamp: int, out: ControlOutput) -> None:
         """Publish a step's command and internals, in the order its time mode wants."""
@@ -647,6 +676,7 @@ class IsmcControllerNode(OwnBagNode, Node):
         if self.law.started:
             self.counters['tracking_stops'] += 1
         self.law.reset()
+        self._health.reset()
         self._last_stamp = None
         self._safe_command = (0.0, 0.0)
         self._corrector.restart()
@@ -734,7 +764,8 @@ class IsmcControllerNode(OwnBagNode, Node):
         """Send the held first outputs (internals and commands) in the order they came."""
         for topic, publisher, data in held:
             publisher.publish(data)
-            self._taps[topic].offer(data)
+            if topic in self._taps:      # (the disturbance estimate has no viewer copy)
+                self._taps[topic].offer(data)
 
     def _send_command(self, data: bytes) -> None:
         self._cmd_pub.publish(data)
@@ -747,7 +778,7 @@ class IsmcControllerNode(OwnBagNode, Node):
                    (contract.TRACKING_ERROR, self._error_pub, vector(stamp, *out.error)),
                    (contract.NOMINAL_CMD, self._nominal_pub, stamped(stamp, *out.nominal)),
                    (contract.SWITCHING_CMD, self._switching_pub,
-                    stamped(stamp, *out.switching)))
+                    stamped(stamp, *out.switching)), *self._health.messages(stamp))
         if self._unsent is not None:
             # Held with the first command: a monitor or recorder whose cmd_vel reader this
             # node's writer has matched has had its other readers matched first (they are
@@ -756,7 +787,8 @@ class IsmcControllerNode(OwnBagNode, Node):
             return
         for topic, publisher, data in outputs:
             publisher.publish(data)
-            taps[topic].offer(data)
+            if topic in taps:
+                taps[topic].offer(data)
 
     def _watch_graph(self) -> None:
         """Report a second odom publisher or another cmd_vel publisher (ros/intruders.py)."""
@@ -775,6 +807,9 @@ class IsmcControllerNode(OwnBagNode, Node):
             level, message = WARN, 'no fresh reference: holding the robot'
         else:
             level, message = OK, 'tracking'
+        health_level, health_message, health_values = self._health.diagnostic()
+        if health_level is not None and health_level > level:
+            level, message = health_level, 'sliding health: ' + health_message
         path_values = {}
         if self._path is not None:
             path_level, path_message, path_values = self._path.diagnostic()
@@ -786,7 +821,8 @@ class IsmcControllerNode(OwnBagNode, Node):
         age = 'none' if self._last_odom_receipt is None \
             else f'{seconds(self._now_ns() - self._last_odom_receipt):.3f}'
         values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode,
-                      intruders='; '.join(self._intruders.intruders) or 'none', **path_values)
+                      intruders='; '.join(self._intruders.intruders) or 'none', **path_values,
+                      **health_values)
         self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))
 
     def on_shutdown(self) -> None:

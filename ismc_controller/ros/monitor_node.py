@@ -39,7 +39,8 @@ class RunMonitor(Node):
 
     TOPICS = (contract.ODOM, contract.REFERENCE, contract.CMD_VEL, contract.SLIDING_SURFACE,
               contract.TRACKING_ERROR, contract.NOMINAL_CMD, contract.SWITCHING_CMD,
-              contract.DISTURBANCE, contract.GROUND_TRUTH, contract.PATH_PROGRESS)
+              contract.DISTURBANCE, contract.GROUND_TRUTH, contract.PATH_PROGRESS,
+              contract.DISTURBANCE_ESTIMATE)
 
     # What the metrics need (run_series): enough when a recorder keeps the rest.
     METRIC_TOPICS = contract.METRIC_TOPICS
@@ -129,7 +130,8 @@ class RunMonitor(Node):
                 contract.SWITCHING_CMD: (TwistStamped, twist_stamped, volatile),
                 contract.DISTURBANCE: (Vector3Stamped, vector, volatile),
                 contract.GROUND_TRUTH: (Odometry, odometry, volatile),
-                contract.PATH_PROGRESS: (Vector3Stamped, vector, volatile)}
+                contract.PATH_PROGRESS: (Vector3Stamped, vector, volatile),
+                contract.DISTURBANCE_ESTIMATE: (Vector3Stamped, vector, volatile)}
         # Created in reverse: a writer that waits for its readers before it sends (the plant
         # on odom, the controller on cmd_vel) has then matched this node's other readers too,
         # since a participant announces its readers in creation order over one reliable,

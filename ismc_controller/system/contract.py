@@ -141,6 +141,9 @@ TRACKING_ERROR = 'ismc/tracking_error'
 NOMINAL_CMD = 'ismc/nominal_cmd'
 SWITCHING_CMD = 'ismc/switching_cmd'
 DISTURBANCE = 'sim_plant/disturbance'
+#: The sliding health's matched-disturbance estimate (core/sliding_health.py), per step of
+#: the ISMC law: x = p̂1 [m/s], y = 0 (p2 is not observable), z = p̂3 [rad/s].
+DISTURBANCE_ESTIMATE = 'ismc/disturbance_estimate'
 #: Path supervision (the controller's ``path_following``; core/path_supervisor.py), per
 #: control step, stamped with the odometry it answers, in the path's frame:
 #: x = along-track error [m] (+ = behind the schedule), y = signed cross-track error [m]
@@ -181,6 +184,7 @@ TOPICS: Dict[str, Topic] = {t.name: t for t in (
     Topic(TRACKING_ERROR, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
     Topic(NOMINAL_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
     Topic(SWITCHING_CMD, (TWIST_STAMPED,), MONITOR_QOS, 'ismc_controller'),
+    Topic(DISTURBANCE_ESTIMATE, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
     # Only with path_following: the path supervision's feedback.
     Topic(PATH_TRACKING, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),
     Topic(PATH_PROGRESS, (_VECTOR,), MONITOR_QOS, 'ismc_controller'),

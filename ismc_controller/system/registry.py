@@ -21,7 +21,8 @@ Each node's full parameter set is the union of its tables:
 node                     tables (Scenario field; ROS prefix; changeable at run time)
 =======================  ===================================================================
 ``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams,
-                         PathFollowingParams (``path_following``)
+                         PathFollowingParams (``path_following``), SlidingHealthParams
+                         (``sliding_health``; ``health.``)
 ``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``;
                          run time), WheelParams (``wheels.``)
 ``reference_publisher``  TrajectoryParams, ReferenceNodeParams
@@ -46,6 +47,7 @@ from ismc_controller.core.link import LinkParams, LinkRelayNodeParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from sim_plant.disturbances import ALWAYS_WRITTEN, DisturbanceParams
 from sim_plant.model import PlantParams
@@ -84,7 +86,8 @@ NODES: Dict[str, Tuple[TableRole, ...]] = {
     'ismc_controller': (
         TableRole(ControllerParams, 'controller', dynamic=True, written=True),
         TableRole(ControllerNodeParams, 'controller_node'),
-        TableRole(PathFollowingParams, 'path_following')),
+        TableRole(PathFollowingParams, 'path_following'),
+        TableRole(SlidingHealthParams, 'sliding_health', prefix='health.')),
     'sim_plant': (
         TableRole(PlantParams, 'plant', written=True),
         TableRole(PlantNodeParams, 'plant_node'),

@@ -83,6 +83,7 @@ from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNode
 from ismc_controller.core.parameters import (flatten, from_mapping, nest, ParameterError,
                                              to_ros_mapping)
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.system.registry import NODES, owner, scenario_fields
 from sim_plant.disturbances import DisturbanceParams, paper_profile
@@ -103,6 +104,7 @@ class Scenario:
     controller: ControllerParams = ControllerParams()
     controller_node: ControllerNodeParams = ControllerNodeParams()
     path_following: PathFollowingParams = PathFollowingParams()
+    sliding_health: SlidingHealthParams = SlidingHealthParams()
     trajectory: TrajectoryParams = TrajectoryParams()
     reference_node: ReferenceNodeParams = ReferenceNodeParams()
     plant: PlantParams = PlantParams()

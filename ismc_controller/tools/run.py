@@ -40,6 +40,8 @@ import signal
 import sys
 from typing import List, Optional
 
+from ismc_controller.core.sliding_health import time_constant_problems
+from ismc_controller.core.timing import period_nanoseconds, seconds
 from ismc_controller.launch import scheduling
 from ismc_controller.launch.outcome import plant_report, RunOutcome, Timeline
 from ismc_controller.launch.recording import in_process_recorder
@@ -223,6 +225,10 @@ def scenario_of(args) -> tuple:
                (('--control-rate', args.control_rate, specified.odom_rate),
                 ('--duration', args.duration, specified.duration))
                if value and value != default]
+    problems = time_constant_problems(scenario.sliding_health,
+                                      seconds(period_nanoseconds(scenario.plant.odom_rate)))
+    if problems:      # refused before any node starts (the node would turn the health off)
+        raise ValueError('health.' + '; '.join(problems))
     return scenario, changed
 
 
