@@ -63,14 +63,14 @@ def test_a_matched_disturbance_beyond_m_trips_the_guard_stops_the_robot_and_fail
 
 
 def test_the_sliding_health_warns_before_a_ramping_disturbance_leaves_the_surface(tmp_path):
-    # p1 ramps at 1 m/s² from t = 1 s against M1 = 3 (core: test_sliding_health.py, WARN
+    # p1 ramps at 1 m/s² from t = 0.5 s against M1 = 3 (core: test_sliding_health.py, WARN
     # 0.78 s before max|s| passes 0.03 in the ROS-free loop): over DDS the controller's
     # /diagnostics says WARN, then ERROR, before |s| leaves the spec's 0.03, and before the
     # guard (0.25) trips.
     from ismc_controller.bag.reader import read_topics
     ramp = {'mode': 'matched', 'p1_sine_amplitude': 0.0, 'p1_ramp_rate': 1.0,
-            'p1_ramp_time': 1.0, 'p3_sine_amplitude': 0.3, 'p3_sine_frequency': 3.0}
-    scenario = presets()['paper_b'].replace(plant={'duration': 5.0}, disturbance=ramp)
+            'p1_ramp_time': 0.5, 'p3_sine_amplitude': 0.3, 'p3_sine_frequency': 3.0}
+    scenario = presets()['paper_b'].replace(plant={'duration': 4.0}, disturbance=ramp)
     bag = tmp_path / 'ramp.mcap'
     outcome = run_in_process(scenario, extra_nodes=[in_process_recorder(bag, scenario, True)])
     assert not outcome.failures, outcome.failures

@@ -21,7 +21,7 @@ publishes an L-shaped plan; ``ismc_run`` runs the three nodes on a scenario with
 reference publisher's ``path_topic`` and the controller's ``path_following``, recorded.  The
 run exits 0 (the goal reached, the bag passes ``ismc_check``), the controller reports the
 goal reached on ``ismc/path_progress`` and in ``/diagnostics``, and the robot ends at rest at
-the plan's goal — in lock-step and in real time.
+the plan's goal — in real time (make test) and in lock-step (make test-extended).
 """
 
 import json
@@ -39,16 +39,23 @@ from timing_retry import retry_once  # noqa: I100 (the suite's helper, test/timi
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PLANNER = Path(__file__).resolve().parent / 'independent_planner.py'
 PLAN = [(0.0, 0.0), (1.2, 0.0), (1.2, 0.8)]   # an L: 1.2 m east, 0.8 m north
-# Long enough for the plan (2 m at ≤ 0.5 m/s from rest to rest: 5.3 s) after it is taken
-# (the planner's latched plan arrives with discovery, before the plant's first step: taken
-# at t = 0 in the runs seen) and the goal's stop.
-DURATION = 8.0
-# The robot at rest near the goal: within the goal checker's 0.25 m and the tracking error
-# (mm): 1 cm, where it stops (the zero command from the step it arrives).
-AT_GOAL = 0.01
-# Before the plan is taken the reference is the table's line, creeping at 2 cm/s (a line must
-# move); the plan is spliced in from there.
-WAITING_SPEED = 0.02
+# The plan (2 m at ≤ 0.5 m/s from rest to rest: 5.3 s) is taken when the reference
+# publisher's reader has discovered the planner's writer: measured 0.3–2.5 s of wall time
+# after the nodes' start.  Until then the reference rests at the origin (a line of speed
+# 0).  In real time (make test's run) the run is long enough for a plan taken within 10 s.
+# In lock-step the sim runs ahead of the wall clock while the planner is discovered (at
+# 100 Hz, 6-7x: a plan taken 14 s into a 16-s run was seen), so that run lasts 40 s of sim
+# time (make test-extended's: still a race with discovery, though one with 5x the margin).
+DURATION = 16.0
+LOCKSTEP_DURATION = 40.0
+# The robot at rest near the goal, within the goal checker's 0.25 m: the zero command is
+# sent from the step it arrives, and takes effect a tick later in real time; the command
+# before it may be as large as the switching term makes it (|v| up to 1.25 m/s on this
+# 0.5 m/s plan): 1.25 m/s × 2 periods of 10 ms = 25 mm beyond the few mm of tracking error
+# (measured: 11 mm past the goal once in real time; 2 mm in lock-step).
+AT_GOAL = 0.03
+# Before the plan is taken the reference is the table's line at rest at the origin.
+WAITING_SPEED = 0.0
 
 
 def scenario_file(directory: Path, real_time: bool) -> Path:
@@ -56,7 +63,7 @@ def scenario_file(directory: Path, real_time: bool) -> Path:
         name='planned_route', description='A plan from a planner that is not ours.',
         trajectory={'kind': 'line', 'speed': WAITING_SPEED},
         reference_node={'path_topic': True}, path_following={'enabled': True},
-        plant={'duration': DURATION, 'odom_rate': 100.0 if real_time else 200.0,
+        plant={'duration': DURATION if real_time else LOCKSTEP_DURATION, 'odom_rate': 100.0,
                'initial_x': 0.0, 'initial_y': 0.0, 'initial_theta': 0.0})   # at the plan
     path = directory / 'planned_route.yaml'
     dump_scenario(scenario, path)
@@ -70,7 +77,8 @@ def read_topic(bag: Path, topic: str):
 
 @pytest.mark.ros
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize('real_time', [False, True], ids=['lockstep', 'real_time'])
+@pytest.mark.parametrize('real_time', [pytest.param(False, marks=pytest.mark.extended), True],
+                         ids=['lockstep', 'real_time'])   # lock-step: make test-extended's
 def test_a_plan_from_a_planner_that_is_not_ours_is_tracked_to_its_goal(tmp_path, real_time):
     pytest.importorskip('rclpy')
     if real_time:
@@ -85,8 +93,13 @@ def test_a_plan_from_a_planner_that_is_not_ours_is_tracked_to_its_goal(tmp_path,
 
 def tracked_to_the_goal(directory: Path, real_time: bool) -> None:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    # The planner runs as a user's would (rmw's defaults, not this package's profile), over
+    # UDP only: with shared memory it leaves its ports in this domain's range of /dev/shm,
+    # which test_dds_profile's probe then counts as its own.  (With the package's profile it
+    # was discovered seconds late: the plan taken 4 s into the run.)
     planner = subprocess.Popen([sys.executable, str(PLANNER),
-                                *(f'{x},{y}' for x, y in PLAN)], env=env,
+                                *(f'{x},{y}' for x, y in PLAN)],
+                               env=dict(env, FASTDDS_BUILTIN_TRANSPORTS='UDPv4'),
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert planner.stdout.readline().strip() == 'planner ready'

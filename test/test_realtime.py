@@ -210,7 +210,7 @@ def test_real_time_at_1_khz_tracks_and_reports_its_rate(run, tmp_path):
 
 
 # Under two burners (15 s): make test-realtime (three times) and make test-extended; make test
-# keeps the 200-Hz run and the fleet.
+# keeps the 200-Hz run (the real-time fleet is make test-extended's too: 14 s).
 @pytest.mark.extended
 def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
     def attempt(directory):
@@ -226,6 +226,7 @@ def test_real_time_under_cpu_stress_stays_within_the_same_bounds(tmp_path):
     retry_once(attempt, tmp_path, 'real time at 200 Hz beside a CPU burner')
 
 
+@pytest.mark.extended
 def test_a_real_time_fleet_of_two_robots_tracks_each_within_the_solo_bounds(tmp_path):
     # Two robots, six node processes at the solo run's priorities, each on its own clock
     # (real time: the wall clock), on two cores.  Each robot is held to a solo run's bounds.

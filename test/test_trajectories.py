@@ -139,7 +139,7 @@ def test_figure_eight_is_gerono_lemniscate_driven_forwards(case):
 @pytest.mark.parametrize('mapping,field', [
     ({'kind': 'circle', 'angular_frequency': 0.0}, 'angular_frequency'),
     ({'kind': 'figure_eight', 'angular_frequency': 0.0}, 'angular_frequency'),
-    ({'kind': 'line', 'speed': 0.0}, 'speed'),
+    ({'kind': 'line', 'speed': 25.0}, 'speed'),      # (0 is allowed: at rest, waiting)
     ({'kind': 'spiral'}, 'kind'),
     ({'radius': 0.0}, 'radius'),
     ({'radius': math.nan}, 'radius'),
@@ -183,3 +183,10 @@ def test_propagate_on_the_figure_eight_stays_within_its_stated_bound():
                            - trajectory.sample(t + 0.01).y)
                 for t in [k * 0.05 for k in range(400)])
     assert 0.0 < worst < 2e-4  # not exact (ur varies): 0.13 mm at 10 ms, the docstring says
+
+
+def test_a_line_of_speed_zero_rests_at_the_origin_heading_as_given():
+    # The reference that waits for a plan on `path` (reference publisher's path_topic).
+    line = Trajectory(TrajectoryParams(kind='line', speed=0.0, heading=0.5))
+    for t in (0.0, 3.0, 100.0):
+        assert tuple(line.sample(t)) == (0.0, 0.0, 0.5, 0.0, 0.0)

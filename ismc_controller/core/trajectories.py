@@ -109,7 +109,8 @@ class TrajectoryParams:
                                     minimum=-10.0, maximum=10.0)
     amplitude: float = spec(2.0, 'Figure-eight half-width A (height is A/2).', 'm',
                             minimum=1e-3, maximum=1e3)
-    speed: float = spec(1.0, 'Line speed V (negative drives backwards).', 'm/s',
+    speed: float = spec(1.0, 'Line speed V (negative drives backwards; 0: at rest at the '
+                        'origin, a reference that waits for a plan on `path`).', 'm/s',
                         minimum=-20.0, maximum=20.0)
     heading: float = spec(0.0, 'Line heading ψ.', 'rad', minimum=-math.pi, maximum=math.pi)
     path_file: str = spec('', 'The path of kind path: a CSV (t,x,y[,theta] or x,y[,theta]) or '
@@ -127,11 +128,9 @@ class TrajectoryParams:
     path_resample_step: float = path_limit_field('resample_step')
 
     def extra_checks(self) -> list:
-        """Cross-field checks: the trajectory must move; a path needs its file."""
+        """Cross-field checks: a circle or figure-eight must turn; a path needs its file."""
         if self.kind in ('circle', 'figure_eight') and self.angular_frequency == 0.0:
             return ['angular_frequency: must be non-zero for a circle or figure-eight']
-        if self.kind == 'line' and self.speed == 0.0:
-            return ['speed: must be non-zero for a line']
         if self.kind != 'path':
             return []           # the path limits' cross-field check concerns a path only
         if not self.path_file.strip():
