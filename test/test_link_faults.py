@@ -226,6 +226,7 @@ def test_the_link_tool_reads_the_relays_report_and_refuses_a_damaged_one(tmp_pat
 # ------------------------------------------------------------- the loop, in real time
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.extended     # 17 s; make test keeps the link relay's hold beyond max_odom_age
 def test_over_a_5_ms_lossy_link_the_loop_stays_within_the_one_period_delay_model(tmp_path):
     pytest.importorskip('rclpy')
     from ismc_controller.core.faults import FaultParams

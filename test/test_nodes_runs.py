@@ -138,6 +138,7 @@ def test_diff_drive_lockstep_is_bit_identical_to_the_simulation(name):
 
 
 @pytest.mark.slow
+@pytest.mark.extended     # make test keeps test_realtime.py's (processes, 200 Hz): the same bound
 def test_real_time_mode_tracks_within_twice_the_lockstep_error(paper_b, lockstep_runs, tmp_path):
     short = paper_b.replace(plant={'duration': 5.0, 'odom_rate': 100.0})
     lockstep = run_in_process(short)

@@ -166,8 +166,8 @@ def test_from_mapping_starts_from_base_and_leaves_it_unchanged():
 
 def test_from_mapping_runs_cross_field_checks():
     with pytest.raises(ParameterError) as info:
-        from_mapping(TrajectoryParams, {'kind': 'line', 'speed': 0.0})
-    assert info.value.problems[0].startswith('speed:')
+        from_mapping(TrajectoryParams, {'kind': 'circle', 'angular_frequency': 0.0})
+    assert info.value.problems[0].startswith('angular_frequency:')
 
 
 @pytest.mark.parametrize('table', TABLES, ids=lambda t: t.__name__)

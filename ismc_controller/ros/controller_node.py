@@ -622,7 +622,7 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._health.reset()
             return
         self._health.step(out, self.law.gain, dt)
-        level = self._health.diagnostic()[0]
+        level = self._health.level      # (the status's words only when the level changes)
         if level != self._health_level:
             self._health_level = level
             if level is not None and level > OK:

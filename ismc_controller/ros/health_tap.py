@@ -99,6 +99,11 @@ class HealthTap:
             self._node.get_logger().warning(f'sliding health step refused: {exc}',
                                             throttle_duration_sec=1.0)
 
+    @property
+    def level(self) -> Optional[int]:
+        """Return the level of the last step (None before one, or when refused)."""
+        return None if self.status is None else int(self.status.level)
+
     def messages(self, stamp: int) -> List[tuple]:
         """Return the (topic, publisher, bytes) of the last step, stamped ``stamp``."""
         status = self.status
