@@ -27,12 +27,15 @@ index — and the level (OK / WARN / ERROR at the table's thresholds) join the c
 one message more per step, not four (every message of a lock-step step is on its critical
 path).  An integral correction (real time, ``use_applied_command``) is taken out of the
 surface's drift (:meth:`HealthTap.shift_surface`).  A ``health.time_constant`` below the
-control period is refused at the first step that shows the period (logged once with the
-reason; nothing is published then, the law runs on); ``ismc_run`` refuses it before start.
+control period is refused once the period is known — the median of the first
+:data:`PERIOD_SAMPLES` intervals, so that one late period in real time (110 ms once, measured)
+does not turn the health off for the rest of the run — logged once with the reason; nothing is
+published then, the law runs on; ``ismc_run`` refuses it before start.
 """
 
 from __future__ import annotations
 
+import statistics
 from typing import Dict, List, Optional, Tuple
 
 from geometry_msgs.msg import Vector3Stamped
@@ -44,6 +47,10 @@ from ismc_controller.ros import wire
 from ismc_controller.ros.qos import topic_qos
 from ismc_controller.system import contract
 from rclpy.node import Node
+
+
+#: Intervals whose median is the control period the time constant is checked against.
+PERIOD_SAMPLES = 10
 
 
 class HealthTap:
@@ -64,6 +71,7 @@ class HealthTap:
             Vector3Stamped, contract.DISTURBANCE_ESTIMATE,
             topic_qos(contract.DISTURBANCE_ESTIMATE))
         self._refused: Optional[str] = None
+        self._periods: Optional[List[float]] = []   # the first intervals; None once checked
         self.status: Optional[HealthStatus] = None     # of the last step
 
     def reset(self) -> None:
@@ -85,8 +93,13 @@ class HealthTap:
         """
         if self._refused is not None:
             return
-        if dt > 0.0:
-            problems = time_constant_problems(self._health.params, dt)
+        if dt > 0.0 and self._periods is not None:
+            self._periods.append(dt)
+            problems = []
+            if len(self._periods) >= PERIOD_SAMPLES:
+                problems = time_constant_problems(self._health.params,
+                                                  statistics.median(self._periods))
+                self._periods = None
             if problems:
                 self._refused = '; '.join(problems)
                 self._node.get_logger().error(f'sliding health off: {self._refused}')
