@@ -40,14 +40,15 @@ from rclpy.parameter import Parameter  # noqa: E402
 import ros_harness  # noqa: E402
 from ros_harness import ControllerDriver, odometry  # noqa: E402
 
-DYNAMIC = {f.ros_name: f for f in specs(ControllerParams)}
-READ_ONLY = ['odom_timeout', 'lockstep', 'surface_guard', 'use_stamped_cmd_vel']
+# `law` is read-only in a dynamic table (fixed at start: core/node_law.py).
+DYNAMIC = {f.ros_name: f for f in specs(ControllerParams) if f.name != 'law'}
+READ_ONLY = ['odom_timeout', 'lockstep', 'surface_guard', 'use_stamped_cmd_vel', 'law']
 NAMES = sorted(DYNAMIC) + READ_ONLY + ['bogus', 'kx.extra', 'disturbance.p1.bias', '']
 VALUES = strategies.one_of(
     strategies.booleans(), strategies.integers(min_value=-2 ** 63, max_value=2 ** 63 - 1),
     strategies.floats(allow_nan=True, allow_infinity=True),
     strategies.floats(min_value=0.0, max_value=1500.0),
-    strategies.sampled_from(['ismc', 'nominal', 'bogus', '']),
+    strategies.sampled_from(['ismc', 'nominal', 'mppi', 'bogus', '']),
     strategies.lists(strategies.floats(allow_nan=False, width=32), max_size=3))
 SETS = strategies.lists(strategies.tuples(strategies.sampled_from(NAMES), VALUES),
                         min_size=1, max_size=3)

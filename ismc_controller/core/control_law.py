@@ -120,6 +120,11 @@ Vector3 = Tuple[float, float, float]
 class ControllerParams:
     """Parameter table of the ISMC controller (defaults: Table 1 of the paper)."""
 
+    law: str = spec('ismc', 'Tracking law the controller runs (core/peer_laws.py): ismc (this '
+                    'table, with its mode), kanayama (this table, mode nominal), pure_pursuit, '
+                    'regulated_pure_pursuit, mppi (their own tables); fixed at start.',
+                    choices=('ismc', 'kanayama', 'pure_pursuit', 'regulated_pure_pursuit',
+                             'mppi'))
     mode: str = spec('ismc', 'Control law: ismc = uc + udisc (11); nominal = uc only (36).',
                      choices=('ismc', 'nominal'))
     kx: float = spec(10.0, 'Nominal gain kx on the longitudinal error, eq. (36).', '1/m',

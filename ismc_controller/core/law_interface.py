@@ -69,12 +69,15 @@ class LawOutput(NamedTuple):
 class SampledReference:
     """A reference given as rows (t, x, y, θ, v, w), linearly interpolated in time."""
 
-    def __init__(self, rows: Sequence[Sequence[float]]) -> None:
+    def __init__(self, rows: Sequence[Sequence[float]], goal: bool = True) -> None:
         """
         Store the rows.
 
         :param rows: shape (n, 6), n ≥ 1, times strictly increasing, θ continuous
             (unwrapped), all finite.
+        :param goal: True: the last row is the reference's goal (``end_time`` is its time);
+            False: a preview of an endless reference (``end_time`` None: no goal; samples
+            past the last row are still clamped to it).
         :raises ValueError: on a wrong shape, a non-finite value or times not increasing.
         """
         table = np.asarray(rows, dtype=np.float64)
@@ -86,7 +89,8 @@ class SampledReference:
             raise ValueError('reference times must be strictly increasing')
         self._table = table
         self.start_time = float(table[0, 0])    # [s]
-        self.end_time = float(table[-1, 0])     # [s]
+        self.last_time = float(table[-1, 0])    # [s]
+        self.end_time: Optional[float] = self.last_time if goal else None   # [s]
 
     def sample_many(self, times: Sequence[float]) -> np.ndarray:
         """
@@ -96,7 +100,7 @@ class SampledReference:
         :return: shape (len(times), 5).
         """
         times = np.clip(np.asarray(times, dtype=np.float64).reshape(-1),
-                        self.start_time, self.end_time)
+                        self.start_time, self.last_time)
         return np.column_stack([np.interp(times, self._table[:, 0], self._table[:, k])
                                 for k in range(1, 6)])
 
@@ -107,17 +111,59 @@ class SampledReference:
         return ReferenceSample(*(float(value) for value in self.sample_many([t])[0]))
 
 
+def path_rows(times: Sequence[float], xs: Sequence[float], ys: Sequence[float],
+              yaws: Sequence[float]) -> np.ndarray:
+    """
+    Return reference rows (t, x, y, θ, v, w) of a timed path's poses (a ``reference_path``).
+
+    θ is unwrapped; v and w are the path's own forward differences, v_k = ±‖p_{k+1} − p_k‖ /
+    (t_{k+1} − t_k) (− where the step points backwards against θ_k) and w_k = (θ_{k+1} − θ_k)
+    / (t_{k+1} − t_k); the last pose repeats the previous row's (v, w) — its goal, if it is
+    one, is where the reference comes to rest.  On a circle sampled every h the chord speed is
+    v·(1 − (ωh)²/24): 1.04e-4 relative at h = 0.05 s on the paper's circle (ω = 1 rad/s).
+
+    :param times: [s], strictly increasing, at least two.
+    :param xs: [m].
+    :param ys: [m].
+    :param yaws: [rad].
+    :return: shape (n, 6), for :class:`SampledReference`.
+    :raises ValueError: fewer than two poses, a non-finite value, or times not increasing.
+    """
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    x = np.asarray(xs, dtype=np.float64).reshape(-1)
+    y = np.asarray(ys, dtype=np.float64).reshape(-1)
+    theta = np.unwrap(np.asarray(yaws, dtype=np.float64).reshape(-1))
+    if not len(t) == len(x) == len(y) == len(theta) or len(t) < 2:
+        raise ValueError(f'a timed path needs at least two poses with a time each, got '
+                         f'{len(t)} times for {len(x)} poses')
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x)) and np.all(np.isfinite(y))
+            and np.all(np.isfinite(theta))):
+        raise ValueError('a timed path must be finite')
+    dt = np.diff(t)
+    if np.any(dt <= 0.0):
+        raise ValueError('the poses of a timed path need strictly increasing stamps')
+    dx, dy = np.diff(x), np.diff(y)
+    forward = np.where(dx * np.cos(theta[:-1]) + dy * np.sin(theta[:-1]) < 0.0, -1.0, 1.0)
+    v = np.append(forward * np.hypot(dx, dy) / dt, 0.0)
+    w = np.append(np.diff(theta) / dt, 0.0)
+    v[-1], w[-1] = v[-2], w[-2]
+    return np.column_stack([t, x, y, theta, v, w])
+
+
 class ReferenceWindow:
     """The reference seen at time t: the present sample and the reference at any time."""
 
     def __init__(self, source: Union[Callable[[float], ReferenceSample], Any],
-                 t: float) -> None:
+                 t: float, current: Optional[ReferenceSample] = None) -> None:
         """
         Wrap a reference source at time t.
 
         :param source: an object with ``sample(t)`` (and optionally ``sample_many`` and
             ``end_time``), or a callable ``reference(t) -> ReferenceSample``.
         :param t: the present time on the reference's clock [s], finite.
+        :param current: the present sample when it is known better than the source knows it
+            (a node: the ``reference`` message itself, the source its ``reference_path``);
+            None: ``source.sample(t)``.
         :raises ValueError: if t is not finite or the source has no way to be sampled.
         """
         if not math.isfinite(t):
@@ -132,7 +178,7 @@ class ReferenceWindow:
         end = getattr(source, 'end_time', None)
         self.end_time: Optional[float] = None if end is None else float(end)   # [s]
         self.t = float(t)
-        self.current: ReferenceSample = self._sample(self.t)
+        self.current: ReferenceSample = self._sample(self.t) if current is None else current
 
     def sample_many(self, times: Sequence[float]) -> np.ndarray:
         """

@@ -167,6 +167,9 @@ class MppiParams:
                                              'is searched.', 'm', minimum=0.0, maximum=1e3)
     path_resolution: float = spec(0.05, 'Spacing of the reference samples the law reads as '
                                   'its path.', 'm', minimum=1e-3, maximum=1.0)
+    seed: int = spec(0, 'Seed of the sampled noise where a node builds the law '
+                     '(np.random.default_rng(seed)); a caller of Mppi passes its own rng.', '',
+                     minimum=0, maximum=2 ** 63 - 1)
     constraint_critic_enabled: bool = _enabled(True, 'ConstraintCritic')
     constraint_critic_cost_weight: float = _weight(4.0, 'ConstraintCritic')
     constraint_critic_cost_power: int = _power('ConstraintCritic')

@@ -16,7 +16,11 @@
 The ISMC controller node: odometry and reference in, velocity command out.
 
 Thin adapter over :class:`ismc_controller.core.control_law.IsmcController`: it converts messages,
-reads the clock, calls ``step`` and publishes.
+reads the clock, calls ``step`` and publishes.  ``controller.law`` (read-only: fixed at start)
+chooses the law (:mod:`ismc_controller.core.node_law`): ``ismc`` (the default), ``kanayama``,
+or a peer that looks ahead (``pure_pursuit``, ``regulated_pure_pursuit``, ``mppi``, on their
+``pure_pursuit.*`` … tables), which reads the path ahead from ``reference_path``
+(:mod:`ismc_controller.ros.path_preview`); a peer's published uc, udisc and s are zeros.
 
 Subscribes ``odom`` (nav_msgs/Odometry), ``reference`` (nav_msgs/Odometry: pose = qr,
 twist = (vr, wr)).  Publishes ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped when
@@ -121,10 +125,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from ismc_controller.core.command_timing import (IntegralCorrector, LatencyPredictor,
                                                  law_interval)
-from ismc_controller.core.control_law import (ControllerParams, ControlOutput, IsmcController,
-                                              tracking_error)
+from ismc_controller.core.control_law import ControllerParams, ControlOutput, tracking_error
+from ismc_controller.core.node_law import LOOK_AHEAD_LAWS, NodeLaw
 from ismc_controller.core.node_params import ControllerNodeParams
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.peer_laws import PARAMETER_TABLES
 from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.timing import seconds
 from ismc_controller.core.trajectories import propagate, ReferenceSample
@@ -137,6 +142,7 @@ from ismc_controller.ros.node_main import collect_due, exit_process, node_help, 
 from ismc_controller.ros.own_bag import OwnBagNode
 from ismc_controller.ros.parameters import ParameterTables
 from ismc_controller.ros.path_follow import PathFollow
+from ismc_controller.ros.path_preview import PathPreview
 from ismc_controller.ros.qos import reader_qos, topic_qos
 from ismc_controller.ros.time_source import read_clock_raw
 from ismc_controller.ros.viewer_tap import ViewerTap
@@ -164,9 +170,14 @@ class IsmcControllerNode(OwnBagNode, Node):
             self, node_tables('ismc_controller'), on_change=self._on_parameters)
         self._options: ControllerNodeParams = self._parameter_tables.get(ControllerNodeParams)
         self.open_own_bag(self._options.own_bag)
-        self.law = IsmcController(self._parameter_tables.get(ControllerParams))
-        following = self._parameter_tables.get(PathFollowingParams)
+        tables = self._parameter_tables
+        self.law = NodeLaw(tables.get(ControllerParams),
+                           {name: tables.get(PARAMETER_TABLES[name]) for name in LOOK_AHEAD_LAWS})
+        following = tables.get(PathFollowingParams)
         self._path = PathFollow(self, following) if following.enabled else None
+        # The laws that look ahead read the path from reference_path (core/node_law.py).
+        self._preview = PathPreview(self, goal=following.enabled) if self.law.looks_ahead \
+            else None
         self._odom_twist = (0.0, 0.0)   # (v, w) of the last odometry (the goal checker's)
         self._health = HealthTap(self, self._parameter_tables.get(SlidingHealthParams),
                                  self._options.base_frame_id)
@@ -252,7 +263,9 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._intruders = IntruderWatch(self, contract.ODOM, contract.CMD_VEL, self.counters)
         self.create_timer(1.0, self._watch_graph, clock=Clock(clock_type=ClockType.STEADY_TIME))
         mode = 'lock-step' if self._options.lockstep else 'real time'
-        self.get_logger().info(f'ISMC controller ready: mode {self.law.params.mode}, {mode}, '
+        law = self.law.name + (f' (mode {self.law.params.mode})' if self.law.name == 'ismc'
+                               else '')
+        self.get_logger().info(f'controller ready: law {law}, {mode}, '
                                f'cmd_vel as {self._cmd_type.__name__}')
 
     # --------------------------------------------------------------------------- callbacks
@@ -587,8 +600,10 @@ class IsmcControllerNode(OwnBagNode, Node):
         dt = law_interval(None if new_start else self._last_law_time, law_time)
         if not self.law.started:
             self._corrector.restart()  # a new t0: nothing before it is corrected
+        window = None if self._preview is None \
+            else self._preview.window(seconds(law_time), reference)
         try:
-            out = self.law.step(pose, reference, dt)
+            out = self.law.step(pose, reference, dt, window)
         except ValueError as exc:
             self.counters['law_errors'] += 1
             self.get_logger().error(f'control step refused: {exc}', throttle_duration_sec=1.0)
@@ -618,7 +633,7 @@ class IsmcControllerNode(OwnBagNode, Node):
 
     def _step_health(self, out: ControlOutput, dt: float) -> None:
         """Step the sliding health (ISMC mode); a change of its level goes out at once."""
-        if self.law.params.mode != 'ismc':
+        if not self.law.sliding:
             self._health.reset()
             return
         self._health.step(out, self.law.gain, dt)
@@ -647,7 +662,7 @@ class IsmcControllerNode(OwnBagNode, Node):
 
     def _guard_trips(self, stamp: int, out: ControlOutput) -> bool:
         bound = self._options.surface_guard
-        if bound <= 0.0 or self.law.params.mode != 'ismc':
+        if bound <= 0.0 or not self.law.sliding:
             return False
         s1, s2 = out.surface
         if not max(abs(s1), abs(s2)) > bound:
@@ -820,7 +835,7 @@ class IsmcControllerNode(OwnBagNode, Node):
                                                     or 'odometry from two sources')
         age = 'none' if self._last_odom_receipt is None \
             else f'{seconds(self._now_ns() - self._last_odom_receipt):.3f}'
-        values = dict(self.counters, odom_age_s=age, mode=self.law.params.mode,
+        values = dict(self.counters, odom_age_s=age, law=self.law.name, mode=self.law.params.mode,
                       intruders='; '.join(self._intruders.intruders) or 'none', **path_values,
                       **health_values)
         self._diagnostics_pub.publish(diagnostic_array(self, 'control', level, message, values))

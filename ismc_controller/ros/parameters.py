@@ -84,7 +84,8 @@ class ParameterTables:
                 ros_name = prefix + field_spec.ros_name
                 names[ros_name] = field_spec.name
                 parameter = node.declare_parameter(
-                    ros_name, field_spec.default, _descriptor(field_spec, not dynamic))
+                    ros_name, field_spec.default,
+                    _descriptor(field_spec, not dynamic or field_spec.name in role.fixed))
                 values[field_spec.name] = parameter.value
             value = from_mapping(table, values, what=f'{node.get_name()} parameters')
             self._tables.append(_Table(table, prefix, dynamic, value, names))

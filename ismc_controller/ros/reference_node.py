@@ -17,10 +17,13 @@ The reference-trajectory publisher: qr(t) and ur(t) of :mod:`ismc_controller.cor
 
 Publishes
   ``reference`` (nav_msgs/Odometry): pose = qr(t) in ``frame_id``, twist = (vr, wr);
-  ``reference_path`` (nav_msgs/Path, transient-local): the trajectory over ``path_duration``
-  (a ``kind: path``: over the whole timed path, its first pose to its goal, the last pose
-  the goal also off the ``path_resolution`` grid); with ``path_topic``, each path taken
-  (and, with an analytic table, nothing before the first: the table's curve has no goal).
+  ``reference_path`` (nav_msgs/Path, transient-local; each pose stamped on the run's clock
+  at the time the reference passes it): an analytic curve over ``path_duration``,
+  re-published every quarter ``path_duration`` from a quarter behind the present (the path
+  ahead of the laws that look ahead); a ``kind: path`` once, over the whole timed path, its
+  first pose to its goal, the last pose the goal also off the ``path_resolution`` grid; with
+  ``path_topic``, each path taken (and, with an analytic table, nothing before the first:
+  the table's curve has no goal).
 Subscribes
   ``/clock`` (rosgraph_msgs/Clock; lock-step): one reference per tick, for the tick's time;
   ``odom`` (nav_msgs/Odometry; real time): its first message only, reliable;
@@ -61,6 +64,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+from typing import Optional
 
 from geometry_msgs.msg import PoseStamped
 from ismc_controller.core.geometry import planar_yaw, yaw_to_quaternion
@@ -130,6 +134,11 @@ class ReferencePublisher(OwnBagNode, Node):
         self._origin_ns = None
         self._last_tick_ns = None
         self.published = 0
+        # The reference time of the preview last published (an analytic curve's preview is
+        # re-published every quarter path_duration: the path ahead of a law that looks ahead
+        # never runs out).  In real time the first one's stamps cannot be
+        # on the run's clock yet (t = 0 is the first odometry): it is re-published then.
+        self._preview_t: Optional[float] = 0.0 if self._options.lockstep else None
         if self._trajectory.path is not None or not self._options.path_topic:
             # (With path_topic and an analytic table, nothing until a path is taken: a
             # controller with path_following takes reference_path for the path to its goal,
@@ -174,6 +183,8 @@ class ReferencePublisher(OwnBagNode, Node):
         self._reference_pub.publish(data)
         self._tap.offer(data)
         self.published += 1
+        if not at_rest:
+            self._refresh_preview(stamp_ns, t)
         collect_due()   # the step's output is out: a due collection delays nothing of it
 
     def _on_clock(self, data: bytes) -> None:
@@ -248,6 +259,31 @@ class ReferencePublisher(OwnBagNode, Node):
         self._path_pub.publish(self._path_message(
             self.get_clock().now().nanoseconds, 0, times_ns,
             lambda t_ns: self._trajectory.sample(seconds(t_ns))))
+
+    def _refresh_preview(self, stamp_ns: int, t: float) -> None:
+        """
+        Re-publish an analytic curve's preview once a quarter of ``path_duration`` has passed.
+
+        Each preview covers [t − D/4, t + 3D/4] (D = ``path_duration``, from t = 0 at most)
+        on the grid of ``path_resolution`` counted from the trajectory's t = 0, the first
+        preview's grid: where two previews overlap their poses are the same samples, so a
+        law reading the path within D/4 behind and D/2 ahead sees the same path whichever of
+        the two it has (the ROS-free loop reads that grid: system/simulation.py).
+        """
+        duration = self._options.path_duration
+        if self._trajectory.path is not None or self._topic_reference is not None \
+                or duration <= 0.0:
+            return      # a path (from a file or the topic) is published whole, once
+        if self._preview_t is not None and t < self._preview_t + duration / 4:
+            return
+        self._preview_t = t
+        step_ns = period_nanoseconds(1.0 / self._options.path_resolution)
+        t_ns = round(t * 1e9)
+        first_ns = max(0, (t_ns - round(duration * 1e9 / 4)) // step_ns * step_ns)
+        count = int(duration * 1e9 // step_ns) + 1
+        self._path_pub.publish(self._path_message(
+            stamp_ns, stamp_ns - t_ns + first_ns, [k * step_ns for k in range(count)],
+            lambda offset_ns: self._trajectory.sample(seconds(first_ns + offset_ns))))
 
     def _path_message(self, header_ns: int, start_ns: int, times_ns, sample) -> Path:
         """Return a ``reference_path``: a pose at each time from ``start_ns``, its sample."""

@@ -126,6 +126,9 @@ PATH_COLUMNS = tuple(f'trajectory.{s.name}' for s in specs(TrajectoryParams)
 #: The plant columns :func:`place_on_paths` sets: where a path run starts, and how long.
 PLACEMENT_COLUMNS = ('plant.initial_x', 'plant.initial_y', 'plant.initial_theta',
                      'plant.duration')
+#: Why a row with a law other than ISMC's is refused.
+LAW_REFUSED = ("the batch runs the ISMC law (law ismc; Kanayama's law is its mode nominal); "
+               'the other laws run in system/simulation.py and the shoot-out')
 #: Why a row with the adaptive gain is refused: the batched law has fixed M1, M2.
 ADAPTATION_REFUSED = ('the adaptive gain is not batched (core/batch.py has fixed M1, M2): '
                       'simulate the row one by one with system.simulation.simulate')
@@ -255,6 +258,10 @@ def validate_columns(columns: Mapping[str, np.ndarray], limit: int = 10) -> List
     for row in np.nonzero(still)[0][:limit - len(problems)]:
         problems.append(f'row {row}: trajectory: the {kind[row]} does not move '
                         '(angular_frequency or speed is 0)')
+    others = np.nonzero(columns['controller.law'].astype(str) != 'ismc')[0]
+    for row in others[:max(limit - len(problems), 0)]:
+        problems.append(f'row {row}: controller.law: {columns["controller.law"][row]!r}: '
+                        f'{LAW_REFUSED}')
     adaptive = np.nonzero(columns['controller.gain_adaptation'].astype(bool))[0]
     for row in adaptive[:max(limit - len(problems), 0)]:
         problems.append(f'row {row}: controller.gain_adaptation: {ADAPTATION_REFUSED}')
@@ -429,6 +436,8 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
         problems = validate_columns(table)
         if problems:
             raise ParameterError(problems, 'parameter table')
+    if np.any(table['controller.law'].astype(str) != 'ismc'):
+        raise ParameterError([f'controller.law: {LAW_REFUSED}'], 'parameter table')
     if np.any(table['controller.gain_adaptation'].astype(bool)):
         raise ParameterError([f'controller.gain_adaptation: {ADAPTATION_REFUSED}'],
                              'parameter table')

@@ -20,9 +20,12 @@ Each node's full parameter set is the union of its tables:
 =======================  ===================================================================
 node                     tables (Scenario field; ROS prefix; changeable at run time)
 =======================  ===================================================================
-``ismc_controller``      ControllerParams (``controller``; run time), ControllerNodeParams,
-                         PathFollowingParams (``path_following``), SlidingHealthParams
-                         (``sliding_health``; ``health.``)
+``ismc_controller``      ControllerParams (``controller``; run time but ``law``),
+                         ControllerNodeParams, PathFollowingParams (``path_following``),
+                         SlidingHealthParams (``sliding_health``; ``health.``), the peer
+                         laws' PurePursuitParams (``pure_pursuit``; ``pure_pursuit.``),
+                         RegulatedPurePursuitParams (``regulated_pure_pursuit``; same
+                         prefix), MppiParams (``mppi``; ``mppi.``)
 ``sim_plant``            PlantParams, PlantNodeParams, DisturbanceParams (``disturbance.``;
                          run time), WheelParams (``wheels.``)
 ``reference_publisher``  TrajectoryParams, ReferenceNodeParams
@@ -44,9 +47,12 @@ from typing import Any, Collection, Dict, Optional, Tuple, Union
 from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.core.faults import FaultParams, RelayNodeParams
 from ismc_controller.core.link import LinkParams, LinkRelayNodeParams
+from ismc_controller.core.mppi import MppiParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import specs
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.pure_pursuit import PurePursuitParams
+from ismc_controller.core.regulated_pure_pursuit import RegulatedPurePursuitParams
 from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from sim_plant.disturbances import ALWAYS_WRITTEN, DisturbanceParams
@@ -64,6 +70,7 @@ class TableRole:
     :ivar scenario_field: the field of ``Scenario`` that holds its value.
     :ivar prefix: prepended to each field's ``ros_name`` to make the ROS parameter name.
     :ivar dynamic: whether the node accepts changes while running.
+    :ivar fixed: fields of a dynamic table that are read-only all the same (``law``).
     :ivar written: which fields a generated parameters file holds: True for all, otherwise
         the names always written (the others only when not at their defaults).
     """
@@ -72,6 +79,7 @@ class TableRole:
     scenario_field: str
     prefix: str = ''
     dynamic: bool = False
+    fixed: Collection[str] = ()
     written: Union[bool, Collection[str]] = ()
 
     def ros_name(self, field_name: str) -> str:
@@ -84,10 +92,14 @@ class TableRole:
 
 NODES: Dict[str, Tuple[TableRole, ...]] = {
     'ismc_controller': (
-        TableRole(ControllerParams, 'controller', dynamic=True, written=True),
+        TableRole(ControllerParams, 'controller', dynamic=True, fixed=('law',), written=True),
         TableRole(ControllerNodeParams, 'controller_node'),
         TableRole(PathFollowingParams, 'path_following'),
-        TableRole(SlidingHealthParams, 'sliding_health', prefix='health.')),
+        TableRole(SlidingHealthParams, 'sliding_health', prefix='health.'),
+        TableRole(PurePursuitParams, 'pure_pursuit', prefix='pure_pursuit.'),
+        TableRole(RegulatedPurePursuitParams, 'regulated_pure_pursuit',
+                  prefix='regulated_pure_pursuit.'),
+        TableRole(MppiParams, 'mppi', prefix='mppi.')),
     'sim_plant': (
         TableRole(PlantParams, 'plant', written=True),
         TableRole(PlantNodeParams, 'plant_node'),

@@ -76,13 +76,16 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
-from typing import Any, Dict, Mapping, Optional
+from typing import Any, Dict, Mapping, Optional, Sequence
 
 from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.core.mppi import MppiParams
 from ismc_controller.core.node_params import ControllerNodeParams, ReferenceNodeParams
 from ismc_controller.core.parameters import (flatten, from_mapping, nest, ParameterError,
-                                             to_ros_mapping)
+                                             specs, to_ros_mapping)
 from ismc_controller.core.path_supervisor import PathFollowingParams
+from ismc_controller.core.pure_pursuit import PurePursuitParams
+from ismc_controller.core.regulated_pure_pursuit import RegulatedPurePursuitParams
 from ismc_controller.core.sliding_health import SlidingHealthParams
 from ismc_controller.core.trajectories import TrajectoryParams
 from ismc_controller.system.registry import NODES, owner, scenario_fields
@@ -105,6 +108,9 @@ class Scenario:
     controller_node: ControllerNodeParams = ControllerNodeParams()
     path_following: PathFollowingParams = PathFollowingParams()
     sliding_health: SlidingHealthParams = SlidingHealthParams()
+    pure_pursuit: PurePursuitParams = PurePursuitParams()
+    regulated_pure_pursuit: RegulatedPurePursuitParams = RegulatedPurePursuitParams()
+    mppi: MppiParams = MppiParams()
     trajectory: TrajectoryParams = TrajectoryParams()
     reference_node: ReferenceNodeParams = ReferenceNodeParams()
     plant: PlantParams = PlantParams()
@@ -311,6 +317,51 @@ def place_on_path(scenario: Scenario) -> Scenario:
                                    'initial_theta': start.theta,
                                    'duration': duration + GOAL_TAIL},
                             path_following={'enabled': True})
+
+
+def apply_settings(scenario: Scenario, settings: Sequence[str],
+                   where: str = '--set') -> Scenario:
+    """
+    Return the scenario with ``TABLE.KEY=VALUE`` settings applied (``ismc_run --set``).
+
+    TABLE is a table of the scenario (``controller``, ``plant``, ``disturbance``, ``mppi`` …),
+    KEY one of its fields by field name or by ROS name below the table's prefix
+    (``disturbance.p1.sine_amplitude``, ``mppi.PathAlignCritic.cost_weight``), VALUE parsed as
+    YAML (``0.5``, ``true``, ``mppi``); the same syntax as ``ismc_sweep --set``.  All settings
+    are applied at once and validated with the tables' cross-field checks.
+
+    :param scenario: the scenario.
+    :param settings: the ``TABLE.KEY=VALUE`` strings.
+    :param where: the option's name, for the messages.
+    :return: the new scenario.
+    :raises ParameterError: naming the setting, with the valid tables, keys or values.
+    """
+    import yaml  # noqa: PLC0415 - only settings need PyYAML
+
+    tables = [f.name for f in dataclasses.fields(Scenario)
+              if f.name not in ('name', 'description')]
+    changes: Dict[str, Dict[str, Any]] = {}
+    for item in settings:
+        name, sep, text = item.partition('=')
+        table, _, key = name.strip().partition('.')
+        if not sep or not key:
+            raise ParameterError([f'{item!r}: expected TABLE.KEY=VALUE, e.g. '
+                                  'controller.law=mppi'], where)
+        if table not in tables:
+            raise ParameterError([f'{item!r}: no table {table!r}; tables: '
+                                  f'{", ".join(tables)}'], where)
+        fields = {spec_.name: spec_.name for spec_ in specs(getattr(Scenario, table))}
+        fields.update({spec_.ros_name: spec_.name for spec_ in specs(getattr(Scenario, table))})
+        if key not in fields:
+            raise ParameterError([f'{item!r}: {table} has no parameter {key!r}; its '
+                                  f'parameters: {", ".join(sorted(set(fields.values())))}'],
+                                 where)
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ParameterError([f'{item!r}: the value is not YAML: {exc}'], where) from None
+        changes.setdefault(table, {})[fields[key]] = value
+    return scenario.replace(**changes) if changes else scenario
 
 
 def on_path(path_file: str, base: Optional[Scenario] = None, *, name: Optional[str] = None,

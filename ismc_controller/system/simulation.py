@@ -49,7 +49,10 @@ from typing import Optional, Protocol
 from ismc_controller.core.control_law import ControlOutput, IsmcController, tracking_error
 from ismc_controller.core.geometry import yaw_round_trip
 from ismc_controller.core.latency import input_gain, integral_correction, predict_pose
+from ismc_controller.core.law_interface import path_rows, ReferenceWindow, SampledReference
 from ismc_controller.core.metrics import compute_metrics, position_error, window_for
+from ismc_controller.core.node_law import (CONTROLLER_LAWS, controller_table, LOOK_AHEAD_LAWS,
+                                           NodeLaw)
 from ismc_controller.core.path_supervisor import (PathPolyline, PathSupervisor,
                                                   reference_path_times)
 from ismc_controller.core.timing import period_nanoseconds, seconds, step_count
@@ -128,7 +131,9 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
     Run the closed loop of a scenario.
 
     :param scenario: every parameter (control rate = ``plant.odom_rate``).
-    :param controller: replaces the scenario's ISMC controller (tests of other laws).
+    :param controller: replaces the law ``controller.law`` names
+        (:class:`~ismc_controller.core.node_law.NodeLaw`, as the controller node runs it; a
+        law that looks ahead reads the trajectory itself as its path ahead).
     :param stop_error: stop early once the position error exceeds this [m] (divergence
         tests); None runs to the end.
     :return: the series.
@@ -141,7 +146,9 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
     steps = step_count(plant.duration, period_ns)
     trajectory = build_trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
-    law = controller if controller is not None else IsmcController(scenario.controller)
+    law = controller if controller is not None else NodeLaw(
+        scenario.controller, {name: getattr(scenario, name) for name in LOOK_AHEAD_LAWS})
+    ahead = path_ahead(scenario, trajectory) if getattr(law, 'looks_ahead', False) else None
     wheels = scenario.wheels
     drive = initial_state((plant.initial_x, plant.initial_y, plant.initial_theta))
     supervisor = path_supervisor(scenario, trajectory)
@@ -162,6 +169,9 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
             law.reset()
             out = ControlOutput(0.0, 0.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0),
                                 tracking_error(pose, seen), False)
+        elif ahead:     # the path ahead, as the node reads it from reference_path
+            out = law.step(pose, seen, period if k else 0.0,
+                           ReferenceWindow(ahead, t, current=seen))
         else:
             out = law.step(pose, seen, period if k else 0.0)
         if supervisor is not None:
@@ -183,6 +193,34 @@ def simulate(scenario: Scenario, controller: Optional[Controller] = None,
                             p=data[:, 20:23], q_measured=data[:, 23:26],
                             wheel_speeds=data[:, 26:28], saturated=data[:, 28] > 0.0,
                             path_state=np.array(states) if supervisor is not None else None)
+
+
+def path_ahead(scenario: Scenario, trajectory) -> SampledReference:
+    """
+    Return the path ahead a look-ahead law reads in the node: ``reference_path``'s poses.
+
+    The reference publisher's poses lie on one grid, every ``path_resolution`` from the
+    trajectory's t = 0 (a path: up to its goal, once; an analytic curve: re-published
+    previews that agree where they overlap, ros/reference_node.py), headings through the
+    quaternion, v and w from the poses' differences
+    (:func:`~ismc_controller.core.law_interface.path_rows`); its last pose a goal only with
+    ``path_following`` (ros/path_preview.py).  Here the grid is laid over the whole run.
+
+    :param scenario: the run's tables.
+    :param trajectory: the run's trajectory (``build_trajectory``).
+    """
+    options = scenario.reference_node
+    step_ns = period_nanoseconds(1.0 / options.path_resolution)
+    path = getattr(trajectory, 'path', None)
+    if path is not None:
+        times_ns = reference_path_times(path.duration, step_ns)
+    else:
+        span = scenario.plant.duration + options.path_duration
+        times_ns = np.arange(int(span * 1e9 // step_ns) + 2, dtype=np.int64) * step_ns
+    samples = [trajectory.sample(seconds(int(t_ns))) for t_ns in times_ns]
+    rows = path_rows([seconds(int(t_ns)) for t_ns in times_ns], [s.x for s in samples],
+                     [s.y for s in samples], [yaw_round_trip(s.theta) for s in samples])
+    return SampledReference(rows, goal=path is not None and scenario.path_following.enabled)
 
 
 def path_supervisor(scenario: Scenario, trajectory) -> Optional[PathSupervisor]:
@@ -242,7 +280,10 @@ def simulate_latched(scenario: Scenario, delay_periods: int, predict: str = 'twi
     period = seconds(period_ns)
     trajectory = build_trajectory(scenario.trajectory)
     disturbance = DisturbanceModel(scenario.disturbance)
-    law = IsmcController(scenario.controller)
+    if scenario.controller.law not in CONTROLLER_LAWS:
+        raise ValueError(f'simulate_latched runs the ISMC law (ismc, kanayama), not '
+                         f'{scenario.controller.law!r}')
+    law = IsmcController(controller_table(scenario.controller))
     state = (plant.initial_x, plant.initial_y, plant.initial_theta)
     sent = [(0.0, 0.0)] * delay_periods     # what the controller sent, oldest first
     arrivals = {}                           # tick → [(index, command)] that arrive by it

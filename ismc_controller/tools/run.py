@@ -48,7 +48,8 @@ from ismc_controller.launch.recording import in_process_recorder
 from ismc_controller.launch.runner import run_in_process, run_processes
 from ismc_controller.system import contract
 from ismc_controller.system.contract import qualify_namespace
-from ismc_controller.system.scenarios import dump_scenario, load_scenario, on_path, place_on_path
+from ismc_controller.system.scenarios import (apply_settings, dump_scenario, load_scenario,
+                                              on_path, place_on_path)
 from ismc_controller.system.tables import text_table
 
 
@@ -113,6 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "reference_publisher's path.* parameters)")
     parser.add_argument('--control-rate', type=float, help='control (odometry) rate [Hz]')
     parser.add_argument('--duration', type=float, help='run length [s]')
+    parser.add_argument('--set', action='append', default=[], metavar='TABLE.KEY=VALUE',
+                        dest='settings',
+                        help='set a parameter of any table of the scenario, e.g. '
+                        'controller.law=mppi, mppi.batch_size=500, disturbance.p1.bias=0.2 '
+                        '(repeatable; as ismc_sweep --set)')
     parser.add_argument('--out', type=pathlib.Path, help='output dir (default runs/<name>)')
     parser.add_argument('--in-process', action='store_true', help='one process, one executor')
     parser.add_argument('--real-time', action='store_true', help='wall-clock plant')
@@ -204,7 +210,7 @@ def scenario_of(args) -> tuple:
     Return the scenario ``ismc_run``'s arguments ask for, and what its flags changed in it.
 
     :param args: the parsed arguments (``scenario``, ``--path``, ``--control-rate``,
-        ``--duration``).
+        ``--duration``, ``--set``).
     :return: (scenario, the changed flags as ``'--flag value'`` strings: with any, the run is
         no longer the scenario as its spec describes it and is checked by invariants only).
     :raises ValueError: a scenario that does not load, a path file that cannot be read or
@@ -225,6 +231,10 @@ def scenario_of(args) -> tuple:
                (('--control-rate', args.control_rate, specified.odom_rate),
                 ('--duration', args.duration, specified.duration))
                if value and value != default]
+    settings = getattr(args, 'settings', None) or []
+    if settings:
+        scenario = apply_settings(scenario, settings)
+        changed += [f'--set {item}' for item in settings]
     problems = time_constant_problems(scenario.sliding_health,
                                       seconds(period_nanoseconds(scenario.plant.odom_rate)))
     if problems:      # refused before any node starts (the node would turn the health off)
