@@ -24,6 +24,10 @@ so bit-identical) and scaled; otherwise with numpy per profile.  The noise is th
 once per distinct (seed, channel, k) in the batch: exact, but its cost grows with the number of
 distinct seeds.
 
+:class:`SampledDisturbance` is p(t) given as samples instead (a disturbance estimated from a
+bag, replayed): linear between the samples, held beyond the first and the last, the same p(t)
+for every scenario of the batch.
+
 :func:`integrate_batch` is :func:`~sim_plant.model.integrate`: classic RK4 over one period
 with the command held, n = ⌈dt / max_step⌉ equal substeps (one n for the batch: the caller
 groups scenarios by their timing), the disturbance at t, t + h/2, t + h of each substep.
@@ -33,7 +37,7 @@ ROS-free core: numpy and the standard library.
 
 from __future__ import annotations
 
-from typing import Mapping, Tuple
+from typing import Mapping, Tuple, Union
 
 import numpy as np
 from sim_plant.disturbances import CHANNELS, MATCHED
@@ -148,9 +152,61 @@ class BatchDisturbance:
         return result
 
 
+class SampledDisturbance:
+    """p(t) from samples (t_j, p_j), linear between them, held outside (module docstring)."""
+
+    def __init__(self, times: np.ndarray, values: np.ndarray, n: int) -> None:
+        """
+        Prepare a sampled profile, the same for N scenarios.
+
+        :param times: (K,) sample times [s], increasing, K ≥ 1.
+        :param values: (K, 3) the samples of (p1 [m/s], p2 [m/s], p3 [rad/s]).
+        :param n: the number of scenarios N (each gets the same p(t)).
+        :raises ValueError: if the shapes do not fit, the times do not increase or a value is
+            not finite.
+        """
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(values, dtype=float)
+        if times.ndim != 1 or times.size < 1 or values.shape != (times.size, 3):
+            raise ValueError(f'a sampled disturbance needs (K,) times and (K, 3) values, got '
+                             f'{times.shape} and {values.shape}')
+        if np.any(np.diff(times) <= 0.0):
+            raise ValueError('the sample times of a sampled disturbance must increase')
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
+            raise ValueError('a sampled disturbance must be finite')
+        self.n = int(n)
+        self._times = times
+        self._values = values
+        self._last: dict = {}
+
+    def __call__(self, t: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (p1, p2, p3) at time t [s], each (N,) (the caller must not modify them)."""
+        cached = self._last.get(t)
+        if cached is not None:
+            return cached
+        times = self._times
+        j = int(np.searchsorted(times, t, side='right'))
+        if j == 0:
+            row = self._values[0]
+        elif j == times.size:
+            row = self._values[-1]
+        else:
+            weight = (t - times[j - 1]) / (times[j] - times[j - 1])
+            row = self._values[j - 1] + weight * (self._values[j] - self._values[j - 1])
+        result = (np.full(self.n, row[0]), np.full(self.n, row[1]), np.full(self.n, row[2]))
+        if len(self._last) >= 4:
+            self._last.clear()
+        self._last[t] = result
+        return result
+
+
+#: What :func:`integrate_batch` takes as p(t).
+Disturbance = Union[BatchDisturbance, SampledDisturbance]
+
+
 def integrate_batch(state: Tuple[np.ndarray, np.ndarray, np.ndarray],
                     u: Tuple[np.ndarray, np.ndarray], t0: float, dt: float, substeps: int,
-                    disturbance: BatchDisturbance) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    disturbance: Disturbance) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Advance N plants over [t0, t0 + dt] with their commands held (RK4, eq. (33)).
 
@@ -169,7 +225,7 @@ def integrate_batch(state: Tuple[np.ndarray, np.ndarray, np.ndarray],
     :param t0: start time [s].
     :param dt: period [s], > 0.
     :param substeps: n, from :func:`sim_plant.model.substep_count`.
-    :param disturbance: p(t).
+    :param disturbance: p(t) (:class:`BatchDisturbance` or :class:`SampledDisturbance`).
     :return: the states at t0 + dt.
     """
     h = dt / substeps

@@ -81,6 +81,11 @@ path_supervisor`: the zero command held at the goal, the aborts) is not vectoris
 figures are those of tracking, and a row replayed through ``ismc_run`` holds zero at its goal
 where the batch does not (its figures then differ over the tail only).
 
+A sampled disturbance (``disturbance_series`` of :func:`simulate_batch`: sample times and
+(p1, p2, p3)) replaces the table's profile for every row: the same p(t), linear between the
+samples (:class:`~sim_plant.batch.SampledDisturbance`) — a disturbance estimated from a bag,
+replayed under other gains (:mod:`ismc_controller.bag.check.advise`).
+
 A row with ``controller.gain_adaptation`` on is refused (:data:`ADAPTATION_REFUSED`): the
 batched law keeps M1, M2 fixed, and a batch must not silently run another law than the scalar
 loop would.
@@ -108,7 +113,8 @@ from ismc_controller.system.references import build_trajectory
 from ismc_controller.system.scenarios import place_on_path, Scenario
 from ismc_controller.system.simulation import measured_reference
 import numpy as np
-from sim_plant.batch import BatchDisturbance, DISTURBANCE_MODES, integrate_batch
+from sim_plant.batch import (BatchDisturbance, DISTURBANCE_MODES, integrate_batch,
+                             SampledDisturbance)
 from sim_plant.disturbances import DisturbanceParams
 from sim_plant.model import PlantParams, substep_count
 
@@ -410,7 +416,9 @@ def _table(columns: Mapping[str, np.ndarray], table: str, rows: np.ndarray) -> D
 
 def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, float]] = None,
                    record: bool = False, base: Optional[Scenario] = None,
-                   validate: bool = True) -> BatchResult:
+                   validate: bool = True,
+                   disturbance_series: Optional[Tuple[np.ndarray, np.ndarray]] = None
+                   ) -> BatchResult:
     """
     Run N closed loops together.
 
@@ -420,6 +428,8 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
     :param record: also return the series (memory O(N × samples): small batches only).
     :param base: the scenario missing columns come from.
     :param validate: check every row first (:func:`validate_columns`).
+    :param disturbance_series: (times (K,) [s], values (K, 3) of p1, p2, p3): replayed for
+        every row instead of the table's ``disturbance.*`` profile (module docstring).
     :return: the metrics of every row.
     :raises ParameterError: on a bad table (every reason, up to 10, with its row), or a path
         that cannot be built (:func:`path_references`).
@@ -446,7 +456,7 @@ def simulate_batch(columns: Mapping[str, Any], *, window: Optional[Tuple[float, 
         paths = [(references.trajectories[number], np.nonzero(local == number)[0])
                  for number in np.unique(local[local >= 0]).tolist()]
         result = _simulate_group(table, rows, tuple(float(v) for v in key), window, record,
-                                 paths)
+                                 paths, disturbance_series)
         for name, values in result['metrics'].items():
             metrics[name][rows] = values
         failed[rows] = result['failed']
@@ -492,7 +502,9 @@ def _sample_references(t: float, trajectory: Mapping[str, np.ndarray], paths: Gr
 def _simulate_group(table: Mapping[str, np.ndarray], rows: np.ndarray,
                     timing: Tuple[float, float, float],
                     window: Optional[Tuple[float, float]], record: bool,
-                    paths: GroupPaths = ()) -> Dict[str, Any]:
+                    paths: GroupPaths = (),
+                    disturbance_series: Optional[Tuple[np.ndarray, np.ndarray]] = None
+                    ) -> Dict[str, Any]:
     rate, duration, max_step = timing
     period_ns = period_nanoseconds(rate)
     steps = step_count(duration, period_ns)
@@ -500,7 +512,10 @@ def _simulate_group(table: Mapping[str, np.ndarray], rows: np.ndarray,
     substeps = substep_count(period, max_step)
     n = rows.size
     law = core_batch.BatchController(_table(table, 'controller', rows))
-    disturbance = BatchDisturbance(_table(table, 'disturbance', rows))
+    if disturbance_series is None:
+        disturbance = BatchDisturbance(_table(table, 'disturbance', rows))
+    else:
+        disturbance = SampledDisturbance(*disturbance_series, n)
     trajectory = _table(table, 'trajectory', rows)
     scalar_trajectory = _uniform_trajectory(trajectory, paths, n)
     plant = _table(table, 'plant', rows)

@@ -18,7 +18,7 @@ The ``ismc_check`` command: check a recorded run offline, against the paper and 
 Usage::
 
     ismc_check BAG [--spec SPEC] [--json OUT] [--plots DIR] [--html REPORT.html]
-               [--namespace NS]
+               [--namespace NS] [--advise]
                [--recover [--repaired OUT.mcap]]
 
 A bag holding several runs (a fleet of ``ismc_run --robots N``) is checked robot by robot,
@@ -28,6 +28,12 @@ status is the fleet's: 0 only when every robot passes.  ``--namespace`` checks o
 Exit status: 0 the run passes, 1 it fails (a bound or an invariant), 2 the bag (or the spec)
 cannot be used — missing, not MCAP, truncated, corrupt, not ``ros2``, undecodable, a required
 topic missing.  Errors are one line on stderr, never a traceback.
+
+``--advise`` adds the gains the run needed: the smallest switching gain per matched channel
+and the largest filter τ that keep sliding with a margin, from the bag's equivalent control,
+confirmed by a replay through the batched loop (:mod:`ismc_controller.bag.check.advise`;
+under ``advice`` in ``--json``).  A bag with neither ``ismc/disturbance_estimate`` nor the
+internals it is computed from gives exit 2, naming the missing topics.
 
 matplotlib is imported only by ``--plots`` (:mod:`ismc_controller.bag.plots`).
 """
@@ -64,6 +70,10 @@ def _parser() -> argparse.ArgumentParser:
                         help='write the report as one self-contained HTML page (verdict, '
                         "checks, the paper's Figs. 4-7 as SVG, parameters, topics)")
     parser.add_argument('--namespace', help='the run namespace (default: found in the bag)')
+    parser.add_argument('--advise', action='store_true',
+                        help='also say which gains the run needed: the smallest switching gain '
+                        'M per matched channel and the largest filter tau that keep sliding '
+                        'with a margin, confirmed by replaying the estimated disturbance')
     parser.add_argument('--recover', action='store_true',
                         help='recover an unfinished bag first, then check the repaired copy')
     parser.add_argument('--repaired', type=Path, metavar='OUT.mcap',
@@ -93,17 +103,27 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(report.recovery.summary())
             print()
         elif args.namespace is None and len(run_namespaces(args.bag)) > 1:
-            if args.plots is not None:
-                print('ismc_check: --plots takes one run: give --namespace', file=sys.stderr)
-                return 2
+            for option, given in (('--plots', args.plots is not None),
+                                  ('--advise', args.advise)):
+                if given:
+                    print(f'ismc_check: {option} takes one run: give --namespace',
+                          file=sys.stderr)
+                    return 2
             report = check_fleet(args.bag, args.spec)
         else:
             report = check_bag(args.bag, args.spec, namespace=args.namespace)
         print(report.to_text())
+        data = report.to_json() if args.json is not None else None
+        if args.advise:
+            from ismc_controller.bag.check.advise import advise
+            advice = advise(report)
+            print()
+            print(advice.to_text())
+            if data is not None:
+                data['advice'] = advice.to_json()
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(report.to_json(), indent=2) + '\n',
-                                 encoding='utf-8')
+            args.json.write_text(json.dumps(data, indent=2) + '\n', encoding='utf-8')
             print(f'JSON report written to {args.json}')
         if args.plots is not None:
             try:
