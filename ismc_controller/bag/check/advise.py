@@ -240,14 +240,17 @@ def _unique(stamps: np.ndarray, values: np.ndarray) -> Tuple[np.ndarray, np.ndar
     return stamps[keep], values[keep]
 
 
-def read_disturbance(path, namespace: str, health: SlidingHealthParams) -> DisturbanceSeries:
+def read_disturbance(path, namespace: str, health: SlidingHealthParams, *,
+                     source: Optional[str] = None) -> DisturbanceSeries:
     """
     Read the run's matched-disturbance estimate from its bag (module docstring).
 
     :param path: the bag (already checked readable by ``check_bag``).
     :param namespace: the run's namespace (``''`` for none).
     :param health: the run's sliding-health table (τh of a computed estimate, and of (V1)).
-    :return: the series, from the recorded estimate if the bag has one, else the internals.
+    :param source: ``recorded`` or ``internals`` to insist on one; None: the recorded
+        estimate if the bag has one, else the internals.
+    :return: the series.
     :raises BagError: when the bag has neither (naming the missing topics), or too few
         samples.
     """
@@ -257,7 +260,11 @@ def read_disturbance(path, namespace: str, health: SlidingHealthParams) -> Distu
     with open_bag(path) as bag:
         raw = bag.raw_by_topic()
         estimate_topic = name(contract.DISTURBANCE_ESTIMATE)
-        if estimate_topic in raw:
+        if source not in (None, 'recorded', 'internals'):
+            raise ValueError(f'source must be recorded or internals, got {source!r}')
+        if source == 'recorded' and estimate_topic not in raw:
+            raise BagError(path, f'--advise: no recorded estimate {estimate_topic}')
+        if estimate_topic in raw and source != 'internals':
             stamps, fields = _columns(bag, raw, estimate_topic)
             stamps, values = _unique(stamps, np.column_stack([fields['x'], fields['z']]))
             source = 'recorded'
@@ -482,7 +489,8 @@ def _format(value: Optional[float]) -> str:
     return '-' if value is None else f'{value:.4g}'
 
 
-def advise(report, *, margin: Optional[float] = None, replay: bool = True) -> Advice:
+def advise(report, *, margin: Optional[float] = None, replay: bool = True,
+           source: Optional[str] = None) -> Advice:
     """
     Advise the gains of the run a check report is about.
 
@@ -490,6 +498,8 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True) -> Ad
         (its path, namespace, scenario, spec and metrics are used).
     :param margin: m (default 1/``warn_ratio`` − 1 of the run's health table).
     :param replay: confirm by the batched loop (needs the bag's parameters).
+    :param source: the estimate to use (:func:`read_disturbance`; None: the recorded one if
+        there is one).
     :return: the advice.
     :raises BagError: when the bag has neither the estimate nor the internals (naming what
         is missing), or too few samples.
@@ -499,7 +509,7 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True) -> Ad
     if margin is None:
         margin = 1.0 / health.warn_ratio - 1.0
     limit = 1.0 / (1.0 + margin)
-    series = read_disturbance(report.path, report.namespace, health)
+    series = read_disturbance(report.path, report.namespace, health, source=source)
     notes: List[str] = []
     if scenario is None:
         notes.append('the bag has no parameters: the filter τ is taken as 0, the gains and '
