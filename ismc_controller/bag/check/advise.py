@@ -23,6 +23,13 @@ says per matched channel the smallest switching gain M and the largest filter τ
 have kept sliding with a stated margin, and confirms both by replaying the estimated
 disturbance through the batched loop (:func:`ismc_controller.system.batch.simulate_batch`).
 
+In real time the controller corrects its integral by the command the plant applied
+(``adjust_integral``), which moves s without a disturbance; its recorded estimate takes the
+corrections out (``SlidingHealth.shift_surface``), the internals cannot (the corrections are
+not recorded): a real-time bag's advice should come from its recorded estimate (said in a
+note otherwise; on a 10-s real-time run of ``paper_b`` the internals gave M1 11.4 where
+the recorded estimate gave 3.8).
+
 The disturbance, offline and without lag
 ----------------------------------------
 The estimate d̂ (H4) is the first-order filter, time constant τh, of the one-period samples
@@ -92,7 +99,7 @@ keeping ρ ≤ 1/(1 + m) at the bag's gains is found by bisection (and the edge,
 it).  A disturbance that is constant has no such limit (ṗ̄ = 0: any τ; reported as the
 search's top, 1 s, with a note); where ρ(0) is already above the limit no filter helps (None).
 The ``rate_and_filter`` sweep finds the cliff at τ = 0.05–0.06 s at 200 Hz under (46) with
-M = 3; (V2) puts the edge at 0.052 s.
+M = 3; (V2) puts the edge at 0.053 s on ``bags/paper_b.mcap``.
 
 Confirmation by replay
 ----------------------
@@ -104,12 +111,14 @@ against the spec's ``surface_bound``.  p2 is not observable from the switching t
 it is replayed as 0 (it passes through s unchanged, (18): only the path moves).  The replay
 is lock-step at the scenario's rate (a real-time bag's latencies are not replayed), its RK4
 step is the control period (the series is linear between period samples: finer substeps
-resolve nothing it holds; 2.3 times faster), and it has no wheel layer (a wheeled run is
-replayed on the unicycle).  When the replay with the bag's gains slides and the run did not,
-the run lost sliding to its timing (latency, jitter, missed steps), not to the reach of M:
-said in a note.  The replay with the bag's gains
-reproduces the bag's max|s| on ``bags/paper_b.mcap`` (figures in ``test/test_advise.py``),
-which says the replayed disturbance is the one the run saw.
+resolve nothing it holds, and cost the replay their number: 5 at 200 Hz), and it has no
+wheel layer (a wheeled run is replayed on the unicycle; its estimate is of what the
+odometry shows: encoder odometry does not see wheel slip).  When the replay with the bag's
+gains slides and the run did not, the run lost sliding to its timing (latency, jitter,
+missed steps), not to the reach of M: said in a note.  The replay with the bag's gains
+reproduces the bag's max|s| on ``bags/paper_b.mcap`` (max|s1| 0.00662 against 0.00655,
+max|s2| 0.0106 against 0.0112; ``test/test_advise.py`` allows 20 %: in sliding max|s| is
+the relay's ripple), which says the replayed disturbance is the one the run saw.
 
 ROS-free: numpy, the core and the batched loop; the bag is read through
 :mod:`ismc_controller.bag.reader` and :mod:`ismc_controller.bag.columns`.
@@ -124,6 +133,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 from ismc_controller.bag.columns import read_columns
 from ismc_controller.bag.reader import BagError, open_bag
 from ismc_controller.core.control_law import ControllerParams, ControlOutput, TrackingError
+from ismc_controller.core.parameters import specs
 from ismc_controller.core.sliding_health import SlidingHealth, SlidingHealthParams
 from ismc_controller.core.timing import stamp_nanoseconds
 from ismc_controller.system import contract
@@ -516,6 +526,18 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True,
                      'filter it used are unknown, no replay')
     controller = scenario.controller if scenario is not None else ControllerParams()
     tau = controller.tau if scenario is not None else 0.0
+    if series.source == 'internals' and report.run_mode == 'real_time':
+        notes.append('a real-time bag without the recorded estimate: the controller corrected '
+                     'its integral by the applied command, which moves s without a '
+                     'disturbance; the internals then overstate p̄ (the recorded estimate '
+                     'takes the corrections out)')
+    span = float(report.series.t[-1]) if report.series is not None and \
+        report.series.t.size else None
+    if span is not None and series.source == 'recorded' and \
+            span - float(series.t[-1]) > 2.0 * float(np.median(np.diff(series.t))):
+        notes.append(f"the recorded estimate ends at {series.t[-1]:.3f} s of the run's "
+                     f"{span:.3f} s (the controller's health stopped; its /diagnostics say "
+                     'why): the advice is of that part')
     settle = SETTLE_TIME_CONSTANTS * series.time_constant
     after = series.mid_t >= settle
     if not np.any(after):
@@ -577,7 +599,8 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True,
                          "the run's latencies and jitter are not replayed")
         if scenario.wheels.enabled:
             notes.append('the run had the wheel layer: the replay is of the unicycle (the '
-                         'batched loop has no wheels)')
+                         'batched loop has no wheels), and the estimate is of what the '
+                         'odometry shows (encoder odometry does not see wheel slip)')
     return advice
 
 
@@ -603,6 +626,9 @@ def confirm(scenario: Scenario, series: DisturbanceSeries, advice: Advice
              ("the bag's scaled", advice.scaled, advice.bag_tau, 'ismc')]
     if advice.tau_largest is not None and advice.tau_largest != advice.bag_tau:
         cases.append(("the bag's, largest τ", bag, min(advice.tau_largest, 10.0), 'ismc'))
+    # a gain beyond the law's table (M ≤ 1e3: an absurd disturbance) is not replayed
+    top = max(spec.maximum for spec in specs(ControllerParams) if spec.name in _GAINS)
+    cases = [case for case in cases if all(math.isfinite(g) and g <= top for g in case[1])]
     scenarios = [base.replace(controller={'m1': gains[0], 'm2': gains[1], 'tau': tau,
                                           'mode': mode})
                  for _, gains, tau, mode in cases]
