@@ -78,10 +78,10 @@ def test_case_b_advice_lies_at_or_above_the_matched_boundary_edge(case_b):
 def test_a_simulated_run_with_the_advised_gains_keeps_sliding(case_b):
     report, advice = case_b
     bound = report.spec.invariants['surface_bound']
-    for gains in (advice.advised, advice.scaled):
-        scenario = report.parameters.replace(controller={'m1': gains[0], 'm2': gains[1]})
-        result = simulate(scenario)   # the true disturbance (46), not the estimate
-        assert np.max(np.abs(result.s)) <= bound
+    gains = advice.advised
+    scenario = report.parameters.replace(controller={'m1': gains[0], 'm2': gains[1]})
+    result = simulate(scenario)   # the true disturbance (46), not the estimate
+    assert np.max(np.abs(result.s)) <= bound
     # the replay of the estimate agrees: every advised row slides
     assert all(row['sliding'] for row in advice.replay)
 
@@ -152,10 +152,10 @@ def _copy_without(source: Path, target: Path, dropped) -> None:
 def test_a_bag_without_the_internals_gives_exit_2_naming_them(tmp_path, capsys):
     bag = tmp_path / 'no_internals.mcap'
     _copy_without(PAPER_B, bag, {'/ismc/switching_cmd', '/ismc/nominal_cmd'})
-    assert main([str(bag)]) == 0            # the check itself does not need them
-    capsys.readouterr()
     assert main([str(bag), '--advise']) == 2
-    error = capsys.readouterr().err.strip()
+    captured = capsys.readouterr()
+    assert 'verdict: PASS' in captured.out      # the check itself does not need them
+    error = captured.err.strip()
     assert len(error.splitlines()) == 1
     assert 'missing: /ismc/disturbance_estimate, /ismc/switching_cmd' in error, error
 

@@ -586,14 +586,17 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True,
                      'batched law has no adaptation)')
     if replay:
         advice.replay = confirm(scenario, series, advice)
-        recorded = [v for v in advice.recorded if v is not None]
-        bound = advice.surface_bound
-        if (bound is not None and advice.replay[0]['sliding'] and recorded
-                and max(recorded) > bound):
-            notes.append(f'the run left the surface (max|s| {max(recorded):.4g} > {bound:g}) '
-                         'but the replay of its disturbance with its own gains did not: the run '
-                         'lost sliding to its timing (latency, jitter, missed steps), not to '
-                         'the reach of M')
+        left = _time_off_surface(report, advice.surface_bound)
+        if left is not None and advice.replay[0]['sliding']:
+            if left > float(series.t[-1]):
+                notes.append(f'the run left the surface at t = {left:.3f} s, after its '
+                             'estimate ends: that part is not replayed, the advice cannot say '
+                             'why')
+            else:
+                notes.append(f'the run left the surface at t = {left:.3f} s (|s| > '
+                             f'{advice.surface_bound:g}) but the replay of its disturbance '
+                             'with its own gains did not: the run lost sliding to its timing '
+                             '(latency, jitter, missed steps), not to the reach of M')
         if report.run_mode == 'real_time':
             notes.append("a real-time bag: the replay is lock-step at the scenario's rate; "
                          "the run's latencies and jitter are not replayed")
@@ -602,6 +605,15 @@ def advise(report, *, margin: Optional[float] = None, replay: bool = True,
                          'batched loop has no wheels), and the estimate is of what the '
                          'odometry shows (encoder odometry does not see wheel slip)')
     return advice
+
+
+def _time_off_surface(report, bound: Optional[float]) -> Optional[float]:
+    """Return when the recorded max(|s1|, |s2|) first exceeds the bound [s], or None."""
+    series = getattr(report, 'series', None)
+    if bound is None or series is None or not series.s.size:
+        return None
+    off = np.nonzero(np.max(np.abs(series.s), axis=1) > bound)[0]
+    return float(series.t[off[0]]) if off.size else None
 
 
 def confirm(scenario: Scenario, series: DisturbanceSeries, advice: Advice
