@@ -193,3 +193,19 @@ def test_the_recorded_estimate_and_the_internals_give_the_same_advice(lockstep_b
     assert from_recorded.source == 'recorded' and from_internals.source == 'internals'
     np.testing.assert_allclose(from_recorded.advised, from_internals.advised, rtol=1e-6)
     assert from_recorded.tau_largest == pytest.approx(from_internals.tau_largest, abs=1e-5)
+
+
+def test_a_sampled_disturbance_is_linear_between_its_samples_and_held_outside():
+    from sim_plant.batch import SampledDisturbance
+    times = np.array([0.0, 0.1, 0.3])
+    values = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, -1.0], [3.0, 2.0, 1.0]])
+    p = SampledDisturbance(times, values, 4)
+    for t, expected in ((-1.0, values[0]), (0.05, (0.5, 1.0, -0.5)), (0.2, (2.0, 2.0, 0.0)),
+                        (0.3, values[2]), (7.0, values[2])):
+        result = p(t)
+        assert [r.shape for r in result] == [(4,)] * 3
+        np.testing.assert_allclose([r[0] for r in result], expected, atol=1e-15)
+    with pytest.raises(ValueError, match='increase'):
+        SampledDisturbance(np.array([0.0, 0.0]), np.zeros((2, 3)), 1)
+    with pytest.raises(ValueError, match='finite'):
+        SampledDisturbance(np.array([0.0]), np.array([[np.nan, 0.0, 0.0]]), 1)
