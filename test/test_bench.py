@@ -121,3 +121,14 @@ def test_the_timer_floor_counts_an_interval_off_by_more_than_a_tenth(monkeypatch
     assert result['periods'] == 10
     assert result['late_percent'] == pytest.approx(10.0)
     assert result['worst_ms'] == pytest.approx(5.0)
+
+
+def test_the_law_figure_times_every_law_against_the_ismc_step():
+    from ismc_controller.bench import laws
+    from ismc_controller.core.peer_laws import LAWS
+    assert bench.FIGURES['law_steps'] is laws.law_steps
+    times = laws.step_times(40, 1, 3)
+    assert list(times) == list(LAWS)
+    assert all(0.0 < value < 1e7 for value in times.values())
+    # MPPI samples 1000 sequences of 56 steps: far dearer than the ISMC step
+    assert times['mppi'] > 20 * times['ismc']

@@ -30,7 +30,7 @@ import tempfile
 import time
 from typing import List, Optional
 
-from ismc_controller.bench import suite
+from ismc_controller.bench import laws, suite  # noqa: F401 - laws registers its figure
 from ismc_controller.bench.suite import Bench, machine, Row, row, table
 from ismc_controller.launch.scheduling import cpu_counters, steal_percent
 from ismc_controller.system import contract
