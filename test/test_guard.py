@@ -62,17 +62,27 @@ def test_a_matched_disturbance_beyond_m_trips_the_guard_stops_the_robot_and_fail
     assert 'guard tripped' in reasons, reasons
 
 
-def test_the_sliding_health_warns_before_a_ramping_disturbance_leaves_the_surface(tmp_path):
+@pytest.mark.parametrize('rate, lockstep', [
+    (200.0, True),
+    pytest.param(100.0, True, marks=pytest.mark.extended),
+    pytest.param(1000.0, True, marks=pytest.mark.extended),
+    pytest.param(100.0, False, marks=pytest.mark.extended),
+    pytest.param(200.0, False, marks=pytest.mark.extended)])
+def test_the_sliding_health_warns_before_a_ramping_disturbance_leaves_the_surface(
+        tmp_path, rate, lockstep):
     # p1 ramps at 1 m/s² from t = 0.5 s against M1 = 3 (core: test_sliding_health.py, WARN
     # 0.78 s before max|s| passes 0.03 in the ROS-free loop): over DDS the controller's
     # /diagnostics says WARN, then ERROR, before |s| leaves the spec's 0.03, and before the
-    # guard (0.25) trips.
+    # guard (0.25) trips; at 100 Hz - 1 kHz, in lock-step and in real time (normal
+    # scheduling: one real-time loop of the suite at a time, no SCHED_FIFO needed for 4 s).
     from ismc_controller.bag.reader import read_topics
     ramp = {'mode': 'matched', 'p1_sine_amplitude': 0.0, 'p1_ramp_rate': 1.0,
             'p1_ramp_time': 0.5, 'p3_sine_amplitude': 0.3, 'p3_sine_frequency': 3.0}
-    scenario = presets()['paper_b'].replace(plant={'duration': 4.0}, disturbance=ramp)
+    scenario = presets()['paper_b'].replace(plant={'duration': 4.0, 'odom_rate': rate},
+                                            disturbance=ramp)
     bag = tmp_path / 'ramp.mcap'
-    outcome = run_in_process(scenario, extra_nodes=[in_process_recorder(bag, scenario, True)])
+    outcome = run_in_process(scenario, lockstep=lockstep,
+                             extra_nodes=[in_process_recorder(bag, scenario, lockstep)])
     assert not outcome.failures, outcome.failures
     assert outcome.controller_counters['health_alarms'] >= 1
     topics = read_topics(bag, ['/diagnostics', '/ismc/sliding_surface'])
@@ -85,10 +95,20 @@ def test_the_sliding_health_warns_before_a_ramping_disturbance_leaves_the_surfac
                else int(status.level), status.message)
               for _, m in topics['/diagnostics'] for status in m.status
               if status.name.startswith('ismc_controller')]
-    t_cross = next(t for t, s in surface if s > 0.03)
-    t_warn = next(t for t, level, _ in levels if level >= 1)
-    t_error = next(t for t, level, _ in levels if level >= 2)
-    assert t_cross - t_warn >= 0.5, (t_warn, t_cross, levels[:5])
-    assert t_warn < t_error < t_cross
+    # From the ramp's start (in real time the first steps' irregular periods may move s:
+    # that is not the ramp's doing).
+    start = surface[0][0] + 0.5
+    t_cross = next(t for t, s in surface if s > 0.03 and t >= start)
+    t_warn = next(t for t, level, _ in levels if level >= 1 and t >= start)
+    t_error = next(t for t, level, _ in levels if level >= 2 and t >= start)
+    print(f'{rate:g} Hz {"lock-step" if lockstep else "real time"}: WARN at {t_warn:.3f} s, '
+          f'ERROR at {t_error:.3f} s, max|s| > 0.03 at {t_cross:.3f} s: lead '
+          f'{t_cross - t_warn:.3f} s')
+    # At 100 Hz the relay's ripple M·T = 0.03 is the spec's bound itself: |s| touches it as
+    # soon as the disturbance takes most of M (measured lead 0.19 s, 0.76 s at 200 Hz).
+    lead = 0.1 if rate <= 100.0 else (0.5 if lockstep else 0.3)
+    assert t_cross - t_warn >= lead, (t_warn, t_cross, levels[:5])
+    assert t_warn < t_error
+    assert rate <= 100.0 or t_error < t_cross     # at 100 Hz ERROR comes 0.26 s after
     first_alarm = next(m for _, level, m in levels if level >= 1)
     assert first_alarm.startswith('sliding health: disturbance estimate at'), first_alarm
