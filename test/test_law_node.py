@@ -180,3 +180,24 @@ def test_the_running_node_refuses_a_change_of_law_and_keeps_its_own():
         assert node.set_parameters([Parameter('kx', value=2.0)])[0].successful
         assert node.law.params.kx == 2.0
     assert LOOK_AHEAD_LAWS == ('pure_pursuit', 'regulated_pure_pursuit', 'mppi')
+
+
+@pytest.mark.ros
+def test_a_node_started_with_an_unknown_law_or_a_bad_peer_parameter_says_why():
+    pytest.importorskip('rclpy')
+    from ismc_controller.ros.controller_node import IsmcControllerNode
+    from rclpy.parameter import Parameter
+    import ros_harness
+
+    from rclpy.exceptions import InvalidParameterValueException
+
+    # the table refuses an unknown name with the valid ones; rclpy refuses a value outside
+    # the declared range (the descriptor carries the table's range) with the range
+    for name, value, says in (('law', 'dwb', "'regulated_pure_pursuit', 'mppi'"),
+                              ('mppi.batch_size', 0, 'Min: 1, Max: 100000')):
+        with ros_harness.ros_session() as session:
+            with pytest.raises((ParameterError, InvalidParameterValueException)) as refused:
+                session.add(IsmcControllerNode,
+                            parameter_overrides=[Parameter('law', value='mppi'),
+                                                 Parameter(name, value=value)])
+            assert says in str(refused.value)
