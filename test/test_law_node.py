@@ -142,10 +142,12 @@ def test_a_lockstep_pure_pursuit_run_over_dds_is_the_ros_free_loop():
     pytest.importorskip('rclpy')
     from ismc_controller.launch.runner import run_in_process
 
-    # 6 s at 50 Hz: the preview of reference_path is re-published at t = 2.5 s and 5 s (every
-    # quarter path_duration), so the law reads the path ahead across refreshes.
+    # 3 s at 50 Hz, path_duration 4 s: the preview of reference_path is re-published at
+    # t = 1, 2, 3 s (every quarter path_duration), so the law reads the path ahead across
+    # re-publications (pure pursuit looks 0.75 s behind and ahead at the circle's 2 m/s).
     scenario = presets()['paper_b'].replace(controller={'law': 'pure_pursuit'},
-                                            plant={'duration': 6.0, 'odom_rate': 50.0})
+                                            plant={'duration': 3.0, 'odom_rate': 50.0},
+                                            reference_node={'path_duration': 4.0})
     expected = simulate(scenario)
     outcome = run_in_process(scenario)
     assert not outcome.failures, outcome.failures
