@@ -173,6 +173,9 @@ class Recording:
     :ivar error: (stamp, (xe, ye, θe)) of ``ismc/tracking_error``.
     :ivar surface: (stamp, (s1, s2, 0)) of ``ismc/sliding_surface``.
     :ivar commands: (v, w) of ``cmd_vel``, in order.
+    :ivar switching: (stamp, (ud_v, ud_w)) of ``ismc/switching_cmd`` (the health's input).
+    :ivar estimate: (stamp, (p̂1, 0, p̂3)) of ``ismc/disturbance_estimate`` (absent in a bag
+        made before the controller published it).
     :ivar early_commands: ``cmd_vel`` messages logged before the first tracking-error sample:
         in real time these are the controller's watchdog zeros while it waited for odometry
         (they answer no sample).
@@ -202,6 +205,9 @@ class Recording:
     surface: List[Tuple[int, Tuple[float, float, float]]] = dataclasses.field(
         default_factory=list)
     commands: List[Tuple[float, float]] = dataclasses.field(default_factory=list)
+    switching: List[Tuple[int, Tuple[float, float]]] = dataclasses.field(default_factory=list)
+    estimate: List[Tuple[int, Tuple[float, float, float]]] = dataclasses.field(
+        default_factory=list)
     early_commands: int = 0
     odom: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
     reference: List[Tuple[int, Tuple[float, ...]]] = dataclasses.field(default_factory=list)
@@ -349,6 +355,10 @@ def _add_columns(recording: Recording, topic: str, relative: str, type_name: str
     if relative in (contract.TRACKING_ERROR, contract.SLIDING_SURFACE):
         target = recording.error if relative == contract.TRACKING_ERROR else recording.surface
         target.extend(zip(stamps, rows('vector.x', 'vector.y', 'vector.z')))
+    elif relative == contract.DISTURBANCE_ESTIMATE:
+        recording.estimate.extend(zip(stamps, rows('vector.x', 'vector.y', 'vector.z')))
+    elif relative == contract.SWITCHING_CMD:
+        recording.switching.extend(zip(stamps, rows('twist.linear.x', 'twist.angular.z')))
     elif relative == contract.CMD_VEL:
         prefix = 'twist.' if type_name == contract.TWIST_STAMPED else ''
         recording.commands.extend(rows(f'{prefix}linear.x', f'{prefix}angular.z'))
@@ -376,6 +386,12 @@ def _add_message(recording: Recording, topic: str, message: Any, relative: str) 
     elif relative == contract.SLIDING_SURFACE:
         v = message.vector
         recording.surface.append((stamp, (v.x, v.y, v.z)))
+    elif relative == contract.DISTURBANCE_ESTIMATE:
+        v = message.vector
+        recording.estimate.append((stamp, (v.x, v.y, v.z)))
+    elif relative == contract.SWITCHING_CMD:
+        twist = message.twist
+        recording.switching.append((stamp, (twist.linear.x, twist.angular.z)))
     elif relative == contract.CMD_VEL:
         twist = getattr(message, 'twist', message)  # Twist or TwistStamped
         recording.commands.append((twist.linear.x, twist.angular.z))

@@ -17,16 +17,22 @@
 
 What a person reads, in this order: the verdict (and why, and whether it is what the spec
 expects), the verdict table (each metric against its spec bound, each invariant), the
-paper's Figs. 4–7 redrawn from the bag, the run (scenario, timing, law, spec, notes), its
-parameters and the ``ismc_run`` metadata (version, commit), and the topics (message counts,
-rates, stamps, NaN/Inf).
+paper's Figs. 4–7 redrawn from the bag, the sliding health (r over time, the WARN and
+ERROR intervals: :mod:`ismc_controller.bag.check.health`), the run (scenario, timing, law,
+spec, notes), its parameters and the ``ismc_run`` metadata (version, commit), and the
+topics (message counts, rates, stamps, NaN/Inf).
 
 Self-contained: the figures are inline SVG drawn by :mod:`ismc_controller.bag.plots`
 (matplotlib's SVG backend, text kept as text), the style is inline, and there is no script,
 no font, image or stylesheet to fetch: the file opens from a disk, an e-mail or a CI artefact
 in any browser, without a server.  Every figure is a ``<figure class="paper-figure">`` with
 an ``id`` (``fig4`` … ``fig7``); the verdict has ``id="verdict"`` and the verdict table
-``id="checks"``, which the browser test reads.
+``id="checks"``, which the browser test reads.  The health's chart of r is drawn in HTML
+and CSS (one bar per time bin, the bin's largest r, coloured by its worst level, the two
+thresholds as dashed lines: ``id="health-chart"``), so the paper's figures stay the page's
+only SVG and ``<figure>`` elements; its tables are ``id="health-figures"`` and
+``id="health-intervals"``.  :func:`verdict_text` names a thin margin of a passed ISMC run
+(:func:`ismc_controller.bag.check.health.margin_text`).
 
 :func:`write_index` writes the page ``make demo`` puts beside the reports of its cases: one
 row per case with its verdict and headline metrics, linking each report.
@@ -35,10 +41,12 @@ row per case with its verdict and headline metrics, linking each report.
 from __future__ import annotations
 
 import html
+import math
 import os
 from pathlib import Path
 from typing import Any, Iterable, List, Mapping, Sequence, Tuple, Union
 
+from ismc_controller.bag.check.health import margin_text
 from ismc_controller.bag.check.rules import format_value
 from ismc_controller.bag.check.spec import PATH_FIGURES
 from ismc_controller.core.metrics import METRIC_KEYS
@@ -71,7 +79,8 @@ th, td { border: 1px solid #d0d0d5; padding: 0.25em 0.6em; text-align: left;
          vertical-align: top; }
 th { background: #f2f2f5; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
 td.ok { color: #2e8540; font-weight: 600; } td.FAIL { color: #b3261e; font-weight: 700; }
-td.skip { color: #777; }
+td.skip { color: #777; } td.WARN { color: #a66b00; font-weight: 600; }
+td.ERROR { color: #b3261e; font-weight: 700; }
 .figures { display: grid; grid-template-columns: repeat(auto-fill, minmax(520px, 1fr));
            gap: 1em; }
 figure.paper-figure { margin: 0; border: 1px solid #e0e0e5; border-radius: 6px;
@@ -81,6 +90,18 @@ figcaption { font-size: 0.9em; color: #444; margin-top: 0.3em; }
 pre { background: #f6f6f8; padding: 0.8em; overflow-x: auto; font-size: 0.85em;
       max-height: 28em; }
 .muted { color: #666; font-size: 0.9em; }
+.health-chart { position: relative; height: 160px; display: flex; align-items: flex-end;
+                border-left: 1px solid #888; border-bottom: 1px solid #888;
+                margin: 0.6em 0 0.2em 3em; background: #fff; }
+.health-chart i { flex: 1 1 0; min-width: 1px; background: #1f77b4; }
+.health-chart i.WARN { background: #e69500; } .health-chart i.ERROR { background: #b3261e; }
+.health-chart .threshold { position: absolute; left: 0; right: 0; height: 0;
+                           border-top: 1px dashed; font-size: 0.75em; }
+.health-chart .threshold span { position: absolute; right: 0.3em; bottom: 0.1em;
+                                background: #fff; }
+.health-chart .ymax { position: absolute; left: -3em; top: -0.5em; font-size: 0.75em; }
+.health-axis { display: flex; justify-content: space-between; margin-left: 3em;
+               font-size: 0.8em; color: #666; }
 """
 
 
@@ -111,14 +132,122 @@ def verdict_class(report: Any) -> str:
 
 
 def verdict_text(report: Any) -> str:
-    """:return: the verdict line, e.g. ``PASS`` or ``FAIL — as the spec expects``."""
+    """
+    Say the verdict in one line.
+
+    A passed ISMC run whose health reached WARN or ERROR says so: ``PASS, thin margin: r
+    reached 0.87 (WARN ≥ 0.8) at t = 4.21 s``.
+
+    :return: the verdict line, e.g. ``PASS`` or ``FAIL — as the spec expects``.
+    """
     result = report.verdict.get('result', '?')
     expected = report.verdict.get('expected')
+    head = result.upper()
+    if result == 'pass' and getattr(report, 'controller_mode', None) == 'ismc':
+        margin = margin_text(getattr(report, 'health', None))
+        if margin:
+            head = f'{head}, {margin}'
     if expected and expected == result:
-        return f'{result.upper()} — as the spec expects'
+        return f'{head} — as the spec expects'
     if expected:
-        return f'{result.upper()} — the spec expects {expected.upper()}'
-    return result.upper()
+        return f'{head} — the spec expects {expected.upper()}'
+    return head
+
+
+#: Time bins of the health chart (at most; fewer for a shorter run).
+HEALTH_BINS = 240
+
+
+def health_chart(health: Any, bins: int = HEALTH_BINS) -> str:
+    """
+    Draw r over time in HTML and CSS (see the module docstring).
+
+    :param health: a :class:`~ismc_controller.bag.check.health.HealthSeries`.
+    :param bins: the largest number of bars.
+    :return: the chart's ``<div>`` and its time axis.
+    """
+    import numpy as np
+    count = health.t.size
+    if not count:
+        return '<p class="muted">no samples</p>'
+    params = health.params
+    finite = health.ratio[np.isfinite(health.ratio)]
+    peak = float(finite.max()) if finite.size else 0.0
+    top = max(1.2 * params.error_ratio, min(1.05 * peak, 3.0))
+    edges = np.linspace(0, count, min(bins, count) + 1).astype(int)
+    bars = []
+    for start, end in zip(edges[:-1], edges[1:]):
+        if end <= start:
+            continue
+        ratio = float(np.max(health.ratio[start:end]))
+        level = int(np.max(health.level[start:end]))
+        height = 100.0 * min(ratio / top, 1.0) if math.isfinite(ratio) else 100.0
+        name = ('OK', 'WARN', 'ERROR')[level]
+        bars.append(f'<i class="{name}" style="height:{height:.1f}%" title="t '
+                    f'{health.t[start]:.2f}–{health.t[end - 1]:.2f} s: r {ratio:.3f}, '
+                    f'{name}"></i>')
+    lines = ''.join(
+        f'<div class="threshold" style="bottom:{100.0 * value / top:.1f}%;color:{color}">'
+        f'<span>{label} {value:g}</span></div>'
+        for value, label, color in ((params.warn_ratio, 'WARN', '#a66b00'),
+                                    (params.error_ratio, 'ERROR', '#b3261e')))
+    return (f'<div id="health-chart" class="health-chart" role="img" aria-label="the '
+            f'health ratio r over time, peak {peak:.2f}"><span class="ymax">{top:.2f}</span>'
+            f'{lines}{"".join(bars)}</div><div class="health-axis"><span>'
+            f't = {health.t[0]:g} s</span><span>r = ‖(p̂1/M1, p̂3/M2)‖ against t (bar: the '
+            f'largest r of its bin)</span><span>t = {health.t[-1]:g} s</span></div>')
+
+
+def health_section(report: Any) -> List[str]:
+    """
+    Write the health section: what r is, its figures, the chart, the WARN/ERROR intervals.
+
+    :param report: a check report (``health``, ``health_missing``).
+    :return: the HTML parts.
+    """
+    health = getattr(report, 'health', None)
+    parts = ['<h2 id="health">Sliding health</h2>']
+    if health is None:
+        why = getattr(report, 'health_missing', '') or 'not computed'
+        parts.append(f'<p class="muted">no health: {_e(why)}</p>')
+        return parts
+    params = health.params
+    source = ("from the controller's <code>ismc/disturbance_estimate</code>"
+              if health.source == 'topic' else 'computed offline from the recorded internals '
+              '(<code>ismc/switching_cmd</code>, <code>ismc/sliding_surface</code>, '
+              "<code>ismc/tracking_error</code>) with the core's <code>SlidingHealth</code>")
+    parts.append(
+        '<p class="muted">the disturbance estimate d̂ = (p̂1, p̂3) (the equivalent control) '
+        'against the switching gain: r = ‖(p̂1/M1, p̂3/M2)‖ is the share of its reach in '
+        f'use (sliding needs r &lt; 1). d̂ {source}; M1 = {health.gain[0]:g} m/s, '
+        f'M2 = {health.gain[1]:g} rad/s. WARN at r ≥ {params.warn_ratio:g} or an '
+        f'on-surface share below {params.warn_share:.0%}, ERROR at r ≥ '
+        f'{params.error_ratio:g} or a share below {params.error_share:.0%}.</p>')
+    figures = health.figures()
+    rows = [(('largest r', ''), (f'{figures["health_max_ratio"]:.3f} at t = '
+                                 f'{figures["health_max_ratio_time"]:.2f} s', 'num')),
+            (('lowest on-surface share', ''),
+             (f'{figures["health_min_on_surface"]:.1%}', 'num')),
+            (('worst level', ''), (figures['health_max_level'], '')),
+            (('time at WARN', ''), (f'{figures["health_warn_time"]:.3f} s', 'num')),
+            (('time at ERROR', ''), (f'{figures["health_error_time"]:.3f} s', 'num'))]
+    if getattr(report, 'controller_mode', None) == 'nominal':
+        parts.append('<p class="muted">nominal law: no switching term acts, s is only '
+                     'monitored — the health says how far the run is from sliding, and what '
+                     'share of an ISMC gain M its disturbance would use.</p>')
+    parts.append(_table(('health', 'value'), rows, 'health-figures'))
+    parts.append(health_chart(health))
+    intervals = health.intervals
+    if intervals:
+        parts.append(_table(
+            ('level', 'start [s]', 'end [s]', 'peak r', 'at t [s]', 'why'),
+            [((i.level, i.level), (f'{i.start:.3f}', 'num'), (f'{i.end:.3f}', 'num'),
+              (f'{i.peak_ratio:.3f}', 'num'), (f'{i.peak_time:.3f}', 'num'),
+              (i.reason, 'muted')) for i in intervals], 'health-intervals'))
+    else:
+        parts.append('<p id="health-intervals">no WARN or ERROR interval: OK throughout</p>')
+    parts.extend(f'<p class="muted">note: {_e(note)}</p>' for note in health.notes)
+    return parts
 
 
 def _run_metadata(path: str) -> Mapping[str, str]:
@@ -197,6 +326,7 @@ def render(report: Any) -> str:
         parts.append(f'<figure class="paper-figure" id="{figure_id}">{plots.inline_svg(figure)}'
                      f'<figcaption>{_e(caption)}</figcaption></figure>')
     parts.append('</div>')
+    parts.extend(health_section(report))
 
     parts.append('<h2>The run</h2>')
     samples = report.metrics.get('samples')

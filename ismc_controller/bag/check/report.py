@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple, Union
 
 from ismc_controller.bag.check import extract, figures as bag_figures, path_rules, rules
+from ismc_controller.bag.check import health as bag_health
 from ismc_controller.bag.check.extract import RunSeries
 from ismc_controller.bag.check.rules import Check, format_value
 from ismc_controller.bag.check.spec import (choose_spec, load_spec, PATH_FIGURES, PathLike,
@@ -75,6 +76,10 @@ class CheckReport:
     :ivar recovery: the :class:`~ismc_controller.bag.recover.RecoveryReport` when the bag was
         recovered first, or None.
     :ivar series: the recorded series (for the plots; not in the JSON).
+    :ivar health: the run's sliding health
+        (:class:`~ismc_controller.bag.check.health.HealthSeries`: r over time, the WARN and
+        ERROR intervals; its figures and intervals in the JSON under ``health``), or None.
+    :ivar health_missing: why there is no health, or ''.
     """
 
     path: str
@@ -100,6 +105,8 @@ class CheckReport:
     notes: List[str] = dataclasses.field(default_factory=list)
     recovery: Any = None
     series: Optional[RunSeries] = None
+    health: Optional[bag_health.HealthSeries] = None
+    health_missing: str = ''
 
     @property
     def passed(self) -> bool:
@@ -139,6 +146,7 @@ class CheckReport:
             'notes': list(self.notes),
             'recovery': None if self.recovery is None else _recovery_json(self.recovery),
             'verdict': dict(self.verdict),
+            'health': None if self.health is None else self.health.to_json(),
         })
         return json_safe(data)
 
@@ -259,6 +267,7 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
         last_sample_time=series.t[-1] if series.t.size else 0.0)
     checks = rules.evaluate(chosen, evidence) + path_rules.path_checks(path_run,
                                                                        chosen.invariants)
+    health, health_missing = bag_health.from_recording(recording, context.parameters)
     return CheckReport(
         path=str(path), scenario=context.scenario, description=context.description,
         namespace=recording.namespace, run_mode=context.run_mode,
@@ -269,8 +278,9 @@ def check_bag(path: PathLike, spec: Union[None, PathLike, Spec] = None, *,
         stamps=statistics.stamps, non_finite=statistics.non_finite,
         surface_at_start=statistics.surface_at_start, checks=checks,
         verdict=rules.verdict(checks, chosen.expected_verdict),
-        notes=[*recording.notes, *context.notes, *spec_notes, *measures.notes],
-        series=series)
+        notes=[*recording.notes, *context.notes, *spec_notes, *measures.notes,
+               *(health.notes if health is not None else ())],
+        series=series, health=health, health_missing=health_missing)
 
 
 def recover_and_check(path: PathLike, repaired: Optional[PathLike] = None,
