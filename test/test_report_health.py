@@ -125,7 +125,7 @@ def write_bag(path, scenario, with_estimate=True):
 
 @pytest.fixture(scope='module')
 def ramp_bags(tmp_path_factory):
-    """A ramp that stays under M (thin margin, passes) and one that crosses it (fails)."""
+    """Write a ramp that stays under M (thin margin, passes) and one that crosses it."""
     out = tmp_path_factory.mktemp('health')
     bags = {}
     for name, duration, estimate in (('thin', 5.3, True), ('thin_internals', 5.3, False),
