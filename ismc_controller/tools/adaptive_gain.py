@@ -1,0 +1,200 @@
+# Copyright 2026 ismc_controller contributors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``python -m ismc_controller.tools.adaptive_gain``: adaptive against fixed gain, same seeds.
+
+Runs :func:`ismc_controller.system.adaptive_gain.run_comparison` (the ROS-free scalar loop,
+one run per row) and writes ``runs/adaptive_gain/`` (``rows.md``, the table; ``rows.json``;
+``summary.json``, the claims judged) and the generated page ``docs/adaptive_gain.md``,
+stamped with the commit.  ``--seeds N`` (default 5), ``--out DIR``, ``--docs FILE`` (``''``:
+none).  The exit status is 1 when a claim does not hold, so the page never shows one that
+failed without saying it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import time
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+from ismc_controller.core.control_law import ControllerParams
+from ismc_controller.system.adaptive_gain import (CONDITIONS, FIXED_GAIN, NOISE, run_comparison,
+                                                  summarize)
+from ismc_controller.system.tables import json_safe, markdown_table
+
+OUT = pathlib.Path('runs') / 'adaptive_gain'
+DOCS = pathlib.Path('docs') / 'adaptive_gain.md'
+#: The spec bound of max |s| the first claim is held to (config/specs/paper_b.yaml).
+SPEC = 'paper_b'
+#: The table's columns: (row key, title, format).
+COLUMNS = (('condition', 'condition', '{}'), ('gain', 'gain', '{}'), ('seed', 'seed', '{}'),
+           ('max_abs_s', 'max abs s', '{:.4f}'), ('reversal_rate', 'reversals [Hz]', '{:.1f}'),
+           ('total_variation', 'TV (t ≥ 2 s)', '{:.1f}'), ('gain_max', 'max M', '{:.2f}'),
+           ('gain_max_saturated', 'max M clipped', '{:.2f}'), ('gain_end', 'M end', '{:.2f}'),
+           ('growth_after_clipped', 'ΔM after clip', '{:.3g}'),
+           ('saturated_share', 'clipped', '{:.0%}'),
+           ('recovered_after', 'recovers [s]', '{:.2f}'),
+           ('max_abs_s_end', 'max abs s, last 2 s', '{:.4f}'))
+#: The claims in words.
+CLAIMS = {
+    'sliding_kept_beyond_reach': 'beyond the fixed reach: the adapted gain keeps max|s| '
+                                 'under the bound on every seed, the fixed M = 3 does not',
+    'less_chattering_when_small': 'small disturbance: fewer reversals of ud than fixed M = 3 '
+                                  'on every seed',
+    'lower_variation_when_small': 'small disturbance: lower total variation of the command '
+                                  'than fixed M = 3 on every seed',
+    'no_wind_up_under_saturation': 'saturation: M never grows after a clipped command and '
+                                   'stays at or below its start (below M_max) while clipped; '
+                                   'after the pulse s returns into the band, M comes back '
+                                   'down below its start and max|s| over the last 2 s is '
+                                   'under the bound, on every seed',
+}
+
+
+def _commit() -> str:
+    try:
+        commit = subprocess.run(('git', 'rev-parse', '--short', 'HEAD'), capture_output=True,
+                                text=True, check=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(('git', 'status', '--porcelain', '--untracked-files=no'),
+                               capture_output=True, text=True, check=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+    return commit + (' with local changes' if dirty else '')
+
+
+def surface_bound() -> float:
+    """Return the ``surface_bound`` of the shipped spec of case (b)."""
+    from ismc_controller.bag.check.spec import load_spec
+    return float(load_spec(SPEC).invariants['surface_bound'])
+
+
+def _cell(value: Any, fmt: str) -> str:
+    return '-' if value is None else fmt.format(value)
+
+
+def table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """:return: the rows as a Markdown table."""
+    return markdown_table([title for _, title, _ in COLUMNS],
+                          [[_cell(row.get(key), fmt) for key, _, fmt in COLUMNS]
+                           for row in rows])
+
+
+def page(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any], commit: str,
+         seconds: float) -> str:
+    """:return: the generated ``docs/adaptive_gain.md``."""
+    lines = ['# Adaptive against fixed switching gain', '',
+             '<!-- generated by python -m ismc_controller.tools.adaptive_gain; do not edit -->',
+             '',
+             f'Generated at commit `{commit}` ({len(rows)} runs of the ROS-free scalar loop, '
+             f'{seconds:.0f} s). The law: `core/gain_adaptation.py` (eq. (A1), after Plestan '
+             'et al. 2010); the comparison: `system/adaptive_gain.py`. Base: case (b), '
+             f'200 Hz, fixed M1 = M2 = {FIXED_GAIN:g}; adapted from there within '
+             f'[{ControllerParams().m1_min:g}, {ControllerParams().m1_max:g}] (defaults). '
+             f'Every condition adds seeded noise (±{NOISE["amplitude"]:g} per matched '
+             f'channel, held {NOISE["hold"]:g} s); both gains run on the same seeds. '
+             'The batched loop refuses gain adaptation, so each row is one run of '
+             '`system/simulation.py`.', '', '## Claims', '']
+    for key, held in summary['claims'].items():
+        lines.append(f'- **{"holds" if held else "DOES NOT HOLD"}** — {CLAIMS[key]}')
+    lines += ['', f'Bound on max|s|: {summary["surface_bound"]:g} (`config/specs/{SPEC}.yaml` '
+              '`surface_bound`).', '', '## Conditions', '']
+    for condition in CONDITIONS:
+        entry = summary['conditions'].get(condition.name)
+        if entry is None:
+            continue
+        fixed, adaptive = entry['fixed'], entry['adaptive']
+        lines.append(f'- `{condition.name}`: {condition.description}. Worst max|s| fixed '
+                     f'{fixed["max_abs_s_worst"]:.4f}, adaptive '
+                     f'{adaptive["max_abs_s_worst"]:.4f}; mean reversals '
+                     f'{fixed["reversal_rate_mean"]:.1f} → {adaptive["reversal_rate_mean"]:.1f}'
+                     f' Hz; mean TV {fixed["total_variation_mean"]:.1f} → '
+                     f'{adaptive["total_variation_mean"]:.1f}; largest adapted M '
+                     f'{adaptive["gain_max"]:.2f}.')
+    saturation = summary['conditions'].get('saturation')
+    beyond = summary['conditions'].get('beyond_reach')
+    lines += ['', '## What it costs', '']
+    if beyond is not None:
+        lines.append(f'- Beyond the reach the adapted gain climbs (up to '
+                     f'{beyond["adaptive"]["gain_max"]:.2f}) and chatters more than the fixed '
+                     f'M = {FIXED_GAIN:g} that has lost the surface: mean reversals '
+                     f'{beyond["fixed"]["reversal_rate_mean"]:.1f} → '
+                     f'{beyond["adaptive"]["reversal_rate_mean"]:.1f} Hz, TV '
+                     f'{beyond["fixed"]["total_variation_mean"]:.1f} → '
+                     f'{beyond["adaptive"]["total_variation_mean"]:.1f}: that is the price of '
+                     'keeping sliding.')
+    small = summary['conditions'].get('small')
+    if small is not None:
+        lines.append(f'- At small disturbances the adapted gain lets s use its band ε: worst '
+                     f'max|s| {small["adaptive"]["max_abs_s_worst"]:.4f} against '
+                     f'{small["fixed"]["max_abs_s_worst"]:.4f} for the fixed gain (the '
+                     'accuracy of the adaptation is ε, not the ideal sliding of a gain above '
+                     'the bound), still under the bound.')
+    if saturation is not None:
+        lines.append(f'- Under saturation the frozen gain holds the value it had decayed to '
+                     'in the start-up (below |p1| = 3), so s drifts further while the '
+                     'command is clipped (worst max|s| '
+                     f'{saturation["adaptive"]["max_abs_s_worst"]:.3f} against '
+                     f'{saturation["fixed"]["max_abs_s_worst"]:.3f} for the fixed '
+                     'gain: neither can reject a disturbance the actuators cannot reach); after '
+                     f'the pulse the gain climbs (up to {saturation["adaptive"]["gain_max"]:.2f}) '
+                     'to bring s back and then decays — no wind-up, but no protection during '
+                     'the saturation either.')
+    lines += ['', '## Rows', '', table(rows), '']
+    return '\n'.join(lines)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the comparison and write its files (see the module docstring)."""
+    parser = argparse.ArgumentParser(prog='python -m ismc_controller.tools.adaptive_gain',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=5, help='seeds per condition (≥ 1)')
+    parser.add_argument('--out', type=pathlib.Path, default=OUT)
+    parser.add_argument('--docs', default=str(DOCS), help="the page ('' for none)")
+    parser.add_argument('--duration', type=float, default=None,
+                        help="every run's length [s] (default: each condition's)")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error('--seeds must be at least 1')
+    start = time.monotonic()
+    rows = run_comparison(range(args.seeds), duration=args.duration)
+    seconds = time.monotonic() - start
+    summary: Dict[str, Any] = summarize(rows, surface_bound(), ControllerParams().m1_max)
+    commit = _commit()
+    summary.update({'commit': commit, 'runs': len(rows), 'seconds': seconds,
+                    'loop': 'system/simulation.py (scalar), one run per row'})
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'rows.json').write_text(json.dumps(json_safe(rows), indent=1) + '\n',
+                                        encoding='utf-8')
+    (args.out / 'rows.md').write_text(table(rows) + '\n', encoding='utf-8')
+    (args.out / 'summary.json').write_text(json.dumps(json_safe(summary), indent=1) + '\n',
+                                           encoding='utf-8')
+    if args.docs:
+        docs = pathlib.Path(args.docs)
+        docs.parent.mkdir(parents=True, exist_ok=True)
+        docs.write_text(page(rows, summary, commit, seconds), encoding='utf-8')
+    for key, held in summary['claims'].items():
+        print(f'{"holds" if held else "FAILS"}: {CLAIMS[key]}')
+    print(f'{len(rows)} runs in {seconds:.1f} s; wrote {args.out}'
+          + (f' and {args.docs}' if args.docs else ''))
+    return 0 if all(summary['claims'].values()) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
