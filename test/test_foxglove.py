@@ -276,7 +276,7 @@ def test_a_foxglove_client_sees_every_topic_decodes_it_and_sees_the_run_advance(
 
 
 # ---------------------------------------------------------------------------------- layout
-def test_the_committed_layout_is_the_one_the_module_makes_and_shows_figs_4_to_7():
+def test_the_committed_layout_is_the_one_the_module_makes_and_shows_figs_4_to_7_and_health():
     pytest.importorskip('foxglove')
     from ismc_controller.tools.foxglove_layout import layout_text, LAYOUT_FILE, topics_used
     root = pathlib.Path(__file__).resolve().parent.parent
@@ -284,14 +284,20 @@ def test_the_committed_layout_is_the_one_the_module_makes_and_shows_figs_4_to_7(
     assert committed == layout_text(), \
         'docs/foxglove_layout.json is stale: python -m ismc_controller.tools.foxglove_layout'
     data = json.loads(committed)
-    panels, values, shown = [], [], []
+    panels, values, shown, lines = [], [], [], {}
 
     def walk(node):
         if isinstance(node, dict):
             if node.get('type') == 'panel':
                 panels.append((node['panelType'], node.get('title', '')))
                 config = node.get('config', {})
-                values.extend(p['value'].split('.')[0] for p in config.get('paths', []))
+                for path in config.get('paths', []):
+                    try:    # a number is a reference line, no topic
+                        level = float(path['value'])
+                    except ValueError:
+                        values.append(path['value'].split('.')[0])
+                    else:
+                        lines.setdefault(node.get('title', ''), []).append(level)
                 shown.extend(config.get('topics', {}))
             for value in node.values():
                 walk(value)
@@ -300,9 +306,19 @@ def test_the_committed_layout_is_the_one_the_module_makes_and_shows_figs_4_to_7(
                 walk(value)
     walk(data)
     assert [title.split(' - ')[0] for _, title in panels] == \
-        ['Fig. 4', 'Fig. 5', 'Fig. 6', 'Fig. 7']
+        ['Fig. 4', 'Fig. 5', 'Fig. 6', 'Fig. 7', 'Health']
     assert panels[0][0] == 'ThreeDee' and {p for p, _ in panels[1:]} == {'Plot'}
     served = {name if name.startswith('/') else '/' + name for name in contract.TOPICS}
     served |= {'/ismc/scene', '/ismc/robot_frame'}
     assert set(values) | set(shown) <= served
     assert set(values) | set(shown) == set(topics_used())
+    # The health panel: d̂ (p̂1 = vector.x, p̂3 = vector.z) against ±M of Table 1.
+    from ismc_controller.core.control_law import ControllerParams
+    gains = ControllerParams()
+    (health_title, health_lines), = lines.items()
+    assert health_title.startswith('Health - ')
+    assert sorted(health_lines) == sorted({sign * m for m in (gains.m1, gains.m2)
+                                           for sign in (1.0, -1.0)})
+    estimate = '/' + contract.DISTURBANCE_ESTIMATE
+    assert f'"value": "{estimate}.vector.x"' in committed
+    assert f'"value": "{estimate}.vector.z"' in committed

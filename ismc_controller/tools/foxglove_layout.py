@@ -27,7 +27,16 @@ Fig. 4    3D, top-down on the ``odom`` frame: ``reference_path``, the bridge's `
 Fig. 5    x and y of ``odom`` and ``reference`` against their header stamps
 Fig. 6    s1, s2 (``ismc/sliding_surface`` vector.x, vector.y)
 Fig. 7    v, w (``cmd_vel`` linear.x, angular.z; the command's receive time, Twist has no stamp)
+Health    the disturbance estimate d̂ (``ismc/disturbance_estimate`` vector.x = p̂1 [m/s],
+          vector.z = p̂3 [rad/s]) against ±M, the switching gains of Table 1 (the
+          ``ControllerParams`` defaults M1 = M2 = 3) as reference lines: sliding holds while
+          ‖(p̂1/M1, p̂3/M2)‖ < 1 (:mod:`ismc_controller.core.sliding_health`)
 ========  ===================================================================================
+
+A reference line is a series whose value is a number: Foxglove's Plot panel draws it as a
+horizontal line (no topic).  The layout is static, so the lines are the default gains; a run
+with other gains (or ``gain_adaptation``, whose gain is not published) reads d̂ against its
+own M.
 
 Built with the ``foxglove-sdk``'s layout types (:mod:`foxglove.layouts`), so the file is the
 SDK's own layout format; ``python -m ismc_controller.tools.foxglove_layout`` rewrites it and a
@@ -40,6 +49,7 @@ import pathlib
 import sys
 from typing import List, Optional
 
+from ismc_controller.core.control_law import ControllerParams
 from ismc_controller.system import contract
 
 LAYOUT_FILE = pathlib.Path('docs') / 'foxglove_layout.json'
@@ -54,15 +64,27 @@ def topics_used() -> List[str]:
     """:return: every topic the layout reads (all are channels of the bridge)."""
     return [_topic(contract.REFERENCE_PATH), SCENE_TOPIC, _topic(contract.ODOM),
             _topic(contract.REFERENCE), _topic(contract.SLIDING_SURFACE),
-            _topic(contract.CMD_VEL)]
+            _topic(contract.CMD_VEL), _topic(contract.DISTURBANCE_ESTIMATE)]
+
+
+def gain_lines() -> List[tuple]:
+    """:return: the reference lines of the health panel: (value, label), ±M1 and ±M2."""
+    params = ControllerParams()
+    if params.m1 == params.m2:
+        names = [(params.m1, f'M (M1 = M2 = {params.m1:g})')]
+    else:
+        names = [(params.m1, f'M1 = {params.m1:g} m/s'), (params.m2, f'M2 = {params.m2:g} rad/s')]
+    return [(sign * value, f'{"+" if sign > 0 else "-"}{label}')
+            for value, label in names for sign in (1.0, -1.0)]
 
 
 def layout():
-    """:return: the :class:`foxglove.layouts.Layout` of the four figures."""
+    """:return: the :class:`foxglove.layouts.Layout` of the four figures and the health."""
     import foxglove.layouts as fl
 
     odom, reference = _topic(contract.ODOM), _topic(contract.REFERENCE)
     surface, command = _topic(contract.SLIDING_SURFACE), _topic(contract.CMD_VEL)
+    estimate = _topic(contract.DISTURBANCE_ESTIMATE)
 
     def series(path, label, color, method='headerStamp', style=None):
         return fl.PlotSeries(value=path, label=label, color=color, timestamp_method=method,
@@ -97,6 +119,14 @@ def layout():
         paths=[series(f'{command}.linear.x', 'v [m/s]', '#1f77b4', 'receiveTime'),
                series(f'{command}.angular.z', 'w [rad/s]', '#9467bd', 'receiveTime')],
         show_legend=True, min_y_value=-10.0, max_y_value=10.0))
+    lines = [fl.PlotSeries(value=repr(value), label=label, color='#d62728', line_style='dashed')
+             for value, label in gain_lines()]
+    health = fl.PlotPanel(title='Health - disturbance estimate against the gain M',
+                          config=fl.PlotConfig(
+                              paths=[series(f'{estimate}.vector.x', 'p̂1 [m/s]', '#1f77b4'),
+                                     series(f'{estimate}.vector.z', 'p̂3 [rad/s]', '#9467bd'),
+                                     *lines],
+                              show_legend=True, y_axis_label='m/s, rad/s'))
     return fl.Layout(content=fl.SplitContainer(direction='column', items=[
         fl.SplitItem(proportion=1, content=fl.SplitContainer(direction='row', items=[
             fl.SplitItem(proportion=1, content=paths),
@@ -104,6 +134,7 @@ def layout():
         fl.SplitItem(proportion=1, content=fl.SplitContainer(direction='row', items=[
             fl.SplitItem(proportion=1, content=sliding),
             fl.SplitItem(proportion=1, content=inputs)])),
+        fl.SplitItem(proportion=0.6, content=health),
     ]))
 
 
