@@ -172,31 +172,34 @@ def health_series(t: np.ndarray, surface: np.ndarray, error: np.ndarray,
     if any(a.shape[0] != count for a in arrays):
         raise ValueError(f'the health series differ in length: {[a.shape for a in arrays]}')
     monitor = SlidingHealth(params)
-    estimates = np.zeros((count, 2))
-    ratio = np.zeros(count)
-    share = np.zeros(count)
-    level = np.zeros(count, dtype=int)
-    previous = t[0] if count else 0.0
+    # Python floats (``tolist``) and lists: stepping the core with numpy scalars, and writing
+    # numpy rows one at a time, costs twice the time.
+    times, surfaces, errors = t.tolist(), arrays[0].tolist(), arrays[1].tolist()
+    uds = [(0.0, 0.0)] * count if switching is None else arrays[2].tolist()
+    published = None if estimate is None else arrays[-1].tolist()
+    gain = (float(gain[0]), float(gain[1]))
+    estimates, ratio, share, level = [], [], [], []
+    previous = times[0] if count else 0.0
     for k in range(count):
-        ud = (0.0, 0.0) if switching is None else \
-            (float(switching[k, 0]), float(switching[k, 1]))
-        output = ControlOutput(0.0, 0.0, (0.0, 0.0), ud,
-                               (float(surface[k, 0]), float(surface[k, 1])),
-                               TrackingError(float(error[k, 0]), float(error[k, 1]),
-                                             float(error[k, 2])), False)
-        status = monitor.step(output, gain, max(0.0, float(t[k] - previous)))
-        previous = t[k]
-        share[k] = status.on_surface
-        if estimate is None:
-            estimates[k] = status.estimate
-            ratio[k] = status.combined_ratio
-            level[k] = int(status.level)
+        s1, s2 = surfaces[k][:2]
+        xe, ye, theta_e = errors[k][:3]
+        output = ControlOutput(0.0, 0.0, (0.0, 0.0), tuple(uds[k][:2]), (s1, s2),
+                               TrackingError(xe, ye, theta_e), False)
+        status = monitor.step(output, gain, max(0.0, times[k] - previous))
+        previous = times[k]
+        share.append(status.on_surface)
+        if published is None:
+            estimates.append(status.estimate)
+            ratio.append(status.combined_ratio)
+            level.append(int(status.level))
         else:
-            estimates[k] = estimate[k]
-            ratio[k] = combined_ratio(estimate[k], gain)
-            level[k] = int(classify(ratio[k], share[k], params)[0])
-    return HealthSeries(t=t, estimate=estimates, ratio=ratio, on_surface=share, level=level,
-                        gain=(float(gain[0]), float(gain[1])),
+            value = combined_ratio(published[k], gain)
+            estimates.append(published[k][:2])
+            ratio.append(value)
+            level.append(int(classify(value, status.on_surface, params)[0]))
+    return HealthSeries(t=t, estimate=np.array(estimates, dtype=float).reshape(-1, 2),
+                        ratio=np.array(ratio, dtype=float), on_surface=np.array(share),
+                        level=np.array(level, dtype=int), gain=gain,
                         source='internals' if estimate is None else 'topic', params=params,
                         notes=tuple(notes))
 
