@@ -51,9 +51,13 @@ The band must be wider than the chattering of the sampled law at the largest gai
 gain runs up to M_max by itself: the relay moves s by about M·dt per step (max |s| 0.007 at
 200 Hz and 0.026 at 100 Hz with M = 3 under (46)), and a larger M chatters more, leaves the
 band, and grows further.  Defaults: ε = 0.02 (below the bag spec's surface bound 0.03, so
-the gain reacts before the bound is crossed; above the chattering at 200 Hz up to M ≈ 10),
-M ∈ [0.1, 10] (the floor keeps a relay acting; the ceiling is 3.3× Table 1's M = 3).  At
-100 Hz a gain near 10 chatters beyond 0.02: widen the band or lower M_max there.
+the gain reacts before the bound is crossed), M ∈ [0.1, 10] (the floor keeps a relay acting;
+the ceiling is 3.3× Table 1's M = 3).  **Measured against that default**: at 200 Hz a gain
+near the ceiling chatters at max|s| ≈ 0.028 on case (b), beyond the band, and keeps itself
+there — after a saturation pulse with v_max = 3.5 the gain stayed at 9.5–10
+(system/adaptive_gain.py's saturation case); at 100 Hz more so.  So the gain returns from
+M_max only where M_max·T stays well inside ε: widen the band or lower M_max for the rate
+(≈ 6 at 200 Hz for ε = 0.02, from the 0.007 at M = 3 above, linear in M).
 
 **No wind-up under saturation**: while the command is clipped (v_max, w_max, a_max,
 α_max or the wheel limits) a larger M cannot change what the actuators do; growing it then
