@@ -11,6 +11,9 @@
 #   make kill-gaps  each node SIGKILLed 20 times: the survivors' gaps (runs/kill_gaps)
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
+#   make shootout  every tracking law on the same conditions (issue 27): runs/shootout/
+#                results.parquet, summary.json, plots; SHOOTOUT_ARGS=--quick the quick pass,
+#                --docs also writes docs/shootout.md, --scheduler/--workers as ismc_sweep
 #   make docs    the HTML documentation (Sphinx + MyST + autodoc, as rosdoc2): build/docs/html
 #   make lint    flake8 and pep257 with ament's settings, and the license headers
 #   make venv    create or refresh .venv (every target above depends on it)
@@ -67,10 +70,10 @@ PACKAGE_INPUTS := setup.py setup.cfg package.xml LICENSE resource/ismc_controlle
 # What setup.py packages (the temporary build copy holds only these).
 PACKAGE_PATHS := setup.py setup.cfg package.xml LICENSE resource config ismc_controller sim_plant
 
-.PHONY: help venv test-deps demo test test-extended test-realtime bench realtime robustness kill-gaps bags sweep-demo docs lint clean requirements
+.PHONY: help venv test-deps demo test test-extended test-realtime bench realtime robustness kill-gaps bags sweep-demo shootout docs lint clean requirements
 
 help:
-	@sed -n '3,18p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
+	@sed -n '3,21p' $(firstword $(MAKEFILE_LIST)) | sed 's/^# \{0,1\}//'
 
 venv: $(STAMP_PACKAGE)
 
@@ -161,6 +164,11 @@ sweep-demo: venv
 	$(BIN)/ismc_sweep matched_boundary --out runs/sweeps/matched_boundary $(SWEEP_ARGS)
 	cp runs/sweeps/matched_boundary/plots/matched_boundary_p1.png \
 		runs/sweeps/matched_boundary/plots/matched_boundary_p3.png docs/figures/
+
+# The laws' shoot-out (issue 27) on a LocalCluster: tuning on its own set, then every law on
+# every condition. SHOOTOUT_ARGS=--quick for the quick pass (minutes); --docs, --scheduler ...
+shootout: venv
+	$(BIN)/python -m ismc_controller.tools.shootout $(SHOOTOUT_ARGS)
 
 # The HTML documentation as the ROS build farm's rosdoc2 builds a Python package: Sphinx with
 # MyST and autodoc (docs/conf.py); a warning is an error; then every relative link of the

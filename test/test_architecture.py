@@ -26,6 +26,7 @@ rank  folder                      may import (besides the ranks below it)
 3     ``ismc_controller/bag``     mcap, matplotlib (plots only) - still no ROS
 3     ``ismc_controller/viewer``  standard library (the live viewer's ROS-free parts)
 4     ``ismc_controller/sweep``   Dask, pyarrow: sweeps on the batched core, no ROS
+4     ``ismc_controller/shootout``  pyarrow: the laws' shoot-out (issue 27), no ROS
 5     ``ismc_controller/ros``     rclpy and messages: the ROS adapters
 6     ``sim_plant/ros``           the plant's node
 7     ``ismc_controller/launch``  the run orchestration library (processes, fleets)
@@ -61,6 +62,7 @@ LAYERS = {
     'ismc_controller/bag/check': 3,
     'ismc_controller/viewer': 3,    # the live viewer's ROS-free parts (throttle, front)
     'ismc_controller/sweep': 4,     # ROS-free: the sweep engine runs on the batched core
+    'ismc_controller/shootout': 4,  # ROS-free: the laws' shoot-out; Dask comes from the tool
     'ismc_controller/ros': 5,
     'sim_plant/ros': 6,
     'ismc_controller/launch': 7,
