@@ -174,8 +174,8 @@ def test_the_tuning_set_shares_nothing_with_the_test_set():
 
 
 def _tiny(out):
-    cases = [conditions.Case('circle', 'matched_sine', 50.0, 0, 0.6)]
-    tune = [conditions.Case('tune_circle', 'tune_matched', 50.0, conditions.TUNING_SEED, 0.6)]
+    cases = [conditions.Case('circle', 'matched_sine', 20.0, 0, 0.6)]
+    tune = [conditions.Case('tune_circle', 'tune_matched', 20.0, conditions.TUNING_SEED, 0.6)]
     grid = {'ismc': [{'m1': 3.0, 'm2': 3.0}, {'m1': 6.0, 'm2': 6.0}],
             'mppi': [{'temperature': 0.3}, {'temperature': 0.1}]}
     return runner.run_shootout(out, quick=True, laws=('ismc', 'mppi'), cases=cases,
@@ -192,7 +192,7 @@ def test_a_tiny_shootout_writes_its_table_and_summary_reproducibly(tmp_path):
                    'mppi_batch', *METRICS):
         assert column in first[0]
     assert {row['law'] for row in first} == {'ismc', 'mppi'}
-    assert {row['odom_rate'] for row in first} == {50.0}
+    assert {row['odom_rate'] for row in first} == {20.0}
     assert all(row['mppi_batch'] == 16 and row['reduced_batch']
                for row in first if row['law'] == 'mppi')
     for mine, theirs in zip(first, second):
@@ -205,6 +205,6 @@ def test_a_tiny_shootout_writes_its_table_and_summary_reproducibly(tmp_path):
     assert written['commit'] == 'test'
     assert set(written['tuned']) == {'ismc', 'mppi'}
     assert written['tuned']['mppi']['chosen'] in ({'temperature': 0.3}, {'temperature': 0.1})
-    cell = written['aggregates']['ismc']['matched_sine@50Hz']
+    cell = written['aggregates']['ismc']['matched_sine@20Hz']
     assert set(cell) == {'default', 'tuned'} and cell['default']['runs'] == 1
     assert summary['runs'] == 4

@@ -79,7 +79,7 @@ GOAL_TOLERANCE = 0.25
 #: Increments at or below this do not count as a reversal (module docstring).
 CHATTER_DEADBAND = 1e-6
 #: Columns that measure time (excluded from the reproducibility comparison).
-TIMING_COLUMNS = ('step_us_mean', 'step_us_p99', 'wall_s')
+TIMING_COLUMNS = ('step_us_mean', 'step_us_p99', 'wall_s', 'cpu_s')
 #: Every figure of :func:`run_metrics`, in table order.
 METRICS = ('success', 'cross_track_rms', 'cross_track_max', 'cross_track_mean',
            'heading_rms', 'along_track_rms', 'along_track_max', 'position_rms', 'goal_error',

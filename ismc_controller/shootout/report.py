@@ -193,6 +193,14 @@ def render(summary: Mapping[str, Any]) -> str:
     lines += ['', '## Conclusions (computed from the tables below)', '']
     result = conclusions(aggregates, laws)
     lines += _sentences(result, 'cross-track RMS', 1000.0, 'mm')
+    if 'kanayama' in laws:
+        nominal = conclusions(aggregates, [SUBJECT, 'kanayama'])
+        lines += ['', '- Against its own nominal law alone (Kanayama, the same gains without '
+                  "the switching term), ISMC's cross-track RMS is lower in "
+                  f'{len(nominal["wins"])} and higher in {len(nominal["losses"])} '
+                  'combinations: ' + '; '.join(
+                      f'{key} ×{ratio:.2f}' for key, ratio, _, _, _ in
+                      nominal['wins'] + nominal['losses'] + nominal['ties'])]
     success = conclusions(aggregates, laws, metric='chatter_w')
     lines += ['', '- Chattering of w (reversals/s), ISMC against the smoothest other law: '
               + '; '.join(f'{key} {mine:.0f} vs {law} {best:.0f}' for key, _, law, best, mine

@@ -62,7 +62,7 @@ from ismc_controller.system.law_simulation import law_params, simulate_law
 QUICK_MPPI_BATCH = 200
 RESULTS = 'results.parquet'
 SUMMARY = 'summary.json'
-#: The table's leading columns (then :data:`METRICS`, ``wall_s``).
+#: The table's leading columns (then :data:`METRICS`, ``wall_s``, ``cpu_s``).
 CASE_COLUMNS = ('law', 'variant', 'condition', 'scenario', 'odom_rate', 'seed', 'duration',
                 'params', 'mppi_batch', 'reduced_batch', 'tuned_is_default')
 #: The figures the summary and the page headline (the plots too).
@@ -101,9 +101,10 @@ def run_task(task: RunTask) -> Dict[str, Any]:
     Run one task and return its table row.
 
     :param task: the task.
-    :return: the case's columns, the law's, every metric and ``wall_s``.
+    :return: the case's columns, the law's, every metric, ``wall_s`` and ``cpu_s`` (the
+        run's wall-clock and process CPU time [s]).
     """
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     scenario, faults = task.case.build()
     run = simulate_law(scenario, task.law, task.overrides(), seed=task.case.seed,
                        faults=faults)
@@ -119,6 +120,7 @@ def run_task(task: RunTask) -> Dict[str, Any]:
         'tuned_is_default': False}
     row.update(figures)
     row['wall_s'] = time.perf_counter() - start
+    row['cpu_s'] = time.process_time() - cpu
     return row
 
 
@@ -230,7 +232,8 @@ def run_shootout(out: Path, *, quick: bool, mapper: Mapper = serial_map,
                  tuning_set: Optional[Sequence[Case]] = None,
                  grid: Optional[Mapping[str, List[Dict[str, Any]]]] = None,
                  mppi_batch: Optional[int] = None, commit: str = 'unknown',
-                 engine: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+                 engine: Optional[Mapping[str, Any]] = None,
+                 log: Callable[[str], None] = lambda text: None) -> Dict[str, Any]:
     """
     Tune, run and write the shoot-out (module docstring).
 
@@ -247,6 +250,7 @@ def run_shootout(out: Path, *, quick: bool, mapper: Mapper = serial_map,
     :param mppi_batch: MPPI's batch; None: Nav2's (full) or the quick one.
     :param commit: the commit the table is stamped with.
     :param engine: what ran it (kind, workers), for the summary.
+    :param log: progress lines (default: none).
     :return: the summary.
     """
     started = time.perf_counter()
@@ -254,9 +258,14 @@ def run_shootout(out: Path, *, quick: bool, mapper: Mapper = serial_map,
         mppi_batch = QUICK_MPPI_BATCH
     cases = list(cases) if cases is not None else test_cases(quick)
     tuning_set = list(tuning_set) if tuning_set is not None else tuning_cases(quick)
+    log(f'tuning: {len(laws)} laws on {len(tuning_set)} tuning cases')
     tuned = tune(laws, tuning_set, mapper, mppi_batch, grid)
     tuning_wall = time.perf_counter() - started
+    log(f'tuned in {tuning_wall:.1f} s: ' + '; '.join(
+        f'{law} {tuned[law]["chosen"]}' for law in laws))
+    log(f'test set: {len(cases)} cases x {len(laws)} laws x (default, tuned)')
     rows = test_rows(laws, cases, tuned, mapper, mppi_batch)
+    log(f'test set done in {time.perf_counter() - started - tuning_wall:.1f} s')
     summary = {
         'commit': commit, 'quick': bool(quick), 'laws': list(laws),
         'mppi_batch': mppi_batch if mppi_batch is not None else 'nav2 default',
@@ -266,6 +275,7 @@ def run_shootout(out: Path, *, quick: bool, mapper: Mapper = serial_map,
         'tuning_score': 'mean(cross_track_rms) + 0.1*mean(heading_rms) + 1.0*(1 - success)',
         'tuned': tuned, 'aggregates': aggregate(rows),
         'wall_s': {'tuning': tuning_wall, 'total': time.perf_counter() - started},
+        'cpu_s_test_runs': sum(row['cpu_s'] for row in rows if not row['tuned_is_default']),
         'engine': dict(engine or {'kind': 'serial'}),
         'timing_columns': list(TIMING_COLUMNS),
     }
@@ -286,7 +296,7 @@ def write_outputs(out: Path, rows: Sequence[Mapping[str, Any]],
     import pyarrow.parquet as pq  # noqa: PLC0415
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    columns = list(CASE_COLUMNS) + list(METRICS) + ['wall_s']
+    columns = list(CASE_COLUMNS) + list(METRICS) + ['wall_s', 'cpu_s']
     kinds = {'law': pa.string(), 'variant': pa.string(), 'condition': pa.string(),
              'scenario': pa.string(), 'params': pa.string(), 'seed': pa.int64(),
              'mppi_batch': pa.int64(), 'reduced_batch': pa.bool_(),

@@ -24,7 +24,8 @@ zero command and resets the law exactly as there.  What differs:
 * the law is any registry law, stepped as ``law.step(pose, ReferenceWindow(source, t_k), dt)``
   where ``source.sample(t)`` is the reference with its heading through the message's yaw
   round trip (:func:`~ismc_controller.system.simulation.measured_reference`, what
-  ``simulate`` hands the ISMC law) and ``source.sample_many`` the path's own rows (the
+  ``simulate`` hands the ISMC law) and ``source.sample_many`` the path's own rows, or an
+  analytic kind's samples with θ wrapped to (−π, π] as a ``reference_path`` pose's yaw (the
   look-ahead laws read the path ahead);
 * the odometry the law sees passes through :class:`ismc_controller.core.faults.OdometryPath`
   with a :class:`~ismc_controller.core.faults.FaultParams` (``odom_delay`` n periods of
@@ -85,9 +86,23 @@ class SeenReference:
         """
         self._trajectory = trajectory
         path = getattr(trajectory, 'path', None)
+        self._many = None if path is None else path.sample_many
         if path is not None:
-            self.sample_many = path.sample_many
             self.end_time = path.end_time
+
+    def sample_many(self, times) -> np.ndarray:
+        """
+        Return the rows (x, y, θ, v, w) at times [s], θ wrapped as the message's yaw is.
+
+        :param times: the times [s].
+        :return: shape (len(times), 5); a path's own rows, an analytic kind's samples.
+        """
+        if self._many is not None:
+            return self._many(times)
+        rows = np.array([tuple(self._trajectory.sample(float(t))) for t in times],
+                        dtype=np.float64).reshape(-1, 5)
+        rows[:, 2] = np.angle(np.exp(1j * rows[:, 2]))
+        return rows
 
     def sample(self, t: float) -> ReferenceSample:
         """Return the reference at t [s] as the reference message carries it."""

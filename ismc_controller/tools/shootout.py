@@ -42,9 +42,9 @@ DOCS_PAGE = Path('docs') / 'shootout.md'
 
 
 def commit_id() -> str:
-    """Return the short commit of the working directory's repository ('unknown' outside)."""
+    """Return the short commit of the working directory ('-dirty' if changed; 'unknown')."""
     try:
-        done = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True,
+        done = subprocess.run(['git', 'describe', '--always', '--dirty'], capture_output=True,
                               text=True, check=False, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return 'unknown'
@@ -104,7 +104,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'({engine.workers} workers) -> {args.out}', file=sys.stderr)
         summary = runner.run_shootout(args.out, quick=args.quick, mapper=mapper,
                                       commit=commit_id(),
-                                      engine={'kind': engine.kind, 'workers': engine.workers})
+                                      engine={'kind': engine.kind, 'workers': engine.workers},
+                                      log=lambda text: print(f'shootout: {text}',
+                                                             file=sys.stderr, flush=True))
     except KeyboardInterrupt:
         print('shootout: interrupted', file=sys.stderr)
         return 130
