@@ -161,7 +161,7 @@ def test_the_tuning_score_and_choice():
     assert tuning.score([dict(good, cross_track_rms=math.inf)]) == math.inf
     assert tuning.choose([{}, {}, {}], [0.3, 0.1, 0.1]) == 1
     for law, points in tuning.grids().items():
-        assert 2 <= len(points) <= 9, law
+        assert 2 <= len(points) <= 27, law
 
 
 def test_the_tuning_set_shares_nothing_with_the_test_set():

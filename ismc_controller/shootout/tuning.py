@@ -15,17 +15,26 @@
 r"""
 Each law tuned once, on the tuning set only: a small grid over its key gains, one score.
 
-The grids (1–3 gains per law, the defaults among the points):
+The grids (1–3 key gains per law; the first point of each is the law's defaults):
 
 ==========================  ===========================================================
 law                         grid
 ==========================  ===========================================================
-``ismc``                    M1 = M2 ∈ {1.5, 3, 6} × φ (boundary layer) ∈ {0, 0.05}
-``kanayama``                (kx, kθ) scaled by {0.5, 1, 2} × ky ∈ {2.5, 5, 10}
-``pure_pursuit``            lookahead_dist ∈ {0.3, 0.6, 1.0, 1.5} m
-``regulated_pure_pursuit``  lookahead_dist ∈ {0.3, 0.6, 1.0, 1.5} m
-``mppi``                    temperature ∈ {0.1, 0.3} × PathAlignCritic weight ∈ {10, 30}
+``ismc``                    (kx, kθ) scaled by {1, 0.5, 2} × ky ∈ {5, 2.5, 10} ×
+                            (M1 = M2, φ) ∈ {(3, 0), (3, 0.05), (6, 0.05)}: the nominal
+                            gains as Kanayama's, the switching gain and boundary layer
+``kanayama``                (kx, kθ) scaled by {1, 0.5, 2} × ky ∈ {5, 2.5, 10}
+``pure_pursuit``            lookahead_dist ∈ {0.6, 0.3, 1.0, 1.5} m ×
+                            max_robot_pose_search_dist ∈ {1.5, 5} m
+``regulated_pure_pursuit``  the same
+``mppi``                    prune_distance ∈ {1.5, 4} m × max_robot_pose_search_dist ∈
+                            {1.5, 5} m × PathAlignCritic weight ∈ {10, 30}
 ==========================  ===========================================================
+
+The search distance is on the grid because the look-ahead laws read the path within it of
+the reference's present point: a robot that lags the timed reference by more (they drive at
+vr and never catch up an along-track loss) loses the path.  MPPI's prune distance because
+Nav2's 1.5 m is under a second of path at the paper's 2 m/s, while its horizon is 2.8 s.
 
 The score of a grid point (lower is better), over the tuning cases
 (:func:`~ismc_controller.shootout.conditions.tuning_cases`):
@@ -56,12 +65,15 @@ def _grid(**axes: Sequence[Any]) -> List[Dict[str, Any]]:
 
 def grids() -> Dict[str, List[Dict[str, Any]]]:
     """Return law name → its grid points (each a mapping of parameter overrides)."""
-    ismc = [{'m1': m, 'm2': m, 'phi': phi} for m, phi in
-            itertools.product((3.0, 1.5, 6.0), (0.0, 0.05))]
-    kanayama = [{'kx': 10.0 * scale, 'k_theta': 10.0 * scale, 'ky': ky}
-                for scale, ky in itertools.product((1.0, 0.5, 2.0), (5.0, 2.5, 10.0))]
-    lookahead = _grid(lookahead_dist=(0.6, 0.3, 1.0, 1.5))
-    mppi = _grid(temperature=(0.3, 0.1), path_align_critic_cost_weight=(10.0, 30.0))
+    nominal = [{'kx': 10.0 * scale, 'k_theta': 10.0 * scale, 'ky': ky}
+               for scale, ky in itertools.product((1.0, 0.5, 2.0), (5.0, 2.5, 10.0))]
+    ismc = [dict(point, m1=m, m2=m, phi=phi) for point in nominal
+            for m, phi in ((3.0, 0.0), (3.0, 0.05), (6.0, 0.05))]
+    kanayama = [dict(point) for point in nominal]
+    lookahead = _grid(lookahead_dist=(0.6, 0.3, 1.0, 1.5),
+                      max_robot_pose_search_dist=(1.5, 5.0))
+    mppi = _grid(prune_distance=(1.5, 4.0), max_robot_pose_search_dist=(1.5, 5.0),
+                 path_align_critic_cost_weight=(10.0, 30.0))
     return {'ismc': ismc, 'kanayama': kanayama, 'pure_pursuit': lookahead,
             'regulated_pure_pursuit': [dict(point) for point in lookahead], 'mppi': mppi}
 
