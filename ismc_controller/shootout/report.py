@@ -195,12 +195,20 @@ def render(summary: Mapping[str, Any]) -> str:
     lines += _sentences(result, 'cross-track RMS', 1000.0, 'mm')
     if 'kanayama' in laws:
         nominal = conclusions(aggregates, [SUBJECT, 'kanayama'])
-        lines += ['', '- Against its own nominal law alone (Kanayama, the same gains without '
-                  "the switching term), ISMC's cross-track RMS is lower in "
+        lines += ['', '- Against its own nominal law alone (Kanayama: (36) without the '
+                  "switching term, each tuned on the tuning set), ISMC's cross-track RMS is "
+                  'lower in '
                   f'{len(nominal["wins"])} and higher in {len(nominal["losses"])} '
                   'combinations: ' + '; '.join(
                       f'{key} ×{ratio:.2f}' for key, ratio, _, _, _ in
                       nominal['wins'] + nominal['losses'] + nominal['ties'])]
+        timed = conclusions(aggregates, [SUBJECT, 'kanayama'], metric='position_rms')
+        lines += ['', "- On the paper's own figure, the timed position error ‖p − p_r(t)‖ "
+                  '(RMS; the path-following laws do not track time, so only these two), '
+                  f'ISMC is lower than Kanayama in {len(timed["wins"])} and higher in '
+                  f'{len(timed["losses"])} combinations: ' + '; '.join(
+                      f'{key} {mine * 1000.0:.1f} vs {best * 1000.0:.1f} mm' for key, _, _,
+                      best, mine in timed['wins'] + timed['losses'] + timed['ties'])]
     success = conclusions(aggregates, laws, metric='chatter_w')
     lines += ['', '- Chattering of w (reversals/s), ISMC against the smoothest other law: '
               + '; '.join(f'{key} {mine:.0f} vs {law} {best:.0f}' for key, _, law, best, mine
@@ -209,6 +217,8 @@ def render(summary: Mapping[str, Any]) -> str:
     lines += metric_table(aggregates, laws, 'cross_track_rms', 'tuned', 1000.0)
     lines += ['', "## Cross-track RMS [mm] (each law's defaults)", '']
     lines += metric_table(aggregates, laws, 'cross_track_rms', 'default', 1000.0)
+    lines += ['', "## Timed position error RMS [mm] (tuned; the paper's figure)", '']
+    lines += metric_table(aggregates, laws, 'position_rms', 'tuned', 1000.0)
     lines += ['', '## Success rate (tuned)', '']
     lines += metric_table(aggregates, laws, 'success', 'tuned', 1.0, 2, lower_is_better=False)
     lines += ['', '## Heading RMS [mrad] (tuned)', '']

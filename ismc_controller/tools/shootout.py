@@ -16,7 +16,8 @@
 The shoot-out of issue 27 (:mod:`ismc_controller.shootout`) on the command line: ``make shootout``.
 
 ``python -m ismc_controller.tools.shootout [--quick] [--out DIR] [--scheduler ADDR]
-[--workers N] [--docs]``.
+[--workers N] [--docs]``; ``--render`` writes the page and the plots from DIR's summary
+without running anything.
 
 Tunes every law on the tuning set, runs every law on the test set, writes
 ``DIR/results.parquet``, ``DIR/summary.json`` and ``DIR/plots/`` (DIR default
@@ -29,6 +30,7 @@ of ``--workers`` processes by default, ``--scheduler tcp://HOST:PORT`` an existi
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 import subprocess
 import sys
@@ -89,7 +91,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         '"synchronous" (no Dask); default: a LocalCluster on this machine')
     parser.add_argument('--workers', type=int, help='LocalCluster workers (default: the cores)')
     parser.add_argument('--docs', action='store_true', help=f'write {DOCS_PAGE} too')
+    parser.add_argument('--render', action='store_true',
+                        help=f'run nothing: write {DOCS_PAGE} and the plots from DIR/'
+                        f'{runner.SUMMARY}')
     args = parser.parse_args(argv)
+    if args.render:
+        try:
+            summary = json.loads((args.out / runner.SUMMARY).read_text(encoding='utf-8'))
+        except (OSError, ValueError) as error:
+            print(f'shootout: {error}', file=sys.stderr)
+            return 2
+        plots.write_plots(summary, args.out / 'plots')
+        DOCS_PAGE.write_text(report.render(summary), encoding='utf-8')
+        print(f'shootout: {DOCS_PAGE} and {args.out / "plots"} from {args.out / runner.SUMMARY}')
+        return 0
     if args.workers is not None and args.workers < 1:
         parser.error(f'--workers must be >= 1, got {args.workers}')
     started = time.perf_counter()
