@@ -27,7 +27,7 @@ import math
 
 from ismc_controller.core.faults import FaultParams
 from ismc_controller.core.trajectories import TrajectoryParams
-from ismc_controller.shootout import conditions, runner, tuning
+from ismc_controller.shootout import conditions, report, runner, tuning
 from ismc_controller.shootout.metrics import (METRICS, run_metrics, signal_figures,
                                               TIMING_COLUMNS)
 from ismc_controller.system.law_simulation import controller_table, LawRun, simulate_law
@@ -179,7 +179,7 @@ def _tiny(out):
     grid = {'ismc': [{'m1': 3.0, 'm2': 3.0}, {'m1': 6.0, 'm2': 6.0}],
             'mppi': [{'temperature': 0.3}, {'temperature': 0.1}]}
     return runner.run_shootout(out, quick=True, laws=('ismc', 'mppi'), cases=cases,
-                               tuning_set=tune, grid=grid, mppi_batch=16, commit='test')
+                               tuning_set=tune, grid=grid, mppi_batch=16, commit='c0ffee1')
 
 
 def test_a_tiny_shootout_writes_its_table_and_summary_reproducibly(tmp_path):
@@ -202,9 +202,12 @@ def test_a_tiny_shootout_writes_its_table_and_summary_reproducibly(tmp_path):
                     isinstance(mine[key], float) and math.isnan(mine[key])
                     and math.isnan(theirs[key])), key
     written = json.loads((tmp_path / 'a' / runner.SUMMARY).read_text(encoding='utf-8'))
-    assert written['commit'] == 'test'
+    assert written['commit'] == 'c0ffee1'
     assert set(written['tuned']) == {'ismc', 'mppi'}
     assert written['tuned']['mppi']['chosen'] in ({'temperature': 0.3}, {'temperature': 0.1})
     cell = written['aggregates']['ismc']['matched_sine@20Hz']
     assert set(cell) == {'default', 'tuned'} and cell['default']['runs'] == 1
     assert summary['runs'] == 4
+    page = report.render(written)
+    assert page.count('c0ffee1') == 1                # stamped once
+    assert '| matched_sine@20Hz |' in page and 'ISMC has the lowest cross-track RMS' in page
