@@ -186,6 +186,16 @@ def render(summary: Mapping[str, Any]) -> str:
         'scenarios and seeds of a condition; each law with the gains tuned once on the '
         'separate tuning set (`tuned`) unless said.',
         '',
+        "Reading it: the curves start 0.5 m off the reference (the paper's start); the "
+        'path-following laws drive at vr and never win back the along-track distance lost '
+        'on the approach, and they read the path only within `max_robot_pose_search_dist` '
+        "of the reference's present point (tuned: 1.5 or 5 m), so their timed and "
+        'along-track errors are not their task and their cross-track figures include the '
+        'lag; on the paths (start on the path) they are not behind.  Success: on a path, the '
+        'goal reached (Nav2 goal checker) without abort and within 0.25 m; off a path, the '
+        'cross-track error within 0.25 m after the approach.  Compute times are wall-clock '
+        'on a machine shared with other jobs (p99 inflated).',
+        '',
         '## Conditions', '',
     ]
     lines += [f'- `{name}`: {text}' for name, text in CONDITIONS.items()
