@@ -261,3 +261,26 @@ def test_bad_parameters_are_refused_with_the_reason():
         health.step(out, (3.0, 3.0), -0.01)
     with pytest.raises(ValueError, match='finite'):
         health.step(out._replace(surface=(math.nan, 0.0)), (3.0, 3.0), 0.01)
+
+
+def test_the_ratio_is_judged_once_the_estimate_has_settled():
+    # (H7): s drifting at 2 m/s-equivalent from t0 (what a real-time start's late first
+    # command looks like) reads as a disturbance at r = 0.67 per channel; its level waits for
+    # 5·τh = 0.1 s, then says ERROR; the share (|s| > band later) is judged throughout.
+    from ismc_controller.core.sliding_health import SETTLE_TIME_CONSTANTS
+    health = SlidingHealth()
+    dt = 0.005
+    levels = []
+    for k in range(40):
+        s = 2.0 * dt * k * 0.01          # 0.01 m/s of s per step: within the band for 0.2 s
+        out = ControlOutput(0.0, 0.0, (0.0, 0.0), (0.0, 0.0), (s, s),
+                            TrackingError(0.0, 0.0, 0.0), False)
+        status = health.step(out, (0.01, 0.01), dt if k else 0.0)
+        levels.append((k * dt, status.level, status.ratio))
+    settle = SETTLE_TIME_CONSTANTS * health.params.time_constant
+    assert settle == pytest.approx(0.1)
+    early = [level for t, level, ratio in levels if t < settle - 1e-9]
+    late = [level for t, level, ratio in levels if t >= settle + dt]
+    assert max(max(r) for t, _, r in levels if t < settle) > 0.95     # it would alarm
+    assert set(early) == {HealthLevel.OK}
+    assert set(late) == {HealthLevel.ERROR}

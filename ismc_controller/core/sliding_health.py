@@ -103,6 +103,13 @@ Health figures
       WARN   if r ≥ ``warn_ratio`` (0.8)   or share < ``warn_share`` (0.9)
       OK     otherwise                                                                 (H6)
 
+  with r judged only once the estimate has settled, t − t0 ≥ 5·τh (:data:`SETTLE_TIME_CONSTANTS`;
+  0.1 s at τh = 0.02 s, the e⁻⁵ < 1 % of a first-order filter; measured settling 0.08–0.10 s):
+  before that r counts as 0 and only the share judges (H7).  In real time the first steps'
+  command takes effect late and the integral assumed it applied, so s moves by the latency,
+  not by a disturbance: d̂ read 1.3–1.6 m/s at the first step of an undisturbed 100-Hz run
+  and raised ERROR at the start of a ramp run before (H7).
+
 Why those thresholds: what the relay must reach is ‖p̄ + τ·ṗ̄‖ (the law's own filter lags,
 paper README), while |d̂| ≈ |p̄|/√(1 + ω²τh²) — for a sinusoid the true use of the reach is
 r·(1 + ω²τ²)^{½}(1 + ω²τh²)^{½}, 1.16·r at the paper's 20 rad/s with τ = τh = 0.02 s.  WARN at
@@ -140,6 +147,10 @@ from ismc_controller.core.control_law import ControlOutput
 from ismc_controller.core.parameters import ParameterError, spec, validate
 
 Vector2 = Tuple[float, float]
+
+
+#: (H7): the ratio is judged from this many time constants τh after t0.
+SETTLE_TIME_CONSTANTS = 5.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,6 +274,7 @@ class SlidingHealth:
         self._increment = (0.0, 0.0)
         self._on_surface = 1.0
         self._reversals = 0.0
+        self._elapsed = 0.0                 # [s] since t0
         self._last: Optional[HealthStatus] = None
 
     def shift_surface(self, delta: Vector2) -> None:
@@ -323,9 +335,14 @@ class SlidingHealth:
             beta = -math.expm1(-dt / params.window)
             on_surface = self._on_surface + beta * (inside - self._on_surface)
             reversals = self._reversals + beta * (reversed_ - self._reversals)
+        elapsed = 0.0 if self._last is None else self._elapsed + dt
         ratio = (_ratio(estimate[0], gain[0]), _ratio(estimate[1], gain[1]))
         combined = math.hypot(*ratio)
-        level, reason = classify(combined, on_surface, params)
+        # (H7) the ratio is judged once the estimate has settled, SETTLE_TIME_CONSTANTS·τh
+        # after t0; the share from the first step.
+        settled = elapsed >= SETTLE_TIME_CONSTANTS * params.time_constant
+        level, reason = classify(combined if settled else 0.0, on_surface, params)
+        self._elapsed = elapsed
         self._estimate = estimate
         self._switching = ud
         self._surface = output.surface
