@@ -74,3 +74,19 @@ def pytest_report_header(config: pytest.Config) -> str:
     return ('ROS_DOMAIN_ID={} ROS_AUTOMATIC_DISCOVERY_RANGE={}'.format(
         os.environ['ROS_DOMAIN_ID'], os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']))
 # ---- end of the test-environment safety block; fixtures go below this line ----------------
+
+
+@pytest.fixture(scope='session')
+def recorded_lockstep_run(tmp_path_factory: pytest.TempPathFactory):
+    """
+    Case (b) for 2 s in lock-step, node processes plus the recorder: once per session.
+
+    Shared by the files that only read its bag and logs (``shared_runs.py``); skipped
+    without rclpy.
+
+    :param tmp_path_factory: pytest's session temporary directories.
+    :return: a :class:`shared_runs.RecordedRun`.
+    """
+    pytest.importorskip('rclpy')
+    from shared_runs import record_lockstep_run
+    return record_lockstep_run(tmp_path_factory.mktemp('recorded_lockstep'))

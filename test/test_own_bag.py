@@ -111,19 +111,22 @@ ros = pytest.mark.ros
 
 
 @pytest.fixture(scope='module')
-def two_recordings(tmp_path_factory):
-    """Run the same 2-s lock-step run of case (b) recorded by a recorder and in its nodes."""
+def two_recordings(tmp_path_factory, recorded_lockstep_run):
+    """
+    Run the same 2-s lock-step run of case (b) recorded by a recorder and in its nodes.
+
+    The recorder's is the session's run (conftest.py, shared_runs.py: test_recording.py
+    reads it too); the one recorded in its nodes is this file's.
+    """
     pytest.importorskip('rclpy')
     from ismc_controller.launch.runner import run_processes
-    scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
-    runs = {}
-    for in_nodes in (False, True):
-        directory = tmp_path_factory.mktemp('in_nodes' if in_nodes else 'recorder')
-        outcome = run_processes(scenario, work_dir=directory / 'logs', timeout=300,
-                                record=directory / 'run.mcap', record_in_nodes=in_nodes)
-        assert not outcome.failures, outcome.failures
-        runs[in_nodes] = outcome
-    return runs
+    scenario = recorded_lockstep_run.scenario
+    assert scenario == presets()['paper_b'].replace(plant={'duration': 2.0})
+    directory = tmp_path_factory.mktemp('in_nodes')
+    outcome = run_processes(scenario, work_dir=directory / 'logs', timeout=300,
+                            record=directory / 'run.mcap', record_in_nodes=True)
+    assert not outcome.failures, outcome.failures
+    return {False: recorded_lockstep_run.outcome, True: outcome}
 
 
 @ros

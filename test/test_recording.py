@@ -44,15 +44,14 @@ def stamps(path, topic):
 
 
 @pytest.fixture(scope='module')
-def recorded_run(tmp_path_factory):
-    """Record a 2 s lock-step run of case (b), three processes plus a recorder."""
-    from ismc_controller.launch.runner import run_processes
-    directory = tmp_path_factory.mktemp('recorded')
-    scenario = presets()['paper_b'].replace(plant={'duration': 2.0})
-    bag = directory / 'run.mcap'
-    outcome = run_processes(scenario, work_dir=directory / 'logs', record=bag, timeout=300)
-    assert not outcome.failures, outcome.failures
-    return scenario, bag, outcome
+def recorded_run(recorded_lockstep_run):
+    """
+    Return a 2 s lock-step run of case (b), three processes plus a recorder (read only).
+
+    The session's run (conftest.py, shared_runs.py), which test_own_bag.py reads too.
+    """
+    run = recorded_lockstep_run
+    return run.scenario, run.bag, run.outcome
 
 
 def test_recorded_run_starts_as_soon_as_its_nodes_are_up(recorded_run):
