@@ -67,6 +67,14 @@ def _twist_stamped(stamp_ns: int, v: float, w: float) -> TwistStamped:
     return msg
 
 
+# What write_run_bag made of a preset's simulated run, reused by the bags of the same preset
+# (several of this file's are paper_b's, some with faults): the simulation, once per preset;
+# each step's serialized messages, (relative topic name, CDR bytes) in publishing order, once
+# per preset and step (a step with a fault in it is serialized anew, and not kept).
+_SIMULATED: dict = {}
+_STEP_MESSAGES: dict = {}
+
+
 def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_steps=(),
                   faults=None, parameters_scenario=None, namespaces=('',)) -> dict:
     """
@@ -84,7 +92,9 @@ def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_ste
     :return: {'scenario', 'result' (the SimulationResult)}.
     """
     scenario = presets()[case]
-    result = simulate(scenario)
+    if case not in _SIMULATED:
+        _SIMULATED[case] = simulate(scenario)
+    result = _SIMULATED[case]
     faults = faults or {}
     period = period_nanoseconds(scenario.plant.odom_rate)
     names = {name: [name] if name.startswith('/') else [f'{ns}/{name}' for ns in namespaces]
@@ -95,9 +105,12 @@ def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_ste
             for topic in names[name] if name not in skip_topics else ():
                 bag.add_topic(topic, type_name, [bag_qos(qos)])
 
-        def put(name: str, msg, log_time: int) -> None:
+        def put_raw(name: str, data: bytes, log_time: int) -> None:
             for topic in names[name] if name not in skip_topics else ():
-                bag.write(topic, serialize_message(msg), log_time, log_time)
+                bag.write(topic, data, log_time, log_time)
+
+        def put(name: str, msg, log_time: int) -> None:
+            put_raw(name, serialize_message(msg), log_time)
 
         path_msg = PathMsg()
         path_msg.header.frame_id = 'odom'
@@ -117,25 +130,38 @@ def write_run_bag(path: Path, case: str, *, steps=None, skip_topics=(), drop_ste
             if k in drop_steps:
                 continue
             stamp = k * period
-            held = result.u[k - 1] if k else (0.0, 0.0)
-            put('/clock', Clock(clock=ns_to_stamp(stamp)), stamp)
-            fill_odometry(odom, stamp, 'odom', 'base_link', *result.q[k], held[0] + result.p[k, 0],
-                          held[1] + result.p[k, 2], result.p[k, 1])
-            odom.pose.covariance[0] = math.nan if faults.get('nan_odom_step') == k else 0.0
-            put('odom', odom, stamp)
-            disturbance_stamp = stamp - 2 * period \
-                if faults.get('backwards_disturbance_step') == k else stamp
-            put('sim_plant/disturbance', vector3_stamped(disturbance_stamp, 'base_link',
-                                                         *result.p[k]), stamp)
-            fill_odometry(reference, stamp, 'odom', 'reference', *result.qr[k], *result.ur[k])
-            put('reference', reference, stamp)
-            put('ismc/sliding_surface', vector3_stamped(stamp, 'base_link', *result.s[k]), stamp)
-            put('ismc/tracking_error', vector3_stamped(stamp, 'base_link', *result.qe[k]), stamp)
-            put('ismc/nominal_cmd', _twist_stamped(stamp, *result.uc[k]), stamp)
-            put('ismc/switching_cmd', _twist_stamped(stamp, *result.udisc[k]), stamp)
-            command = Twist()
-            command.linear.x, command.angular.z = float(result.u[k, 0]), float(result.u[k, 1])
-            put('cmd_vel', command, stamp)
+            faulty = k in (faults.get('nan_odom_step'), faults.get('backwards_disturbance_step'))
+            step = _STEP_MESSAGES.get((case, k)) if not faulty else None
+            if step is None:
+                step = []
+                held = result.u[k - 1] if k else (0.0, 0.0)
+                step.append(('/clock', Clock(clock=ns_to_stamp(stamp))))
+                fill_odometry(odom, stamp, 'odom', 'base_link', *result.q[k],
+                              held[0] + result.p[k, 0], held[1] + result.p[k, 2], result.p[k, 1])
+                odom.pose.covariance[0] = math.nan if faults.get('nan_odom_step') == k else 0.0
+                step.append(('odom', serialize_message(odom)))
+                disturbance_stamp = stamp - 2 * period \
+                    if faults.get('backwards_disturbance_step') == k else stamp
+                step.append(('sim_plant/disturbance', vector3_stamped(
+                    disturbance_stamp, 'base_link', *result.p[k])))
+                fill_odometry(reference, stamp, 'odom', 'reference', *result.qr[k],
+                              *result.ur[k])
+                step.append(('reference', serialize_message(reference)))
+                step.append(('ismc/sliding_surface',
+                             vector3_stamped(stamp, 'base_link', *result.s[k])))
+                step.append(('ismc/tracking_error',
+                             vector3_stamped(stamp, 'base_link', *result.qe[k])))
+                step.append(('ismc/nominal_cmd', _twist_stamped(stamp, *result.uc[k])))
+                step.append(('ismc/switching_cmd', _twist_stamped(stamp, *result.udisc[k])))
+                command = Twist()
+                command.linear.x, command.angular.z = float(result.u[k, 0]), float(result.u[k, 1])
+                step.append(('cmd_vel', command))
+                step = [(name, msg if isinstance(msg, bytes) else serialize_message(msg))
+                        for name, msg in step]
+                if not faulty:
+                    _STEP_MESSAGES[case, k] = step
+            for name, data in step:
+                put_raw(name, data, stamp)
         put('cmd_vel', Twist(), (count - 1) * period)  # the controller's zero at shutdown
         if 'plant_missed_steps' in faults:
             put('/diagnostics', DiagnosticArray(status=[DiagnosticStatus(
