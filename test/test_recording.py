@@ -191,13 +191,9 @@ def stamp_of(cdr: bytes, topic: str):
     return str(msg)
 
 
-def test_killed_recorder_file_is_recoverable(tmp_path, monkeypatch):
+def test_killed_recorder_file_is_recoverable(tmp_path):
     """SIGKILL mid-run: every chunk written before the kill comes back."""
-    from ismc_controller.launch import runner
     from ismc_controller.launch.runner import run_processes
-    # The run's outcome is not looked at: its monitor need not wait SETTLE_TIMEOUT (5 s) for
-    # the last samples of a 600-s run that its nodes, killed, never send.
-    monkeypatch.setattr(runner, 'SETTLE_TIMEOUT', 0.5)
     bag = tmp_path / 'killed.mcap'
     scenario = presets()['paper_b'].replace(plant={'duration': 600.0})
     # Started by run_processes as an extra process, so the plant waits for its subscription
@@ -215,16 +211,13 @@ def test_killed_recorder_file_is_recoverable(tmp_path, monkeypatch):
                 for pid in recorder_pids(str(bag)):
                     os.kill(pid, signal.SIGKILL)
                     killed.append(pid)
-                # The run has nothing more to show: end it instead of waiting for its
-                # timeout.  With SIGKILL, every node of the run (the commands with its
-                # parameters file): a node stopped with Ctrl-C waits SHUTDOWN_ACK_TIMEOUT
-                # (5 s) for the dead recorder to acknowledge, the plant and then the others
-                # (10 s of this test); nothing here is asserted on how the nodes end.
-                nodes = processes_with('--params-file', str(tmp_path / 'logs'))
-                if killed and nodes:
+                # The run has nothing more to show: end it (the plant's Ctrl-C) instead of
+                # waiting for its timeout.
+                plants = processes_with('plant_node', str(tmp_path / 'logs'))
+                if killed and plants:
                     time.sleep(0.5)
-                    for pid in nodes:
-                        os.kill(pid, signal.SIGKILL)
+                    for pid in plants:
+                        os.kill(pid, signal.SIGINT)
                 return
             time.sleep(0.05)
     killer = threading.Thread(target=kill_when_enough, daemon=True)
