@@ -131,14 +131,44 @@ def _errors(page):
         + page['exceptions']
 
 
+CONTROL_PAGE = (
+    '<!DOCTYPE html><html><head><meta charset="utf-8"><title>control</title></head><body>'
+    '<p>verdict: none</p>'
+    '<figure id="blank"><svg width="400" height="300"></svg><figcaption>empty'
+    '</figcaption></figure>'
+    '<figure id="drawn"><svg width="400" height="300"><rect x="10" y="10" width="380" '
+    'height="280" fill="none" stroke="black" stroke-width="4"/><line x1="10" y1="290" '
+    'x2="390" y2="10" stroke="blue" stroke-width="3"/></svg></figure>'
+    '<script>console.error("deliberate"); notDefined();</script></body></html>')
+
+
+@pytest.fixture(scope='module')
+def rendered(reports, tmp_path_factory):
+    """
+    Render the reports, the index and the control page in one browser (one start of it).
+
+    render.js opens each page in a tab of its own, with its own console and exceptions.
+
+    :return: ([(case, rendered report page)], the rendered index, the rendered control page).
+    """
+    written, index = reports
+    out = tmp_path_factory.mktemp('rendered')
+    control = out / 'control.html'
+    control.write_text(CONTROL_PAGE, encoding='utf-8')
+    pages = [path for _, path in written.values()] + [index, control]
+    pages_rendered = _render(pages, out / 'shots')
+    assert len(pages_rendered) == len(pages)
+    return list(zip(written, pages_rendered)), pages_rendered[-2], pages_rendered[-1]
+
+
 @pytest.mark.timeout(300)
 def test_each_report_renders_in_chromium_with_its_verdict_metrics_and_figures(reports,
-                                                                              tmp_path):
-    written, index = reports
-    pages = [path for _, path in written.values()] + [index]
-    rendered = _render(pages, tmp_path / 'shots')
-    assert len(rendered) == len(pages)
-    for (case, (metrics, _)), page in zip(written.items(), rendered):
+                                                                              rendered):
+    written, _ = reports
+    report_pages, index_page, _ = rendered
+    assert [case for case, _ in report_pages] == list(written) == list(CASES)
+    for case, page in report_pages:
+        metrics, _ = written[case]
         assert _errors(page) == [], (case, page['console'], page['exceptions'])
         text = page['text']
         assert f'verdict: {CASES[case]}' in text, (case, text[:400])
@@ -148,26 +178,17 @@ def test_each_report_renders_in_chromium_with_its_verdict_metrics_and_figures(re
         for figure in page['figures']:
             assert figure['svgs'] == 1 and figure['width'] > 300 and figure['height'] > 200
             assert not blank(figure['screenshot']), (case, figure)
-    index_page = rendered[-1]
     assert _errors(index_page) == []
     for case in CASES:
         assert case in index_page['text']
     assert 'FAIL — as the spec expects' in index_page['text']
 
 
-def test_the_browser_check_sees_console_errors_and_blank_figures(tmp_path):
-    control = tmp_path / 'control.html'
-    control.write_text(
-        '<!DOCTYPE html><html><head><meta charset="utf-8"><title>control</title></head><body>'
-        '<p>verdict: none</p>'
-        '<figure id="blank"><svg width="400" height="300"></svg><figcaption>empty'
-        '</figcaption></figure>'
-        '<figure id="drawn"><svg width="400" height="300"><rect x="10" y="10" width="380" '
-        'height="280" fill="none" stroke="black" stroke-width="4"/><line x1="10" y1="290" '
-        'x2="390" y2="10" stroke="blue" stroke-width="3"/></svg></figure>'
-        '<script>console.error("deliberate"); notDefined();</script></body></html>',
-        encoding='utf-8')
-    (page,) = _render([control], tmp_path / 'shots')
+@pytest.mark.timeout(300)
+def test_the_browser_check_sees_console_errors_and_blank_figures(rendered):
+    # The control page, rendered with the reports (the same browser, a tab of its own).
+    _, _, page = rendered
+    assert 'verdict: none' in page['text'], page['text'][:200]
     assert any(m['text'] == 'deliberate' for m in page['console'] if m['level'] == 'error')
     assert any('notDefined' in e for e in page['exceptions'])
     figures = {f['id']: f for f in page['figures']}
