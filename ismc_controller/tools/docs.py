@@ -192,7 +192,8 @@ def api_modules() -> List[str]:
 #: The folders of the API reference, bottom layer first (``test/test_architecture.py``).
 API_FOLDERS = ('ismc_controller', 'ismc_controller.core', 'sim_plant', 'ismc_controller.system',
                'ismc_controller.bag', 'ismc_controller.bag.check', 'ismc_controller.viewer',
-               'ismc_controller.sweep', 'ismc_controller.ros', 'sim_plant.ros',
+               'ismc_controller.sweep', 'ismc_controller.shootout', 'ismc_controller.ros',
+               'sim_plant.ros',
                'ismc_controller.launch', 'ismc_controller.faults', 'ismc_controller.bench',
                'ismc_controller.tools')
 #: The folders whose modules' members (classes, functions, documented data) are listed; the
