@@ -72,7 +72,10 @@ def check(name, figures, health):
                    for i in health.intervals), name
 
 
-@pytest.mark.parametrize('name', ('paper_b', 'paper_d'))
+# (b) under its disturbance is make test-extended's (2.8 s): test_guard runs the paper's
+# presets over DDS without an alarm; the undisturbed loop stays here.
+@pytest.mark.parametrize('name', (pytest.param('paper_b', marks=pytest.mark.extended),
+                                  'paper_d'))
 def test_a_minute_of_the_paper_cases_raises_no_false_alarm(name):
     figures, health, _ = soak(name, 60.0)
     check(name, figures, health)

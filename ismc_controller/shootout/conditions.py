@@ -16,9 +16,10 @@
 The shoot-out's scenarios and conditions: what a robot meets, each a pure function of names.
 
 A **case** is (scenario, condition, odometry rate, seed).  The scenario gives the reference
-and the start; the condition the disturbance, the odometry faults and the base:
+and the start; the condition the disturbance, the odometry faults and the base.
 
-Scenarios (the test set)
+Scenarios (the test set):
+
 ========================  ==========================================================
 ``circle``                the paper's circle: R = 2 m, ω = 1 rad/s (vr = 2 m/s), start
                           (2 m, 0.5 m, 20°), 10 s
@@ -32,7 +33,8 @@ Scenarios (the test set)
                           0.5 m asked at 0.3 m/s, 20 s): only with ``small_base_limits``
 ========================  ==========================================================
 
-Conditions (p = (p1, p2, p3) of eq. (33), :mod:`sim_plant.disturbances`)
+Conditions (p = (p1, p2, p3) of eq. (33), :mod:`sim_plant.disturbances`):
+
 =====================  ===============================================================
 ``ideal``              no disturbance, perfect odometry (the rate conditions: 20, 50,
                        200 Hz)
