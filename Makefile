@@ -11,7 +11,7 @@
 #   make kill-gaps  each node SIGKILLed 20 times: the survivors' gaps (runs/kill_gaps)
 #   make bags    regenerate the committed bags in bags/ (and the README's figures)
 #   make sweep-demo  the matched_boundary sweep (~3 min here): table, summary and heat maps
-#   make shootout  every tracking law on the same conditions (issue 27): runs/shootout/
+#   make shootout  every tracking law on the same conditions: runs/shootout/
 #                results.parquet, summary.json, plots; SHOOTOUT_ARGS=--quick the quick pass,
 #                --docs also writes docs/shootout.md, --scheduler/--workers as ismc_sweep
 #   make docs    the HTML documentation (Sphinx + MyST + autodoc, as rosdoc2): build/docs/html
