@@ -176,8 +176,9 @@ class IsmcControllerNode(OwnBagNode, Node):
         following = tables.get(PathFollowingParams)
         self._path = PathFollow(self, following) if following.enabled else None
         # The laws that look ahead read the path from reference_path (core/node_law.py).
-        self._preview = PathPreview(self, goal=following.enabled) if self.law.looks_ahead \
-            else None
+        self._preview = PathPreview(self, goal=following.enabled,
+                                    on_first_path=self._on_path_ahead) \
+            if self.law.looks_ahead else None
         self._odom_twist = (0.0, 0.0)   # (v, w) of the last odometry (the goal checker's)
         self._health = HealthTap(self, self._parameter_tables.get(SlidingHealthParams),
                                  self._options.base_frame_id)
@@ -320,12 +321,25 @@ class IsmcControllerNode(OwnBagNode, Node):
             self._refused_references.discard(stamp)
             self._publish_command(*self._safe_command, stamp)
             return
-        if reference is None:
+        if reference is None or not self._path_ahead_ready():
             self._pending[stamp] = pose
             if len(self._pending) > _MAX_BUFFERED:  # the reference publisher is gone
                 del self._pending[min(self._pending)]
             return
         self._compute(stamp, pose, reference)
+
+    def _path_ahead_ready(self) -> bool:
+        """Lock-step: a look-ahead law steps once it has the path ahead (reference_path)."""
+        return self._preview is None or self._preview.source is not None
+
+    def _on_path_ahead(self) -> None:
+        """Lock-step: answer the steps that waited for the first path ahead, in order."""
+        if not self._options.lockstep:
+            return
+        for stamp in sorted(self._pending):
+            reference = self._references.get(stamp)
+            if reference is not None:
+                self._compute(stamp, self._pending.pop(stamp), reference)
 
     def _step_real_time(self, odom: wire.OdometryFields, pose) -> None:
         """
@@ -545,6 +559,8 @@ class IsmcControllerNode(OwnBagNode, Node):
         self._references[stamp] = reference
         if len(self._references) > _MAX_BUFFERED:
             del self._references[min(self._references)]
+        if not self._path_ahead_ready():
+            return          # the step waits for the path ahead (_on_path_ahead answers it)
         pose = self._pending.pop(stamp, None)
         if pose is not None:
             self._compute(stamp, pose, reference)

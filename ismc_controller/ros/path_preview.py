@@ -27,12 +27,14 @@ every quarter ``path_duration``, so the path ahead is always there): each messag
 w from the poses' differences), replacing the one before.  Its last pose is a goal only with
 ``path_following`` on (the node then follows a path to its goal); otherwise the path is a
 preview of an endless reference and has none.  A message that cannot be used (fewer than two
-poses, stamps not increasing, NaN) is refused with a log, the current path kept.
+poses, stamps not increasing, NaN) is refused with a log, the current path kept.  In
+lock-step the node's steps wait for the first path (as they wait for their reference); in real
+time a step before it sees the present sample's own arc.
 """
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Callable, Optional
 
 from ismc_controller.core.geometry import planar_yaw
 from ismc_controller.core.law_interface import path_rows, ReferenceWindow, SampledReference
@@ -47,15 +49,20 @@ from rclpy.node import Node
 class PathPreview:
     """The latest ``reference_path`` as a reference source (module docstring)."""
 
-    def __init__(self, node: Node, goal: bool) -> None:
+    def __init__(self, node: Node, goal: bool,
+                 on_first_path: Optional[Callable[[], None]] = None) -> None:
         """
         Subscribe ``reference_path``.
 
         :param node: the controller node.
         :param goal: whether a path's last pose is its goal (``path_following`` on).
+        :param on_first_path: called once the first usable path has come (in lock-step the
+            node's steps wait for it: a step without the path ahead would not be the
+            ROS-free loop's).
         """
         self._node = node
         self._goal = goal
+        self._on_first_path = on_first_path
         self.source: Optional[SampledReference] = None
         self.paths = 0
         node.create_subscription(Path, contract.REFERENCE_PATH, self._on_path,
@@ -76,6 +83,8 @@ class PathPreview:
                                           f'the current path kept: {exc}')
             return
         self.paths += 1
+        if self.paths == 1 and self._on_first_path is not None:
+            self._on_first_path()
 
     def window(self, t: float, current: ReferenceSample) -> Optional[ReferenceWindow]:
         """
