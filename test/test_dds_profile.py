@@ -216,9 +216,11 @@ SHM_PROBE = (
     'rclpy.init()\nnode = rclpy.create_node("shm_probe")\n'
     'node.create_subscription(String, "shm_probe", lambda m: None, 10)\n'
     'time.sleep(0.5)\n'
-    'base = 7400 + 250 * int(os.environ.get("ROS_DOMAIN_ID") or 0)\n'
-    'ports = sorted(p.name for p in pathlib.Path("/dev/shm").glob("fastrtps_port*")\n'
-    '               if p.name[13:].isdigit() and base <= int(p.name[13:]) < base + 250)\n'
+    # the shared-memory ports this participant itself mapped (a port file left in /dev/shm
+    # by a process killed earlier in the suite is not this participant's)
+    'maps = pathlib.Path("/proc/self/maps").read_text().split()\n'
+    'ports = sorted({os.path.basename(w) for w in maps\n'
+    '                if os.path.basename(w).startswith("fastrtps_port")})\n'
     'print("ports:", ",".join(ports))\n')
 
 
