@@ -219,10 +219,10 @@ def render(summary: Mapping[str, Any]) -> str:
                   f'{len(timed["losses"])} combinations: ' + '; '.join(
                       f'{key} {mine * 1000.0:.1f} vs {best * 1000.0:.1f} mm' for key, _, _,
                       best, mine in timed['wins'] + timed['losses'] + timed['ties'])]
-    success = conclusions(aggregates, laws, metric='chatter_w')
+    chatter = conclusions(aggregates, laws, metric='chatter_w')
     lines += ['', '- Chattering of w (reversals/s), ISMC against the smoothest other law: '
               + '; '.join(f'{key} {mine:.0f} vs {law} {best:.0f}' for key, _, law, best, mine
-                          in success['wins'] + success['losses'] + success['ties'])]
+                          in chatter['wins'] + chatter['losses'] + chatter['ties'])]
     lines += ['', '## Cross-track RMS [mm] (tuned)', '']
     lines += metric_table(aggregates, laws, 'cross_track_rms', 'tuned', 1000.0)
     lines += ['', "## Cross-track RMS [mm] (each law's defaults)", '']
